@@ -1,0 +1,189 @@
+"""Implication models: how derived evidence (unchosen actions) is labelled accepted or rejected.
+
+Every model has one signature, ``label(history, config, rng, llm=None) -> (labels, info)``, with one
+dict {unchosen key: accepted?} per `Options` ({} for a set without direct evidence) and a JSON-able
+`info`. Select a model with `get_implication(name)`; `register(name, fn)` adds one.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from app.learning.evidence import Options
+from app.learning.gp import LinearGPClassifier, zscore_fit
+
+__all__ = [
+    "Labels",
+    "ImplicationModel",
+    "LLM_NAMES",
+    "register",
+    "get_implication",
+    "implication_names",
+    "fixed_labels",
+    "direct_evidence",
+    "mixture",
+]
+
+Labels = list[dict[str, bool]]
+ImplicationModel = Callable[..., tuple[Labels, dict[str, Any]]]
+LLM_NAMES = ("llm", "llm_h", "llm_b", "llm_hb")  # registered by importing app.learning.llm
+
+_REGISTRY: dict[str, ImplicationModel] = {}
+
+
+def register(name: str, fn: ImplicationModel) -> ImplicationModel:
+    """Make `fn` selectable as `name` (re-registering a name replaces it)."""
+    _REGISTRY[name] = fn
+    return fn
+
+
+def implication_names() -> tuple[str, ...]:
+    """Every selectable name, the lazily registered LLM models included."""
+    return tuple(dict.fromkeys([*_REGISTRY, *LLM_NAMES]))
+
+
+def get_implication(name: str) -> ImplicationModel:
+    """The model registered as `name`; the LLM models are imported on first use."""
+    if name not in _REGISTRY and name in LLM_NAMES:
+        try:
+            importlib.import_module("app.learning.llm")
+        except ImportError as exc:
+            raise ValueError(f"implication {name!r} needs app.learning.llm: {exc}") from exc
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown implication {name!r}; valid: {', '.join(implication_names())}")
+    return _REGISTRY[name]
+
+
+def _fixed_one(o: Options) -> dict[str, bool]:
+    """Sec. 2 rule: unchosen actions get the opposite of the chosen action's label."""
+    if o.direct is None:
+        return {}
+    return {key: not o.direct for key in o.unchosen}
+
+
+def fixed_labels(history: Sequence[Options]) -> Labels:
+    """The fixed rule (PIE, INQUIRE) for every feedback set of `history`."""
+    return [_fixed_one(o) for o in history]
+
+
+def fixed(history, config, rng, llm=None):  # noqa: ANN001, ARG001 - shared signature
+    """`fixed`: the standard implication rule of sec. 2, both modalities."""
+    return fixed_labels(history), {"model": "fixed"}
+
+
+def human(history, config, rng, llm=None):  # noqa: ANN001, ARG001 - shared signature
+    """`human`: the participant's own labels (the oracle); a missing label falls back to fixed."""
+    labels: Labels = []
+    missing = 0
+    for o in history:
+        rule = _fixed_one(o)
+        given = o.human_labels or {}
+        missing += sum(key not in given for key in rule)
+        labels.append({key: bool(given.get(key, value)) for key, value in rule.items()})
+    return labels, {"model": "human", "missing_human_labels": missing}
+
+
+def observation_features(o: Options) -> np.ndarray:
+    """z(o) = [R_goal_c(s, a), φ_c(s, a)] for every feasible action of `o` (sec. 4), (n, d + 1)."""
+    return np.column_stack([o.r_goal, o.phi])
+
+
+def direct_evidence(history: Sequence[Options]) -> tuple[np.ndarray, np.ndarray]:
+    """D of Eq. 3 as a training set: z of every chosen action with feedback, and its label."""
+    rows = [o for o in history if o.direct is not None]
+    if not rows:
+        return np.zeros((0, 0)), np.zeros(0, dtype=bool)
+    Z = np.array([observation_features(o)[o.chosen] for o in rows])
+    return Z, np.array([bool(o.direct) for o in rows])
+
+
+def mixture(p_fixed: np.ndarray, mu: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Eq. 4 with λ = 1 − 4v (appendix): (1 − λ) P_fixed + λ P_learned."""
+    lam = np.clip(1.0 - 4.0 * np.asarray(v, float), 0.0, 1.0)
+    return (1.0 - lam) * np.asarray(p_fixed, float) + lam * np.asarray(mu, float)
+
+
+Moments = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def _relabel(
+    history: Sequence[Options], moments: Moments, tau: float, use_prior: bool
+) -> Labels:
+    """Label every unchosen action of the whole history from P of Eq. 4 (> τ means accepted)."""
+    labels: Labels = []
+    for o in history:
+        if o.direct is None:
+            labels.append({})
+            continue
+        others = [i for i in range(len(o.keys)) if i != o.chosen]
+        if not others:
+            labels.append({})
+            continue
+        mu, v = moments(observation_features(o)[others])
+        p_fixed = np.full(len(others), 0.0 if o.direct else 1.0)  # P_Fixed = I(y' ≠ +) for a ≠ a'
+        p = mixture(p_fixed, mu, v) if use_prior else mu
+        labels.append({o.keys[i]: bool(pi > tau) for i, pi in zip(others, p, strict=True)})
+    return labels
+
+
+def _learned(history, config, rng, moments_for, model: str, use_prior: bool):  # noqa: ANN001
+    """Fit P_learned on D and relabel; D lacking a label class leaves P undefined: fixed."""
+    Z, y = direct_evidence(history)
+    info: dict[str, Any] = {"model": model, "n_direct": int(y.size), "n_accepted": int(y.sum())}
+    if y.size == 0 or y.all() or not y.any():
+        return fixed_labels(history), {**info, "fitted": False}
+    labels = _relabel(history, moments_for(Z, y, config, rng), config.tau, use_prior)
+    return labels, {**info, "fitted": True}
+
+
+def _gp_moments(Z, y, config, rng) -> Moments:  # noqa: ANN001
+    """μ, v of σ(f) from the linear GP fitted on D."""
+    gp = LinearGPClassifier(
+        config.signal_variance, config.bias_variance, config.mc_samples, random_state=rng
+    ).fit(Z, y)
+    return gp.probability_moments
+
+
+def _knn_moments(Z, y, config, rng) -> Moments:  # noqa: ANN001, ARG001
+    """μ = fraction of the k nearest z-scored neighbours accepted, v = μ(1 − μ) (appendix KNN)."""
+    mean, scale = zscore_fit(Z)
+    train = (Z - mean) / scale
+    k = min(int(config.knn_k), train.shape[0])
+
+    def moments(query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q = (query - mean) / scale
+        dist = ((q[:, None, :] - train[None, :, :]) ** 2).sum(axis=2)
+        nearest = np.argsort(dist, axis=1, kind="stable")[:, :k]  # ties: earlier evidence first
+        mu = y[nearest].mean(axis=1)
+        return mu, mu * (1.0 - mu)
+
+    return moments
+
+
+def implied(history, config, rng, llm=None):  # noqa: ANN001, ARG001 - shared signature
+    """`implied`: Eq. 4, GP P_learned mixed with the fixed prior, whole history relabelled."""
+    return _learned(history, config, rng, _gp_moments, "implied", use_prior=True)
+
+
+def no_prior(history, config, rng, llm=None):  # noqa: ANN001, ARG001 - shared signature
+    """`no_prior`: the GP alone (λ = 1), the paper's ablation."""
+    return _learned(history, config, rng, _gp_moments, "no_prior", use_prior=False)
+
+
+def implied_knn(history, config, rng, llm=None):  # noqa: ANN001, ARG001 - shared signature
+    """`implied_knn`: Eq. 4 with a KNN P_learned (appendix "simpler learned classifier")."""
+    return _learned(history, config, rng, _knn_moments, "implied_knn", use_prior=True)
+
+
+for _name, _fn in {
+    "fixed": fixed,
+    "human": human,
+    "implied": implied,
+    "no_prior": no_prior,
+    "implied_knn": implied_knn,
+}.items():
+    register(_name, _fn)
