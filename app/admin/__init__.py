@@ -1,0 +1,1 @@
+"""Experimenter and admin area: accounts, CSRF, login rate limit, audit log, dashboard routes."""

@@ -1,0 +1,139 @@
+"""Accounts and login sessions: argon2id hashes, a signed HttpOnly cookie, server-side revocation.
+
+The cookie holds only an itsdangerous-signed random session id; the row in ``admin_sessions``
+says who it is and whether it has been revoked (logout) or has expired.
+"""
+
+from __future__ import annotations
+
+import secrets
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+
+from argon2 import PasswordHasher
+from argon2.exceptions import InvalidHashError, VerificationError
+from itsdangerous import BadSignature, URLSafeTimedSerializer
+from pydantic_settings import BaseSettings, SettingsConfigDict
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.db.admin_models import ROLES, AdminSession, AdminUser
+from app.db.base import utcnow
+
+COOKIE = "implied_admin"
+_hasher = PasswordHasher()  # argon2id, library defaults (RFC 9106 low-memory profile)
+_DUMMY_HASH = _hasher.hash("not-a-password")  # verify against it when the user is unknown
+
+
+class AdminSettings(BaseSettings):
+    """Admin-area knobs from the environment (prefix ``IMPLIED_ADMIN_``)."""
+
+    model_config = SettingsConfigDict(env_prefix="IMPLIED_ADMIN_", env_file=".env", extra="ignore")
+
+    cookie_secure: bool = False  # set true behind HTTPS
+    session_hours: float = 8.0
+    login_max_failures: int = 5  # per username + client within the window
+    login_max_failures_user: int = 20  # per username from any client within the window
+    login_window_seconds: int = 900
+
+
+@dataclass(frozen=True)
+class Admin:
+    """The logged-in account as routes see it."""
+
+    id: int
+    username: str
+    role: str
+    session_id: str
+
+
+def hash_password(password: str) -> str:
+    """argon2id PHC string of `password`."""
+    return _hasher.hash(password)
+
+
+def verify_password(password_hash: str, password: str) -> bool:
+    """Whether `password` matches; never raises on a wrong or malformed hash."""
+    try:
+        return _hasher.verify(password_hash, password)
+    except (VerificationError, InvalidHashError):
+        return False
+
+
+def create_user(db: Session, username: str, password: str, role: str = "admin") -> AdminUser:
+    """Add (or reset the password and role of) an account; the caller commits."""
+    if role not in ROLES:
+        raise ValueError(f"unknown role {role!r}; valid: {', '.join(ROLES)}")
+    if len(password) < 8:
+        raise ValueError("password must have at least 8 characters")
+    user = db.scalar(select(AdminUser).where(AdminUser.username == username))
+    if user is None:
+        user = AdminUser(username=username, password_hash="", role=role)
+        db.add(user)
+    user.password_hash, user.role, user.active = hash_password(password), role, True
+    db.flush()
+    return user
+
+
+def authenticate(db: Session, username: str, password: str) -> AdminUser | None:
+    """The active account `username` if `password` is right (same work when it does not exist)."""
+    user = db.scalar(select(AdminUser).where(AdminUser.username == username))
+    if user is None or not user.active:
+        verify_password(_DUMMY_HASH, password)
+        return None
+    if not verify_password(user.password_hash, password):
+        return None
+    if _hasher.check_needs_rehash(user.password_hash):
+        user.password_hash = hash_password(password)
+    return user
+
+
+def signer(secret: str) -> URLSafeTimedSerializer:
+    """Serializer for the admin cookie (its own salt: not interchangeable with other tokens)."""
+    return URLSafeTimedSerializer(secret, salt="implied-admin-session")
+
+
+def start_session(db: Session, user: AdminUser, settings: AdminSettings) -> str:
+    """A new server-side login for `user`; returns its random id (the caller commits)."""
+    sid = secrets.token_urlsafe(32)
+    now = utcnow()
+    db.add(AdminSession(
+        id=sid, user_id=user.id, created_at=now,
+        expires_at=now + timedelta(hours=settings.session_hours),
+    ))
+    user.last_login_at = now
+    return sid
+
+
+def cookie_value(secret: str, sid: str) -> str:
+    """The signed cookie payload for session `sid`."""
+    return signer(secret).dumps(sid)
+
+
+def _aware(dt: datetime) -> datetime:
+    """SQLite returns naive datetimes for timezone columns: they are stored in UTC."""
+    return dt if dt.tzinfo else dt.replace(tzinfo=UTC)
+
+
+def load_admin(db: Session, secret: str, cookie: str | None, max_age: float) -> Admin | None:
+    """The account behind a signed cookie, or None if absent, forged, expired or revoked."""
+    if not cookie:
+        return None
+    try:
+        sid = signer(secret).loads(cookie, max_age=max_age)
+    except BadSignature:
+        return None
+    row = db.get(AdminSession, sid) if isinstance(sid, str) else None
+    if row is None or row.revoked_at is not None or _aware(row.expires_at) <= utcnow():
+        return None
+    user = db.get(AdminUser, row.user_id)
+    if user is None or not user.active:
+        return None
+    return Admin(user.id, user.username, user.role, sid)
+
+
+def end_session(db: Session, sid: str) -> None:
+    """Revoke a login (logout); the caller commits."""
+    row = db.get(AdminSession, sid)
+    if row is not None and row.revoked_at is None:
+        row.revoked_at = utcnow()

@@ -1,0 +1,47 @@
+"""Login rate limit stored in the database, so it holds across workers and restarts.
+
+Attempts are keyed by an HMAC of (username, client address): the address itself is never stored.
+A key is locked while it has `max_failures` failures within the window; a success clears
+nothing (failures simply age out), so a guessed password cannot reset the counter.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+from datetime import timedelta
+
+from sqlalchemy import delete, func, select
+from sqlalchemy.orm import Session
+
+from app.db.admin_models import LoginAttempt
+from app.db.base import utcnow
+
+
+def attempt_key(secret: str, username: str, client: str | None = None) -> str:
+    """Opaque key of a username (optionally + client); only this HMAC is stored."""
+    raw = f"{username.strip().lower()}|{client or '*'}"
+    return hmac.new(secret.encode(), raw.encode(), hashlib.sha256).hexdigest()
+
+
+def recent_failures(db: Session, key: str, window_seconds: int) -> int:
+    """Failed attempts of `key` within the window."""
+    since = utcnow() - timedelta(seconds=window_seconds)
+    return db.scalar(
+        select(func.count()).select_from(LoginAttempt).where(
+            LoginAttempt.key == key, LoginAttempt.success.is_(False), LoginAttempt.at >= since
+        )
+    ) or 0
+
+
+def is_locked(db: Session, key: str, max_failures: int, window_seconds: int) -> bool:
+    """Whether `key` has used up its failures in the window."""
+    return recent_failures(db, key, window_seconds) >= max_failures
+
+
+def record(db: Session, keys: list[str], success: bool, window_seconds: int) -> None:
+    """Store one attempt under each key and drop attempts older than the window."""
+    now = utcnow()
+    cutoff = now - timedelta(seconds=window_seconds)
+    db.execute(delete(LoginAttempt).where(LoginAttempt.at < cutoff))
+    db.add_all(LoginAttempt(key=k, success=success, at=now) for k in keys)

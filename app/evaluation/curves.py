@@ -1,0 +1,99 @@
+"""Replay one recorded trace under one implication method: F1 and L2 error at every timestep.
+
+Section 5.1: the recorded states, actions and direct evidence stay fixed; only the feedback sets
+are rebuilt by the method, and PIE is re-run step by step exactly as the server does it
+(belief from ``seed_rng(seed, 0)``, the update after step t from ``seed_rng(seed, 2, t)``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from app.evaluation.traces import Trace, human_labels
+from app.learning import metrics
+from app.learning.learner import LearnerConfig, initial_belief, update
+from app.learning.policy import seed_rng
+
+
+@dataclass(frozen=True)
+class Curve:
+    """Per-timestep metrics of one (participant, task, method, variant) replay."""
+
+    participant: str
+    task: str
+    method: str
+    variant: str
+    f1: np.ndarray  # (n_steps,) F1 of all derived labels so far; nan before the first label
+    l2: np.ndarray  # (n_steps,) ‖ŵ_t − w_true‖
+    estimates: np.ndarray  # (n_steps, d)
+    conflict: float = float("nan")  # conflict proportion at the evaluation step
+    labels: list[dict[str, bool]] = field(default_factory=list)  # derived labels at the end
+    config: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """JSON-able record (nan -> None)."""
+        return {
+            "participant": self.participant,
+            "task": self.task,
+            "method": self.method,
+            "variant": self.variant,
+            "f1": _jsonable(self.f1),
+            "l2": _jsonable(self.l2),
+            "conflict": None if np.isnan(self.conflict) else float(self.conflict),
+            "config": self.config,
+        }
+
+
+def _jsonable(values: np.ndarray) -> list[float | None]:
+    return [None if np.isnan(v) else float(v) for v in values]
+
+
+def f1_or_nan(derived: list[dict[str, bool]], human: list[dict[str, bool]]) -> float:
+    """F1 with "accepted" positive over all unchosen labels; nan when nothing is labelled yet."""
+    if not any(human):
+        return float("nan")
+    return float(metrics.f1_score(derived, human))
+
+
+def replay(
+    trace: Trace,
+    config: LearnerConfig,
+    variant: str = "both",
+    max_step: int | None = None,
+    eval_step: int | None = None,
+    llm=None,
+) -> Curve:
+    """Re-run PIE on `trace` with `config.implication`, recording F1 and L2 after each step."""
+    last = trace.n_steps - 1 if max_step is None else min(max_step, trace.n_steps - 1)
+    dim = int(trace.w_true.shape[0])
+    belief = initial_belief(dim, seed_rng(trace.seed, 0), k=config.weight_samples)
+    f1 = np.full(last + 1, np.nan)
+    l2 = np.full(last + 1, np.nan)
+    estimates = np.zeros((last + 1, dim))
+    labels: list[dict[str, bool]] = []
+    for t in range(last + 1):
+        history = trace.upto(t)
+        if not history:  # a step without feedback in this variant: belief unchanged
+            estimates[t] = belief.estimate
+            l2[t] = metrics.l2_error(belief.estimate, trace.w_true)
+            continue
+        result = update(config, history, belief, seed_rng(trace.seed, 2, t), llm=llm)
+        belief, labels = result.belief, result.labels
+        estimates[t] = belief.estimate
+        f1[t] = f1_or_nan(labels, human_labels(history))
+        l2[t] = metrics.l2_error(belief.estimate, trace.w_true)
+    conflict = float("nan")
+    if eval_step is not None and eval_step <= last:
+        from app.domains import get_domain
+
+        conflict = float(
+            metrics.conflict_proportion(
+                get_domain(trace.task), estimates[eval_step], trace.w_true, config.gamma
+            )
+        )
+    return Curve(
+        trace.participant, trace.task, config.implication, variant, f1, l2, estimates,
+        conflict, labels, config.to_dict(),
+    )

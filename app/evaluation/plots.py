@@ -1,0 +1,83 @@
+"""Figure 3 style plots: F1 over time per method (mean ± SE), earliest completion step dashed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+# Paper colours (\examplesymbol in the tables).
+COLOURS = {
+    "implied": "#FF7F0E",
+    "fixed": "#449D7B",
+    "no_prior": "#7570B3",
+    "implied_knn": "#8C564B",
+    "llm": "#07BEE1",
+    "llm_h": "#E7298A",
+    "llm_b": "#12505B",
+    "llm_hb": "#A4333D",
+    "human": "#1F77B4",
+}
+NAMES = {
+    "implied": "IMPLIED",
+    "fixed": "Fixed-Rule",
+    "no_prior": "No-Prior",
+    "implied_knn": "IMPLIED-KNN",
+    "llm": "LLM",
+    "llm_h": "LLM-H",
+    "llm_b": "LLM-B",
+    "llm_hb": "LLM-HB",
+    "human": "Human",
+}
+
+
+def _mean_se(rows: list[np.ndarray], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step mean and SE over participants that reached the step (ragged rows)."""
+    mat = np.full((len(rows), n), np.nan)
+    for i, r in enumerate(rows):
+        mat[i, : len(r)] = r[:n]
+    count = np.sum(np.isfinite(mat), axis=0)
+    mean = np.full(n, np.nan)
+    se = np.zeros(n)
+    ok = count > 0
+    mean[ok] = np.nanmean(mat[:, ok], axis=0)
+    many = count > 1
+    se[many] = np.nanstd(mat[:, many], axis=0, ddof=1) / np.sqrt(count[many])
+    return mean, se
+
+
+def metric_over_time(
+    series: dict[str, list[np.ndarray]],
+    eval_step: int,
+    title: str,
+    ylabel: str,
+    out_stem: Path,
+) -> list[Path]:
+    """Plot `series[method]` (one array per participant) to `out_stem`.png and .svg."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = max((len(r) for rows in series.values() for r in rows), default=0)
+    fig, ax = plt.subplots(figsize=(4.2, 3.2), dpi=120)
+    steps = np.arange(1, n + 1)
+    for method, rows in series.items():
+        mean, se = _mean_se(rows, n)
+        colour = COLOURS.get(method)
+        ax.plot(steps, mean, label=NAMES.get(method, method), color=colour, lw=1.6)
+        ax.fill_between(steps, mean - se, mean + se, color=colour, alpha=0.2, lw=0)
+    ax.axvline(eval_step + 1, ls="--", color="k", lw=1, label="earliest completion")
+    ax.set_xlabel("timestep")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=7, frameon=False)
+    fig.tight_layout()
+    out_stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for ext in ("png", "svg"):
+        path = out_stem.with_suffix(f".{ext}")
+        fig.savefig(path)
+        paths.append(path)
+    plt.close(fig)
+    return paths

@@ -1,0 +1,218 @@
+"""The offline evaluation of section 5.1: LOPO hyperparameters, replays, tables, tests.
+
+Work is split into independent jobs (one LOPO choice, one replay) and run with joblib over
+`n_jobs` processes; any joblib backend (e.g. Dask or Ray via ``joblib.parallel_config``) works.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from joblib import Parallel, delayed
+from tqdm import tqdm
+
+from app.evaluation import lopo
+from app.evaluation.curves import Curve, replay
+from app.evaluation.stats import mean_se, mixedlm_vs_reference
+from app.evaluation.traces import Trace, by_task, earliest_completion_step, only_modality
+from app.learning import metrics
+from app.learning.learner import LearnerConfig
+
+DEFAULT_METHODS = ("fixed", "implied", "no_prior", "implied_knn", "human")
+VARIANTS = ("both", "explicit", "implicit")  # Table 1, Table 2, Table 3
+TAUS = (0.25, 0.5, 0.75)  # Table 4
+REFERENCE = "implied"
+
+
+@dataclass
+class Evaluation:
+    """Everything the report shows; `to_dict` is the JSON report."""
+
+    methods: tuple[str, ...]
+    eval_steps: dict[str, int]
+    curves: list[Curve] = field(default_factory=list)
+    selections: list[lopo.Selection] = field(default_factory=list)
+    inconsistency: dict = field(default_factory=dict)
+    tables: dict = field(default_factory=dict)
+    tau: dict = field(default_factory=dict)
+    base_config: dict = field(default_factory=dict)
+
+    def curves_for(self, task: str, variant: str, method: str) -> list[Curve]:
+        """The replays of one table cell, participants in order."""
+        return [
+            c for c in self.curves
+            if c.task == task and c.variant == variant and c.method == method
+        ]
+
+    def to_dict(self) -> dict:
+        """JSON-able report."""
+        return {
+            "methods": list(self.methods),
+            "eval_steps": self.eval_steps,
+            "base_config": self.base_config,
+            "tables": self.tables,
+            "tau": self.tau,
+            "inconsistency": self.inconsistency,
+            "selections": [s.to_dict() for s in self.selections],
+            "curves": [c.to_dict() for c in self.curves],
+        }
+
+
+def _variant(traces: list[Trace], variant: str) -> list[Trace]:
+    return traces if variant == "both" else [only_modality(t, variant) for t in traces]
+
+
+def _run(jobs: list, n_jobs: int, desc: str, progress: bool) -> list:
+    """Run delayed jobs in parallel with a tqdm bar, results in job order."""
+    if not jobs:
+        return []
+    results = Parallel(n_jobs=n_jobs, return_as="generator")(jobs)
+    return list(tqdm(results, total=len(jobs), desc=desc, disable=not progress, leave=False))
+
+
+def _config(base: LearnerConfig, variant: str, method: str, **overrides) -> LearnerConfig:
+    use = {"both": (True, True), "explicit": (True, False), "implicit": (False, True)}[variant]
+    return replace(
+        base, implication=method, use_explicit=use[0], use_implicit=use[1], **overrides
+    )
+
+
+def evaluate(
+    traces: list[Trace],
+    methods: tuple[str, ...] = DEFAULT_METHODS,
+    base: LearnerConfig | None = None,
+    variants: tuple[str, ...] = VARIANTS,
+    taus: tuple[float, ...] = TAUS,
+    n_jobs: int = 1,
+    seed: int = 0,
+    progress: bool = True,
+    llm=None,
+) -> Evaluation:
+    """Run the whole offline evaluation on `traces` (one per participant and task)."""
+    base = base or LearnerConfig()
+    tasks = by_task(traces)
+    eval_steps = {task: earliest_completion_step(ts) for task, ts in tasks.items()}
+    result = Evaluation(tuple(methods), eval_steps, base_config=base.to_dict())
+
+    # 1. LOPO choices (held-out participant never used for its own fold).
+    sel_keys, sel_jobs = [], []
+    for task, ts in tasks.items():
+        for variant in variants:
+            vts = _variant(ts, variant)
+            for method in methods:
+                if method not in lopo.TUNED or len(vts) < 3:
+                    continue
+                cfg = _config(base, variant, method)
+                for t in vts:
+                    sel_keys.append((task, variant, method, t.participant))
+                    sel_jobs.append(delayed(lopo.select)(method, t.participant, vts, cfg, seed))
+    selections = _run(sel_jobs, n_jobs, "LOPO selection", progress)
+    result.selections = selections
+    chosen = {k: s.chosen for k, s in zip(sel_keys, selections, strict=True)}
+
+    # 2. Replays: every method × variant × participant, plus τ sensitivity for IMPLIED.
+    rep_jobs = []
+    for task, ts in tasks.items():
+        for variant in variants:
+            for t in _variant(ts, variant):
+                for method in methods:
+                    over = chosen.get((task, variant, method, t.participant), {})
+                    cfg = _config(base, variant, method, **over)
+                    rep_jobs.append(delayed(replay)(
+                        t, cfg, variant, eval_step=eval_steps[task], llm=llm))
+        if "implied" in methods and "both" in variants:
+            for t in ts:
+                for tau in taus:
+                    if np.isclose(tau, base.tau):
+                        continue
+                    over = chosen.get((task, "both", "implied", t.participant), {})
+                    cfg = _config(base, "both", "implied", tau=tau, **over)
+                    rep_jobs.append(delayed(replay)(
+                        t, cfg, f"tau={tau:g}", eval_step=eval_steps[task], llm=llm))
+    result.curves = _run(rep_jobs, n_jobs, "replays", progress)
+
+    result.tables = {v: _table(result, v) for v in variants}
+    if "implied" in methods and "both" in variants:
+        result.tau = _tau_table(result, taus, base.tau)
+    result.inconsistency = {task: inconsistency(ts, base) for task, ts in tasks.items()}
+    return result
+
+
+def _at(curve: Curve, step: int, metric: str) -> float:
+    if metric == "conflict":
+        return curve.conflict
+    values = curve.f1 if metric == "f1" else curve.l2
+    return float(values[step]) if step < len(values) else float("nan")
+
+
+def _cell(curves: list[Curve], step: int) -> dict:
+    out = {}
+    for metric in ("f1", "l2", "conflict"):
+        m, se = mean_se([_at(c, step, metric) for c in curves])
+        out[metric] = {"mean": m, "se": se}
+    return out
+
+
+def _values(curves: list[Curve], step: int, metric: str) -> dict[str, float]:
+    return {c.participant: _at(c, step, metric) for c in curves}
+
+
+def _table(result: Evaluation, variant: str, methods=None, label=None) -> dict:
+    """Table 1/2/3 layout: per task, per method, mean ± SE and MixedLM p vs IMPLIED."""
+    table = {}
+    for task, step in result.eval_steps.items():
+        rows = {}
+        per_metric: dict[str, dict[str, dict[str, float]]] = {"f1": {}, "l2": {}, "conflict": {}}
+        for method in methods or result.methods:
+            curves = result.curves_for(task, label or variant, method)
+            if not curves:
+                continue
+            rows[method] = _cell(curves, step)
+            for metric in per_metric:
+                if metric == "f1" and method == "human":
+                    continue  # human labels are the ground truth of F1
+                per_metric[metric][method] = _values(curves, step, metric)
+        tests = {
+            metric: mixedlm_vs_reference(vals, REFERENCE)
+            for metric, vals in per_metric.items()
+            if REFERENCE in vals
+        }
+        table[task] = {"step": step, "rows": rows, "tests": tests}
+    return table
+
+
+def _tau_table(result: Evaluation, taus, default_tau: float) -> dict:
+    """Table 4: IMPLIED at each τ; τ = default reuses the main replay; tests vs default τ."""
+    out = {}
+    for task, step in result.eval_steps.items():
+        rows, per_metric = {}, {"f1": {}, "l2": {}, "conflict": {}}
+        for tau in taus:
+            name = f"{tau:g}"
+            variant = "both" if np.isclose(tau, default_tau) else f"tau={tau:g}"
+            curves = result.curves_for(task, variant, "implied")
+            rows[name] = _cell(curves, step)
+            for metric in per_metric:
+                per_metric[metric][name] = _values(curves, step, metric)
+        ref = f"{default_tau:g}"
+        tests = {m: mixedlm_vs_reference(v, ref) for m, v in per_metric.items()}
+        out[task] = {"step": step, "rows": rows, "tests": tests}
+    return out
+
+
+def inconsistency(traces: list[Trace], base: LearnerConfig) -> dict:
+    """Section 3: fixed rule vs participant labels, per participant then mean ± SE, per modality."""
+    out = {}
+    for modality in ("both", "explicit", "implicit"):
+        ts_rates, label_rates = [], []
+        for t in _variant(traces, modality):
+            ts_rates.append(metrics.timestep_inconsistency(list(t.history)))
+            label_rates.append(metrics.label_inconsistency(list(t.history)))
+        tm, tse = mean_se(ts_rates)
+        lm, lse = mean_se(label_rates)
+        out[modality] = {
+            "timestep": {"mean": tm, "se": tse},
+            "label": {"mean": lm, "se": lse},
+            "participants": int(np.sum(np.isfinite(np.asarray(ts_rates, float)))),
+        }
+    return out
