@@ -341,7 +341,7 @@ class BlockSorting:
 
     def cache_clear(self) -> None:
         """Empty the per-state caches (benchmarks measure the uncached cost with it)."""
-        for cached in (_feasible, _feasible_by_key, _goal_reward, _feature_entry):
+        for cached in (_feasible, _feasible_by_key, _goal_reward, _feature_entry, parse_action):
             cached.cache_clear()
 
 

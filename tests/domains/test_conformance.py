@@ -138,23 +138,43 @@ def test_every_feasible_joint_action_steps(name: str, sid: str) -> None:
         assert dom.step(state, r, h) == dom.step(state, r.key, h.key)
 
 
+def signature(key: str) -> tuple[str, str]:
+    """(verb, location) of a key: an instance spelling shares it with its collapsed form."""
+    words = key.split()
+    return words[0], words[-1]
+
+
+def infeasible_keys(dom, steps, state, agent: str) -> list[str]:
+    """Keys `agent` cannot take in `state` under any spelling: the other agent's own actions and
+    rollout actions whose verb + location `agent` cannot do here, plus a malformed key."""
+    other = "human" if agent == "robot" else "robot"
+    legal = dom.feasible_actions(state, agent)
+    can = {signature(a.key) for a in legal}
+    mine = {a.key for a in legal}
+    seen = {a.key for s, _, _ in steps if not dom.is_complete(s)
+            for who in ("robot", "human") for a in dom.feasible_actions(s, who)}
+    theirs = {a.key for a in dom.feasible_actions(state, other)} - mine
+    bad = {k for k in seen | theirs if signature(k) not in can}
+    return sorted(bad)[:10] + ["FLY nothing nowhere"]
+
+
 @pytest.mark.parametrize(("name", "sid"), CASES)
 def test_infeasible_actions_raise(name: str, sid: str) -> None:
     dom = get_domain(name)
     steps = rollout(dom, sid, seed=11)
-    seen = {a.key for s, _, _ in steps if not dom.is_complete(s)
-            for agent in ("robot", "human") for a in dom.feasible_actions(s, agent)}
+    checked = 0
     for state, _, _ in steps[::3]:
         if dom.is_complete(state):
             continue
         robot, human = dom.feasible_actions(state, "robot"), dom.feasible_actions(state, "human")
         for agent, legal, other in (("robot", robot, human[0]), ("human", human, robot[0])):
-            bad_keys = sorted(seen - {a.key for a in legal})[:8] + ["FLY nothing nowhere"]
-            for bad in bad_keys:
+            for bad in infeasible_keys(dom, steps, state, agent):
+                checked += 1
                 pair = (bad, other) if agent == "robot" else (other, bad)
                 with pytest.raises(ValueError, match="legal") as err:
                     dom.step(state, *pair)
                 assert legal[0].key in str(err.value)
+    assert checked > 2 * len(steps[::3])  # more than the malformed keys were tried
 
 
 @pytest.mark.parametrize(("name", "sid"), CASES)
