@@ -1,0 +1,145 @@
+"""Parts every domain scene shares: how an item looks, item bodies as MJCF, slot and stack layout.
+
+A scene is a *view* of a domain state (dm_control style): the static places live in the domain's
+``.xml`` file, one mocap body per item is generated from its `Look`, and a pure ``layout(state)``
+maps every item to a position. Nothing here imports MuJoCo; the renderer compiles the XML.
+"""
+
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+Position = tuple[float, float, float]
+HIDDEN: Position = (0.0, -40.0, -5.0)  # behind the camera: items absent from a state
+KindLook = tuple[str, tuple[float, float, float], tuple[float, float, float, float], str]
+HAND_DROP = 0.06  # a held item hangs this far below the hand body's origin
+
+
+@dataclass(frozen=True)
+class Look:
+    """How one item is drawn, so that items differ by colour *and* shape for a layperson."""
+
+    shape: str  # MJCF geom type: box, cylinder, ellipsoid, mesh
+    size: tuple[float, float, float]  # half-extent along x, y, z (cylinder: radius, radius, half-h)
+    rgba: tuple[float, float, float, float]
+    label: str  # text drawn beside the item
+    mesh: str = ""  # asset name when shape == "mesh"
+
+    @property
+    def height(self) -> float:
+        """Full thickness, used to stack items in placement order."""
+        return 2 * self.size[2]
+
+
+def item_sort_key(item: str) -> tuple[str, int]:
+    """Order ``cheese10`` after ``cheese2``: kind first, then instance number."""
+    match = re.fullmatch(r"(.*?)(\d+)", item)
+    return (match.group(1), int(match.group(2))) if match else (item, 0)
+
+
+def all_items(locations: Iterable[tuple[str, Sequence[str]]]) -> tuple[str, ...]:
+    """Every item of a state's ``locations``, in a canonical order independent of where it is."""
+    return tuple(sorted({i for _, items in locations for i in items}, key=item_sort_key))
+
+
+def _fmt(values: Iterable[float]) -> str:
+    return " ".join(f"{v:.4g}" for v in values)
+
+
+def item_body(name: str, look: Look) -> ET.Element:
+    """A mocap body holding one visual-only geom (no contacts: the scene is never simulated)."""
+    body = ET.Element("body", name=name, mocap="true", pos=_fmt(HIDDEN))
+    geom = {"name": name, "type": look.shape, "rgba": _fmt(look.rgba)}
+    geom.update(contype="0", conaffinity="0", group="1")
+    if look.shape == "mesh":
+        geom["mesh"] = look.mesh
+    elif look.shape == "cylinder":
+        geom["size"] = _fmt((look.size[0], look.size[2]))
+    else:
+        geom["size"] = _fmt(look.size)
+    ET.SubElement(body, "geom", geom)
+    return body
+
+
+def scene_xml(xml_path: Path, looks: dict[str, Look]) -> str:
+    """The domain's static MJCF with one item body per entry of `looks` added to the worldbody."""
+    root = ET.parse(xml_path).getroot()
+    worldbody = root.find("worldbody")
+    if worldbody is None:
+        raise ValueError(f"{xml_path} has no <worldbody>")
+    taken = {e.get("name") for e in root.iter() if e.get("name")}
+    for name in sorted(looks, key=item_sort_key):
+        if name in taken:
+            raise ValueError(f"item {name!r} clashes with a name in {xml_path.name}")
+        worldbody.append(item_body(name, looks[name]))
+    return ET.tostring(root, encoding="unicode")
+
+
+def grid(origin: Position, columns: int, dx: float, dy: float, count: int) -> list[Position]:
+    """`count` slot positions filling rows left to right, rows going towards the camera (-y)."""
+    x0, y0, z0 = origin
+    return [(x0 + (k % columns) * dx, y0 - (k // columns) * dy, z0) for k in range(count)]
+
+
+def on_slots(items: Sequence[str], slots: Sequence[Position], looks: dict[str, Look],
+             overflow_dy: float = 0.1) -> dict[str, Position]:
+    """Items standing on `slots` in placement order; extra items wrap onto a row in front."""
+    placed = {}
+    for k, item in enumerate(items):
+        x, y, z = slots[k % len(slots)]
+        placed[item] = (x, y - (k // len(slots)) * overflow_dy, z + looks[item].size[2])
+    return placed
+
+
+def stacked(items: Sequence[str], base: Position, looks: dict[str, Look]) -> dict[str, Position]:
+    """Items piled on `base` in placement order, first placed at the bottom."""
+    x, y, z = base
+    placed = {}
+    for item in items:
+        placed[item] = (x, y, z + looks[item].size[2])
+        z += looks[item].height
+    return placed
+
+
+def held(items: Sequence[str], hand: Position, looks: dict[str, Look]) -> dict[str, Position]:
+    """Items hanging under a hand, the first one highest (normally at most one is held)."""
+    x, y, z = hand
+    z -= HAND_DROP
+    placed = {}
+    for item in items:
+        placed[item] = (x, y, z - looks[item].size[2])
+        z -= looks[item].height
+    return placed
+
+
+def _pos(element: ET.Element) -> Position:
+    x, y, z = (float(v) for v in element.get("pos", "0 0 0").split())
+    return (x, y, z)
+
+
+def anchors(xml_path: Path) -> dict[str, Position]:
+    """World positions of the named sites of a scene file: where slots, stacks and hands are.
+
+    Bodies holding anchor sites must not be rotated (positions are summed along the body chain).
+    """
+    found: dict[str, Position] = {}
+
+    def walk(element: ET.Element, offset: Position) -> None:
+        for child in element:
+            if child.tag == "site" and child.get("name"):
+                p = _pos(child)
+                found[child.get("name", "")] = tuple(o + q for o, q in zip(offset, p, strict=True))
+            elif child.tag == "body":
+                if any(child.get(k) for k in ("quat", "euler", "axisangle", "xyaxes", "zaxis")):
+                    raise ValueError(f"body {child.get('name')!r}: anchors need unrotated bodies")
+                p = _pos(child)
+                walk(child, tuple(o + q for o, q in zip(offset, p, strict=True)))
+
+    worldbody = ET.parse(xml_path).getroot().find("worldbody")
+    if worldbody is not None:
+        walk(worldbody, (0.0, 0.0, 0.0))
+    return found

@@ -1,0 +1,71 @@
+"""Headless MuJoCo pictures of domain states: ``render_png`` / ``render_jpeg`` (see docs/rendering.md).
+
+``state`` is a domain State or its ``state_to_dict`` form. ``highlight`` names the items each agent
+just moved: ``("robot:ham", "human:cheese3")`` (plain names are drawn in a neutral colour).
+Frames are cached per process; MuJoCo is imported on the first render, not on import.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from app.domains import get_domain
+from app.domains.base import State
+from app.render.cache import RenderCache, frame_key
+
+__all__ = ["CACHE", "FORMATS", "VERSION", "render_image", "render_jpeg", "render_png"]
+
+VERSION = "1"  # bump when scenes or the overlay change: it is part of every cache key
+FORMATS = ("png", "jpeg")
+JPEG_QUALITY = 85
+PNG_COMPRESS_LEVEL = 3  # zlib level: 6 (Pillow's default) costs ~3x the time for ~10% smaller files
+CACHE = RenderCache()
+
+
+def as_state(domain_name: str, state: State | Mapping[str, Any]) -> State:
+    """`state` as a State (dicts from another process go through the domain's state_from_dict)."""
+    return state if isinstance(state, State) else get_domain(domain_name).state_from_dict(state)
+
+
+def _encode(image: Any, fmt: str) -> bytes:
+    buffer = io.BytesIO()
+    if fmt == "png":
+        image.save(buffer, "PNG", compress_level=PNG_COMPRESS_LEVEL)
+    else:
+        image.save(buffer, "JPEG", quality=JPEG_QUALITY)
+    return buffer.getvalue()
+
+
+def render_image(domain_name: str, state: State | Mapping[str, Any], width: int = 640,
+                 height: int = 480, highlight: Sequence[str] = (), fmt: str = "png") -> bytes:
+    """Encoded picture of `state` (`fmt` png or jpeg), from the cache when rendered before."""
+    if fmt not in FORMATS:
+        raise ValueError(f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    dom = get_domain(domain_name)
+    state = as_state(domain_name, state)
+    key = frame_key(domain_name, f"{dom.VERSION}/{VERSION}", state, width, height, highlight, fmt)
+    cached = CACHE.get(key)
+    if cached is not None:
+        return cached
+    from app.render.overlay import draw_overlay
+    from app.render.renderer import render_frame, scene_module
+
+    frame = render_frame(domain_name, state, width, height)
+    image = draw_overlay(frame, scene_module(domain_name), state, highlight)
+    encoded = _encode(image, fmt)
+    CACHE.put(key, encoded)
+    return encoded
+
+
+def render_png(domain_name: str, state: State | Mapping[str, Any], width: int = 640,
+               height: int = 480, highlight: Sequence[str] = ()) -> bytes:
+    """PNG picture of `state` in `domain_name` (lossless: docs, tests, downloads)."""
+    return render_image(domain_name, state, width, height, highlight, "png")
+
+
+def render_jpeg(domain_name: str, state: State | Mapping[str, Any], width: int = 640,
+                height: int = 480, highlight: Sequence[str] = ()) -> bytes:
+    """JPEG (quality 85) picture of `state`: what the web pages show, ~40x faster to encode."""
+    return render_image(domain_name, state, width, height, highlight, "jpeg")

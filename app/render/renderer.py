@@ -1,0 +1,181 @@
+"""Domain state -> RGB pixels with MuJoCo, one GL context per thread holding every domain's scene.
+
+A GL context is bound to the thread that made it (EGL_BAD_ACCESS from any other), so contexts and
+the scenes compiled into them live in thread-local storage; the worker pool gives each process
+one thread and so one context. Mesa serialises contexts inside a process: use processes, not
+threads, for throughput (app/render/pool.py).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from dataclasses import dataclass
+from functools import cache
+from importlib import import_module
+from types import ModuleType
+
+import numpy as np
+
+from app.domains import get_domain
+from app.domains.base import State
+from app.domains.common_scene import HIDDEN, Look, Position, all_items, scene_xml
+from app.render.probe import select_backend
+
+select_backend()  # MUJOCO_GL must be set before the first `import mujoco`
+
+import mujoco  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+MAX_WIDTH, MAX_HEIGHT = 1280, 960  # the offscreen buffer every scene file declares
+CAMERA = "front"
+_local = threading.local()
+_logged = threading.Lock()
+_gl_info: dict[str, str] = {}
+
+
+def scene_module(domain: str) -> ModuleType:
+    """The scene module kept beside the domain module (``app.domains.<domain>_scene``)."""
+    try:
+        return import_module(f"app.domains.{domain}_scene")
+    except ModuleNotFoundError as error:
+        raise ValueError(f"no scene for domain {domain!r}") from error
+
+
+@cache
+def domain_items(domain: str) -> tuple[str, ...]:
+    """Every item appearing in any initial state of `domain`: the scene has one body for each."""
+    dom = get_domain(domain)
+    found: set[str] = set()
+    for which in dom.initial_state_ids:
+        found.update(all_items(dom.initial_state(which).locations))
+    return all_items([("", tuple(found))])
+
+
+@dataclass
+class Frame:
+    """What the overlay needs of one render: pixels, where items are and how to project points."""
+
+    rgb: np.ndarray
+    positions: dict[str, Position]
+    looks: dict[str, Look]
+    anchors: dict[str, np.ndarray]  # label sites, world coordinates
+    camera_pos: np.ndarray
+    camera_mat: np.ndarray  # columns: camera right, up, backwards
+    fovy: float
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Pixel (u, v) of world points (n, 3), v downwards, for this frame's size."""
+        height, width = self.rgb.shape[:2]
+        local = (np.atleast_2d(points) - self.camera_pos) @ self.camera_mat
+        focal = (height / 2) / np.tan(np.radians(self.fovy) / 2)
+        depth = np.maximum(-local[:, 2], 1e-6)
+        return np.column_stack([width / 2 + focal * local[:, 0] / depth,
+                                height / 2 - focal * local[:, 1] / depth])
+
+
+class SceneRenderer:
+    """One domain's compiled scene and its MuJoCo render context inside the current GL context."""
+
+    def __init__(self, domain: str, looks: dict[str, Look] | None = None) -> None:
+        self.scene = scene_module(domain)
+        self.looks = looks or {i: self.scene.look(i) for i in domain_items(domain)}
+        self.model = mujoco.MjModel.from_xml_string(scene_xml(self.scene.XML, self.looks))
+        self.data = mujoco.MjData(self.model)
+        self.mocap = {i: int(self.model.body_mocapid[self.model.body(i).id]) for i in self.looks}
+        _gl_context().make_current()
+        self.context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100.value)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
+        self.vscene = mujoco.MjvScene(self.model, maxgeom=10 * self.model.ngeom + 100)
+        self.option = mujoco.MjvOption()
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self.camera.fixedcamid = self.model.camera(CAMERA).id
+        self.perturb = mujoco.MjvPerturb()
+        self.label_sites = {self.model.site(k).name.removeprefix("label_"): k
+                            for k in range(self.model.nsite)
+                            if self.model.site(k).name.startswith("label_")}
+
+    def pose(self, state: State) -> dict[str, Position]:
+        """Move every item body to where `state` puts it (absent items out of view)."""
+        positions = self.scene.layout(state)
+        unknown = set(positions) - set(self.mocap)
+        if unknown:
+            raise ValueError(f"{self.scene.__name__}: no body for items {sorted(unknown)}")
+        for item, k in self.mocap.items():
+            self.data.mocap_pos[k] = positions.get(item, HIDDEN)
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+        return positions
+
+    def render(self, state: State, width: int, height: int) -> Frame:
+        """Pixels of `state` seen from the scene's front camera, with what the overlay needs."""
+        if not (0 < width <= MAX_WIDTH and 0 < height <= MAX_HEIGHT):
+            raise ValueError(f"size {width}x{height}: allowed up to {MAX_WIDTH}x{MAX_HEIGHT}")
+        positions = self.pose(state)
+        mujoco.mjv_updateScene(self.model, self.data, self.option, self.perturb, self.camera,
+                               mujoco.mjtCatBit.mjCAT_ALL.value, self.vscene)
+        self.vscene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0  # 2x faster on llvmpipe
+        self.vscene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        _gl_context().make_current()
+        rect = mujoco.MjrRect(0, 0, width, height)
+        mujoco.mjr_render(rect, self.vscene, self.context)
+        rgb = np.empty((height, width, 3), dtype=np.uint8)
+        mujoco.mjr_readPixels(rgb, None, rect, self.context)
+        cam = self.camera.fixedcamid
+        return Frame(
+            rgb=np.ascontiguousarray(rgb[::-1]),  # GL rows start at the bottom
+            positions=positions,
+            looks=self.looks,
+            anchors={name: self.data.site_xpos[k].copy() for name, k in self.label_sites.items()},
+            camera_pos=self.data.cam_xpos[cam].copy(),
+            camera_mat=self.data.cam_xmat[cam].reshape(3, 3).copy(),
+            fovy=float(self.model.cam_fovy[cam]),
+        )
+
+
+def _gl_context() -> mujoco.GLContext:
+    """This thread's GL context, made on first use; logs the GL renderer once per process."""
+    context = getattr(_local, "gl", None)
+    if context is None:
+        context = mujoco.GLContext(MAX_WIDTH, MAX_HEIGHT)
+        context.make_current()
+        _local.gl = context
+        _log_gl_renderer()
+    return context
+
+
+def _log_gl_renderer() -> None:
+    """Log GL_RENDERER so a silent fall back to software rendering on a GPU host is visible."""
+    with _logged:
+        if _gl_info:
+            return
+        from OpenGL import GL
+
+        _gl_info["backend"] = select_backend()
+        _gl_info["renderer"] = GL.glGetString(GL.GL_RENDERER).decode(errors="replace")
+        _gl_info["version"] = GL.glGetString(GL.GL_VERSION).decode(errors="replace")
+        log.info("MuJoCo rendering: MUJOCO_GL=%s GL_RENDERER=%s GL_VERSION=%s",
+                 _gl_info["backend"], _gl_info["renderer"], _gl_info["version"])
+
+
+def gl_info() -> dict[str, str]:
+    """Backend, GL_RENDERER and GL_VERSION of this process (empty before the first render)."""
+    return dict(_gl_info)
+
+
+def scene_renderer(domain: str) -> SceneRenderer:
+    """This thread's renderer for `domain`, compiled on first use."""
+    renderers = getattr(_local, "renderers", None)
+    if renderers is None:
+        renderers = _local.renderers = {}
+    if domain not in renderers:
+        _gl_context()
+        renderers[domain] = SceneRenderer(domain)
+    return renderers[domain]
+
+
+def render_frame(domain: str, state: State, width: int, height: int) -> Frame:
+    """Render `state` of `domain` in this thread's context."""
+    return scene_renderer(domain).render(state, width, height)
