@@ -141,7 +141,6 @@ def _held(state: State, agent: Agent) -> str | None:
     return items[0] if items else None
 
 
-@lru_cache(maxsize=65536)
 def _feasible(state: State, agent: Agent) -> tuple[Action, ...]:
     """Feasible actions: picks (empty hand) or places (holding) in reachable regions, then WAIT."""
     held = _held(state, agent)
@@ -155,12 +154,6 @@ def _feasible(state: State, agent: Agent) -> tuple[Action, ...]:
         return (*picks, WAIT)
     places = (Action(f"PLACE {held} {loc}", "PLACE", held, loc) for loc in REACH[agent])
     return (*places, WAIT)
-
-
-@lru_cache(maxsize=65536)
-def _feasible_by_key(state: State, agent: Agent) -> dict[str, Action]:
-    """The feasible actions of `agent` in `state`, by key."""
-    return {a.key: a for a in _feasible(state, agent)}
 
 
 @lru_cache(maxsize=1024)
@@ -177,11 +170,6 @@ def parse_action(key: str) -> Action:
     if region not in REGIONS:
         raise ValueError(f"unknown region {region!r} in {key!r}; valid: {', '.join(REGIONS)}")
     return Action(key, verb, block, region)
-
-
-def _as_action(action: Action | str) -> Action:
-    """The canonical Action for `action`'s key (an Action is re-read from its key)."""
-    return parse_action(action if isinstance(action, str) else action.key)
 
 
 def _sorted_after(state: State, agent: Agent, action: Action) -> bool:
@@ -206,7 +194,6 @@ def _case_reward(state: State, agent: Agent, action: Action) -> float:
     return PLACE_MID if action.location == "mid" else PLACE_SIDE
 
 
-@lru_cache(maxsize=65536)
 def _goal_reward(state: State, agent: Agent, action: Action) -> float:
     """Step cost + case reward + completion bonus (spec-notes "Rewards")."""
     # choice: the bonus goes to a placement that leaves every block outside the other agent's
@@ -215,13 +202,35 @@ def _goal_reward(state: State, agent: Agent, action: Action) -> float:
     return STEP_COST + _case_reward(state, agent, action) + bonus
 
 
-@lru_cache(maxsize=65536)
 def _feature_entry(state: State, agent: Agent, action: Action) -> tuple[int, int] | None:
     """(index, sign) of the one non-zero feature of `action`, or None when φ is zero."""
     if action.verb == "PLACE" and _held(state, agent) != action.item:
         return None  # choice: a place without the block in hand moves nothing
     sign = _SIGN.get((agent, action.verb, action.location or ""), 0)
     return (_FEATURE_INDEX[action.item], sign) if sign and action.item else None
+
+
+# One row per feasible action: (action, goal reward, (feature index, sign) or None).
+_Row = tuple[Action, float, tuple[int, int] | None]
+
+
+@lru_cache(maxsize=8192)  # ≤ ~20 MB (measured); the learner re-scores recent states
+def _table(state: State, agent: Agent) -> dict[str, _Row]:
+    """Every feasible action of `agent` in `state` by key (in listing order), scored once."""
+    return {
+        a.key: (a, _goal_reward(state, agent, a), _feature_entry(state, agent, a))
+        for a in _feasible(state, agent)
+    }
+
+
+def _row(state: State, agent: Agent, action: Action | str) -> _Row:
+    """The scored row of `action`; an infeasible but well-formed action is scored uncached."""
+    key = action if isinstance(action, str) else action.key
+    row = _table(state, agent).get(key)
+    if row is not None:
+        return row
+    parsed = parse_action(key)
+    return parsed, _goal_reward(state, agent, parsed), _feature_entry(state, agent, parsed)
 
 
 def _apply(state: State, agent: Agent, action: Action) -> State:
@@ -289,16 +298,16 @@ class BlockSorting:
 
     def feasible_actions(self, state: State, agent: Agent) -> list[Action]:
         """The actions `agent` can take in `state` (appendix "Action space"), WAIT last."""
-        return list(_feasible(state, _check_agent(agent)))
+        return [row[0] for row in _table(state, _check_agent(agent)).values()]
 
     def legal(self, state: State, agent: Agent, action: Action | str) -> Action:
         """The feasible action `action` names; otherwise a ValueError listing the legal keys."""
         key = action if isinstance(action, str) else action.key
-        found = _feasible_by_key(state, _check_agent(agent)).get(key)
-        if found is None:
-            legal = [a.key for a in _feasible(state, agent)]
+        row = _table(state, _check_agent(agent)).get(key)
+        if row is None:
+            legal = list(_table(state, agent))
             raise ValueError(f"illegal {agent} action {key!r}; legal: {legal}")
-        return found
+        return row[0]
 
     def step_outcome(
         self, state: State, robot_action: Action | str, human_action: Action | str
@@ -317,12 +326,12 @@ class BlockSorting:
 
     def goal_reward(self, state: State, agent: Agent, action: Action | str) -> float:
         """R_goal of `agent`'s action in `state`: appendix cases, step cost −0.3, +10 completion."""
-        return _goal_reward(state, _check_agent(agent), _as_action(action))
+        return _row(state, _check_agent(agent), action)[1]
 
     def features(self, state: State, agent: Agent, action: Action | str) -> np.ndarray:
         """φ_agent(s, a) ∈ {−1, 0, 1}^9 in feature_names order (appendix, mid-region rule)."""
         phi = np.zeros(len(FEATURE_NAMES))
-        entry = _feature_entry(state, _check_agent(agent), _as_action(action))
+        entry = _row(state, _check_agent(agent), action)[2]
         if entry is not None:
             phi[entry[0]] = entry[1]
         return phi
@@ -341,8 +350,8 @@ class BlockSorting:
 
     def cache_clear(self) -> None:
         """Empty the per-state caches (benchmarks measure the uncached cost with it)."""
-        for cached in (_feasible, _feasible_by_key, _goal_reward, _feature_entry, parse_action):
-            cached.cache_clear()
+        _table.cache_clear()
+        parse_action.cache_clear()
 
 
 DOMAIN = BlockSorting()
