@@ -1,0 +1,315 @@
+"""Participant HTML pages: landing, start, and one URL per session that shows the current page.
+
+Routes parse, call `app.study.flow`, render. The server owns the position (oTree style): every POST
+carries the page's `position` and `kind`; a stale one changes nothing and redirects to the current
+page (Post/Redirect/Get, 303). Every participant response carries `Cache-Control: no-store` and
+`Referrer-Policy: no-referrer`, because the session token is in the URL.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from collections.abc import Iterator, Mapping
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException
+from starlette.formparsers import MultiPartException
+
+from app.db.models import Study
+from app.study import flow
+from app.web import forms
+from app.web.templating import templates
+
+router = APIRouter(include_in_schema=False, default_response_class=HTMLResponse)
+
+PRIVATE_HEADERS = {"Cache-Control": "no-store", "Referrer-Policy": "no-referrer"}
+RECRUITMENT_KEYS = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")
+MAX_LABEL = 64
+_TOKEN = re.compile(r"[A-Za-z0-9_\-]{16,128}")
+_RECRUITMENT_VALUE = re.compile(r"[A-Za-z0-9_\-.]{1,64}")
+_FORM_TYPES = ("application/x-www-form-urlencoded", "multipart/form-data")
+
+TEMPLATE_OF_KIND = {
+    "consent": "consent.html",
+    "demographics": "demographics.html",
+    "instructions": "instructions.html",
+    "practice_intro": "instructions.html",
+    "condition_intro": "instructions.html",
+    "preference": "preference.html",
+    "action": "action.html",
+    "feedback": "feedback.html",
+    "post_study": "survey.html",
+    "comparison": "survey.html",
+    "complete": "complete.html",
+}
+
+
+def get_db(request: Request) -> Iterator[Session]:
+    """One SQLAlchemy session per request from the factory `create_app` keeps on app.state."""
+    with request.app.state.sessionmaker() as db:
+        yield db
+
+
+DbDep = Annotated[Session, Depends(get_db)]
+
+
+class FormProblem(Exception):
+    """A request body the page cannot read (too big, wrong type, malformed): `status` says which."""
+
+    def __init__(self, status: int, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
+async def read_fields(request: Request) -> dict[str, str]:
+    """The posted form as one string per name, within the size and field limits."""
+    limit = getattr(request.app.state, "max_body_bytes", 64 * 1024)
+    declared = request.headers.get("content-length", "")
+    if declared.isdigit() and int(declared) > limit:
+        raise FormProblem(413, "The form is too large.")
+    if not request.headers.get("content-type", "").lower().startswith(_FORM_TYPES):
+        raise FormProblem(415, "Please submit the page's form.")
+    body = await request.body()
+    if len(body) > limit:
+        raise FormProblem(413, "The form is too large.")
+    try:
+        form = await request.form(max_files=0, max_fields=forms.MAX_FIELDS + 1)
+        return forms.fields_of(form.multi_items())
+    except ValueError as exc:
+        raise FormProblem(422, str(exc)) from None
+    except (HTTPException, MultiPartException) as exc:  # starlette's multipart parser errors
+        raise FormProblem(400, "The form could not be read.") from exc
+
+
+# --- landing and start ---------------------------------------------------------------------------
+
+
+@router.get("/", name="landing")
+def landing(request: Request, db: DbDep) -> Response:
+    """The default study's start page, or the list of studies to start."""
+    default = getattr(request.app.state, "default_study", None)
+    if default:
+        return RedirectResponse(_url(request, f"/start/{default}"), status_code=303)
+    studies = db.scalars(select(Study).order_by(Study.id)).all()
+    return _private(templates.TemplateResponse(request, "landing.html", {"studies": studies}))
+
+
+@router.get("/start/{study_id}", name="start")
+def start_form(request: Request, study_id: str, db: DbDep) -> Response:
+    """A one-button page that starts a session (a GET never creates one: link previews prefetch)."""
+    study = db.get(Study, study_id)
+    if study is None:
+        return _error(request, 404, "Study not found", "There is no study at this address.")
+    recruitment = {k: v for k, v in request.query_params.items() if k in RECRUITMENT_KEYS}
+    post_url = _url(request, f"/start/{study.id}")
+    context = {"study": study, "recruitment": recruitment, "post_url": post_url}
+    return _private(templates.TemplateResponse(request, "start.html", context))
+
+
+@router.post("/start/{study_id}")
+async def start(request: Request, study_id: str, db: DbDep) -> Response:
+    """Create the session from the start form and send the participant to its first page."""
+    try:
+        fields = await read_fields(request)
+        recruitment, label = parse_start(fields)
+    except FormProblem as exc:
+        return _error(request, exc.status, "This form could not be used", exc.message)
+    except ValueError as exc:
+        return _error(request, 422, "This form could not be used", str(exc))
+    try:
+        token = await _in_thread(flow.start_session, db, study_id, recruitment, label)
+    except flow.FlowError as exc:
+        return _error(request, exc.status, "The study could not start", exc.message)
+    return _redirect_to_session(request, token)
+
+
+def parse_start(fields: Mapping[str, str]) -> tuple[dict[str, str], str | None]:
+    """Recruitment ids (Prolific's, checked for shape) and the optional participant label."""
+    recruitment = {}
+    for key in RECRUITMENT_KEYS:
+        value = fields.get(key, "").strip()
+        if value:
+            if not _RECRUITMENT_VALUE.fullmatch(value):
+                raise ValueError(f"{key} has an unexpected form.")
+            recruitment[key] = value
+    label = fields.get("label", "").strip() or None
+    if label is not None and len(label) > MAX_LABEL:
+        raise ValueError(f"The participant label may have at most {MAX_LABEL} characters.")
+    return recruitment, label
+
+
+# --- the session page ----------------------------------------------------------------------------
+
+
+@router.get("/s/{token}", name="session_page")
+def show(request: Request, token: str, db: DbDep) -> Response:
+    """Whatever page the server says the participant is on (refresh and back land here)."""
+    if not _TOKEN.fullmatch(token):
+        return _unknown_session(request)
+    try:
+        page = flow.current_page(db, token)
+    except flow.FlowError as exc:
+        return _flow_error_page(request, exc)
+    return render_page(request, token, page)
+
+
+@router.post("/s/{token}")
+async def answer(request: Request, token: str, db: DbDep) -> Response:
+    """Submit the current page's form; stale or replayed posts go back to the current page."""
+    if not _TOKEN.fullmatch(token):
+        return _unknown_session(request)
+    try:
+        page = await _in_thread(flow.current_page, db, token)
+    except flow.FlowError as exc:
+        return _flow_error_page(request, exc)
+    try:
+        fields = await read_fields(request)
+        position, kind = forms.parse_envelope(fields)
+    except FormProblem as exc:
+        return render_page(request, token, page, error=exc.message, status=exc.status)
+    except ValueError as exc:
+        return render_page(request, token, page, error=str(exc), status=422)
+    if (position, kind) != (page.position, page.kind):
+        return _redirect_to_session(request, token)  # stale, replayed or out of order
+    try:
+        payload = forms.parse_payload(kind, fields, page.context)
+    except ValueError as exc:
+        detail = {"missing": getattr(exc, "missing", [])}
+        return render_page(
+            request, token, page, error=str(exc), detail=detail, submitted=fields, status=422
+        )
+    try:
+        await _in_thread(flow.submit, db, token, position, kind, payload)
+    except flow.StaleSubmission:
+        return _redirect_to_session(request, token)
+    except flow.FlowError as exc:
+        return render_page(
+            request, token, page, error=exc.message, detail=exc.detail, submitted=fields,
+            status=exc.status,
+        )  # fmt: skip
+    return _redirect_to_session(request, token)
+
+
+def render_page(
+    request: Request,
+    token: str,
+    page: Any,
+    *,
+    error: str | None = None,
+    detail: Mapping[str, Any] | None = None,
+    submitted: Mapping[str, str] | None = None,
+    status: int = 200,
+) -> Response:
+    """The template of `page.kind` with its context, an optional error and the answers to keep."""
+    template = TEMPLATE_OF_KIND.get(page.kind)
+    if template is None:
+        return _error(request, 500, "Something went wrong", "This page cannot be shown.")
+    missing = missing_names(detail or {})
+    context = {
+        "page": page,
+        "c": page.context,
+        "post_url": _url(request, f"/s/{token}"),
+        "error": error,
+        "missing": missing_texts(page.context, missing),
+        "missing_keys": set(missing),
+        "missing_names": set(missing),
+        "submitted": dict(submitted or {}),
+    }
+    response = templates.TemplateResponse(request, template, context, status_code=status)
+    return _private(response)
+
+
+def missing_names(detail: Mapping[str, Any]) -> list[str]:
+    """Form names of what a refusal lists as missing (the flow names labels by key + agent)."""
+    missing = [str(m) for m in detail.get("missing", []) or []]
+    agent = detail.get("agent")
+    if agent in ("robot", "human"):
+        return [f"{agent}_label:{m}" for m in missing]
+    return missing
+
+
+def missing_texts(context: Mapping[str, Any], missing: list[str]) -> list[str]:
+    """What the participant still has to answer, in the page's words rather than form names."""
+    words = {f["name"]: f["label"] for f in context.get("fields", [])}
+    for prefix, key in (("robot_label", "robot_unchosen"), ("human_label", "human_unchosen")):
+        who = "Robot" if prefix == "robot_label" else "You"
+        for act in context.get(key, []):
+            words[f"{prefix}:{act['key']}"] = f"{who}: {act['text']}"
+    return [words.get(m, m) for m in missing]
+
+
+# --- helpers -------------------------------------------------------------------------------------
+
+
+async def _in_thread(func: Any, *args: Any) -> Any:
+    """Run a synchronous flow call off the event loop."""
+    return await run_in_threadpool(func, *args)
+
+
+def _url(request: Request, path: str) -> str:
+    """`path` under the app's root path."""
+    return request.scope.get("root_path", "").rstrip("/") + path
+
+
+def _private(response: Response) -> Response:
+    """No caching and no referrer: the URL holds the session token."""
+    response.headers.update(PRIVATE_HEADERS)
+    return response
+
+
+def _redirect_to_session(request: Request, token: str) -> Response:
+    """Post/Redirect/Get to the session's one URL."""
+    return _private(RedirectResponse(_url(request, f"/s/{token}"), status_code=303))
+
+
+def _error(request: Request, status: int, title: str, message: str) -> Response:
+    """The error page with `status`."""
+    context = {"title": title, "message": message}
+    return _private(templates.TemplateResponse(request, "error.html", context, status_code=status))
+
+
+def _unknown_session(request: Request) -> Response:
+    """404 for a token that is malformed or unknown; says nothing about which."""
+    return _error(
+        request, 404, "Link not valid",
+        "This study link is not valid. Please use the link you were given, or contact the "
+        "researchers.",
+    )  # fmt: skip
+
+
+def _flow_error_page(request: Request, exc: Exception) -> Response:
+    """A flow error raised before any page is known (e.g. an unknown session token)."""
+    if getattr(exc, "status", 400) == 404:
+        return _unknown_session(request)
+    message = getattr(exc, "message", None) or str(exc)
+    return _error(request, getattr(exc, "status", 400), "Something went wrong", message)
+
+
+# --- logging -------------------------------------------------------------------------------------
+
+_TOKEN_IN_PATH = re.compile(r"(/s/|/sessions/)[A-Za-z0-9_\-]{16,}")
+_BEARER = re.compile(r"(Bearer\s+)[A-Za-z0-9_\-]{16,}")
+
+
+def redact_tokens(text: str) -> str:
+    """`text` with session tokens in paths and bearer headers replaced by ``***``."""
+    return _BEARER.sub(r"\1***", _TOKEN_IN_PATH.sub(r"\1***", text))
+
+
+class RedactTokens(logging.Filter):
+    """A logging filter (e.g. for ``uvicorn.access``) that keeps session tokens out of logs."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        """Redact the message and its string arguments in place; never drops a record."""
+        if isinstance(record.msg, str):
+            record.msg = redact_tokens(record.msg)
+        if isinstance(record.args, tuple):
+            record.args = tuple(redact_tokens(a) if isinstance(a, str) else a for a in record.args)
+        return True

@@ -1,0 +1,105 @@
+"""A scripted stand-in for `app.study.flow` that follows the server contract, for page tests."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from app.study.flow import FlowError, Page, StaleSubmission
+
+TOKEN = "tok_" + "x" * 40
+PROGRESS = {"task": 1, "tasks": 2, "episode": 1, "episodes": 3, "step": 2}
+
+
+def act(key: str, text: str | None = None) -> dict[str, str]:
+    """A {"key", "text"} action entry."""
+    return {"key": key, "text": text or f"Do {key.lower()}"}
+
+
+FIELDS = [
+    {"name": "age", "label": "Age", "type": "number", "choices": None, "required": True,
+     "min": 18, "max": 100},
+    {"name": "gender", "label": "Gender", "type": "select", "required": True, "min": None,
+     "max": None, "choices": ["female", "male", "non-binary", "prefer not to say"]},
+    {"name": "familiarity", "label": "Familiarity with robots", "type": "select",
+     "required": True, "min": None, "max": None, "choices": [str(i) for i in range(1, 8)]},
+    {"name": "country", "label": "Country", "type": "select", "required": False, "min": None,
+     "max": None, "choices": [f"country {i}" for i in range(12)]},
+    {"name": "comments", "label": "Comments", "type": "text", "choices": None,
+     "required": False, "min": None, "max": None},
+]
+
+ROBOT_UNCHOSEN = [act("PICK cheese storage"), act("PICK bread_slice storage"), act("WAIT")]
+HUMAN_UNCHOSEN = [act("PICK ham workspace"), act("WAIT")]
+
+
+def contexts(study_b: bool = False) -> dict[str, dict[str, Any]]:
+    """One contract-complete context per page kind."""
+    base = {"study_title": "Robot study", "progress": dict(PROGRESS)}
+    feedback = {
+        "domain": "sandwich", "before_image_url": "/s/t/img/1_0.jpg",
+        "after_image_url": "/s/t/img/1_1.jpg", "human_action": act("PUT ham sandwich"),
+        "robot_action": act("PICK ham storage"), "robot_blocked": False,
+        "robot_unchosen": ROBOT_UNCHOSEN, "human_unchosen": HUMAN_UNCHOSEN,
+        "label_unchosen": not study_b, "feedback_optional": study_b,
+    }
+    by_kind = {
+        "consent": {"consent_text": "First paragraph.\n\nSecond paragraph.",
+                    "consent_version": "v3"},
+        "demographics": {"fields": FIELDS},
+        "instructions": {"title": "How it works", "text": "Pick actions.\n\nJudge the robot."},
+        "preference": {"domain": "sandwich", "domain_title": "sandwich making",
+                       "options": [{"key": k, "description": f"Option {k} words"}
+                                   for k in "ABCDEF"]},
+        "action": {"domain": "sandwich", "state_text": "Storage: ham, cheese.",
+                   "image_url": "/s/t/img/1_0.jpg",
+                   "human_actions": [act("PUT ham sandwich"), *HUMAN_UNCHOSEN]},
+        "feedback": feedback,
+        "post_study": {"fields": FIELDS[4:]},
+        "comparison": {"fields": FIELDS[2:3]},
+        "complete": {"completion_code": "C0DE42", "redirect_url": "https://example.org/done?cc=C0DE42"},
+    }
+    return {kind: {**base, **ctx} for kind, ctx in by_kind.items()}
+
+
+@dataclass
+class FakeFlow:
+    """Serves `pages` in order; records what was submitted; validates like the contract says."""
+
+    pages: list[Page]
+    index: int = 0
+    submitted: list[tuple[int, str, dict]] = field(default_factory=list)
+    started: list[tuple[str, dict, str | None]] = field(default_factory=list)
+    refuse: FlowError | None = None
+
+    FlowError = FlowError
+    StaleSubmission = StaleSubmission
+
+    def start_session(self, db: Any, study_id: str, recruitment: dict, label: str | None) -> str:
+        if study_id != "demo":
+            raise FlowError(404, f"unknown study {study_id!r}")
+        self.started.append((study_id, recruitment, label))
+        return TOKEN
+
+    def current_page(self, db: Any, token: str) -> Page:
+        if token != TOKEN:
+            raise FlowError(404, "unknown session")
+        return self.pages[self.index]
+
+    def submit(self, db: Any, token: str, position: int, kind: str, payload: dict) -> Page:
+        page = self.current_page(db, token)
+        if (position, kind) != (page.position, page.kind):
+            raise StaleSubmission(f"expected {page.kind} at {page.position}")
+        if self.refuse is not None:
+            raise self.refuse
+        self.submitted.append((position, kind, payload))
+        self.index = min(self.index + 1, len(self.pages) - 1)
+        return self.pages[self.index]
+
+
+def one_page_each(study_b: bool = False) -> list[Page]:
+    """Every page kind once, positions 0..n-1, in flow order."""
+    order = ["consent", "demographics", "instructions", "preference", "action", "feedback",
+             "comparison", "post_study", "complete"]
+    ctx = contexts(study_b)
+    return [Page(kind, i, ctx[kind]) for i, kind in enumerate(order)]

@@ -1,0 +1,291 @@
+"""Every page kind renders its form; posts follow Post/Redirect/Get; refusals re-render the page."""
+
+from __future__ import annotations
+
+import re
+from urllib.parse import urlencode
+
+import pytest
+
+from app.study.flow import FlowError, Page
+from tests.web.conftest import TestClient
+from tests.web.fakeflow import HUMAN_UNCHOSEN, ROBOT_UNCHOSEN, TOKEN, FakeFlow, one_page_each
+from tests.web.htmlform import parse_form
+
+URL = f"/s/{TOKEN}"
+KINDS = [p.kind for p in one_page_each()]
+
+
+def goto(fake: FakeFlow, kind: str) -> Page:
+    """Put the fake participant on the page of `kind`."""
+    fake.index = KINDS.index(kind)
+    return fake.pages[fake.index]
+
+
+def post(client: TestClient, data: dict[str, str]):
+    """A browser-style form post to the session URL."""
+    body = urlencode(data)
+    headers = {"content-type": "application/x-www-form-urlencoded"}
+    return client.post(URL, content=body, headers=headers)
+
+
+def envelope(page: Page) -> dict[str, str]:
+    return {"position": str(page.position), "kind": page.kind}
+
+
+@pytest.mark.parametrize("kind", [k for k in KINDS if k != "complete"])
+def test_every_page_posts_its_position_and_kind(client, fake_flow, kind):
+    page = goto(fake_flow, kind)
+    response = client.get(URL)
+    assert response.status_code == 200
+    assert response.headers["cache-control"] == "no-store"
+    assert response.headers["referrer-policy"] == "no-referrer"
+    form = parse_form(response.text)
+    assert form.method == "post" and form.action == URL
+    assert form.hidden()["position"] == str(page.position)
+    assert form.hidden()["kind"] == kind
+    assert "<title>" in response.text and "Robot study" in response.text
+
+
+def test_consent_shows_paragraphs_and_a_required_box(client, fake_flow):
+    goto(fake_flow, "consent")
+    html = client.get(URL).text
+    assert html.count('<p class="text">') == 2 and "Second paragraph." in html
+    box = [c for c in parse_form(html).controls if c.name == "consent"][0]
+    assert box.type == "checkbox" and box.required
+
+
+def test_demographics_fields_by_name_and_type(client, fake_flow):
+    goto(fake_flow, "demographics")
+    form = parse_form(client.get(URL).text)
+    by_name = {c.name: c for c in form.controls if c.name}
+    assert by_name["age"].type == "number" and by_name["age"].attrs["min"] == "18"
+    assert form.radio_values("gender") == ["female", "male", "non-binary", "prefer not to say"]
+    assert form.radio_values("familiarity") == [str(i) for i in range(1, 8)]
+    assert by_name["country"].tag == "select" and not by_name["country"].required
+    assert by_name["comments"].type == "text"
+
+
+def test_preference_offers_the_six_options(client, fake_flow):
+    goto(fake_flow, "preference")
+    html = client.get(URL).text
+    assert parse_form(html).radio_values("option") == list("ABCDEF")
+    assert "Option C words" in html
+
+
+def test_action_page_shows_state_and_every_feasible_action(client, fake_flow):
+    page = goto(fake_flow, "action")
+    html = client.get(URL).text
+    assert f'src="{page.context["image_url"]}"' in html
+    keys = [a["key"] for a in page.context["human_actions"]]
+    assert parse_form(html).radio_values("action") == keys
+    assert all(a["text"] in html for a in page.context["human_actions"])
+
+
+def test_feedback_page_study_a_asks_for_every_label(client, fake_flow):
+    goto(fake_flow, "feedback")
+    html = client.get(URL).text
+    groups = parse_form(html).radio_groups()
+    assert groups["feedback"] == ["accept", "reject"]
+    expected = {f"robot_label:{a['key']}" for a in ROBOT_UNCHOSEN}
+    expected |= {f"human_label:{a['key']}" for a in HUMAN_UNCHOSEN}
+    assert {n for n in groups if ":" in n} == expected
+    assert all(groups[n] == ["accept", "reject"] for n in expected)
+    required = {c.name for c in parse_form(html).controls if c.required}
+    assert expected | {"feedback"} <= required
+    assert "/s/t/img/1_0.jpg" in html and "/s/t/img/1_1.jpg" in html
+    assert "could not be carried out" not in html
+
+
+def test_feedback_page_study_b_has_optional_feedback_and_no_labels(monkeypatch):
+    from tests.web.conftest import pages_app
+
+    fake = FakeFlow(one_page_each(study_b=True), index=KINDS.index("feedback"))
+    monkeypatch.setattr("app.web.pages.flow", fake)
+    with TestClient(pages_app(), follow_redirects=False) as client:
+        form = parse_form(client.get(URL).text)
+        assert form.radio_groups() == {"feedback": ["accept", "reject", "none"]}
+        assert form.defaults()["feedback"] == "none"
+        assert post(client, form.defaults()).status_code == 303
+    assert fake.submitted[-1][2] == {"feedback": None, "robot_labels": {}, "human_labels": {}}
+
+
+def test_blocked_robot_action_is_explained(client, fake_flow):
+    page = goto(fake_flow, "feedback")
+    page.context["robot_blocked"] = True
+    assert "could not be carried out" in client.get(URL).text
+
+
+def test_complete_page_shows_code_and_redirect(client, fake_flow):
+    goto(fake_flow, "complete")
+    html = client.get(URL).text
+    assert "C0DE42" in html
+    refresh = '<meta http-equiv="refresh" content="15; url=https://example.org/done?cc=C0DE42">'
+    assert refresh in html
+    assert "<form" not in html
+
+
+def test_complete_page_ignores_a_non_http_redirect(client, fake_flow):
+    page = goto(fake_flow, "complete")
+    page.context["redirect_url"] = "javascript:alert(1)"
+    html = client.get(URL).text
+    assert "javascript:" not in html and "C0DE42" in html
+
+
+def test_a_valid_post_stores_once_and_redirects_to_the_session(client, fake_flow):
+    page = goto(fake_flow, "preference")
+    response = post(client, {**envelope(page), "option": "D"})
+    assert response.status_code == 303 and response.headers["location"] == URL
+    assert response.headers["cache-control"] == "no-store"
+    assert fake_flow.submitted == [(page.position, "preference", {"option": "D"})]
+
+
+def test_double_submit_and_back_button_post_store_one_answer(client, fake_flow):
+    page = goto(fake_flow, "preference")
+    first = post(client, {**envelope(page), "option": "D"})
+    again = post(client, {**envelope(page), "option": "E"})  # the same form a second time
+    assert first.status_code == again.status_code == 303
+    assert again.headers["location"] == URL
+    assert fake_flow.submitted == [(page.position, "preference", {"option": "D"})]
+    assert client.get(URL).text.count('name="kind" value="action"') == 1  # refresh: current page
+
+
+@pytest.mark.parametrize("change", [{"position": "99"}, {"kind": "instructions"}])
+def test_out_of_order_post_changes_nothing(client, fake_flow, change):
+    page = goto(fake_flow, "preference")
+    response = post(client, {**envelope(page), "option": "D", **change})
+    assert response.status_code == 303 and response.headers["location"] == URL
+    assert fake_flow.submitted == []
+
+
+@pytest.mark.parametrize("bad", [{}, {"position": "x", "kind": "consent"},
+                                 {"position": "0", "kind": "nonsense"}])
+def test_a_form_without_a_valid_envelope_is_a_4xx_page(client, fake_flow, bad):
+    goto(fake_flow, "consent")
+    response = post(client, bad)
+    assert response.status_code == 422
+    assert 'role="alert"' in response.text and 'name="consent"' in response.text
+    assert fake_flow.submitted == []
+
+
+def test_missing_labels_are_listed_and_answers_kept(client, fake_flow):
+    page = goto(fake_flow, "feedback")
+    answered = {"feedback": "reject", f"robot_label:{ROBOT_UNCHOSEN[0]['key']}": "accept"}
+    response = post(client, {**envelope(page), **answered})
+    assert response.status_code == 422
+    alert = re.search(r'<div class="alert error".*?</div>', response.text, re.S).group(0)
+    for act in ROBOT_UNCHOSEN[1:] + HUMAN_UNCHOSEN:
+        assert act["text"] in alert
+    assert ROBOT_UNCHOSEN[0]["text"] not in alert
+    kept = parse_form(response.text).defaults()
+    assert kept["feedback"] == "reject"
+    assert kept[f"robot_label:{ROBOT_UNCHOSEN[0]['key']}"] == "accept"
+    assert response.text.count("label-row missing") == len(ROBOT_UNCHOSEN) + len(HUMAN_UNCHOSEN) - 1
+    assert fake_flow.submitted == []
+
+
+def test_a_full_feedback_form_becomes_the_contract_payload(client, fake_flow):
+    page = goto(fake_flow, "feedback")
+    labels = {f"robot_label:{a['key']}": "accept" for a in ROBOT_UNCHOSEN}
+    labels |= {f"human_label:{a['key']}": "reject" for a in HUMAN_UNCHOSEN}
+    data = {**envelope(page), "feedback": "accept", "client_time": "2026-01-02T03:04:05.000Z",
+            **labels}
+    assert post(client, data).status_code == 303
+    assert fake_flow.submitted[0][2] == {
+        "feedback": "accept",
+        "robot_labels": {a["key"]: True for a in ROBOT_UNCHOSEN},
+        "human_labels": {a["key"]: False for a in HUMAN_UNCHOSEN},
+        "client_time": "2026-01-02T03:04:05.000Z",
+    }
+
+
+def test_a_flow_refusal_rerenders_the_page_with_its_status(client, fake_flow):
+    page = goto(fake_flow, "demographics")
+    fake_flow.refuse = FlowError(422, "please answer: gender", {"missing": ["gender"]})
+    response = post(client, {**envelope(page), "age": "41"})
+    assert response.status_code == 422
+    assert "please answer: gender" in response.text
+    assert "<li>Gender</li>" in response.text
+    assert parse_form(response.text).defaults()["age"] == "41"
+
+
+def test_flow_label_refusal_names_the_actions(client, fake_flow):
+    page = goto(fake_flow, "feedback")
+    key = HUMAN_UNCHOSEN[0]["key"]
+    fake_flow.refuse = FlowError(422, "human actions: missing labels", {"missing": [key],
+                                                                        "agent": "human"})
+    fake_flow.pages[fake_flow.index] = Page("feedback", page.position,
+                                            {**page.context, "label_unchosen": False})
+    response = post(client, {**envelope(page), "feedback": "accept"})
+    assert response.status_code == 422
+    assert f"<li>You: {HUMAN_UNCHOSEN[0]['text']}</li>" in response.text
+
+
+def test_survey_answers_are_typed(client, fake_flow):
+    page = goto(fake_flow, "demographics")
+    data = {**envelope(page), "age": "41", "gender": "female", "familiarity": "5",
+            "country": "", "comments": "  hi  "}
+    assert post(client, data).status_code == 303
+    assert fake_flow.submitted[0][2] == {"age": 41, "gender": "female", "familiarity": "5",
+                                          "comments": "hi"}
+
+
+def test_text_in_a_number_field_is_a_422_page(client, fake_flow):
+    page = goto(fake_flow, "demographics")
+    response = post(client, {**envelope(page), "age": "forty"})
+    assert response.status_code == 422 and "Age: please enter a number." in response.text
+    assert fake_flow.submitted == []
+
+
+@pytest.mark.parametrize("token", [TOKEN[:-1] + "y", "short", "a" * 200])
+def test_unknown_sessions_are_404_pages(client, token):
+    for response in (client.get(f"/s/{token}"), client.post(f"/s/{token}", data={"x": "1"})):
+        assert response.status_code == 404
+        assert "not valid" in response.text
+        assert response.headers["referrer-policy"] == "no-referrer"
+
+
+def test_oversized_and_non_form_bodies_are_refused(client, fake_flow):
+    page = goto(fake_flow, "consent")
+    big = post(client, {**envelope(page), "consent": "yes", "pad": "x" * 70_000})
+    assert big.status_code == 413
+    as_json = client.post(URL, json={**envelope(page), "consent": "yes"})
+    assert as_json.status_code == 415
+    assert fake_flow.submitted == []
+
+
+def test_multipart_forms_work_but_files_are_refused(client, fake_flow):
+    page = goto(fake_flow, "consent")
+    assert client.post(URL, data={**envelope(page), "consent": "yes"},
+                       files={"f": ("a.txt", b"hi")}).status_code == 400
+    assert client.post(URL, data={**envelope(page), "consent": "yes"},
+                       files=[]).status_code == 303
+    assert fake_flow.submitted == [(page.position, "consent", {"consent": True})]
+
+
+def test_start_form_carries_recruitment_ids_and_creates_on_post_only(client, fake_flow):
+    from app.web import pages
+
+    class Db:  # start_form looks the study up; nothing else touches the database here
+        def get(self, model, key):
+            return type("S", (), {"id": key, "title": "Demo study"})() if key == "demo" else None
+
+    client.app.dependency_overrides[pages.get_db] = lambda: Db()
+    query = "PROLIFIC_PID=5f1a2b3c4d5e6f7a8b9c0d1e&STUDY_ID=st1&SESSION_ID=se1&evil=1"
+    page = client.get(f"/start/demo?{query}")
+    assert page.status_code == 200 and fake_flow.started == []
+    form = parse_form(page.text)
+    assert form.hidden() == {"PROLIFIC_PID": "5f1a2b3c4d5e6f7a8b9c0d1e", "STUDY_ID": "st1",
+                             "SESSION_ID": "se1"}
+    response = client.post("/start/demo", data=form.defaults())
+    assert response.status_code == 303 and response.headers["location"] == URL
+    assert fake_flow.started == [("demo", form.hidden(), None)]
+    assert client.get("/start/nope").status_code == 404
+    assert client.post("/start/nope", data={"label": "P1"}).status_code == 404
+
+
+def test_start_form_without_recruitment_asks_for_a_label(client, fake_flow):
+    response = client.post("/start/demo", data={"label": " P07 "})
+    assert response.status_code == 303
+    assert fake_flow.started == [("demo", {}, "P07")]
+    assert client.post("/start/demo", data={"PROLIFIC_PID": "<x>"}).status_code == 422
