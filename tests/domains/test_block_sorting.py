@@ -130,6 +130,13 @@ def test_empty_hands_pick_only_in_reach() -> None:
     }
 
 
+def test_picks_are_listed_region_by_region_alphabetically_then_wait() -> None:
+    keys = [a.key for a in DOM.feasible_actions(DOM.initial_state(1), "robot")]
+    assert keys == [
+        "PICK blue_square left", "PICK pink_trapezoid left", "PICK yellow_polygon left",
+        "PICK blue_polygon mid", "PICK pink_square mid", "PICK yellow_trapezoid mid", "WAIT"]
+
+
 def test_holding_places_only_in_reach_then_wait() -> None:
     s = layout(robot_hand="blue_polygon", human_hand="pink_square")
     assert [a.key for a in DOM.feasible_actions(s, "robot")] == [
