@@ -1,0 +1,187 @@
+"""Study metrics: implication inconsistency (sec. 3), F1, L2 error, conflict proportion (sec. 5.1).
+
+A "step" of a history is a run of consecutive `Options` with the same `t` (the robot's and the
+human's sets of one joint step), so a participant's episodes chain into one global step index.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from app.learning.evidence import Options
+from app.learning.implication import fixed_labels
+from app.learning.policy import combined_reward
+
+__all__ = [
+    "step_index",
+    "step_count",
+    "human_labels",
+    "f1_score",
+    "f1_curve",
+    "l2_error",
+    "timestep_inconsistency",
+    "label_inconsistency",
+    "conflict_proportion",
+    "earliest_completion_step",
+    "mean_se",
+]
+
+Labels = Sequence[dict[str, bool]]
+
+
+def step_index(history: Sequence[Options]) -> list[int]:
+    """Global step of every `Options`: a new step starts whenever `t` changes."""
+    steps, current, last = [], -1, None
+    for o in history:
+        if o.t != last:
+            current, last = current + 1, o.t
+        steps.append(current)
+    return steps
+
+
+def step_count(history: Sequence[Options]) -> int:
+    """Number of joint steps in `history`."""
+    return len(set(step_index(history)))
+
+
+def human_labels(history: Sequence[Options]) -> list[dict[str, bool]]:
+    """The participant's labels of each set's unchosen actions ({} where none were given)."""
+    return [
+        {k: bool(v) for k, v in (o.human_labels or {}).items() if k in o.unchosen}
+        for o in history
+    ]
+
+
+def _pairs(derived: Labels, reference: Labels) -> list[tuple[bool, bool]]:
+    """(derived, reference) for every key labelled in both, set by set."""
+    if len(derived) != len(reference):
+        raise ValueError(f"{len(derived)} derived label dicts but {len(reference)} references")
+    return [
+        (bool(d[k]), bool(r[k]))
+        for d, r in zip(derived, reference, strict=True)
+        for k in d
+        if k in r
+    ]
+
+
+def f1_score(derived: Labels, human: Labels) -> float:
+    """F1 of derived labels against human labels, accepted = positive class.
+
+    With no positive label on either side the two agree perfectly: 1.0; with no labels at all: nan.
+    """
+    pairs = _pairs(derived, human)
+    if not pairs:
+        return math.nan
+    tp = sum(d and h for d, h in pairs)
+    fp = sum(d and not h for d, h in pairs)
+    fn = sum(h and not d for d, h in pairs)
+    return 1.0 if tp + fp + fn == 0 else 2 * tp / (2 * tp + fp + fn)
+
+
+def f1_curve(history: Sequence[Options], derived: Labels, cumulative: bool = True) -> list[float]:
+    """F1 per global step against the history's human labels: labels of that step or up to it."""
+    steps = step_index(history)
+    reference = human_labels(history)
+    curve = []
+    for s in range(max(steps, default=-1) + 1):
+        keep = [i for i, si in enumerate(steps) if (si <= s if cumulative else si == s)]
+        curve.append(f1_score([derived[i] for i in keep], [reference[i] for i in keep]))
+    return curve
+
+
+def l2_error(estimate: np.ndarray, w_true: np.ndarray) -> float:
+    """‖normalise(ŵ) − w‖ (spec-notes); ŵ = 0 counts as ‖w‖."""
+    est = np.asarray(estimate, float)
+    norm = np.linalg.norm(est)
+    est = est / norm if norm > 0 else est
+    return float(np.linalg.norm(est - np.asarray(w_true, float)))
+
+
+def _mismatches(history: Sequence[Options], labels: Labels | None) -> list[tuple[int, bool]]:
+    """(global step, mismatch?) for every unchosen-action label the participant gave."""
+    labels = fixed_labels(history) if labels is None else labels
+    steps = step_index(history)
+    reference = human_labels(history)
+    return [
+        (steps[i], labels[i][k] != reference[i][k])
+        for i in range(len(history))
+        for k in reference[i]
+        if k in labels[i]
+    ]
+
+
+def timestep_inconsistency(history: Sequence[Options], labels: Labels | None = None) -> float:
+    """Share of steps with ≥ 1 label mismatch (sec. 3); `labels` default to the fixed rule.
+
+    Only steps with at least one participant label of an unchosen action count; nan if none.
+    """
+    by_step: dict[int, bool] = {}
+    for step, bad in _mismatches(history, labels):
+        by_step[step] = by_step.get(step, False) or bad
+    return float(np.mean(list(by_step.values()))) if by_step else math.nan
+
+
+def label_inconsistency(history: Sequence[Options], labels: Labels | None = None) -> float:
+    """Share of individual unchosen-action labels that differ (sec. 3); nan if there are none."""
+    bad = [b for _, b in _mismatches(history, labels)]
+    return float(np.mean(bad)) if bad else math.nan
+
+
+def _is_argmax(rewards: np.ndarray, index: int, tol: float = 1e-9) -> bool:
+    """Whether action `index` attains the maximum of `rewards` (up to float noise)."""
+    return bool(rewards[index] >= rewards.max() - tol)
+
+
+def conflict_proportion(
+    domain: Any, estimate: np.ndarray, w_true: np.ndarray, gamma: float, max_steps: int = 200
+) -> float:
+    """Share of rollout robot actions that are not an argmax of R_R under w (spec-notes).
+
+    From every initial state, the robot acts greedily on ŵ and the human greedily on w, until the
+    task completes or `max_steps`; robot actions are pooled over all initial states.
+    """
+    conflicts = total = 0
+    for which in domain.initial_state_ids:
+        state = domain.initial_state(which)
+        for _ in range(max_steps):
+            if domain.is_complete(state):
+                break
+            robot, r_goal, phi = _option_arrays(domain, state, "robot")
+            choice = int(np.argmax(combined_reward(r_goal, phi, estimate, gamma)))
+            conflicts += not _is_argmax(combined_reward(r_goal, phi, w_true, gamma), choice)
+            total += 1
+            human, h_goal, h_phi = _option_arrays(domain, state, "human")
+            h_choice = int(np.argmax(combined_reward(h_goal, h_phi, w_true, gamma)))
+            state = domain.step(state, robot[choice], human[h_choice])
+    return conflicts / total if total else math.nan
+
+
+def _option_arrays(domain: Any, state: Any, agent: str) -> tuple[list, np.ndarray, np.ndarray]:
+    """Feasible actions of `agent` with their goal rewards and features."""
+    actions = domain.feasible_actions(state, agent)
+    r_goal = np.array([domain.goal_reward(state, agent, a) for a in actions], dtype=float)
+    phi = np.array([np.asarray(domain.features(state, agent, a), float) for a in actions])
+    return actions, r_goal, phi.reshape(len(actions), -1)
+
+
+def earliest_completion_step(step_counts: Sequence[int]) -> int:
+    """Steps every participant has data for: the minimum of their step counts (sec. 5.1).
+
+    Evaluate at global step index ``result - 1`` (labels and belief after that many steps).
+    """
+    if not step_counts:
+        raise ValueError("need at least one participant's step count")
+    return int(min(step_counts))
+
+
+def mean_se(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and standard error (SD / √n) across participants, ignoring nan; SE 0 for n = 1."""
+    arr = np.asarray([v for v in values if not math.isnan(v)], float)
+    if arr.size == 0:
+        return math.nan, math.nan
+    se = float(arr.std(ddof=1) / np.sqrt(arr.size)) if arr.size > 1 else 0.0
+    return float(arr.mean()), se
