@@ -301,9 +301,10 @@ class RecipeDomain:
             return None
         if action.verb not in ("PUT", "PLACE") or state.items(HANDS["human"]):
             return None
-        if action.location == self.spec.product:
-            return "put_empty_product"
-        return "put_empty_workspace" if action.location == WORKSPACE else None
+        case = {self.spec.product: "put_empty_product", WORKSPACE: "put_empty_workspace"}.get(
+            action.location or ""
+        )
+        return case if case in self.spec.human_rewards else None
 
     def _tally(self, state: State) -> _Counts:
         """Counts per goal class that every action of this state reads."""
