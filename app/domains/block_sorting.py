@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from functools import lru_cache
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -248,14 +249,14 @@ class BlockSorting:
     NAME = "block_sorting"
     VERSION = "1"
     feature_names = FEATURE_NAMES
-    preference_descriptions: Mapping[str, str] = _DESCRIPTIONS
+    preference_descriptions: Mapping[str, str] = MappingProxyType(_DESCRIPTIONS)
     initial_state_ids = tuple(_INITIAL)
 
     def __init__(self) -> None:
         options = {k: unit([s.get(f, 0) for f in FEATURE_NAMES]) for k, s in _OPTION_SIGNS.items()}
         for weights in options.values():
             weights.setflags(write=False)  # shared by every caller: read-only
-        self.preference_options: Mapping[str, np.ndarray] = options
+        self.preference_options: Mapping[str, np.ndarray] = MappingProxyType(options)
 
     def initial_state(self, which: int | str) -> State:
         """The appendix's initial layout `which` (1..6): blocks staged, bins and hands empty."""
@@ -272,6 +273,8 @@ class BlockSorting:
 
     def state_from_dict(self, data: Mapping[str, Any]) -> State:
         """The State `data` describes; a ValueError names the first bad field."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f"a state must be a mapping of location fields, got {data!r}")
         unknown = set(data) - {*LOCATIONS, "name"}
         if unknown:
             raise ValueError(f"unknown field {sorted(unknown)[0]!r}; valid: {', '.join(LOCATIONS)}")

@@ -113,6 +113,11 @@ def test_bad_state_dict_names_the_field(change: dict, field: str) -> None:
         DOM.state_from_dict(d)
 
 
+def test_state_must_be_a_mapping() -> None:
+    with pytest.raises(ValueError, match="mapping"):
+        DOM.state_from_dict([["left", []]])  # type: ignore[arg-type]
+
+
 # --- feasibility and steps ----------------------------------------------------------------
 
 
