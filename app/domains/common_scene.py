@@ -7,15 +7,17 @@ maps every item to a position. Nothing here imports MuJoCo; the renderer compile
 
 from __future__ import annotations
 
+import math
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 Position = tuple[float, float, float]
 HIDDEN: Position = (0.0, -40.0, -5.0)  # behind the camera: items absent from a state
 KindLook = tuple[str, tuple[float, float, float], tuple[float, float, float, float], str]
+Spread = Callable[[Sequence[str], Position, dict[str, "Look"]], dict[str, Position]]
 HAND_DROP = 0.06  # a held item hangs this far below the hand body's origin
 
 
@@ -143,3 +145,50 @@ def anchors(xml_path: Path) -> dict[str, Position]:
     if worldbody is not None:
         walk(worldbody, (0.0, 0.0, 0.0))
     return found
+
+
+def ringed(items: Sequence[str], centre: Position, looks: dict[str, Look],
+           rings: Sequence[tuple[float, int]] = ((0.0, 1), (0.055, 6), (0.105, 10))
+           ) -> dict[str, Position]:
+    """Items spread over a round product (the pizza) in placement order: centre, then rings.
+
+    `rings` are (radius, spots); items beyond the last spot pile on the centre.
+    """
+    turns = [(r, 2 * math.pi * k / n + r * 20) for r, n in rings for k in range(n)]
+    spots = [(r * math.cos(angle), r * math.sin(angle)) for r, angle in turns]
+    x, y, z = centre
+    placed = {}
+    for k, item in enumerate(items):
+        dx, dy = spots[k] if k < len(spots) else (0.0, 0.0)
+        lift = (k // len(spots)) * 0.02
+        placed[item] = (x + dx, y + dy, z + lift + looks[item].size[2])
+    return placed
+
+
+def station_layout(state_locations: Sequence[tuple[str, Sequence[str]]],
+                   places: dict[str, Position], looks: dict[str, Look], kinds: Sequence[str],
+                   product: str, spread: Spread) -> dict[str, Position]:
+    """Layout of a storage / workspace / product station (sandwich, pizza).
+
+    Every item has a fixed spot on the storage shelf (ordered by `kinds`, then number) so items
+    never jump around there; the workspace fills its slots in placement order; the product
+    spreads its items with `spread`; held items hang under the hand.
+    """
+    rank = {kind: k for k, kind in enumerate(kinds)}
+    items = sorted(all_items(state_locations),
+                   key=lambda i: (rank.get(item_sort_key(i)[0], len(rank)), item_sort_key(i)))
+    home = dict(zip(items, grid(places["storage_slot0"], 4, 0.14, 0.1, len(items)), strict=True))
+    slots = [places[k] for k in sorted(places) if k.startswith("workspace_slot")]
+    placed: dict[str, Position] = {}
+    for location, here in state_locations:
+        if location == "storage":
+            placed.update({i: (*home[i][:2], home[i][2] + looks[i].size[2]) for i in here})
+        elif location == "workspace":
+            placed.update(on_slots(here, slots, looks))
+        elif location == product:
+            placed.update(spread(here, places[f"{product}_base"], looks))
+        elif location in ("robot_hand", "human_hand"):
+            placed.update(held(here, places[f"{location}_hold"], looks))
+        else:
+            raise ValueError(f"{product} scene: unknown location {location!r}")
+    return placed

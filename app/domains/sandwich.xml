@@ -1,6 +1,7 @@
-<!-- Sandwich station (paper appendix A.1): storage shelf, 4-slot workspace, plate; robot arm on
-     the storage side (left), the human's hand on the sandwich side (right). Item bodies are added
-     by app/domains/common_scene.py; sites named *_slot*, *_base, *_hold and label_* are anchors. -->
+<!-- Sandwich station (paper appendix A.1): storage shelf, 4-slot workspace, plate; robot arm
+     on the storage side (left), the human's hand on the sandwich side (right). Item bodies are
+     added by app/domains/common_scene.py; sites named *_slot*, *_base, *_hold and label_* are
+     anchors. -->
 <mujoco model="sandwich">
   <statistic extent="2" center="0 0 0"/>
   <visual>
@@ -85,14 +86,14 @@
       <site name="label_human" pos="-0.1 -0.02 0.4" size="0.005" group="5"/>
       <body name="human_hand" pos="-0.54 -0.14 0.3">
         <geom name="human_palm" type="ellipsoid" size="0.05 0.04 0.014" rgba="0.94 0.76 0.64 1"/>
-        <geom name="human_finger1" type="capsule" size="0.009" fromto="-0.04 0.025 -0.005 -0.075 0.03 -0.03"
-              rgba="0.94 0.76 0.64 1"/>
-        <geom name="human_finger2" type="capsule" size="0.009" fromto="-0.045 0.008 -0.005 -0.085 0.008 -0.03"
-              rgba="0.94 0.76 0.64 1"/>
-        <geom name="human_finger3" type="capsule" size="0.009" fromto="-0.045 -0.01 -0.005 -0.08 -0.015 -0.03"
-              rgba="0.94 0.76 0.64 1"/>
-        <geom name="human_thumb" type="capsule" size="0.01" fromto="0 -0.035 -0.005 -0.03 -0.055 -0.03"
-              rgba="0.94 0.76 0.64 1"/>
+        <geom name="human_finger1" type="capsule" size="0.009"
+              fromto="-0.04 0.025 -0.005 -0.075 0.03 -0.03" rgba="0.94 0.76 0.64 1"/>
+        <geom name="human_finger2" type="capsule" size="0.009"
+              fromto="-0.045 0.008 -0.005 -0.085 0.008 -0.03" rgba="0.94 0.76 0.64 1"/>
+        <geom name="human_finger3" type="capsule" size="0.009"
+              fromto="-0.045 -0.01 -0.005 -0.08 -0.015 -0.03" rgba="0.94 0.76 0.64 1"/>
+        <geom name="human_thumb" type="capsule" size="0.01"
+              fromto="0 -0.035 -0.005 -0.03 -0.055 -0.03" rgba="0.94 0.76 0.64 1"/>
         <site name="human_hand_hold" pos="-0.02 0 0" size="0.005" group="5"/>
       </body>
     </body>

@@ -7,21 +7,19 @@ from pathlib import Path
 
 from app.domains.base import State
 from app.domains.common_scene import (
+    KindLook,
     Look,
     Position,
     all_items,
     anchors,
-    grid,
-    held,
-    KindLook,
     item_sort_key,
-    on_slots,
     stacked,
+    station_layout,
 )
 
 XML = Path(__file__).with_name("sandwich.xml")
 STACKS = ("sandwich",)  # locations listed bottom-to-top beside the pile instead of per-item labels
-PLACE_LABELS = {
+PLACE_LABELS = {  # label site suffix -> text
     "storage": "Storage (robot side)",
     "workspace": "Workspace (4 slots)",
     "sandwich": "Sandwich",
@@ -29,15 +27,16 @@ PLACE_LABELS = {
     "human": "You",
 }
 
-# kind -> (geom type, half-extent, rgba, label): shapes and colours a layperson tells apart.
+# kind -> (geom type, half-extent, rgba, label): shapes and colours a layperson tells apart;
+# the order is the storage shelf's, row by row.
 _KINDS: dict[str, KindLook] = {
-    "bread_slice": ("box", (0.045, 0.045, 0.008), (0.90, 0.74, 0.47, 1), "bread"),
-    "cheese": ("box", (0.038, 0.038, 0.004), (1.00, 0.84, 0.15, 1), "cheese"),
-    "ham": ("cylinder", (0.042, 0.042, 0.004), (0.96, 0.62, 0.68, 1), "ham"),
-    "bacon": ("box", (0.046, 0.016, 0.004), (0.72, 0.22, 0.17, 1), "bacon"),
-    "beef_patty": ("cylinder", (0.043, 0.043, 0.009), (0.42, 0.24, 0.12, 1), "beef"),
-    "tomato": ("cylinder", (0.032, 0.032, 0.005), (0.90, 0.14, 0.10, 1), "tomato"),
-    "cucumber": ("cylinder", (0.024, 0.024, 0.005), (0.35, 0.68, 0.22, 1), "cucumber"),
+    "bread_slice": ("box", (0.045, 0.045, 0.008), (0.90, 0.74, 0.47, 1.0), "bread"),
+    "cheese": ("box", (0.038, 0.038, 0.004), (1.00, 0.84, 0.15, 1.0), "cheese"),
+    "ham": ("cylinder", (0.042, 0.042, 0.004), (0.96, 0.62, 0.68, 1.0), "ham"),
+    "bacon": ("box", (0.046, 0.016, 0.004), (0.72, 0.22, 0.17, 1.0), "bacon"),
+    "beef_patty": ("cylinder", (0.043, 0.043, 0.009), (0.42, 0.24, 0.12, 1.0), "beef"),
+    "tomato": ("cylinder", (0.032, 0.032, 0.005), (0.90, 0.14, 0.10, 1.0), "tomato"),
+    "cucumber": ("cylinder", (0.024, 0.024, 0.005), (0.35, 0.68, 0.22, 1.0), "cucumber"),
 }
 _UNKNOWN: KindLook = ("box", (0.03, 0.03, 0.01), (0.6, 0.6, 0.6, 1.0), "")
 
@@ -53,27 +52,11 @@ def look(item: str) -> Look:
 
 
 @cache
-def _anchors() -> dict[str, Position]:
+def _places() -> dict[str, Position]:
     return anchors(XML)
 
 
 def layout(state: State) -> dict[str, Position]:
-    """Where every item of `state` is drawn: a fixed shelf spot per item, slots, pile, hands."""
-    a = _anchors()
-    items = all_items(state.locations)
-    looks = {i: look(i) for i in items}
-    home = dict(zip(items, grid(a["storage_slot0"], 4, 0.14, 0.1, len(items)), strict=True))
-    slots = [a[f"workspace_slot{k}"] for k in range(4)]
-    placed: dict[str, Position] = {}
-    for location, here in state.locations:
-        if location == "storage":
-            placed.update({i: (*home[i][:2], home[i][2] + looks[i].size[2]) for i in here})
-        elif location == "workspace":
-            placed.update(on_slots(here, slots, looks))
-        elif location == "sandwich":
-            placed.update(stacked(here, a["sandwich_base"], looks))
-        elif location in ("robot_hand", "human_hand"):
-            placed.update(held(here, a[f"{location}_hold"], looks))
-        else:
-            raise ValueError(f"sandwich scene: unknown location {location!r}")
-    return placed
+    """Where every item of `state` is drawn: shelf spot, workspace slot, the pile, a hand."""
+    looks = {i: look(i) for i in all_items(state.locations)}
+    return station_layout(state.locations, _places(), looks, tuple(_KINDS), "sandwich", stacked)

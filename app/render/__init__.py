@@ -1,4 +1,4 @@
-"""Headless MuJoCo pictures of domain states: ``render_png`` / ``render_jpeg`` (see docs/rendering.md).
+"""Headless MuJoCo pictures of domain states: ``render_png``, ``render_jpeg`` (docs/rendering.md).
 
 ``state`` is a domain State or its ``state_to_dict`` form. ``highlight`` names the items each agent
 just moved: ``("robot:ham", "human:cheese3")`` (plain names are drawn in a neutral colour).

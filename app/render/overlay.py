@@ -23,6 +23,7 @@ AGENT_COLOURS = {"robot": (255, 128, 0), "human": (0, 150, 255), "": (230, 0, 20
 AGENT_TAGS = {"robot": "robot moved", "human": "you moved", "": "moved"}
 Font = ImageFont.FreeTypeFont | ImageFont.ImageFont
 Box = tuple[float, float, float, float]  # left, top, right, bottom in pixels
+Point = tuple[float, float]
 
 
 @cache
@@ -80,7 +81,7 @@ def draw_overlay(frame: Frame, scene: ModuleType, state: State,
     small, large = max(8, round(height / 50)), max(9, round(height / 36))
     taken: list[Box] = []
     piled = {i for loc, items in state.locations if loc in scene.STACKS for i in items}
-    for item in frame.positions:
+    for item in frame.positions if getattr(scene, "ITEM_LABELS", True) else ():
         if item not in piled:
             left, _, right, bottom = item_box(frame, item)
             label = frame.looks[item].label
@@ -94,26 +95,54 @@ def draw_overlay(frame: Frame, scene: ModuleType, state: State,
             listed = [frame.looks[i].label for i in state.items(place)] or ["(empty)"]
             for k, line in enumerate(_wrap(", ".join(listed), 26)):
                 text_box(draw, (u, v + (k + 1.4) * large * 1.25), line, small, taken)
+    _legend(draw, getattr(scene, "LEGEND", ()), frame.rgb.shape[:2], large)
     for entry in highlight:
         agent, item = parse_highlight(entry)
         if item in frame.positions:
-            _highlight(draw, item_box(frame, item), agent, small)
+            tag = f"{AGENT_TAGS[agent]}: {frame.looks[item].label}"
+            _highlight(draw, item_box(frame, item), agent, tag, small, taken)
     return image
 
 
-def _highlight(draw: ImageDraw.ImageDraw, box: Box, agent: str,
-               size: int) -> None:
-    """A thick frame around `box` in the agent's colour, tagged above."""
+def _highlight(draw: ImageDraw.ImageDraw, box: Box, agent: str, tag: str, size: int,
+               taken: list[Box]) -> None:
+    """A thick frame around `box` in the agent's colour, tagged above (past other tags)."""
     pad = max(3, size // 2)
     left, top, right, bottom = box[0] - pad, box[1] - pad, box[2] + pad, box[3] + pad
     colour = AGENT_COLOURS[agent]
     draw.rounded_rectangle((left, top, right, bottom), radius=pad, outline=colour + (255,),
                            width=max(2, size // 4))
     f = font(size, True)
-    tag = AGENT_TAGS[agent]
-    l2, t2, r2, b2 = draw.textbbox(((left + right) / 2, top - 2), tag, font=f, anchor="mb")
-    draw.rectangle((l2 - 2, t2 - 2, r2 + 2, b2 + 2), fill=colour + (230,))
-    draw.text(((left + right) / 2, top - 2), tag, font=f, anchor="mb", fill=(255, 255, 255, 255))
+    x, y = (left + right) / 2, top - 2
+    for _ in range(4):
+        l2, t2, r2, b2 = draw.textbbox((x, y), tag, font=f, anchor="mb")
+        plate = (l2 - 2, t2 - 2, r2 + 2, b2 + 2)
+        if not any(_overlaps(plate, other) for other in taken[-2:]):
+            break
+        y -= b2 - t2 + 4
+    taken.append(plate)
+    draw.rectangle(plate, fill=colour + (230,))
+    draw.text((x, y), tag, font=f, anchor="mb", fill=(255, 255, 255, 255))
+
+
+def _legend(draw: ImageDraw.ImageDraw, entries: Sequence[tuple[str, Sequence[Point]]],
+            size: tuple[int, int], text_size: int) -> None:
+    """Shape icons with their names along the bottom edge (block sorting's shapes)."""
+    if not entries:
+        return
+    height, width = size
+    f = font(text_size)
+    icon = text_size * 1.3
+    x, y = text_size, height - icon - text_size * 0.8
+    labels = [e[0] for e in entries]
+    total = sum(draw.textlength(t, font=f) + icon * 2.2 for t in labels) + text_size
+    draw.rectangle((x - 4, y - 4, x + total, y + icon + 4), fill=(20, 24, 30, 165))
+    for name, outline in entries:
+        points = [(x + px * icon, y + py * icon) for px, py in outline]
+        draw.polygon(points, fill=(245, 245, 245, 255), outline=(0, 0, 0, 255))
+        draw.text((x + icon * 1.3, y + icon / 2), name, font=f, anchor="lm",
+                  fill=(255, 255, 255, 255))
+        x += draw.textlength(name, font=f) + icon * 2.2
 
 
 def _wrap(text: str, width: int) -> list[str]:

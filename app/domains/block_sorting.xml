@@ -1,0 +1,121 @@
+<!-- Block-sorting table (paper appendix A.2, Fig. 4b): five regions in a row, left / red bin /
+     mid / green bin / right; the robot on the left side, the human's hand on the right. Block
+     bodies are added by app/domains/common_scene.py; *_slot0, *_hold and label_* sites are
+     anchors. -->
+<mujoco model="block_sorting">
+  <statistic extent="2" center="0 0 0"/>
+  <visual>
+    <global offwidth="1280" offheight="960"/>
+    <quality shadowsize="0" offsamples="4"/>
+    <headlight ambient="0.45 0.45 0.45" diffuse="0.45 0.45 0.45" specular="0 0 0"/>
+    <map znear="0.01"/>
+  </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.93 0.95 0.98" rgb2="0.75 0.8 0.87"
+             width="64" height="64"/>
+    <!-- hexagonal prism ("polygon") and trapezoidal prism ("trapezoid"), 6 cm tall/wide -->
+    <mesh name="hexagon" vertex="0.034 0 -0.03  0.017 0.02944 -0.03  -0.017 0.02944 -0.03
+                                 -0.034 0 -0.03  -0.017 -0.02944 -0.03  0.017 -0.02944 -0.03
+                                 0.034 0 0.03  0.017 0.02944 0.03  -0.017 0.02944 0.03
+                                 -0.034 0 0.03  -0.017 -0.02944 0.03  0.017 -0.02944 0.03"/>
+    <mesh name="trapezoid" vertex="-0.036 -0.026 -0.026  0.036 -0.026 -0.026
+                                   0.036 0.026 -0.026  -0.036 0.026 -0.026
+                                   -0.013 -0.026 0.026  0.013 -0.026 0.026
+                                   0.013 0.026 0.026  -0.013 0.026 0.026"/>
+  </asset>
+  <worldbody>
+    <light name="top" directional="true" pos="0 -0.5 2" dir="0 0.3 -1" castshadow="false"
+           diffuse="0.45 0.45 0.45"/>
+    <camera name="front" pos="0 -1.3 1.55" xyaxes="1 0 0 0 1.55 1.6" fovy="37"/>
+    <geom name="floor" type="plane" pos="0 0 -0.75" size="4 4 0.1" rgba="0.62 0.64 0.68 1"/>
+    <geom name="table" type="box" pos="0 0.12 -0.025" size="0.88 0.36 0.025"
+          rgba="0.80 0.68 0.52 1"/>
+
+    <body name="left" pos="-0.64 0.08 0">
+      <geom name="left_mat" type="box" pos="0 0 0.002" size="0.145 0.145 0.002"
+            rgba="0.86 0.86 0.84 1"/>
+      <site name="left_slot0" pos="-0.085 0.085 0.004" size="0.005" group="5"/>
+      <site name="label_left" pos="0 -0.18 0.004" size="0.005" group="5"/>
+    </body>
+    <body name="red" pos="-0.32 0.08 0">
+      <geom name="red_floor" type="box" pos="0 0 0.004" size="0.145 0.145 0.004"
+            rgba="0.85 0.18 0.16 1"/>
+      <geom name="red_wall_back" type="box" pos="0 0.14 0.025" size="0.145 0.006 0.025"
+            rgba="0.7 0.12 0.1 1"/>
+      <geom name="red_wall_front" type="box" pos="0 -0.14 0.025" size="0.145 0.006 0.025"
+            rgba="0.7 0.12 0.1 1"/>
+      <geom name="red_wall_left" type="box" pos="-0.14 0 0.025" size="0.006 0.145 0.025"
+            rgba="0.7 0.12 0.1 1"/>
+      <geom name="red_wall_right" type="box" pos="0.14 0 0.025" size="0.006 0.145 0.025"
+            rgba="0.7 0.12 0.1 1"/>
+      <site name="red_slot0" pos="-0.085 0.085 0.008" size="0.005" group="5"/>
+      <site name="label_red" pos="0 -0.18 0.004" size="0.005" group="5"/>
+    </body>
+    <body name="mid" pos="0 0.08 0">
+      <geom name="mid_mat" type="box" pos="0 0 0.002" size="0.145 0.145 0.002"
+            rgba="0.78 0.8 0.86 1"/>
+      <site name="mid_slot0" pos="-0.085 0.085 0.004" size="0.005" group="5"/>
+      <site name="label_mid" pos="0 -0.18 0.004" size="0.005" group="5"/>
+    </body>
+    <body name="green" pos="0.32 0.08 0">
+      <geom name="green_floor" type="box" pos="0 0 0.004" size="0.145 0.145 0.004"
+            rgba="0.2 0.68 0.28 1"/>
+      <geom name="green_wall_back" type="box" pos="0 0.14 0.025" size="0.145 0.006 0.025"
+            rgba="0.12 0.52 0.2 1"/>
+      <geom name="green_wall_front" type="box" pos="0 -0.14 0.025" size="0.145 0.006 0.025"
+            rgba="0.12 0.52 0.2 1"/>
+      <geom name="green_wall_left" type="box" pos="-0.14 0 0.025" size="0.006 0.145 0.025"
+            rgba="0.12 0.52 0.2 1"/>
+      <geom name="green_wall_right" type="box" pos="0.14 0 0.025" size="0.006 0.145 0.025"
+            rgba="0.12 0.52 0.2 1"/>
+      <site name="green_slot0" pos="-0.085 0.085 0.008" size="0.005" group="5"/>
+      <site name="label_green" pos="0 -0.18 0.004" size="0.005" group="5"/>
+    </body>
+    <body name="right" pos="0.64 0.08 0">
+      <geom name="right_mat" type="box" pos="0 0 0.002" size="0.145 0.145 0.002"
+            rgba="0.86 0.86 0.84 1"/>
+      <site name="right_slot0" pos="-0.085 0.085 0.004" size="0.005" group="5"/>
+      <site name="label_right" pos="0 -0.18 0.004" size="0.005" group="5"/>
+    </body>
+
+    <body name="robot_arm" pos="-0.86 0.44 0">
+      <geom name="robot_base" type="cylinder" size="0.07 0.03" pos="0 0 0.03"
+            rgba="0.25 0.27 0.3 1"/>
+      <geom name="robot_upper" type="capsule" size="0.035" fromto="0 0 0.05 0.08 -0.04 0.42"
+            rgba="0.92 0.55 0.15 1"/>
+      <geom name="robot_fore" type="capsule" size="0.03" fromto="0.08 -0.04 0.42 0.38 -0.22 0.34"
+            rgba="0.92 0.55 0.15 1"/>
+      <site name="label_robot" pos="0.22 0 0.5" size="0.005" group="5"/>
+      <body name="robot_hand" pos="0.38 -0.22 0.3">
+        <geom name="robot_wrist" type="cylinder" size="0.025 0.02" pos="0 0 0.02"
+              rgba="0.25 0.27 0.3 1"/>
+        <geom name="robot_palm" type="box" size="0.03 0.06 0.01" rgba="0.25 0.27 0.3 1"/>
+        <geom name="robot_finger_l" type="box" size="0.008 0.006 0.035" pos="0 0.055 -0.04"
+              rgba="0.35 0.37 0.4 1"/>
+        <geom name="robot_finger_r" type="box" size="0.008 0.006 0.035" pos="0 -0.055 -0.04"
+              rgba="0.35 0.37 0.4 1"/>
+        <site name="robot_hand_hold" pos="0 0 0" size="0.005" group="5"/>
+      </body>
+    </body>
+
+    <body name="human_arm" pos="0.98 0.36 0">
+      <geom name="human_sleeve" type="capsule" size="0.045" fromto="0.1 0.05 0.2 -0.22 -0.08 0.3"
+            rgba="0.25 0.45 0.75 1"/>
+      <geom name="human_forearm" type="capsule" size="0.032"
+            fromto="-0.22 -0.08 0.3 -0.4 -0.12 0.31" rgba="0.94 0.76 0.64 1"/>
+      <site name="label_human" pos="-0.3 -0.05 0.42" size="0.005" group="5"/>
+      <body name="human_hand" pos="-0.46 -0.13 0.3">
+        <geom name="human_palm" type="ellipsoid" size="0.05 0.04 0.014" rgba="0.94 0.76 0.64 1"/>
+        <geom name="human_finger1" type="capsule" size="0.009"
+              fromto="-0.04 0.025 -0.005 -0.075 0.03 -0.03" rgba="0.94 0.76 0.64 1"/>
+        <geom name="human_finger2" type="capsule" size="0.009"
+              fromto="-0.045 0.008 -0.005 -0.085 0.008 -0.03" rgba="0.94 0.76 0.64 1"/>
+        <geom name="human_finger3" type="capsule" size="0.009"
+              fromto="-0.045 -0.01 -0.005 -0.08 -0.015 -0.03" rgba="0.94 0.76 0.64 1"/>
+        <geom name="human_thumb" type="capsule" size="0.01"
+              fromto="0 -0.035 -0.005 -0.03 -0.055 -0.03" rgba="0.94 0.76 0.64 1"/>
+        <site name="human_hand_hold" pos="-0.02 0 0" size="0.005" group="5"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>

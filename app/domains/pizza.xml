@@ -1,0 +1,103 @@
+<!-- Pizza station (paper appendix, pizza-making task): storage shelf, 4-slot workspace, the
+     pizza; robot arm on the storage side (left), the human's hand on the pizza side (right).
+     Item bodies are added by app/domains/common_scene.py; sites named *_slot*, *_base, *_hold
+     and label_* are anchors. -->
+<mujoco model="pizza">
+  <statistic extent="2" center="0 0 0"/>
+  <visual>
+    <global offwidth="1280" offheight="960"/>
+    <quality shadowsize="0" offsamples="4"/>
+    <headlight ambient="0.45 0.45 0.45" diffuse="0.45 0.45 0.45" specular="0 0 0"/>
+    <map znear="0.01"/>
+  </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.93 0.95 0.98" rgb2="0.75 0.8 0.87"
+             width="64" height="64"/>
+  </asset>
+  <worldbody>
+    <light name="top" directional="true" pos="0 -0.5 2" dir="0 0.3 -1" castshadow="false"
+           diffuse="0.45 0.45 0.45"/>
+    <camera name="front" pos="0 -1.3 1.55" xyaxes="1 0 0 0 1.55 1.6" fovy="37"/>
+    <geom name="floor" type="plane" pos="0 0 -0.75" size="4 4 0.1" rgba="0.62 0.64 0.68 1"/>
+    <geom name="table" type="box" pos="0 0.12 -0.025" size="0.88 0.36 0.025"
+          rgba="0.80 0.68 0.52 1"/>
+
+    <body name="storage" pos="-0.53 0.1 0">
+      <geom name="storage_shelf" type="box" pos="0 0 0.01" size="0.3 0.22 0.01"
+            rgba="0.93 0.93 0.9 1"/>
+      <geom name="storage_back" type="box" pos="0 0.215 0.05" size="0.3 0.008 0.05"
+            rgba="0.85 0.85 0.82 1"/>
+      <site name="storage_slot0" pos="-0.21 0.15 0.02" size="0.005" group="5"/>
+      <site name="label_storage" pos="0 -0.25 0.02" size="0.005" group="5"/>
+    </body>
+
+    <body name="workspace" pos="0 0.08 0">
+      <geom name="workspace_mat" type="box" pos="0 0 0.002" size="0.21 0.075 0.002"
+            rgba="0.42 0.5 0.62 1"/>
+      <geom name="workspace_mark0" type="box" pos="-0.15 0 0.0045" size="0.046 0.046 0.0005"
+            rgba="0.55 0.63 0.75 1"/>
+      <geom name="workspace_mark1" type="box" pos="-0.05 0 0.0045" size="0.046 0.046 0.0005"
+            rgba="0.55 0.63 0.75 1"/>
+      <geom name="workspace_mark2" type="box" pos="0.05 0 0.0045" size="0.046 0.046 0.0005"
+            rgba="0.55 0.63 0.75 1"/>
+      <geom name="workspace_mark3" type="box" pos="0.15 0 0.0045" size="0.046 0.046 0.0005"
+            rgba="0.55 0.63 0.75 1"/>
+      <site name="workspace_slot0" pos="-0.15 0 0.005" size="0.005" group="5"/>
+      <site name="workspace_slot1" pos="-0.05 0 0.005" size="0.005" group="5"/>
+      <site name="workspace_slot2" pos="0.05 0 0.005" size="0.005" group="5"/>
+      <site name="workspace_slot3" pos="0.15 0 0.005" size="0.005" group="5"/>
+      <site name="label_workspace" pos="0 -0.11 0.005" size="0.005" group="5"/>
+    </body>
+
+    <body name="pizza" pos="0.5 0.05 0">
+      <geom name="pizza_board" type="cylinder" size="0.16 0.006" pos="0 0 0.006"
+            rgba="0.62 0.42 0.24 1"/>
+      <geom name="pizza_dough" type="cylinder" size="0.145 0.006" pos="0 0 0.018"
+            rgba="0.96 0.84 0.6 1"/>
+      <geom name="pizza_crust" type="cylinder" size="0.15 0.004" pos="0 0 0.016"
+            rgba="0.85 0.62 0.33 1"/>
+      <site name="pizza_base" pos="0 0 0.024" size="0.005" group="5"/>
+      <site name="label_pizza" pos="0 -0.19 0.01" size="0.005" group="5"/>
+    </body>
+
+    <body name="robot_arm" pos="-0.66 0.42 0">
+      <geom name="robot_base" type="cylinder" size="0.07 0.03" pos="0 0 0.03"
+            rgba="0.25 0.27 0.3 1"/>
+      <geom name="robot_upper" type="capsule" size="0.035" fromto="0 0 0.05 0.08 -0.04 0.42"
+            rgba="0.92 0.55 0.15 1"/>
+      <geom name="robot_fore" type="capsule" size="0.03" fromto="0.08 -0.04 0.42 0.44 -0.26 0.34"
+            rgba="0.92 0.55 0.15 1"/>
+      <site name="label_robot" pos="0.02 0 0.5" size="0.005" group="5"/>
+      <body name="robot_hand" pos="0.44 -0.26 0.3">
+        <geom name="robot_wrist" type="cylinder" size="0.025 0.02" pos="0 0 0.02"
+              rgba="0.25 0.27 0.3 1"/>
+        <geom name="robot_palm" type="box" size="0.03 0.06 0.01" rgba="0.25 0.27 0.3 1"/>
+        <geom name="robot_finger_l" type="box" size="0.008 0.006 0.035" pos="0 0.055 -0.04"
+              rgba="0.35 0.37 0.4 1"/>
+        <geom name="robot_finger_r" type="box" size="0.008 0.006 0.035" pos="0 -0.055 -0.04"
+              rgba="0.35 0.37 0.4 1"/>
+        <site name="robot_hand_hold" pos="0 0 0" size="0.005" group="5"/>
+      </body>
+    </body>
+
+    <body name="human_arm" pos="0.78 0.3 0">
+      <geom name="human_sleeve" type="capsule" size="0.045" fromto="0.1 0.05 0.2 -0.22 -0.08 0.3"
+            rgba="0.25 0.45 0.75 1"/>
+      <geom name="human_forearm" type="capsule" size="0.032"
+            fromto="-0.22 -0.08 0.3 -0.48 -0.13 0.31" rgba="0.94 0.76 0.64 1"/>
+      <site name="label_human" pos="-0.1 -0.02 0.4" size="0.005" group="5"/>
+      <body name="human_hand" pos="-0.54 -0.14 0.3">
+        <geom name="human_palm" type="ellipsoid" size="0.05 0.04 0.014" rgba="0.94 0.76 0.64 1"/>
+        <geom name="human_finger1" type="capsule" size="0.009"
+              fromto="-0.04 0.025 -0.005 -0.075 0.03 -0.03" rgba="0.94 0.76 0.64 1"/>
+        <geom name="human_finger2" type="capsule" size="0.009"
+              fromto="-0.045 0.008 -0.005 -0.085 0.008 -0.03" rgba="0.94 0.76 0.64 1"/>
+        <geom name="human_finger3" type="capsule" size="0.009"
+              fromto="-0.045 -0.01 -0.005 -0.08 -0.015 -0.03" rgba="0.94 0.76 0.64 1"/>
+        <geom name="human_thumb" type="capsule" size="0.01"
+              fromto="0 -0.035 -0.005 -0.03 -0.055 -0.03" rgba="0.94 0.76 0.64 1"/>
+        <site name="human_hand_hold" pos="-0.02 0 0" size="0.005" group="5"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
