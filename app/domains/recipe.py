@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 from types import MappingProxyType
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -104,6 +104,17 @@ class _Entry:
     case: str
     reward: float
     features: np.ndarray
+
+
+class _Row(NamedTuple):
+    """A feasible action while its table is being built."""
+
+    action: Action
+    instances: tuple[str, ...]
+    case: str
+    reward: float
+    delta: int  # change of the workspace size
+    moved: str | None  # broad type of a still-needed item moved towards the product
 
 
 @dataclass(frozen=True)
@@ -276,8 +287,8 @@ class RecipeDomain:
         return empty if empty is not None else self._resolve(state, agent, action)[0].case
 
     def features(self, state: State, agent: Agent, action: Action | str) -> np.ndarray:
-        """φ_agent(s, a) in `feature_names` order (read-only; copy before writing)."""
-        return self._resolve(state, agent, action)[0].features
+        """φ_agent(s, a) in `feature_names` order (a fresh array the caller may modify)."""
+        return self._resolve(state, agent, action)[0].features.copy()
 
     def legal(self, state: State, agent: Agent, action: Action | str) -> Action:
         """The listed feasible action `action` names; a ValueError lists the legal keys."""
@@ -327,16 +338,16 @@ class RecipeDomain:
         """Every feasible action of `agent` with its case, reward and features."""
         counts = self._counts(state)
         moves = self._robot_moves(state) if agent == "robot" else self._human_moves(state)
-        rows: list[tuple[Action, tuple[str, ...], str, float, int, str | None]] = []
+        rows = []
         for action, instances in moves:
             case, bonus = self._case(state, counts, agent, action, instances[0])
             reward = STEP_COST + self._rewards(agent)[case] + bonus
-            rows.append((action, instances, case, reward, *self._phi_inputs(counts, agent, action)))
-        rows.append((WAIT, (), *self._wait_case(state, counts, agent), 0, None))
+            delta, moved = self._phi_inputs(counts, agent, action)
+            rows.append(_Row(action, instances, case, reward, delta, moved))
+        rows.append(_Row(WAIT, (), *self._wait_case(state, counts, agent), 0, None))
         phi = self._phi_matrix(counts, rows)
         entries = tuple(
-            _Entry(a, inst, case, reward, phi[i])
-            for i, (a, inst, case, reward, _, _) in enumerate(rows)
+            _Entry(r.action, r.instances, r.case, r.reward, phi[i]) for i, r in enumerate(rows)
         )
         by_key: dict[str, tuple[_Entry, str | None]] = {}
         for entry in entries:
@@ -461,20 +472,19 @@ class RecipeDomain:
             return delta, self.spec.class_type[cls]
         return delta, None
 
-    def _phi_matrix(self, counts: _Counts, rows: list[tuple[Any, ...]]) -> np.ndarray:
+    def _phi_matrix(self, counts: _Counts, rows: list[_Row]) -> np.ndarray:
         """φ of every row: ordering (spec-notes "Ordering features") then workspace size."""
         phi = np.zeros((len(rows), len(self.feature_names)))
         pairs, open_types = self.spec.order_pairs, counts.open_types
         n = len(pairs)
         for i, row in enumerate(rows):
-            delta, moved = row[4], row[5]
-            if moved is not None:
+            if row.moved is not None:
                 for j, (x, y) in enumerate(pairs):
-                    if moved == x and y in open_types:
+                    if row.moved == x and y in open_types:
                         phi[i, j] = 1.0
-                    elif moved == y and x in open_types:
+                    elif row.moved == y and x in open_types:
                         phi[i, j] = -1.0
-            size = counts.workspace_size + delta
+            size = counts.workspace_size + row.delta
             for j, k in enumerate(self.spec.thresholds):
                 # appendix: ±1 by post-action size; 0 once at most k targets remain
                 if counts.remaining > k:

@@ -218,11 +218,12 @@ def test_thresholds_at_or_above_the_remaining_targets_are_zero():
     assert got == {"workspace_size_le0": -1, "workspace_size_le1": 1}
 
 
-def test_features_are_read_only_and_shaped():
-    f = DOM.features(DOM.initial_state(1), "robot", "WAIT")
+def test_features_are_shaped_and_callers_cannot_corrupt_them():
+    state = DOM.initial_state(1)
+    f = DOM.features(state, "robot", "PICK ham storage")
     assert f.shape == (10,)
-    with pytest.raises(ValueError):
-        f[0] = 1.0
+    f[:] = 7.0
+    assert DOM.features(state, "robot", "PICK ham storage")[0] == 0.0
 
 
 # --- preference options --------------------------------------------------------------------------
