@@ -8,22 +8,19 @@ page (Post/Redirect/Get, 303). Every participant response carries `Cache-Control
 
 from __future__ import annotations
 
-import logging
 import re
-from collections.abc import Iterator, Mapping
-from typing import Annotated, Any
+from collections.abc import Mapping
+from typing import Any
 
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
-from sqlalchemy import select
-from sqlalchemy.orm import Session
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException
 from starlette.formparsers import MultiPartException
 
-from app.db.models import Study
 from app.study import flow
 from app.web import forms
+from app.web.deps import SessionDep
 from app.web.templating import templates
 
 router = APIRouter(include_in_schema=False, default_response_class=HTMLResponse)
@@ -48,15 +45,6 @@ TEMPLATE_OF_KIND = {
     "comparison": "survey.html",
     "complete": "complete.html",
 }
-
-
-def get_db(request: Request) -> Iterator[Session]:
-    """One SQLAlchemy session per request from the factory `create_app` keeps on app.state."""
-    with request.app.state.sessionmaker() as db:
-        yield db
-
-
-DbDep = Annotated[Session, Depends(get_db)]
 
 
 class FormProblem(Exception):
@@ -92,30 +80,40 @@ async def read_fields(request: Request) -> dict[str, str]:
 
 
 @router.get("/", name="landing")
-def landing(request: Request, db: DbDep) -> Response:
-    """The default study's start page, or the list of studies to start."""
-    default = getattr(request.app.state, "default_study", None)
-    if default:
+def landing(request: Request) -> Response:
+    """The default (or only) study's start page, else the list of studies open now."""
+    studies = open_studies(request)
+    default = getattr(request.app.state.settings, "default_study", None)
+    if default not in studies and len(studies) == 1:
+        default = next(iter(studies))
+    if default in studies:
         return RedirectResponse(_url(request, f"/start/{default}"), status_code=303)
-    studies = db.scalars(select(Study).order_by(Study.id)).all()
-    return _private(templates.TemplateResponse(request, "landing.html", {"studies": studies}))
+    listed = [{"id": k, "title": studies[k].title} for k in sorted(studies)]
+    return _private(templates.TemplateResponse(request, "landing.html", {"studies": listed}))
 
 
 @router.get("/start/{study_id}", name="start")
-def start_form(request: Request, study_id: str, db: DbDep) -> Response:
+def start_form(request: Request, study_id: str) -> Response:
     """A one-button page that starts a session (a GET never creates one: link previews prefetch)."""
-    study = db.get(Study, study_id)
+    study = open_studies(request).get(study_id)
     if study is None:
-        return _error(request, 404, "Study not found", "There is no study at this address.")
+        return _error(request, 404, "Study not found", "There is no open study at this address.")
     recruitment = {k: v for k, v in request.query_params.items() if k in RECRUITMENT_KEYS}
-    post_url = _url(request, f"/start/{study.id}")
-    context = {"study": study, "recruitment": recruitment, "post_url": post_url}
+    context = {"study": study, "recruitment": recruitment,
+               "post_url": _url(request, f"/start/{study_id}")}
     return _private(templates.TemplateResponse(request, "start.html", context))
 
 
+def open_studies(request: Request) -> Mapping[str, Any]:
+    """{study id: config} of the studies this server loaded at start (configs have `.title`)."""
+    return getattr(request.app.state, "studies", None) or {}
+
+
 @router.post("/start/{study_id}")
-async def start(request: Request, study_id: str, db: DbDep) -> Response:
+async def start(request: Request, study_id: str, db: SessionDep) -> Response:
     """Create the session from the start form and send the participant to its first page."""
+    if study_id not in open_studies(request):
+        return _error(request, 404, "Study not found", "There is no open study at this address.")
     try:
         fields = await read_fields(request)
         recruitment, label = parse_start(fields)
@@ -149,7 +147,7 @@ def parse_start(fields: Mapping[str, str]) -> tuple[dict[str, str], str | None]:
 
 
 @router.get("/s/{token}", name="session_page")
-def show(request: Request, token: str, db: DbDep) -> Response:
+def show(request: Request, token: str, db: SessionDep) -> Response:
     """Whatever page the server says the participant is on (refresh and back land here)."""
     if not _TOKEN.fullmatch(token):
         return _unknown_session(request)
@@ -161,7 +159,7 @@ def show(request: Request, token: str, db: DbDep) -> Response:
 
 
 @router.post("/s/{token}")
-async def answer(request: Request, token: str, db: DbDep) -> Response:
+async def answer(request: Request, token: str, db: SessionDep) -> Response:
     """Submit the current page's form; stale or replayed posts go back to the current page."""
     if not _TOKEN.fullmatch(token):
         return _unknown_session(request)
@@ -290,26 +288,3 @@ def _flow_error_page(request: Request, exc: Exception) -> Response:
         return _unknown_session(request)
     message = getattr(exc, "message", None) or str(exc)
     return _error(request, getattr(exc, "status", 400), "Something went wrong", message)
-
-
-# --- logging -------------------------------------------------------------------------------------
-
-_TOKEN_IN_PATH = re.compile(r"(/s/|/sessions/)[A-Za-z0-9_\-]{16,}")
-_BEARER = re.compile(r"(Bearer\s+)[A-Za-z0-9_\-]{16,}")
-
-
-def redact_tokens(text: str) -> str:
-    """`text` with session tokens in paths and bearer headers replaced by ``***``."""
-    return _BEARER.sub(r"\1***", _TOKEN_IN_PATH.sub(r"\1***", text))
-
-
-class RedactTokens(logging.Filter):
-    """A logging filter (e.g. for ``uvicorn.access``) that keeps session tokens out of logs."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        """Redact the message and its string arguments in place; never drops a record."""
-        if isinstance(record.msg, str):
-            record.msg = redact_tokens(record.msg)
-        if isinstance(record.args, tuple):
-            record.args = tuple(redact_tokens(a) if isinstance(a, str) else a for a in record.args)
-        return True

@@ -5,6 +5,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from fastapi import FastAPI
@@ -15,18 +16,21 @@ with warnings.catch_warnings():  # starlette >= 1.x prefers httpx2 (not in pypro
     warnings.simplefilter("ignore", StarletteDeprecationWarning)
     from fastapi.testclient import TestClient
 
-from app.web import pages
+from app.web import deps, pages
 from tests.web.fakeflow import FakeFlow, one_page_each
 
 STATIC = Path(__file__).resolve().parents[2] / "static"
 
 
-def pages_app() -> FastAPI:
-    """Just the participant router and the static files."""
+def pages_app(default_study: str | None = None) -> FastAPI:
+    """Just the participant router and the static files; one open study, ``demo``."""
     app = FastAPI()
     app.include_router(pages.router)
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
-    app.dependency_overrides[pages.get_db] = lambda: None
+    app.dependency_overrides[deps.get_db] = lambda: None
+    app.state.settings = SimpleNamespace(default_study=default_study)
+    app.state.studies = {"demo": SimpleNamespace(title="Demo study"),
+                         "other": SimpleNamespace(title="Other <study>")}
     return app
 
 

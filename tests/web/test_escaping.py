@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import logging
 from urllib.parse import urlencode
 
 from app.study.flow import Page
-from app.web import pages
 from app.web.templating import build_environment
 from tests.web.fakeflow import TOKEN, act
 
@@ -55,13 +53,3 @@ def test_submitted_free_text_comes_back_escaped(client, fake_flow):
     assert response.status_code == 422
     assert "<script>alert" not in response.text and "<img src=x" not in response.text
     assert "&#34;&gt;&lt;img src=x" in response.text
-
-
-def test_tokens_are_redacted_from_log_records():
-    record = logging.LogRecord("uvicorn.access", logging.INFO, __file__, 1,
-                               '%s - "%s %s HTTP/%s" %d', ("client", "GET", f"/s/{TOKEN}/img/3.jpg",
-                                                           "1.1", 200), None)
-    assert pages.RedactTokens().filter(record)
-    assert TOKEN not in record.getMessage() and "/s/***/img/3.jpg" in record.getMessage()
-    assert pages.redact_tokens(f"Authorization: Bearer {TOKEN}") == "Authorization: Bearer ***"
-    assert pages.redact_tokens(f"/api/v1/sessions/{TOKEN}/submit") == "/api/v1/sessions/***/submit"

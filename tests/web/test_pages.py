@@ -264,13 +264,6 @@ def test_multipart_forms_work_but_files_are_refused(client, fake_flow):
 
 
 def test_start_form_carries_recruitment_ids_and_creates_on_post_only(client, fake_flow):
-    from app.web import pages
-
-    class Db:  # start_form looks the study up; nothing else touches the database here
-        def get(self, model, key):
-            return type("S", (), {"id": key, "title": "Demo study"})() if key == "demo" else None
-
-    client.app.dependency_overrides[pages.get_db] = lambda: Db()
     query = "PROLIFIC_PID=5f1a2b3c4d5e6f7a8b9c0d1e&STUDY_ID=st1&SESSION_ID=se1&evil=1"
     page = client.get(f"/start/demo?{query}")
     assert page.status_code == 200 and fake_flow.started == []
@@ -282,6 +275,18 @@ def test_start_form_carries_recruitment_ids_and_creates_on_post_only(client, fak
     assert fake_flow.started == [("demo", form.hidden(), None)]
     assert client.get("/start/nope").status_code == 404
     assert client.post("/start/nope", data={"label": "P1"}).status_code == 404
+    assert "Demo study" in page.text
+
+
+def test_landing_lists_open_studies_or_goes_to_the_default(fake_flow):
+    from tests.web.conftest import pages_app
+
+    with TestClient(pages_app(), follow_redirects=False) as client:
+        html = client.get("/").text
+        assert 'href="/start/demo"' in html and "Other &lt;study&gt;" in html
+    with TestClient(pages_app(default_study="other"), follow_redirects=False) as client:
+        response = client.get("/")
+        assert response.status_code == 303 and response.headers["location"] == "/start/other"
 
 
 def test_start_form_without_recruitment_asks_for_a_label(client, fake_flow):
