@@ -1,0 +1,64 @@
+"""Server settings from the environment / `.env` (prefix ``IMPLIED_``); nothing built at import."""
+
+from __future__ import annotations
+
+import secrets
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+VAR_DIR = REPO_ROOT / "var"
+DEFAULT_DB_URL = f"sqlite:///{VAR_DIR / 'implied.sqlite'}"
+
+
+class Settings(BaseSettings):
+    """Everything `create_app` needs; tests build their own instance instead of using the env."""
+
+    model_config = SettingsConfigDict(env_prefix="IMPLIED_", env_file=".env", extra="ignore")
+
+    database_url: str = DEFAULT_DB_URL
+    studies: list[Path] = Field(
+        default_factory=lambda: [REPO_ROOT / "studies" / "study_a.toml"],
+        description="study config files (TOML) loaded into the DB at start",
+    )
+    default_study: str | None = None
+    secret_key: str | None = None
+    render_pool_size: int = 2
+    render_width: int = 640
+    render_height: int = 480
+    max_body_bytes: int = 64 * 1024
+    update_workers: int = 1
+    update_wait_seconds: float = 5.0  # bound on the wait for a belief update before acting
+    llm_base_url: str | None = None
+    llm_model: str = "gemini-3.0-flash"
+    llm_api_key: str | None = None
+    llm_timeout: float = 30.0
+    public_base_url: str = "http://127.0.0.1:8000"
+    var_dir: Path = VAR_DIR
+
+    def resolved_secret_key(self) -> str:
+        """The configured secret, else one generated once and kept in `var_dir/secret_key`."""
+        if self.secret_key:
+            return self.secret_key
+        self.var_dir.mkdir(parents=True, exist_ok=True)
+        path = self.var_dir / "secret_key"
+        if not path.exists():
+            path.write_text(secrets.token_urlsafe(48))
+            path.chmod(0o600)
+        return path.read_text().strip()
+
+
+def ensure_sqlite_dir(url: str) -> None:
+    """Create the directory of a file-backed SQLite URL so the first connect succeeds."""
+    prefix = "sqlite:///"
+    if url.startswith(prefix) and ":memory:" not in url:
+        Path(url[len(prefix) :].split("?", 1)[0]).parent.mkdir(parents=True, exist_ok=True)
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    """The process's settings, read from the environment on first use."""
+    return Settings()

@@ -1,0 +1,1 @@
+"""The SQL store: declarative base, typed models, engines (SQLite embedded, PostgreSQL deployed)."""

@@ -1,0 +1,155 @@
+"""``create_app(settings)``: the study server assembled from its parts; nothing built at import."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from sqlalchemy import text
+
+from app.config import REPO_ROOT, Settings
+from app.db.engine import make_engine, make_sessionmaker
+from app.study.flow import FlowError
+from app.study.loading import load_studies
+from app.study.updates import UpdateWorker
+from app.web import api, images
+from app.web.middleware import BodyLimitMiddleware, SecurityHeadersMiddleware, TokenRedactor
+
+log = logging.getLogger(__name__)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """A FastAPI app on `settings` (default: the environment); DB must be migrated to head."""
+    settings = settings or Settings()
+    engine = make_engine(settings.database_url)
+    factory = make_sessionmaker(engine)
+    llm = _llm_client(settings)
+    factory.configure(info={"update_wait_seconds": settings.update_wait_seconds, "llm": llm})
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        TokenRedactor.install()
+        with factory() as db:
+            app.state.studies = load_studies(db, settings.studies)
+        app.state.render_pool = _start_render_pool(settings)
+        worker = UpdateWorker(factory, settings.update_workers, llm_factory=lambda: llm)
+        worker.start()
+        app.state.update_worker = worker
+        try:
+            yield
+        finally:
+            worker.stop()
+            if app.state.render_pool is not None:
+                await _close(app.state.render_pool)
+            engine.dispose()
+
+    app = FastAPI(title="implied-study", version="0.1.0", lifespan=lifespan,
+                  docs_url=None, redoc_url=None)  # Swagger UI would load third-party assets
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.sessionmaker = factory
+    app.state.studies = {}
+    app.state.render_pool = None
+    app.add_middleware(SecurityHeadersMiddleware)
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    _add_error_handlers(app)
+    app.include_router(api.router)
+    app.include_router(images.router)
+    app.add_api_route("/healthz", _healthz, methods=["GET"], tags=["ops"])
+    _include_pages(app)
+    return app
+
+
+async def _healthz(request: Request) -> JSONResponse:
+    """``{"status", "db", "render"}``: 200 when all are ok, 503 otherwise."""
+    from starlette.concurrency import run_in_threadpool
+
+    def db_status() -> str:
+        try:
+            with request.app.state.engine.connect() as conn:
+                conn.execute(text("SELECT 1"))
+            return "ok"
+        except Exception as exc:  # the probe reports, never raises
+            return f"error: {type(exc).__name__}"
+
+    body = {"db": await run_in_threadpool(db_status), "render": _render_status()}
+    body = {"status": "ok" if all(v == "ok" for v in body.values()) else "error", **body}
+    return JSONResponse(body, status_code=200 if body["status"] == "ok" else 503)
+
+
+def _render_status() -> str:
+    try:
+        from app.render.probe import render_status
+    except ImportError:
+        return "error: app.render.probe missing"
+    return render_status()
+
+
+def _add_error_handlers(app: FastAPI) -> None:
+    @app.exception_handler(FlowError)
+    async def flow_error(_request: Request, exc: FlowError) -> JSONResponse:
+        return api.flow_error_response(exc)
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid_request(_request: Request, exc: RequestValidationError) -> JSONResponse:
+        problems = [_describe(e) for e in exc.errors()]
+        return JSONResponse({"detail": "; ".join(problems), "errors": problems},
+                            status_code=422)
+
+
+def _describe(error: dict) -> str:
+    """``body.position: Input should be a valid integer (got 'x')``."""
+    where = ".".join(str(p) for p in error.get("loc", ()))
+    got = error.get("input")
+    shown = repr(got)[:60] if not isinstance(got, dict) else "an object"
+    return f"{where}: {error.get('msg', 'invalid')} (got {shown})"
+
+
+def _include_pages(app: FastAPI) -> None:
+    """The participant pages and /static, when those parts of the project exist."""
+    try:
+        from app.web import pages
+    except ImportError as exc:
+        if exc.name != "app.web.pages":
+            raise
+    else:
+        app.include_router(pages.router)
+    static = REPO_ROOT / "static"
+    if static.is_dir():
+        from fastapi.staticfiles import StaticFiles
+
+        app.mount("/static", StaticFiles(directory=Path(static)), name="static")
+
+
+def _start_render_pool(settings: Settings):
+    """A started render pool of the configured size, or None (images render in threads)."""
+    if settings.render_pool_size <= 0:
+        return None
+    try:
+        from app.render.pool import RenderPool
+    except ImportError:
+        log.warning("app.render.pool missing: rendering in request threads")
+        return None
+    pool = RenderPool(settings.render_pool_size)
+    pool.start()
+    return pool
+
+
+async def _close(pool) -> None:
+    result = pool.close()
+    if hasattr(result, "__await__"):
+        await result
+
+
+def _llm_client(settings: Settings):
+    if not settings.llm_base_url:
+        return None
+    from app.learning.llm import LLMClient
+
+    return LLMClient(settings.llm_base_url, settings.llm_model, settings.llm_api_key,
+                     settings.llm_timeout)

@@ -1,0 +1,1 @@
+"""The study server's service layer: configs, assignment, the page flow, learner updates."""

@@ -1,0 +1,99 @@
+"""Balanced assignment of condition order and task order (counterbalancing cells).
+
+A cell counts the sessions that completed plus those active within the reservation window, so a
+participant who abandons frees their cell once the reservation expires (dropouts do not unbalance).
+Ties go to the first cell in the fixed cell order: assignment is deterministic and testable.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime, timedelta
+from itertools import permutations
+from typing import Any
+
+import numpy as np
+from sqlalchemy import func, or_, select
+from sqlalchemy.orm import Session
+
+from app.db.models import Assignment, StudySession, StudyVersion
+from app.study.config import StudyConfig
+
+
+def cells(config: StudyConfig) -> list[tuple[tuple[str, ...], tuple[str, ...]]]:
+    """Every (condition order, task order) the design counterbalances."""
+    names = [c.name for c in config.conditions]
+    if config.design == "between":
+        condition_orders = [(n,) for n in names]
+    else:
+        condition_orders = list(permutations(names))
+    domains = tuple(t.domain for t in config.tasks)
+    task_orders = list(permutations(domains)) if config.counterbalance_tasks else [domains]
+    return [(c, t) for c in condition_orders for t in task_orders]
+
+
+def cell_key(cell: tuple[tuple[str, ...], tuple[str, ...]]) -> str:
+    """A stable text key of a cell, e.g. ``fixed|sandwich,block_sorting``."""
+    return ",".join(cell[0]) + "|" + ",".join(cell[1])
+
+
+def cell_counts(db: Session, study_id: str, reservation: timedelta, now: datetime) -> dict:
+    """Sessions per cell that completed, or are active and seen within the reservation window."""
+    live = or_(
+        StudySession.status == "completed",
+        (StudySession.status == "active") & (StudySession.last_activity >= now - reservation),
+    )
+    rows = db.execute(
+        select(Assignment.cell, func.count())
+        .join(StudySession, StudySession.id == Assignment.session_id)
+        .join(StudyVersion, StudyVersion.id == StudySession.study_version_id)
+        .where(StudyVersion.study_id == study_id, live)
+        .group_by(Assignment.cell)
+    )
+    return {cell: count for cell, count in rows}
+
+
+def choose_cell(config: StudyConfig, counts: dict[str, int]) -> tuple:
+    """The least-filled cell (first in cell order on ties)."""
+    options = cells(config)
+    return min(options, key=lambda c: (counts.get(cell_key(c), 0), options.index(c)))
+
+
+def build_plan(config: StudyConfig, cell: tuple, rng: np.random.Generator) -> list[dict[str, Any]]:
+    """The blocks a participant plays: [practice], then per condition per task its episodes.
+
+    Initial states are drawn without replacement per task; in a within design the same states
+    (recipes) are used under every condition, as the paper's Study B does.
+    """
+    condition_order, task_order = cell
+    tasks = {t.domain: t for t in config.tasks}
+    states = {}
+    for domain in task_order:
+        task = tasks[domain]
+        pool = list(task.initial_states)
+        if task.shuffle_states:
+            pool = [pool[i] for i in rng.permutation(len(pool))]
+        states[domain] = pool[: task.episodes]
+    blocks: list[dict[str, Any]] = []
+    if config.practice is not None:
+        blocks.append(_block(len(blocks), "practice", "fixed", config.practice.domain,
+                             [config.practice.initial_state], practice=True))
+    seen_domains: dict[str, int] = {}
+    for ci, condition in enumerate(condition_order):
+        implication = config.condition(condition).implication
+        for ti, domain in enumerate(task_order):
+            block = _block(len(blocks), condition, implication, domain, states[domain])
+            block["condition_intro"] = config.design == "within" and ti == 0
+            block["condition_number"] = ci + 1
+            block["preference_from"] = seen_domains.get(domain)
+            seen_domains.setdefault(domain, block["index"])
+            blocks.append(block)
+    return blocks
+
+
+def _block(index: int, condition: str, implication: str, domain: str, states: list[str],
+           practice: bool = False) -> dict[str, Any]:
+    return {
+        "index": index, "condition": condition, "implication": implication, "domain": domain,
+        "initial_states": states, "practice": practice, "condition_intro": False,
+        "condition_number": 0, "preference_from": None,
+    }

@@ -1,0 +1,158 @@
+"""A study as data: the TOML file a lab writes, validated by pydantic (``StudyConfig``)."""
+
+from __future__ import annotations
+
+import hashlib
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class FieldSpec(_Strict):
+    """One survey question (demographics, post-study, comparison)."""
+
+    name: str
+    label: str
+    type: Literal["select", "number", "text"]
+    choices: list[str] | None = None
+    required: bool = True
+    min: float | None = None
+    max: float | None = None
+
+    @model_validator(mode="after")
+    def _choices_for_select(self) -> FieldSpec:
+        if (self.type == "select") != bool(self.choices):
+            raise ValueError(f"field {self.name!r}: choices are required exactly for select")
+        return self
+
+
+class ConditionSpec(_Strict):
+    """An experimental condition: which implication model derives the labels of unchosen actions."""
+
+    name: str
+    implication: str
+    intro_title: str = ""
+    intro_text: str = ""
+
+
+class TaskSpec(_Strict):
+    """A task: a domain played for `episodes` episodes from initial states drawn from a pool."""
+
+    domain: str
+    title: str
+    episodes: int = Field(ge=1)
+    initial_states: list[str]  # the pool, drawn without replacement per participant
+    shuffle_states: bool = True
+
+
+class PracticeSpec(_Strict):
+    """Study B's practice task: fixed preference, used to fit β_imp and β_exp (appendix)."""
+
+    domain: str
+    initial_state: str
+    title: str
+    text: str
+    weights: dict[str, float]  # the practice preference by feature name, normalised to unit norm
+    fit_beta: bool = True
+
+
+class LearningSpec(_Strict):
+    """The appendix's preference-learning parameter table (+ the choices spec-notes leave open)."""
+
+    learning_rate: float = 1e-4
+    weight_samples: int = 10
+    max_iteration: int = 1000
+    convergence_threshold: float = 1e-3
+    beta_R: float = 1.0
+    beta_exp: float = 1.0
+    beta_imp: float = 1.0
+    gamma: float = 5.0
+    criterion: str = "step"
+    warm_start: bool = True
+    tau: float = 0.5
+    signal_variance: float = 1.0
+    bias_variance: float = 0.2
+    knn_k: int = 5
+    mc_samples: int | None = None
+    use_explicit: bool = True
+    use_implicit: bool = True
+
+
+class StudyConfig(_Strict):
+    """A whole protocol: pages, conditions, tasks, counterbalancing and learning parameters."""
+
+    id: str = Field(pattern=r"^[a-z0-9_\-]{1,64}$")
+    title: str
+    design: Literal["between", "within"]
+    consent_version: str
+    consent_text: str
+    instructions_title: str
+    instructions_text: str
+    demographics: list[FieldSpec]
+    post_study: list[FieldSpec] = []
+    comparison: list[FieldSpec] = []
+    conditions: list[ConditionSpec] = Field(min_length=1)
+    tasks: list[TaskSpec] = Field(min_length=1)
+    counterbalance_tasks: bool = True
+    label_unchosen: bool = True
+    feedback_optional: bool = False
+    max_steps: int = Field(default=60, ge=1)  # safety cut-off of one episode
+    reservation_minutes: float = 90.0  # an active session counts for balance this long
+    completion_code: str | None = None  # a fixed code (Prolific); None = one per session
+    completion_redirect: str | None = None  # may contain {code}
+    practice: PracticeSpec | None = None
+    learning: LearningSpec = LearningSpec()
+
+    @model_validator(mode="after")
+    def _design_rules(self) -> StudyConfig:
+        names = [c.name for c in self.conditions]
+        if len(set(names)) != len(names):
+            raise ValueError("condition names must be unique")
+        if self.design == "within" and len(self.conditions) < 2:
+            raise ValueError("a within-subjects design needs at least two conditions")
+        for task in self.tasks:
+            if task.episodes > len(task.initial_states):
+                raise ValueError(f"task {task.domain}: more episodes than initial states")
+        return self
+
+    def condition(self, name: str) -> ConditionSpec:
+        """The condition called `name`."""
+        return next(c for c in self.conditions if c.name == name)
+
+
+def parse_study(text: str) -> StudyConfig:
+    """Validate TOML `text` as a StudyConfig (pydantic ValidationError on bad fields)."""
+    return StudyConfig.model_validate(tomllib.loads(text))
+
+
+def load_study_file(path: Path) -> tuple[StudyConfig, str, str]:
+    """(config, source text, sha256 of the text) of the study file at `path`."""
+    text = Path(path).read_text(encoding="utf-8")
+    return parse_study(text), text, hashlib.sha256(text.encode()).hexdigest()
+
+
+def check_domains(config: StudyConfig) -> None:
+    """Fail early when a config names a domain, state or feature the domains do not have."""
+    from app.domains import get_domain
+
+    for task in config.tasks:
+        dom = get_domain(task.domain)
+        unknown = [s for s in task.initial_states if s not in _state_ids(dom)]
+        if unknown:
+            raise ValueError(f"task {task.domain}: unknown initial states {unknown}")
+    if config.practice is not None:
+        dom = get_domain(config.practice.domain)
+        bad = sorted(set(config.practice.weights) - set(dom.feature_names))
+        if bad:
+            valid = ", ".join(dom.feature_names)
+            raise ValueError(f"practice weights: unknown features {bad}; valid: {valid}")
+
+
+def _state_ids(dom: Any) -> set[str]:
+    return {str(s) for s in dom.initial_state_ids}

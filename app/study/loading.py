@@ -1,0 +1,45 @@
+"""Load study files into the DB at start: one StudyVersion per distinct content hash."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.db.models import Study, StudyVersion
+from app.study.config import StudyConfig, check_domains, load_study_file
+
+
+def load_studies(db: Session, paths: Iterable[Path]) -> dict[str, StudyConfig]:
+    """Validate every file, store new versions, return {study id: config}."""
+    loaded = {}
+    try:
+        for path in paths:
+            config, source, digest = load_study_file(Path(path))
+            check_domains(config)
+            store_version(db, config, source, digest)
+            loaded[config.id] = config
+        db.commit()
+    except BaseException:
+        db.rollback()
+        raise
+    return loaded
+
+
+def store_version(db: Session, config: StudyConfig, source: str, digest: str) -> StudyVersion:
+    """The StudyVersion of (study, digest), created when the content is new."""
+    study = db.get(Study, config.id)
+    if study is None:
+        db.add(Study(id=config.id, title=config.title))
+    else:
+        study.title = config.title
+    version = db.scalars(select(StudyVersion).where(
+        StudyVersion.study_id == config.id, StudyVersion.content_hash == digest)).first()
+    if version is None:
+        version = StudyVersion(study_id=config.id, content_hash=digest,
+                               config=config.model_dump(mode="json"), source=source)
+        db.add(version)
+        db.flush()
+    return version

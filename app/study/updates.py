@@ -1,0 +1,235 @@
+"""Learner updates off the request path, exactly once per (session, step).
+
+The feedback submission commits a ``learner_updates`` row (pending) together with the step. Any
+executor (the worker pool, or a request that waited too long) may compute it — the computation is
+deterministic from the block seed — but only the one whose final transaction still finds it not
+done stores derived labels, the before/after snapshots and ``done``. On start, running rows left by
+a killed process go back to pending and are re-run.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from sqlalchemy import event, select, update
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.db.base import utcnow
+from app.db.models import DerivedLabel, LearnerUpdate, Step
+from app.study import beliefs
+
+log = logging.getLogger(__name__)
+MAX_ATTEMPTS = 3
+_ANNOUNCED = "implied_new_updates"
+
+
+def announce(db: Session, update_id: int) -> None:
+    """Mark that this transaction created an update (the worker is woken after commit)."""
+    db.info.setdefault(_ANNOUNCED, []).append(update_id)
+
+
+def run_update(db: Session, update_id: int, llm: Any = None) -> bool:
+    """Compute and store one update; True when this call stored it (False: already done)."""
+    from app.learning.learner import LearnerConfig
+    from app.learning.learner import update as pie_update
+    from app.learning.policy import seed_rng
+
+    try:
+        upd = db.get(LearnerUpdate, update_id, populate_existing=True)
+        if upd is None or upd.status == "done":
+            db.commit()
+            return False
+        step = db.get(Step, upd.step_id)
+        _run_predecessors(db, upd, step, llm)
+        before_row = beliefs.latest_snapshot(db, upd.session_id, upd.block_index, before_n=step.n)
+        before = beliefs.to_belief(before_row)
+        options, refs = beliefs.history(db, upd.session_id, upd.block_index, upto_n=step.n)
+        seed = before_row.seed
+        config = LearnerConfig.from_dict(upd.config)
+        db.execute(update(LearnerUpdate).where(LearnerUpdate.id == update_id)
+                   .values(attempts=LearnerUpdate.attempts + 1, started_at=utcnow()))
+        db.commit()
+    except BaseException:
+        db.rollback()
+        raise
+    started = time.perf_counter()
+    try:
+        result = pie_update(config, options, before, seed_rng(seed, 2, step.n), llm=llm)
+    except Exception as exc:  # a learner bug must not lose the step: record it, retry later
+        log.exception("learner update %s failed", update_id)
+        _record_failure(db, update_id, exc)
+        return False
+    duration_ms = (time.perf_counter() - started) * 1000
+    return _store(db, upd, refs, result, before, seed, duration_ms)
+
+
+def _run_predecessors(db: Session, upd: LearnerUpdate, step: Step, llm: Any) -> None:
+    """Earlier updates of the same block first, so each starts from its predecessor's belief."""
+    earlier = db.scalars(
+        select(LearnerUpdate.id).join(Step, Step.id == LearnerUpdate.step_id)
+        .where(LearnerUpdate.session_id == upd.session_id,
+               LearnerUpdate.block_index == upd.block_index, Step.n < step.n,
+               LearnerUpdate.status.in_(("pending", "running")),
+               LearnerUpdate.attempts < MAX_ATTEMPTS)
+        .order_by(Step.n)).all()
+    for update_id in earlier:
+        run_update(db, update_id, llm)
+
+
+def _store(db: Session, upd: LearnerUpdate, refs: list, result: Any, before: Any, seed: int,
+           duration_ms: float) -> bool:
+    try:
+        claimed = db.execute(
+            update(LearnerUpdate)
+            .where(LearnerUpdate.id == upd.id, LearnerUpdate.status != "done")
+            .values(status="done", finished_at=utcnow(), duration_ms=duration_ms,
+                    info=_jsonable(result.info), error=None)
+        ).rowcount
+        if claimed != 1:
+            db.rollback()
+            return False
+        db.add_all(
+            DerivedLabel(update_id=upd.id, step_id=step_id, model=upd.implication, agent=agent,
+                         action_key=key, accepted=bool(value))
+            for (step_id, agent), labels in zip(refs, result.labels, strict=True)
+            for key, value in sorted(labels.items())
+        )
+        db.add(beliefs.snapshot_row(before, upd.session_id, upd.block_index, "before", seed,
+                                    upd.id))
+        db.add(beliefs.snapshot_row(result.belief, upd.session_id, upd.block_index, "after",
+                                    seed, upd.id))
+        db.commit()
+    except BaseException:
+        db.rollback()
+        raise
+    return True
+
+
+def _record_failure(db: Session, update_id: int, exc: Exception) -> None:
+    try:
+        upd = db.get(LearnerUpdate, update_id, populate_existing=True)
+        if upd.status != "done":
+            upd.error = f"{type(exc).__name__}: {exc}"[:2000]
+            upd.status = "failed" if upd.attempts >= MAX_ATTEMPTS else "pending"
+        db.commit()
+    except BaseException:
+        db.rollback()
+        raise
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def open_updates(db: Session, session_id: int, block: int) -> list[int]:
+    """Ids of the block's updates not yet done (pending or running), oldest first."""
+    return list(db.scalars(
+        select(LearnerUpdate.id).where(
+            LearnerUpdate.session_id == session_id, LearnerUpdate.block_index == block,
+            LearnerUpdate.status.in_(("pending", "running")))
+        .order_by(LearnerUpdate.id)).all())
+
+
+def wait_or_run(db: Session, session_id: int, block: int, wait_seconds: float,
+                llm: Any = None) -> None:
+    """Wait (bounded) for the block's open updates, then run whatever is still open here."""
+    deadline = time.monotonic() + wait_seconds
+    delay = 0.005
+    while True:
+        try:
+            pending = open_updates(db, session_id, block)
+            db.commit()
+        except BaseException:
+            db.rollback()
+            raise
+        if not pending:
+            return
+        if time.monotonic() >= deadline:
+            break
+        time.sleep(delay)
+        delay = min(delay * 2, 0.05)
+    for update_id in pending:
+        run_update(db, update_id, llm)
+
+
+class UpdateWorker:
+    """A small thread pool that runs pending updates; woken after each commit that adds one."""
+
+    def __init__(self, factory: sessionmaker[Session], workers: int = 1,
+                 llm_factory: Callable[[], Any] | None = None, poll_seconds: float = 1.0):
+        self.factory = factory
+        self.workers = max(1, workers)
+        self.llm = llm_factory() if llm_factory else None
+        self.poll_seconds = poll_seconds
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        event.listen(factory, "after_commit", self._after_commit)
+
+    def _after_commit(self, session: Session) -> None:
+        if session.info.pop(_ANNOUNCED, None):
+            self._wake.set()
+
+    def start(self) -> None:
+        """Requeue updates a killed process left running, then start the threads."""
+        with self.factory() as db:
+            db.execute(update(LearnerUpdate).where(LearnerUpdate.status == "running")
+                       .values(status="pending"))
+            db.commit()
+        self._stop.clear()
+        self._wake.set()
+        for i in range(self.workers):
+            thread = threading.Thread(target=self._loop, name=f"learner-update-{i}", daemon=True)
+            thread.start()
+            self._threads.append(thread)
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """Stop the threads after their current update."""
+        self._stop.set()
+        self._wake.set()
+        for thread in self._threads:
+            thread.join(timeout)
+        self._threads.clear()
+        event.remove(self.factory, "after_commit", self._after_commit)
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                worked = self._run_one()
+            except Exception:
+                log.exception("update worker iteration failed")
+                worked = False
+            if not worked:
+                self._wake.wait(self.poll_seconds)
+                self._wake.clear()
+
+    def _run_one(self) -> bool:
+        """Claim the oldest pending update and run it; False when there was none."""
+        with self.factory() as db:
+            candidates = db.scalars(
+                select(LearnerUpdate.id).where(LearnerUpdate.status == "pending")
+                .order_by(LearnerUpdate.id).limit(self.workers)).all()
+            db.commit()
+            for update_id in candidates:
+                claimed = db.execute(
+                    update(LearnerUpdate)
+                    .where(LearnerUpdate.id == update_id, LearnerUpdate.status == "pending")
+                    .values(status="running")).rowcount
+                db.commit()
+                if claimed == 1:
+                    run_update(db, update_id, self.llm)
+                    return True
+        return False

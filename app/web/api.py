@@ -1,0 +1,132 @@
+"""JSON API (``/api/v1``): the participant flow for bots, load tests and a robot bridge.
+
+A session is authorised by its opaque token, in the path or as ``Authorization: Bearer <token>``.
+Stale submissions answer 409 with the current page; refused ones 4xx with what was wrong.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Header, Path
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, ConfigDict, Field
+
+from app.study import flow
+from app.web.deps import SessionDep
+
+router = APIRouter(prefix="/api/v1", tags=["participant"])
+
+TokenPath = Annotated[str, Path(min_length=20, max_length=64, pattern=r"^[A-Za-z0-9_\-]+$")]
+
+
+class PageOut(BaseModel):
+    """A page of the flow: its kind, the position the next POST must carry, its context."""
+
+    kind: str
+    position: int
+    context: dict[str, Any]
+
+
+class StartIn(BaseModel):
+    """Recruitment ids (PROLIFIC_PID, STUDY_ID, SESSION_ID) and/or a generic participant label."""
+
+    model_config = ConfigDict(extra="forbid")
+    recruitment: dict[str, Annotated[str, Field(min_length=1, max_length=200)]] = {}
+    label: Annotated[str, Field(max_length=200)] | None = None
+
+
+class StartOut(BaseModel):
+    """The new session's token (keep it secret) and its first page."""
+
+    token: str
+    page: PageOut
+
+
+class SubmitIn(BaseModel):
+    """One submission: the page it answers (position and kind) and the page's payload."""
+
+    model_config = ConfigDict(extra="forbid")
+    position: int = Field(ge=0, le=1_000_000)
+    kind: str = Field(max_length=32)
+    payload: dict[str, Any] = {}
+
+
+class ErrorOut(BaseModel):
+    """A refused request: what was wrong (``detail``) and, where it applies, lists of keys."""
+
+    detail: str
+    missing: list[str] | None = None
+    unknown: list[str] | None = None
+
+
+class StaleOut(BaseModel):
+    """A stale or replayed submission: nothing changed; this is the current page."""
+
+    detail: str
+    page: PageOut
+
+
+_ERRORS = {404: {"model": ErrorOut}, 422: {"model": ErrorOut}}
+
+
+def page_out(page: flow.Page) -> PageOut:
+    """The API form of a flow page."""
+    return PageOut(kind=page.kind, position=page.position, context=page.context)
+
+
+def flow_error_response(exc: flow.FlowError) -> JSONResponse:
+    """The JSON body of a refused submission."""
+    return JSONResponse({"detail": exc.message, **exc.detail}, status_code=exc.status)
+
+
+def _bearer(authorization: str | None) -> str:
+    if authorization and authorization.lower().startswith("bearer "):
+        return authorization[7:].strip()
+    raise flow.FlowError(401, "missing 'Authorization: Bearer <token>'")
+
+
+@router.post("/studies/{study_id}/sessions", response_model=StartOut, status_code=201,
+             responses=_ERRORS)
+def start(study_id: Annotated[str, Path(max_length=64)], body: StartIn,
+          db: SessionDep) -> StartOut:
+    """Start a session in a study (assignment is balanced over the study's cells)."""
+    token = flow.start_session(db, study_id, body.recruitment, body.label)
+    return StartOut(token=token, page=page_out(flow.current_page(db, token)))
+
+
+@router.get("/sessions/{token}", response_model=PageOut, responses=_ERRORS)
+def get_page(token: TokenPath, db: SessionDep) -> PageOut:
+    """The session's current page."""
+    return page_out(flow.current_page(db, token))
+
+
+@router.post("/sessions/{token}/submit", response_model=PageOut,
+             responses={**_ERRORS, 409: {"model": StaleOut}})
+def submit(token: TokenPath, body: SubmitIn, db: SessionDep) -> PageOut | JSONResponse:
+    """Answer the current page; returns the next one (409 + current page when stale)."""
+    return _submit(db, token, body)
+
+
+@router.get("/session", response_model=PageOut, responses={**_ERRORS, 401: {"model": ErrorOut}})
+def get_page_bearer(db: SessionDep,
+                    authorization: Annotated[str | None, Header()] = None) -> PageOut:
+    """The current page of the session named by the bearer token."""
+    return page_out(flow.current_page(db, _bearer(authorization)))
+
+
+@router.post("/session/submit", response_model=PageOut,
+             responses={**_ERRORS, 401: {"model": ErrorOut}, 409: {"model": StaleOut}})
+def submit_bearer(body: SubmitIn, db: SessionDep,
+                  authorization: Annotated[str | None, Header()] = None) -> PageOut | JSONResponse:
+    """Answer the current page of the bearer token's session."""
+    return _submit(db, _bearer(authorization), body)
+
+
+def _submit(db: Any, token: str, body: SubmitIn) -> PageOut | JSONResponse:
+    try:
+        return page_out(flow.submit(db, token, body.position, body.kind, body.payload))
+    except flow.StaleSubmission as exc:
+        page = page_out(flow.current_page(db, token))
+        return JSONResponse({"detail": f"stale submission: {exc}", "page": page.model_dump()},
+                            status_code=409)

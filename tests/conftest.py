@@ -1,0 +1,125 @@
+"""Shared fixtures: a migrated database on SQLite and PostgreSQL, an app client on it.
+
+``db_url`` is parametrised over ``sqlite`` (a temp file) and ``postgresql`` (a fresh database per
+test module and xdist worker, created on the server named by ``IMPLIED_TEST_POSTGRES_URL`` and
+dropped afterwards; skipped only when that variable is unset).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+with warnings.catch_warnings():  # Starlette 1.x deprecates httpx-based TestClient (only warning)
+    warnings.simplefilter("ignore")
+    from fastapi.testclient import TestClient
+
+SERVER_STUDIES = Path(__file__).parent / "server" / "studies"
+_counter = itertools.count()
+
+
+def _postgres_admin_url() -> str | None:
+    return os.environ.get("IMPLIED_TEST_POSTGRES_URL")
+
+
+def _fresh_postgres_db(admin_url: str, name: str) -> str:
+    from sqlalchemy import create_engine, text
+    from sqlalchemy.engine import make_url
+
+    engine = create_engine(admin_url, isolation_level="AUTOCOMMIT")
+    with engine.connect() as conn:
+        conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+        conn.execute(text(f'CREATE DATABASE "{name}"'))
+    engine.dispose()
+    return make_url(admin_url).set(database=name).render_as_string(hide_password=False)
+
+
+def _drop_postgres_db(admin_url: str, name: str) -> None:
+    from sqlalchemy import create_engine, text
+
+    engine = create_engine(admin_url, isolation_level="AUTOCOMMIT")
+    with engine.connect() as conn:
+        conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+    engine.dispose()
+
+
+def migrate(url: str) -> None:
+    """Upgrade `url` to head with the project's Alembic scripts."""
+    from app.commands.migrate import upgrade
+
+    upgrade(url)
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
+def empty_db_url(request, tmp_path) -> Iterator[str]:
+    """An empty database (not migrated) on each backend."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'implied.sqlite'}"
+        return
+    admin = _postgres_admin_url()
+    if not admin:
+        pytest.skip("IMPLIED_TEST_POSTGRES_URL is not set")
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw")
+    name = f"implied_{worker}_{os.getpid()}_{next(_counter)}"
+    url = _fresh_postgres_db(admin, name)
+    try:
+        yield url
+    finally:
+        _drop_postgres_db(admin, name)
+
+
+@pytest.fixture
+def db_url(empty_db_url: str) -> str:
+    """A database migrated to head, on SQLite and on PostgreSQL."""
+    migrate(empty_db_url)
+    return empty_db_url
+
+
+def available_test_studies() -> list[Path]:
+    """The short test studies whose domains exist (all of them once every domain has landed)."""
+    from app.study.config import check_domains, load_study_file
+
+    found = []
+    for path in sorted(SERVER_STUDIES.glob("*.toml")):
+        try:
+            check_domains(load_study_file(path)[0])
+        except (ImportError, ValueError):
+            continue
+        found.append(path)
+    return found
+
+
+def make_settings(db_url: str, tmp_path: Path, studies: list[Path] | None = None, **overrides):
+    """Settings for a test app: its own DB, the short test studies, no render pool."""
+    from app.config import Settings
+
+    values = dict(
+        database_url=db_url,
+        studies=studies or available_test_studies(),
+        render_pool_size=0, var_dir=tmp_path / "var", secret_key="test-secret",
+        update_wait_seconds=5.0,
+    )
+    values.update(overrides)
+    return Settings(_env_file=None, **values)
+
+
+@pytest.fixture
+def app_settings(db_url, tmp_path):
+    """Settings of the `app_client` app (tests may copy them with overrides)."""
+    return make_settings(db_url, tmp_path)
+
+
+@pytest.fixture
+def app_client(app_settings):
+    """A TestClient on a fresh, migrated DB with the test studies loaded (lifespan running)."""
+    from app.main import create_app
+
+    with TestClient(create_app(app_settings)) as client:
+        yield client
