@@ -131,7 +131,6 @@ class _Counts:
 
     outstanding: Mapping[str, int]  # goal class -> count still missing on the product
     staged: Mapping[str, int]  # goal class -> count in the workspace or the human's hand
-    in_workspace: Mapping[str, int]  # goal class -> count in the workspace
     open_types: frozenset[str]  # broad types with some target still missing on the product
     remaining: int  # targets still missing on the product, in total
     workspace_size: int
@@ -328,7 +327,6 @@ class RecipeDomain:
         return _Counts(
             outstanding=outstanding,
             staged=staged,
-            in_workspace=in_workspace,
             open_types=open_types,
             remaining=sum(outstanding.values()),
             workspace_size=len(state.items(WORKSPACE)),
