@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping
 from typing import Any
+from urllib.parse import urlencode
 
 from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
@@ -86,9 +87,12 @@ def landing(request: Request) -> Response:
     default = getattr(request.app.state.settings, "default_study", None)
     if default not in studies and len(studies) == 1:
         default = next(iter(studies))
+    query = urlencode(recruitment_query(request))
+    suffix = f"?{query}" if query else ""
     if default in studies:
-        return RedirectResponse(_url(request, f"/start/{default}"), status_code=303)
-    listed = [{"id": k, "title": studies[k].title} for k in sorted(studies)]
+        return _private(RedirectResponse(_url(request, f"/start/{default}{suffix}"), 303))
+    listed = [{"title": studies[k].title, "url": _url(request, f"/start/{k}{suffix}")}
+              for k in sorted(studies)]
     return _private(templates.TemplateResponse(request, "landing.html", {"studies": listed}))
 
 
@@ -98,10 +102,14 @@ def start_form(request: Request, study_id: str) -> Response:
     study = open_studies(request).get(study_id)
     if study is None:
         return _error(request, 404, "Study not found", "There is no open study at this address.")
-    recruitment = {k: v for k, v in request.query_params.items() if k in RECRUITMENT_KEYS}
-    context = {"study": study, "recruitment": recruitment,
+    context = {"study": study, "recruitment": recruitment_query(request),
                "post_url": _url(request, f"/start/{study_id}")}
     return _private(templates.TemplateResponse(request, "start.html", context))
+
+
+def recruitment_query(request: Request) -> dict[str, str]:
+    """The recruitment ids (Prolific's) of the query string; anything else is dropped."""
+    return {k: v for k, v in request.query_params.items() if k in RECRUITMENT_KEYS and v}
 
 
 def open_studies(request: Request) -> Mapping[str, Any]:

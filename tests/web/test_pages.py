@@ -287,6 +287,8 @@ def test_landing_lists_open_studies_or_goes_to_the_default(fake_flow):
     with TestClient(pages_app(default_study="other"), follow_redirects=False) as client:
         response = client.get("/")
         assert response.status_code == 303 and response.headers["location"] == "/start/other"
+        response = client.get("/?PROLIFIC_PID=abc&utm=x")
+        assert response.headers["location"] == "/start/other?PROLIFIC_PID=abc"
 
 
 def test_start_form_without_recruitment_asks_for_a_label(client, fake_flow):
