@@ -122,6 +122,39 @@ def test_reward_case_has_the_papers_number(case, which, where, agent, key, numbe
     assert DOM.goal_reward(state, agent, key) == pytest.approx(STEP + number)
 
 
+# Needed items moved towards the pizza while every other type is still missing.
+FORWARD = {
+    "pick_needed_storage": {
+        "cheese_before_meat": -1,
+        "sauce_before_meat": -1,
+        "meat_before_veggie": 1,
+    },
+    "put_needed_workspace": {
+        "cheese_before_meat": -1,
+        "sauce_before_meat": -1,
+        "meat_before_veggie": 1,
+    },
+    "pick_storage_full": {
+        "cheese_before_sauce": 1,
+        "cheese_before_meat": 1,
+        "cheese_before_veggie": 1,
+    },
+    "pick_needed": {"cheese_before_meat": -1, "sauce_before_meat": -1, "meat_before_veggie": 1},
+    "put_needed_product": {
+        "cheese_before_meat": -1,
+        "sauce_before_meat": -1,
+        "meat_before_veggie": 1,
+    },
+}
+
+
+@pytest.mark.parametrize(("case", "which", "where", "agent", "key", "number"), CASES)
+def test_reward_case_ordering_feature_signs(case, which, where, agent, key, number):
+    state = arrange(which, **where)
+    ordering = {k: v for k, v in phi(state, agent, key).items() if "before" in k}
+    assert ordering == FORWARD.get(case, {})
+
+
 def test_cycling_a_target_back_to_the_workspace_is_penalised():
     state = DOM.step(arrange(workspace=["ham"]), "PICK ham workspace", "WAIT")
     assert DOM.goal_case(state, "robot", "PUT ham workspace") == "cycle_workspace"

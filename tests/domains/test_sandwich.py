@@ -131,10 +131,29 @@ def test_reward_case_has_the_papers_number(case, which, where, agent, key, numbe
     assert DOM.goal_reward(state, agent, key) == pytest.approx(STEP + number)
 
 
+# A needed ham moved towards the sandwich while cheese, bread and veggie are still missing.
+MEAT_FORWARD = {"cheese_before_meat": -1, "bread_before_meat": -1, "meat_before_veggie": 1}
+FORWARD = {
+    ("robot", "pick_needed_storage"),
+    ("robot", "put_needed_workspace"),
+    ("human", "pick_needed"),
+    ("human", "put_needed_product"),
+}
+
+
+@pytest.mark.parametrize(("case", "which", "where", "agent", "key", "number"), CASES)
+def test_reward_case_ordering_feature_signs(case, which, where, agent, key, number):
+    state = arrange(which, **where)
+    ordering = {k: v for k, v in phi(state, agent, key).items() if "before" in k}
+    assert ordering == (MEAT_FORWARD if (agent, case) in FORWARD else {})
+
+
 def test_cycling_a_workspace_item_back_is_penalised():
     state = arrange(1, robot_from="workspace", robot_hand=["ham"])
     assert DOM.goal_case(state, "robot", "PUT ham workspace") == "cycle_workspace"
     assert DOM.goal_reward(state, "robot", "PUT ham workspace") == pytest.approx(STEP - 4)
+    ordering = {k: v for k, v in phi(state, "robot", "PUT ham workspace").items() if "before" in k}
+    assert ordering == MEAT_FORWARD  # spec-notes: any put of a needed item into the workspace
 
 
 def test_picking_from_the_workspace_remembers_the_source():
