@@ -15,7 +15,16 @@ from app.domains import get_domain
 from app.domains.base import State
 from app.render.cache import RenderCache, frame_key
 
-__all__ = ["CACHE", "FORMATS", "VERSION", "render_image", "render_jpeg", "render_png"]
+__all__ = [
+    "CACHE",
+    "FORMATS",
+    "VERSION",
+    "encode_frame",
+    "frame_cache_key",
+    "render_image",
+    "render_jpeg",
+    "render_png",
+]
 
 VERSION = "1"  # bump when scenes or the overlay change: it is part of every cache key
 FORMATS = ("png", "jpeg")
@@ -38,23 +47,36 @@ def _encode(image: Any, fmt: str) -> bytes:
     return buffer.getvalue()
 
 
-def render_image(domain_name: str, state: State | Mapping[str, Any], width: int = 640,
-                 height: int = 480, highlight: Sequence[str] = (), fmt: str = "png") -> bytes:
-    """Encoded picture of `state` (`fmt` png or jpeg), from the cache when rendered before."""
+def frame_cache_key(domain_name: str, state: State, width: int, height: int,
+                    highlight: Sequence[str], fmt: str) -> tuple[Any, ...]:
+    """The cache key of a frame: the domain's and the renderer's VERSION are part of it."""
     if fmt not in FORMATS:
         raise ValueError(f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
-    dom = get_domain(domain_name)
-    state = as_state(domain_name, state)
-    key = frame_key(domain_name, f"{dom.VERSION}/{VERSION}", state, width, height, highlight, fmt)
-    cached = CACHE.get(key)
-    if cached is not None:
-        return cached
+    version = f"{get_domain(domain_name).VERSION}/{VERSION}"
+    return frame_key(domain_name, version, state, width, height, highlight, fmt)
+
+
+def encode_frame(domain_name: str, state: State, width: int, height: int,
+                 highlight: Sequence[str], fmt: str) -> bytes:
+    """Render and encode one frame in this thread's GL context, bypassing the cache."""
     from app.render.overlay import draw_overlay
     from app.render.renderer import render_frame, scene_module
 
     frame = render_frame(domain_name, state, width, height)
     image = draw_overlay(frame, scene_module(domain_name), state, highlight)
-    encoded = _encode(image, fmt)
+    return _encode(image, fmt)
+
+
+def render_image(domain_name: str, state: State | Mapping[str, Any], width: int = 640,
+                 height: int = 480, highlight: Sequence[str] = (), fmt: str = "png") -> bytes:
+    """Encoded picture of `state` (`fmt` png or jpeg), from the cache when rendered before."""
+    state = as_state(domain_name, state)
+    highlight = tuple(highlight)
+    key = frame_cache_key(domain_name, state, width, height, highlight, fmt)
+    cached = CACHE.get(key)
+    if cached is not None:
+        return cached
+    encoded = encode_frame(domain_name, state, width, height, highlight, fmt)
     CACHE.put(key, encoded)
     return encoded
 

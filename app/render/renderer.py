@@ -84,7 +84,7 @@ class SceneRenderer:
         self.model = mujoco.MjModel.from_xml_string(scene_xml(self.scene.XML, self.looks))
         self.data = mujoco.MjData(self.model)
         self.mocap = {i: int(self.model.body_mocapid[self.model.body(i).id]) for i in self.looks}
-        _gl_context().make_current()
+        gl_context().make_current()
         self.context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_100.value)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
         self.vscene = mujoco.MjvScene(self.model, maxgeom=10 * self.model.ngeom + 100)
@@ -118,7 +118,9 @@ class SceneRenderer:
                                mujoco.mjtCatBit.mjCAT_ALL.value, self.vscene)
         self.vscene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0  # 2x faster on llvmpipe
         self.vscene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-        _gl_context().make_current()
+        gl_context().make_current()
+        # Several scenes share this GL context: bind this scene's framebuffer every time.
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
         rect = mujoco.MjrRect(0, 0, width, height)
         mujoco.mjr_render(rect, self.vscene, self.context)
         rgb = np.empty((height, width, 3), dtype=np.uint8)
@@ -135,7 +137,7 @@ class SceneRenderer:
         )
 
 
-def _gl_context() -> mujoco.GLContext:
+def gl_context() -> mujoco.GLContext:
     """This thread's GL context, made on first use; logs the GL renderer once per process."""
     context = getattr(_local, "gl", None)
     if context is None:
@@ -171,7 +173,7 @@ def scene_renderer(domain: str) -> SceneRenderer:
     if renderers is None:
         renderers = _local.renderers = {}
     if domain not in renderers:
-        _gl_context()
+        gl_context()
         renderers[domain] = SceneRenderer(domain)
     return renderers[domain]
 

@@ -1,0 +1,127 @@
+"""Rendering off the web server's event loop, in spawned worker processes with one GL context each.
+
+Mesa serialises GL contexts inside one process, so threads do not add throughput; processes do
+(1.9-2.1x with two). Workers are *spawned*, never forked: a forked child would inherit the
+parent's GL and thread state. Encoded frames are cached in the parent, so a hit never crosses a
+process boundary. ``size=0`` renders synchronously in the calling thread (tests, one-user dev).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import multiprocessing
+import os
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from app.domains import DOMAINS
+from app.render import CACHE, as_state, encode_frame, frame_cache_key
+from app.render.cache import RenderCache
+
+log = logging.getLogger(__name__)
+
+
+def _init_worker(domains: Sequence[str]) -> None:
+    """Pick the GL backend, then compile every scene so the first request is not slow."""
+    from app.render.renderer import scene_renderer
+
+    for domain in domains:
+        scene_renderer(domain)
+
+
+def _render_job(domain: str, state: Mapping[str, Any], width: int, height: int,
+                highlight: tuple[str, ...], fmt: str) -> bytes:
+    """One frame, in a worker: the state crosses the process boundary as its dict form."""
+    return encode_frame(domain, as_state(domain, state), width, height, highlight, fmt)
+
+
+def _worker_info() -> dict[str, str]:
+    """The worker's pid and GL backend / renderer, for the log and /healthz."""
+    from app.render.renderer import gl_context, gl_info
+
+    gl_context()
+    return {"pid": str(os.getpid()), **gl_info()}
+
+
+class RenderPool:
+    """`size` spawned render processes behind an async API; started and stopped explicitly."""
+
+    def __init__(self, size: int = 2, cache: RenderCache | None = None,
+                 timeout: float = 30.0, warm: Sequence[str] = DOMAINS) -> None:
+        if size < 0:
+            raise ValueError(f"pool size {size}: expected 0 (in-process) or more workers")
+        self.size = size
+        self.cache = CACHE if cache is None else cache
+        self.timeout = timeout
+        self.warm = tuple(warm)
+        self._executor: ProcessPoolExecutor | None = None
+
+    @property
+    def started(self) -> bool:
+        """True between `start` and `close` (always usable when size is 0)."""
+        return self.size == 0 or self._executor is not None
+
+    def start(self) -> None:
+        """Spawn the workers and wait until one answers; logs its GL renderer."""
+        if self.size == 0 or self._executor is not None:
+            return
+        self._executor = self._spawn()
+        info = self._executor.submit(_worker_info).result(timeout=max(self.timeout, 60.0))
+        log.info("render pool: %d spawned workers, MUJOCO_GL=%s GL_RENDERER=%s", self.size,
+                 info.get("backend"), info.get("renderer"))
+
+    def _spawn(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(max_workers=self.size,
+                                   mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_init_worker, initargs=(self.warm,))
+
+    def close(self) -> None:
+        """Stop the workers (pending frames are cancelled)."""
+        executor, self._executor = self._executor, None
+        if executor is not None:
+            executor.shutdown(wait=True, cancel_futures=True)
+
+    async def render(self, domain: str, state: Mapping[str, Any], width: int = 640,
+                     height: int = 480, highlight: Sequence[str] = (), fmt: str = "jpeg") -> bytes:
+        """The encoded frame of `state` (a ``state_to_dict`` dict), rendered off the loop."""
+        highlight = tuple(highlight)
+        key = frame_cache_key(domain, as_state(domain, state), width, height, highlight, fmt)
+        cached = self.cache.get(key)
+        if cached is not None:
+            return cached
+        args = (domain, dict(state), width, height, highlight, fmt)
+        if self.size == 0:
+            frame = _render_job(*args)
+        else:
+            frame = await self._submit(args)
+        self.cache.put(key, frame)
+        return frame
+
+    async def _submit(self, args: tuple[Any, ...]) -> bytes:
+        """Run one job in a worker; a crashed pool is respawned once and the job retried."""
+        if self._executor is None:
+            raise RuntimeError("RenderPool.render before start() (or after close())")
+        for attempt in (1, 2):
+            executor = self._executor
+            try:
+                future = asyncio.wrap_future(executor.submit(_render_job, *args))
+                return await asyncio.wait_for(future, self.timeout)
+            except BrokenProcessPool:
+                if attempt == 2:
+                    raise
+                if self._executor is executor:  # not yet respawned by a concurrent call
+                    log.warning("render pool: a worker died; respawning %d workers", self.size)
+                    executor.shutdown(wait=False, cancel_futures=True)
+                    self._executor = self._spawn()
+        raise AssertionError("unreachable")
+
+    async def worker_info(self) -> dict[str, str]:
+        """pid and GL details of one worker (of this process when size is 0)."""
+        if self.size == 0:
+            return _worker_info()
+        if self._executor is None:
+            raise RuntimeError("RenderPool.worker_info before start()")
+        return await asyncio.wrap_future(self._executor.submit(_worker_info))

@@ -1,0 +1,42 @@
+"""The frame cache's LRU bounds and the GL probe behind /healthz."""
+
+from __future__ import annotations
+
+from app.domains.base import State
+from app.render.cache import RenderCache, frame_key
+from app.render.probe import check, render_status
+
+
+def key(n: int):
+    return frame_key("d", "1/1", State((("a", (f"x{n}",)),)), 16, 16, (), "png")
+
+
+def test_least_recently_used_frames_are_evicted_first():
+    cache = RenderCache(max_entries=2)
+    cache.put(key(1), b"one")
+    cache.put(key(2), b"two")
+    assert cache.get(key(1)) == b"one"  # 1 is now the most recent
+    cache.put(key(3), b"three")
+    assert cache.get(key(2)) is None and cache.get(key(1)) == b"one" and len(cache) == 2
+
+
+def test_the_byte_bound_is_kept():
+    cache = RenderCache(max_bytes=10)
+    cache.put(key(1), b"123456")
+    cache.put(key(2), b"123456")
+    assert cache.get(key(1)) is None and cache.get(key(2)) == b"123456"
+
+
+def test_the_key_ignores_recipe_and_name_but_not_the_places():
+    a = State((("a", ("x",)), ("b", ())), recipe=(("x", 1),), name="1")
+    b = State((("a", ("x",)), ("b", ())), name="2")
+    c = State((("a", ()), ("b", ("x",))))
+    assert frame_key("d", "v", a, 1, 1, (), "png") == frame_key("d", "v", b, 1, 1, (), "png")
+    assert frame_key("d", "v", a, 1, 1, (), "png") != frame_key("d", "v", c, 1, 1, (), "png")
+
+
+def test_probe_reports_ok_here_and_names_a_bad_backend(monkeypatch):
+    assert render_status() == "ok"  # CI must have a backend (scripts/setup.sh installs it)
+    monkeypatch.setenv("MUJOCO_GL", "nonsense")
+    assert "expected egl, osmesa" in render_status()
+    check("osmesa")  # the fallback is installed too
