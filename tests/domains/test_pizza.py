@@ -283,10 +283,22 @@ ORDERS = {
 }
 
 
+PAPER_WORDS = {
+    "A": "Sauce before cheese before veggie before meat",
+    "B": "Sauce before meat before veggie",
+    "C": "Cheese before meat before sauce and veggie",
+    "D": "Veggie before meat",
+    "E": "Prefer more than two ingredients in the workspace/on-pizza area",
+    "F": "Prefer at most two ingredients in the workspace/on-pizza area",
+}
+
+
 @pytest.mark.parametrize("option", "ABCDEF")
 def test_options_are_unit_norm_with_the_papers_words(option):
-    assert np.linalg.norm(DOM.preference_options[option]) == pytest.approx(1.0)
-    assert DOM.preference_descriptions[option]
+    w = DOM.preference_options[option]
+    assert w.shape == (len(FEATURES),)
+    assert np.linalg.norm(w) == pytest.approx(1.0)
+    assert DOM.preference_descriptions[option] == PAPER_WORDS[option]
 
 
 @pytest.mark.parametrize("option", ORDERS)

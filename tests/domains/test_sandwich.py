@@ -277,10 +277,22 @@ def test_feature_names_are_the_papers_order():
     )
 
 
+PAPER_WORDS = {
+    "A": "Bread before cheese before veggie before meat",
+    "B": "Bread before meat before veggie",
+    "C": "Cheese before meat before bread and veggie",
+    "D": "Veggie before meat",
+    "E": "Prefer more than two ingredients in the workspace",
+    "F": "Prefer at most two ingredients in the workspace",
+}
+
+
 @pytest.mark.parametrize("option", "ABCDEF")
 def test_options_are_unit_norm_with_the_papers_words(option):
-    assert np.linalg.norm(DOM.preference_options[option]) == pytest.approx(1.0)
-    assert DOM.preference_descriptions[option]
+    w = DOM.preference_options[option]
+    assert w.shape == (len(FEATURES),)
+    assert np.linalg.norm(w) == pytest.approx(1.0)
+    assert DOM.preference_descriptions[option] == PAPER_WORDS[option]
 
 
 @pytest.mark.parametrize("option", ORDERS)
