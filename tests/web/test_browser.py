@@ -1,0 +1,104 @@
+"""The pages with JavaScript on (htmx boost, study.js) in chromium, against the fake flow."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from tests.web.conftest import pages_app
+from tests.web.fakeflow import TOKEN, FakeFlow, one_page_each
+
+pytestmark = pytest.mark.browser
+CHROMIUM = "/usr/bin/chromium"
+KINDS = [p.kind for p in one_page_each()]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def served(monkeypatch) -> Iterator[tuple[str, FakeFlow]]:
+    """The pages app on a local port (uvicorn in a thread) with a fresh fake flow."""
+    uvicorn = pytest.importorskip("uvicorn")
+    fake = FakeFlow(one_page_each())
+    monkeypatch.setattr("app.web.pages.flow", fake)
+    port = free_port()
+    config = uvicorn.Config(pages_app(), host="127.0.0.1", port=port, log_level="error",
+                            ws="none", lifespan="off", http="h11")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 10
+    while not server.started and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert server.started, "uvicorn did not start"
+    yield f"http://127.0.0.1:{port}/s/{TOKEN}", fake
+    server.should_exit = True
+    thread.join(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_api = pytest.importorskip("playwright.sync_api")
+    import os
+
+    if not os.path.exists(CHROMIUM):
+        pytest.skip("no chromium")
+    with sync_api.sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        yield b
+        b.close()
+
+
+def test_boosted_forms_refusals_and_back_button(served, browser):
+    url, fake = served
+    fake.index = KINDS.index("preference")
+    page = browser.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(url)
+    assert page.evaluate("typeof htmx") == "object"
+    page.check("input[name=option][value=C]")
+    page.click("button[type=submit]")
+    page.wait_for_selector("input[name=kind][value=action]", state="attached")
+    assert fake.submitted == [(3, "preference", {"option": "C"})]
+
+    page.go_back()  # the server owns the position: back lands on the current page
+    page.wait_for_selector("input[name=kind][value=action]", state="attached")
+    assert len(fake.submitted) == 1
+
+    fake.index = KINDS.index("feedback")
+    page.reload()
+    page.check("input[name=feedback][value=accept]")
+    page.click("text=Mark the rest acceptable >> nth=0")  # study.js: fills robot rows only
+    page.evaluate("document.querySelectorAll('[required]').forEach(e => e.required = false)")
+    page.click("button[type=submit]")
+    page.wait_for_selector("#error")  # the 422 page is swapped in, answers kept
+    assert "Do pick ham workspace" in page.inner_text("#error")
+    checked = page.evaluate("document.querySelectorAll('input[name^=robot_label]:checked').length")
+    assert checked == 3
+    assert len(fake.submitted) == 1 and errors == []
+
+
+def test_double_click_sends_one_answer_with_the_client_time(served, browser):
+    url, fake = served
+    fake.index = KINDS.index("feedback")
+    page = browser.new_page()
+    page.goto(url)
+    page.check("input[name=feedback][value=reject]")
+    for button in page.query_selector_all("text=Mark the rest not acceptable"):
+        button.click()
+    page.dblclick("button[type=submit]")
+    page.wait_for_selector("input[name=kind][value=comparison]", state="attached")
+    page.wait_for_timeout(300)
+    assert len(fake.submitted) == 1
+    payload = fake.submitted[-1][2]
+    assert payload["feedback"] == "reject" and "T" in payload["client_time"]
+    assert set(payload["robot_labels"].values()) == {False}
