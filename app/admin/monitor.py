@@ -1,0 +1,188 @@
+"""What the dashboard shows: studies, the sessions table, cell balance, one session's record."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+from typing import Any
+
+import numpy as np
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from app.db import models as m
+from app.db.admin_models import SessionExclusion
+from app.db.base import utcnow
+
+STALLED_AFTER = timedelta(minutes=5)  # active, nothing submitted for this long
+ABANDONED_AFTER = timedelta(minutes=90)  # = the assignment's default reservation window
+
+
+def _aware(dt: datetime | None) -> datetime | None:
+    return None if dt is None else (dt if dt.tzinfo else dt.replace(tzinfo=UTC))
+
+
+@dataclass(frozen=True)
+class SessionRow:
+    """One line of the sessions table."""
+
+    id: int
+    participant: str
+    label: str | None
+    cell: str
+    conditions: str
+    task_order: str
+    page_kind: str
+    block: int
+    episode: int
+    step: int
+    seconds_idle: float
+    last_activity: datetime | None
+    stalled: bool
+    status: str  # active | completed | abandoned
+    excluded: str | None
+
+
+def studies(db: Session) -> list[dict[str, Any]]:
+    """Every study with its latest config and session counts by status."""
+    out = []
+    for study in db.scalars(select(m.Study).order_by(m.Study.id)):
+        version = db.scalars(select(m.StudyVersion).where(m.StudyVersion.study_id == study.id)
+                             .order_by(m.StudyVersion.id.desc()).limit(1)).first()
+        rows = session_rows(db, study.id)
+        counts: dict[str, int] = defaultdict(int)
+        for r in rows:
+            counts[r.status] += 1
+        out.append({"study": study, "version": version, "counts": dict(counts),
+                    "versions": db.scalar(select(func.count()).select_from(m.StudyVersion)
+                                          .where(m.StudyVersion.study_id == study.id))})
+    return out
+
+
+def session_rows(db: Session, study_id: str, now: datetime | None = None) -> list[SessionRow]:
+    """The sessions table of one study, newest first."""
+    now = now or utcnow()
+    query = (
+        select(m.StudySession, m.Participant, m.Assignment, SessionExclusion)
+        .join(m.StudyVersion, m.StudyVersion.id == m.StudySession.study_version_id)
+        .join(m.Participant, m.Participant.id == m.StudySession.participant_id)
+        .outerjoin(m.Assignment, m.Assignment.session_id == m.StudySession.id)
+        .outerjoin(SessionExclusion, SessionExclusion.session_id == m.StudySession.id)
+        .where(m.StudyVersion.study_id == study_id).order_by(m.StudySession.id.desc())
+    )
+    steps = dict(db.execute(
+        select(m.Episode.session_id, func.max(m.Episode.steps_done))
+        .where(m.Episode.status == "active").group_by(m.Episode.session_id)).all())
+    rows = []
+    for s, p, a, x in db.execute(query):
+        idle = (now - _aware(s.last_activity)).total_seconds()
+        status = s.status
+        if status == "active" and idle > ABANDONED_AFTER.total_seconds():
+            status = "abandoned"
+        rows.append(SessionRow(
+            id=s.id, participant=p.id, label=p.label, cell=a.cell if a else "–",
+            conditions=", ".join(a.conditions) if a else "–",
+            task_order=", ".join(a.task_order) if a else "–", page_kind=s.page_kind,
+            block=s.block_index, episode=s.episode_index, step=int(steps.get(s.id, 0) or 0),
+            seconds_idle=idle, last_activity=_aware(s.last_activity),
+            stalled=status == "active" and idle > STALLED_AFTER.total_seconds(),
+            status=status, excluded=x.reason if x else None,
+        ))
+    return rows
+
+
+def cell_counts(rows: list[SessionRow]) -> dict[str, dict[str, int]]:
+    """Per assignment cell, sessions by status (excluded ones counted apart)."""
+    out: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    for r in rows:
+        out[r.cell]["excluded" if r.excluded else r.status] += 1
+    return {cell: dict(v) for cell, v in sorted(out.items())}
+
+
+def step_history(db: Session, session_id: int) -> list[dict[str, Any]]:
+    """Every step with both actions, the feedback and the participant's labels."""
+    steps = list(db.execute(
+        select(m.Step, m.Episode).join(m.Episode, m.Episode.id == m.Step.episode_id)
+        .where(m.Step.session_id == session_id).order_by(m.Step.id)))
+    ids = [s.id for s, _ in steps]
+    feedback = dict(db.execute(select(m.ExplicitFeedback.step_id, m.ExplicitFeedback.accepted)
+                               .where(m.ExplicitFeedback.step_id.in_(ids))).all())
+    labels: dict[tuple[int, str], list[tuple[str, bool]]] = defaultdict(list)
+    for lab in db.scalars(select(m.UnchosenLabel).where(m.UnchosenLabel.step_id.in_(ids))
+                          .order_by(m.UnchosenLabel.id)):
+        labels[(lab.step_id, lab.agent)].append((lab.action_key, lab.accepted))
+    return [
+        {"step": s, "episode": e, "feedback": feedback.get(s.id),
+         "robot_labels": labels.get((s.id, "robot"), []),
+         "human_labels": labels.get((s.id, "human"), [])}
+        for s, e in steps
+    ]
+
+
+def belief_series(db: Session, session_id: int) -> dict[int, dict[str, Any]]:
+    """Per block: block steps n, estimates after each update, and the true weights."""
+    out: dict[int, dict[str, Any]] = {}
+    for e in db.scalars(select(m.Episode).where(m.Episode.session_id == session_id)
+                        .order_by(m.Episode.id)):
+        out.setdefault(e.block_index, {"domain": e.domain, "w_true": e.true_weights,
+                                       "n": [], "estimates": [], "condition": e.condition})
+    query = (
+        select(m.BeliefSnapshot, m.Step.n)
+        .join(m.LearnerUpdate, m.LearnerUpdate.id == m.BeliefSnapshot.update_id)
+        .join(m.Step, m.Step.id == m.LearnerUpdate.step_id)
+        .where(m.BeliefSnapshot.session_id == session_id, m.BeliefSnapshot.phase == "after")
+        .order_by(m.BeliefSnapshot.block_index, m.Step.n)
+    )
+    for snap, n in db.execute(query):
+        block = out.setdefault(snap.block_index, {"domain": "", "w_true": None, "n": [],
+                                                  "estimates": [], "condition": ""})
+        block["n"].append(int(n))
+        block["estimates"].append(snap.estimate)
+    return out
+
+
+def l2_series(block: dict[str, Any]) -> list[float]:
+    """‖ŵ_n − w_true‖ after each update of a block (the participant's chosen option)."""
+    from app.learning.metrics import l2_error
+
+    if not block.get("w_true"):
+        return []
+    w = np.asarray(block["w_true"], float)
+    return [l2_error(np.asarray(e, float), w) for e in block["estimates"]]
+
+
+F1_MODELS = ("fixed", "implied", "no_prior", "implied_knn")
+
+
+def f1_series(db: Session, session_id: int, block: int, config: Any) -> dict[str, list[float]]:
+    """Per implication model, F1 against the participant's labels after each block step.
+
+    Each model relabels the history up to step n (labels of past steps are revised, as live),
+    and F1 counts every unchosen-action label up to n. Empty when there are no labels (Study B).
+    """
+    from dataclasses import replace
+
+    from app.learning import metrics
+    from app.learning.implication import get_implication
+    from app.study.beliefs import history
+
+    options, _ = history(db, session_id, block)
+    if not any(o.human_labels for o in options):
+        return {}
+    steps = metrics.step_index(options)
+    out: dict[str, list[float]] = {}
+    for model in F1_MODELS:
+        fn, cfg, curve = get_implication(model), replace(config, implication=model), []
+        for n in range(max(steps, default=-1) + 1):
+            sub = [o for o, s in zip(options, steps, strict=True) if s <= n]
+            labels, _ = fn(sub, cfg, np.random.default_rng([session_id, n]))
+            curve.append(metrics.f1_score(labels, metrics.human_labels(sub)))
+        out[model] = curve
+    return out
+
+
+def events(db: Session, session_id: int, limit: int = 500) -> list[m.Event]:
+    """The session's event log, oldest first (capped)."""
+    return list(db.scalars(select(m.Event).where(m.Event.session_id == session_id)
+                           .order_by(m.Event.id).limit(limit)))

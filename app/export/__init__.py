@@ -1,0 +1,1 @@
+"""Study data out: long-format tables, file writers, the data dictionary, and re-import."""

@@ -1,0 +1,131 @@
+"""Re-import an export directory and rebuild evaluation traces from it (no database needed)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.evaluation.traces import Trace
+from app.export.writers import MANIFEST
+
+_BOOL = {"true": True, "false": False}
+
+
+def _cast(value: str) -> Any:
+    """CSV text back to bool / int / float / None where it was one."""
+    if value == "":
+        return None
+    if value in _BOOL:
+        return _BOOL[value]
+    for kind in (int, float):
+        try:
+            return kind(value)
+        except ValueError:
+            pass
+    return value
+
+
+def _read_table(path: Path, fmt: str, json_cols: list[str]) -> list[dict[str, Any]]:
+    if fmt == "jsonl":
+        return [json.loads(line) for line in path.read_text().splitlines() if line]
+    if fmt == "parquet":
+        import pyarrow.parquet as pq
+
+        rows = pq.read_table(path).to_pylist()
+    else:
+        with path.open(newline="") as fh:
+            rows = [{k: _cast(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    for row in rows:
+        for c in json_cols:
+            if isinstance(row.get(c), str):
+                row[c] = json.loads(row[c])
+    return rows
+
+
+def read_export(directory: Path) -> dict[str, list[dict[str, Any]]]:
+    """Every table of an export written by `write_export`, values decoded."""
+    manifest = json.loads((directory / MANIFEST).read_text())
+    fmt = manifest["format"]
+    return {
+        name: _read_table(directory / f"{name}.{fmt}", fmt, manifest["json_columns"].get(name, []))
+        for name in manifest["tables"]
+    }
+
+
+def traces_from_tables(
+    tables: dict[str, list[dict[str, Any]]], include_excluded: bool = False,
+    include_practice: bool = False,
+) -> list[Trace]:
+    """One Trace per (session, block): the recorded steps rebuilt as feedback sets.
+
+    The robot's set carries the explicit feedback (None when none was given), the human's set is
+    always accepted (implicit), and both carry the participant's labels of unchosen actions.
+    Live metrics (the server's belief after each update) go into ``Trace.live``.
+    """
+    from app.domains import get_domain
+    from app.learning.evidence import options_for
+
+    sessions = {s["session_id"]: s for s in tables["sessions"]}
+    feedback = {f["step_id"]: f["accepted"] for f in tables["explicit_feedback"]}
+    labels: dict[tuple[int, str], dict[str, bool]] = defaultdict(dict)
+    for lab in tables["labels"]:
+        labels[(lab["step_id"], lab["agent"])][lab["action_key"]] = bool(lab["accepted"])
+    episodes = {e["episode_id"]: e for e in tables["episodes"]}
+    live = _live(tables)
+    blocks: dict[tuple[int, int], list[tuple[dict, dict]]] = defaultdict(list)
+    for step in sorted(tables["steps"], key=lambda s: (s["session_id"], s["n"])):
+        ep = episodes[step["episode_id"]]
+        if ep["practice"] and not include_practice:
+            continue
+        blocks[(step["session_id"], ep["block_index"])].append((ep, step))
+    per_task: dict[tuple[str, str], int] = defaultdict(int)
+    for (sid, _block), rows in blocks.items():
+        per_task[(str(sessions[sid]["participant_id"]), rows[0][0]["domain"])] += 1
+    traces = []
+    for (sid, block), rows in sorted(blocks.items()):
+        sess = sessions[sid]
+        if sess["excluded"] and not include_excluded:
+            continue
+        ep0 = rows[0][0]
+        dom = get_domain(ep0["domain"])
+        history, steps = [], []
+        for _ep, step in rows:
+            state = dom.state_from_dict(step["state_before"])
+            for agent, chosen, direct in (
+                ("robot", step["robot_action"], feedback.get(step["step_id"])),
+                ("human", step["human_action"], True),
+            ):
+                history.append(options_for(dom, state, agent, step["t"], chosen, direct,
+                                           labels.get((step["step_id"], agent))))
+                steps.append(int(step["n"]))
+        pid = str(sess["participant_id"])
+        if per_task[(pid, ep0["domain"])] > 1:  # Study B: one task under two conditions
+            pid = f"{pid}/b{block}"
+        traces.append(Trace(
+            participant=pid, task=ep0["domain"],
+            w_true=np.asarray(ep0["true_weights"], float), history=tuple(history),
+            steps=tuple(steps), seed=int(ep0["seed"]), condition=ep0["condition"],
+            live={**live.get((sid, block), {}), "session_id": sid, "block_index": block,
+                  "implication": ep0["implication"]},
+        ))
+    return traces
+
+
+def _live(tables: dict[str, list[dict[str, Any]]]) -> dict[tuple[int, int], dict]:
+    """Per (session, block): block step n -> the server's estimate after the update at n."""
+    step_n = {s["step_id"]: s["n"] for s in tables["steps"]}
+    updates = {u["update_id"]: u for u in tables["updates"]}
+    out: dict[tuple[int, int], dict] = defaultdict(lambda: {"estimates": {}, "config": None})
+    for b in tables["belief_snapshots"]:
+        if b["phase"] != "after" or b["update_id"] not in updates:
+            continue
+        u = updates[b["update_id"]]
+        entry = out[(b["session_id"], b["block_index"])]
+        entry["estimates"][int(step_n[u["step_id"]])] = b["estimate"]
+        entry["config"] = u["config"]
+    return dict(out)
