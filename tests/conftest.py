@@ -29,14 +29,15 @@ def _postgres_admin_url() -> str | None:
     return os.environ.get("IMPLIED_TEST_POSTGRES_URL")
 
 
-def _fresh_postgres_db(admin_url: str, name: str) -> str:
+def _fresh_postgres_db(admin_url: str, name: str, template: str | None = None) -> str:
     from sqlalchemy import create_engine, text
     from sqlalchemy.engine import make_url
 
     engine = create_engine(admin_url, isolation_level="AUTOCOMMIT")
     with engine.connect() as conn:
         conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
-        conn.execute(text(f'CREATE DATABASE "{name}"'))
+        clause = f' TEMPLATE "{template}"' if template else ""
+        conn.execute(text(f'CREATE DATABASE "{name}"{clause}'))
     engine.dispose()
     return make_url(admin_url).set(database=name).render_as_string(hide_password=False)
 
@@ -75,11 +76,55 @@ def empty_db_url(request, tmp_path) -> Iterator[str]:
         _drop_postgres_db(admin, name)
 
 
-@pytest.fixture
-def db_url(empty_db_url: str) -> str:
-    """A database migrated to head, on SQLite and on PostgreSQL."""
-    migrate(empty_db_url)
-    return empty_db_url
+@pytest.fixture(scope="session")
+def _migrated_templates(tmp_path_factory) -> Iterator[dict[str, str]]:
+    """One migrated database per backend and worker, copied for each test (fast on both)."""
+    import shutil
+
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw")
+    sqlite_path = tmp_path_factory.mktemp("template") / "template.sqlite"
+    made: dict[str, str] = {"sqlite": str(sqlite_path)}
+    migrate(f"sqlite:///{sqlite_path}")
+    admin = _postgres_admin_url()
+    name = f"implied_template_{worker}_{os.getpid()}"
+    if admin:
+        _fresh_postgres_db(admin, name)
+        migrate(_url_of(admin, name))
+        made["postgresql"] = name
+    try:
+        yield made
+    finally:
+        if admin:
+            _drop_postgres_db(admin, name)
+        shutil.rmtree(sqlite_path.parent, ignore_errors=True)
+
+
+def _url_of(admin_url: str, name: str) -> str:
+    from sqlalchemy.engine import make_url
+
+    return make_url(admin_url).set(database=name).render_as_string(hide_password=False)
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
+def db_url(request, tmp_path, _migrated_templates) -> Iterator[str]:
+    """A database migrated to head, on SQLite and on PostgreSQL (fresh copy per test)."""
+    if request.param == "sqlite":
+        import shutil
+
+        path = tmp_path / "implied.sqlite"
+        shutil.copyfile(_migrated_templates["sqlite"], path)
+        yield f"sqlite:///{path}"
+        return
+    admin = _postgres_admin_url()
+    if not admin:
+        pytest.skip("IMPLIED_TEST_POSTGRES_URL is not set")
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw")
+    name = f"implied_{worker}_{os.getpid()}_{next(_counter)}"
+    url = _fresh_postgres_db(admin, name, template=_migrated_templates["postgresql"])
+    try:
+        yield url
+    finally:
+        _drop_postgres_db(admin, name)
 
 
 def available_test_studies() -> list[Path]:

@@ -124,7 +124,7 @@ def block_steps(db: Session, session_id: int, block: int, upto_n: int | None = N
              .where(Episode.session_id == session_id, Episode.block_index == block))
     if upto_n is not None:
         query = query.where(Step.n <= upto_n)
-    return list(db.execute(query.order_by(Step.n)).tuples().all())
+    return [tuple(row) for row in db.execute(query.order_by(Step.n)).all()]
 
 
 def history(db: Session, session_id: int, block: int, upto_n: int | None = None):

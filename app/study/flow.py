@@ -171,7 +171,8 @@ def _cfg(db: Session, sess: StudySession) -> StudyConfig:
 def _session(db: Session, token: str, lock: bool = False) -> StudySession:
     if not isinstance(token, str) or not 20 <= len(token) <= 64:
         raise FlowError(404, "unknown session")
-    query = select(StudySession).where(StudySession.token == token)
+    query = (select(StudySession).where(StudySession.token == token)
+             .execution_options(populate_existing=True))  # never trust an earlier load
     if lock:
         query = query.with_for_update()
     sess = db.scalars(query).first()
