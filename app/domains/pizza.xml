@@ -6,7 +6,7 @@
   <statistic extent="2" center="0 0 0"/>
   <visual>
     <global offwidth="1280" offheight="960"/>
-    <quality shadowsize="0" offsamples="4"/>
+    <quality shadowsize="0" offsamples="0" numslices="20" numstacks="8" numquads="1"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.45 0.45 0.45" specular="0 0 0"/>
     <map znear="0.01"/>
   </visual>
