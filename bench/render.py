@@ -79,7 +79,8 @@ def per_domain(domain: str, frames: int) -> None:
         hits.append(time.perf_counter() - t)
     print(f"{domain:14s} first {1000 * first:6.0f} ms | uncached+JPEG p50 {ms(total):5.1f} "
           f"p90 {ms(total, 90):5.1f} ms (GL {ms(gl):4.1f}, overlay {ms(overlay):4.1f}, "
-          f"JPEG {ms(jpeg):4.1f}, PNG {ms(png):5.1f}) | cache hit p50 {1e6 * statistics.median(hits):5.1f} µs")
+          f"JPEG {ms(jpeg):4.1f}, PNG {ms(png):5.1f}) | cache hit p50 "
+          f"{1e6 * statistics.median(hits):5.1f} µs")
 
 
 async def pool_throughput(size: int, jobs: list[tuple[str, dict]]) -> float:
@@ -118,7 +119,8 @@ def main() -> None:
     inline = len(jobs) / (time.perf_counter() - t)
     pooled = asyncio.run(pool_throughput(args.pool, jobs))
     print(f"throughput over {len(jobs)} uncached JPEG frames: in-process {inline:5.1f} frames/s, "
-          f"pool of {args.pool} spawned workers {pooled:5.1f} frames/s, ratio {pooled / inline:.2f}x")
+          f"pool of {args.pool} spawned workers {pooled:5.1f} frames/s, "
+          f"ratio {pooled / inline:.2f}x")
 
 
 if __name__ == "__main__":
