@@ -1,0 +1,156 @@
+"""Replay evaluation (sec. 5.1): recorded sessions re-learned with every implication model.
+
+The recorded states, actions and direct evidence stay fixed; each method rebuilds the feedback
+sets of the derived evidence, and PIE re-runs step by step from the same initial belief. At the
+earliest task-completion step across participants (the number of joint steps every participant
+has, `metrics.earliest_completion_step`) we report, mean ± SE over participants: F1 of all derived
+labels so far against the participant's labels, the L2 error of the estimate, and the rollout
+conflict proportion; plus the F1 curve over steps (mean over participants, labels as the method
+held them at that step, revisions included).
+
+A pure function of its inputs and `seed`: participant p starts from `initial_belief` drawn with
+`seed_rng(episode_seed(seed, p, 0), 0)` and step s updates with `seed_rng(that, 2, s)`, for every
+method alike; joblib only spreads participants over processes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from joblib import Parallel, delayed
+
+from app.domains import get_domain
+from app.learning import metrics
+from app.learning.evidence import Options
+from app.learning.learner import LearnerConfig, initial_belief, update
+from app.learning.policy import PURPOSE_INITIAL_BELIEF, PURPOSE_UPDATE, seed_rng
+from app.learning.simulate import Cohort, episode_seed, participant_history
+
+__all__ = ["DEFAULT_METHODS", "replay", "replay_participant"]
+
+DEFAULT_METHODS = ("human", "implied", "fixed", "no_prior", "implied_knn")
+LLM_METHODS = ("llm", "llm_h", "llm_b", "llm_hb")
+
+
+def _llm_context(domain: Any, client: Any, initial_states: Sequence[str]) -> Any:
+    """An LLMContext for one participant (goal text of each of their episodes)."""
+    from app.learning.llm import LLMContext, goal_text
+
+    goals = [goal_text(domain, domain.initial_state(which)) for which in initial_states]
+    return LLMContext(client, domain.NAME, goals, feature_names=tuple(domain.feature_names))
+
+
+def _step_ends(history: Sequence[Options]) -> list[int]:
+    """For each global step s, the history length that includes steps 0..s."""
+    steps = metrics.step_index(history)
+    return [i + 1 for i in range(len(steps)) if i + 1 == len(steps) or steps[i + 1] != steps[i]]
+
+
+def replay_participant(
+    domain_name: str,
+    history: Sequence[Options],
+    w_true: np.ndarray,
+    method: str,
+    config: LearnerConfig,
+    seed: int,
+    eval_step: int,
+    llm: Any = None,
+    initial_states: Sequence[str] = (),
+) -> dict[str, Any]:
+    """One participant under one method: F1 curve to `eval_step` and the metrics at it."""
+    domain = get_domain(domain_name)
+    config = replace(config, implication=method)
+    ends = _step_ends(history)[:eval_step]
+    belief = initial_belief(len(domain.feature_names), seed_rng(seed, PURPOSE_INITIAL_BELIEF),
+                            config.weight_samples)
+    ctx = _llm_context(domain, llm, initial_states) if method in LLM_METHODS else None
+    reference = metrics.human_labels(history)
+    curve: list[float] = []
+    fallbacks = 0
+    for s, end in enumerate(ends):
+        if ctx is not None:
+            ctx.belief = belief.samples  # the belief before this step's update (LLM-B, LLM-HB)
+        result = update(config, history[:end], belief, seed_rng(seed, PURPOSE_UPDATE, s), llm=ctx)
+        belief = result.belief
+        curve.append(metrics.f1_score(result.labels, reference[:end]))
+        fallbacks += len(result.info.get("fallbacks", ()))
+    estimate = belief.estimate
+    return {
+        "f1_curve": curve,
+        "f1": curve[-1] if curve else math.nan,
+        "l2": metrics.l2_error(estimate, w_true),
+        "conflict": metrics.conflict_proportion(domain, estimate, w_true, config.gamma),
+        "estimate": estimate.tolist(),
+        "llm_fallbacks": fallbacks,
+    }
+
+
+def _clean(value: float) -> float | None:
+    """nan -> None so the JSON stays strict."""
+    return None if value is None or math.isnan(value) else float(value)
+
+
+def _summary(rows: list[dict[str, Any]], eval_step: int) -> dict[str, Any]:
+    """Mean ± SE of each metric over participants, and the mean F1 curve."""
+    out: dict[str, Any] = {}
+    for name in ("f1", "l2", "conflict"):
+        mean, se = metrics.mean_se([r[name] for r in rows])
+        out[name] = {"mean": _clean(mean), "se": _clean(se)}
+    curve = []
+    for s in range(eval_step):
+        mean, _ = metrics.mean_se([r["f1_curve"][s] for r in rows])
+        curve.append(_clean(mean))
+    out["f1_curve"] = curve
+    out["per_participant"] = {n: [_clean(r[n]) for r in rows] for n in ("f1", "l2", "conflict")}
+    if any(r["llm_fallbacks"] for r in rows):
+        out["llm_fallbacks"] = sum(r["llm_fallbacks"] for r in rows)
+    return out
+
+
+def replay(
+    cohort: Cohort,
+    methods: Sequence[str] = DEFAULT_METHODS,
+    config: LearnerConfig | None = None,
+    seed: int = 0,
+    n_jobs: int = 1,
+    eval_step: int | None = None,
+    method_configs: Mapping[str, LearnerConfig] | None = None,
+    llm: Any = None,
+) -> dict[str, Any]:
+    """Every method on every participant of `cohort`; JSON-able summary per method.
+
+    `config` is the shared PIE setting (default: the cohort's own); `method_configs` overrides it
+    per method (e.g. GP hyperparameters chosen by cross-validation). `llm` is the LLMClient the
+    LLM methods use. `eval_step` defaults to the earliest task-completion step.
+    """
+    domain = get_domain(cohort.domain)
+    base = config or LearnerConfig.from_dict(cohort.config)
+    overrides = dict(method_configs or {})
+    if any(m in LLM_METHODS for m in methods) and llm is None:
+        raise ValueError("the LLM methods need llm=LLMClient(...)")
+    histories = [participant_history(domain, p) for p in cohort.participants]
+    counts = [metrics.step_count(h) for h in histories]
+    step = metrics.earliest_completion_step(counts) if eval_step is None else int(eval_step)
+    if not 1 <= step <= min(counts):
+        raise ValueError(f"eval_step {step} outside 1..{min(counts)} (the shortest participant)")
+    jobs = [
+        delayed(replay_participant)(
+            cohort.domain, hist, np.asarray(p.w_true), m, overrides.get(m, base),
+            episode_seed(seed, p.participant, 0), step, llm,
+            [e.initial_state for e in p.episodes],
+        )
+        for m in methods
+        for p, hist in zip(cohort.participants, histories, strict=True)
+    ]
+    rows = Parallel(n_jobs=n_jobs)(jobs)
+    n = len(histories)
+    return {
+        "domain": cohort.domain,
+        "participants": n,
+        "eval_step": step,
+        "methods": {m: _summary(rows[i * n:(i + 1) * n], step) for i, m in enumerate(methods)},
+    }
