@@ -1,0 +1,126 @@
+"""Dashboard pages with a real bot session: tables, charts, exclusion, withdrawal, export, audit."""
+
+from __future__ import annotations
+
+import io
+import zipfile
+
+from sqlalchemy import func, select
+
+from app.db import models as m
+from app.db.admin_models import AuditEntry, SessionExclusion
+from tests.admin.conftest import csrf_of, login, run_bot, session_id_of
+
+
+def _audit(client) -> list[AuditEntry]:
+    with client.app.state.sessionmaker() as db:
+        return list(db.scalars(select(AuditEntry).order_by(AuditEntry.id)))
+
+
+def test_pages_show_the_session_and_its_learning(client):
+    record = run_bot(client)
+    sid = session_id_of(client, record.token)
+    login(client)
+    index = client.get("/admin/")
+    assert index.status_code == 200 and "test_a" in index.text
+    study = client.get("/admin/studies/test_a")
+    assert study.status_code == 200 and f"/admin/sessions/{sid}" in study.text
+    assert 'hx-trigger="every 5s"' in study.text and "completed" in study.text
+    assert study.headers["cache-control"] == "no-store"
+    partial = client.get("/admin/studies/test_a/sessions", headers={"HX-Request": "true"})
+    assert partial.status_code == 200 and "<html" not in partial.text
+    page = client.get(f"/admin/sessions/{sid}")
+    assert page.status_code == 200
+    assert f"/s/{record.token}/img/" in page.text  # the current render
+    with client.app.state.sessionmaker() as db:
+        n_steps = db.scalar(select(func.count()).select_from(m.Step)
+                            .where(m.Step.session_id == sid))
+        robot_action = db.scalars(select(m.Step.robot_action)
+                                  .where(m.Step.session_id == sid)).first()
+    assert n_steps > 0 and robot_action in page.text
+    for chart in ("belief", "l2", "f1"):
+        svg = client.get(f"/admin/sessions/{sid}/blocks/0/{chart}.svg")
+        assert svg.status_code == 200 and svg.headers["content-type"].startswith("image/svg")
+        assert svg.text.count("<path") > 3  # lines were drawn
+
+
+def test_exclusion_is_recorded_audited_and_flagged_in_export(client):
+    record = run_bot(client)
+    sid = session_id_of(client, record.token)
+    login(client)
+    token = csrf_of(client)
+    r = client.post(f"/admin/sessions/{sid}/exclude",
+                    data={"reason": "bot", "note": "scripted", "csrf_token": token},
+                    follow_redirects=False)
+    assert r.status_code == 303
+    assert client.post(f"/admin/sessions/{sid}/exclude",
+                       data={"reason": "nonsense", "csrf_token": token}).status_code == 422
+    with client.app.state.sessionmaker() as db:
+        row = db.scalar(select(SessionExclusion).where(SessionExclusion.session_id == sid))
+        assert (row.reason, row.note, row.excluded_by) == ("bot", "scripted", "alice")
+    flagged = client.post("/admin/studies/test_a/export",
+                          data={"format": "jsonl", "csrf_token": token})
+    assert flagged.status_code == 200
+    files = zipfile.ZipFile(io.BytesIO(flagged.content))
+    assert {"sessions.jsonl", "steps.jsonl", "data-dictionary.md", "manifest.json"} <= set(
+        files.namelist())
+    assert '"excluded": true' in files.read("sessions.jsonl").decode()
+    omitted = client.post("/admin/studies/test_a/export",
+                          data={"format": "csv", "exclude_excluded": "true", "csrf_token": token})
+    sessions_csv = zipfile.ZipFile(io.BytesIO(omitted.content)).read("sessions.csv").decode()
+    assert len(sessions_csv.strip().splitlines()) == 1  # header only
+    actions = [(e.action, e.target) for e in _audit(client)]
+    assert ("exclude", f"session:{sid}") in actions
+    assert actions.count(("export", "study:test_a")) == 2
+
+
+def test_withdrawal_deletes_every_row_of_the_session_and_keeps_an_audit_entry(client):
+    keep = session_id_of(client, run_bot(client, seed=1).token)
+    record = run_bot(client, seed=2)
+    sid = session_id_of(client, record.token)
+    login(client, "eve")  # experimenters may not delete
+    r = client.post(f"/admin/sessions/{sid}/withdraw",
+                    data={"confirm": "WITHDRAW", "csrf_token": csrf_of(client)})
+    assert r.status_code == 403
+    client.cookies.clear()
+    login(client)
+    token = csrf_of(client)
+    assert client.post(f"/admin/sessions/{sid}/withdraw",
+                       data={"confirm": "no", "csrf_token": token}).status_code == 422
+    with client.app.state.sessionmaker() as db:
+        participant = db.get(m.StudySession, sid).participant_id
+    r = client.post(f"/admin/sessions/{sid}/withdraw",
+                    data={"confirm": "WITHDRAW", "csrf_token": token}, follow_redirects=False)
+    assert r.status_code == 303
+    with client.app.state.sessionmaker() as db:
+        for model in (m.Step, m.Episode, m.BeliefSnapshot, m.LearnerUpdate, m.Event,
+                      m.Demographic, m.SurveyAnswer, m.Consent, m.Assignment):
+            left = db.scalar(select(func.count()).select_from(model)
+                             .where(model.session_id == sid))
+            assert left == 0, model.__tablename__
+            kept = db.scalar(select(func.count()).select_from(model)
+                             .where(model.session_id == keep))
+            assert model in (m.SurveyAnswer,) or kept > 0, model.__tablename__
+        assert db.get(m.StudySession, sid) is None and db.get(m.Participant, participant) is None
+        assert db.scalar(select(func.count()).select_from(m.RecruitmentId)
+                         .where(m.RecruitmentId.participant_id == participant)) == 0
+        for model in (m.UnchosenLabel, m.ExplicitFeedback, m.DerivedLabel):
+            orphans = db.scalar(select(func.count()).select_from(model)
+                                .where(model.step_id.not_in(select(m.Step.id))))
+            assert orphans == 0, model.__tablename__
+    entry = [e for e in _audit(client) if e.action == "withdraw"][-1]
+    assert entry.target == f"session:{sid}" and entry.detail["participant"] == participant
+    assert entry.detail["deleted"]["steps"] > 0
+    assert client.get(f"/api/v1/sessions/{record.token}").status_code == 404
+
+
+def test_audit_log_view_and_export_record_each_action(client):
+    login(client)
+    token = csrf_of(client)
+    view = client.get("/admin/audit")
+    assert view.status_code == 200 and "login" in view.text
+    csv_text = client.post("/admin/audit/export", data={"csrf_token": token}).text
+    assert csv_text.splitlines()[0].startswith("id,at,actor,role,action")
+    assert ",login," in csv_text and ",audit_export," in csv_text
+    client.post("/admin/logout", data={"csrf_token": token})
+    assert [e.action for e in _audit(client)] == ["login", "audit_export", "logout"]
