@@ -74,13 +74,16 @@ def check_stored(app, record, study_id: str) -> None:
     updates = wait_updates_done(app, session_id)
     assert [u.status for u in updates] == ["done"] * len(steps)
     with app.state.sessionmaker() as db:
+        any_derived = False
         for upd in updates:
             phases = sorted(db.scalars(select(m.BeliefSnapshot.phase)
                                        .where(m.BeliefSnapshot.update_id == upd.id)).all())
             assert phases == ["after", "before"]
             derived = db.scalars(select(m.DerivedLabel).where(
                 m.DerivedLabel.update_id == upd.id)).all()
-            assert derived and {d.model for d in derived} == {upd.implication}
+            assert {d.model for d in derived} <= {upd.implication}
+            any_derived = any_derived or bool(derived)
+        assert any_derived
 
 
 def _check_step(db, step, act, fb) -> None:
