@@ -53,7 +53,7 @@
       <geom name="pizza_board" type="cylinder" size="0.16 0.006" pos="0 0 0.006"
             rgba="0.62 0.42 0.24 1"/>
       <geom name="pizza_dough" type="cylinder" size="0.145 0.006" pos="0 0 0.018"
-            rgba="0.96 0.84 0.6 1"/>
+            rgba="0.90 0.74 0.52 1"/>
       <geom name="pizza_crust" type="cylinder" size="0.15 0.004" pos="0 0 0.016"
             rgba="0.85 0.62 0.33 1"/>
       <site name="pizza_base" pos="0 0 0.024" size="0.005" group="5"/>

@@ -34,8 +34,8 @@ PLACE_LABELS = {
 
 # kind -> (geom type, half-extent, rgba, label); the order is the storage shelf's, row by row.
 _KINDS: dict[str, KindLook] = {
-    "sauce": ("cylinder", (0.034, 0.034, 0.014), (0.80, 0.10, 0.05, 1.0), "sauce"),
-    "cheese": ("box", (0.032, 0.032, 0.008), (1.00, 0.92, 0.50, 1.0), "cheese"),
+    "sauce": ("cylinder", (0.036, 0.036, 0.005), (0.80, 0.10, 0.05, 1.0), "sauce"),
+    "cheese": ("box", (0.032, 0.032, 0.006), (1.00, 0.93, 0.22, 1.0), "cheese"),
     "ham": ("box", (0.03, 0.03, 0.004), (0.96, 0.62, 0.68, 1.0), "ham"),
     "pepperoni": ("cylinder", (0.028, 0.028, 0.004), (0.70, 0.12, 0.10, 1.0), "pepperoni"),
     "sausage": ("ellipsoid", (0.036, 0.015, 0.012), (0.52, 0.30, 0.16, 1.0), "sausage"),
@@ -43,7 +43,7 @@ _KINDS: dict[str, KindLook] = {
     "greenpepper": ("box", (0.036, 0.01, 0.005), (0.35, 0.85, 0.20, 1.0), "green pepper"),
     "blackolive": ("cylinder", (0.016, 0.016, 0.007), (0.08, 0.08, 0.08, 1.0), "black olive"),
     "mushroom": ("ellipsoid", (0.026, 0.026, 0.012), (0.86, 0.79, 0.66, 1.0), "mushroom"),
-    "pineapple": ("cylinder", (0.021, 0.021, 0.01), (0.98, 0.72, 0.05, 1.0), "pineapple"),
+    "pineapple": ("cylinder", (0.021, 0.021, 0.01), (0.96, 0.58, 0.02, 1.0), "pineapple"),
 }
 _UNKNOWN: KindLook = ("box", (0.03, 0.03, 0.01), (0.6, 0.6, 0.6, 1.0), "")
 
