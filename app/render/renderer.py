@@ -8,6 +8,7 @@ threads, for throughput (app/render/pool.py).
 
 from __future__ import annotations
 
+import atexit
 import logging
 import threading
 from dataclasses import dataclass
@@ -145,7 +146,22 @@ def gl_context() -> mujoco.GLContext:
         context.make_current()
         _local.gl = context
         _log_gl_renderer()
+        if threading.current_thread() is threading.main_thread():
+            atexit.register(close_thread)  # before PyOpenGL is torn down at exit
     return context
+
+
+def close_thread() -> None:
+    """Free this thread's scenes and GL context (idempotent; the next render makes new ones)."""
+    context = getattr(_local, "gl", None)
+    renderers = getattr(_local, "renderers", {})
+    _local.gl, _local.renderers = None, {}
+    if context is None:
+        return
+    context.make_current()
+    for renderer in renderers.values():
+        renderer.context.free()
+    context.free()
 
 
 def _log_gl_renderer() -> None:

@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import io
+import os
+
+import numpy as np
+from PIL import Image
+
 from app.domains.base import State
 from app.render.cache import RenderCache, frame_key
 from app.render.probe import check, render_status
@@ -40,3 +46,40 @@ def test_probe_reports_ok_here_and_names_a_bad_backend(monkeypatch):
     monkeypatch.setenv("MUJOCO_GL", "nonsense")
     assert "expected egl, osmesa" in render_status()
     check("osmesa")  # the fallback is installed too
+
+
+def test_without_egl_the_probe_falls_back_to_osmesa(monkeypatch):
+    import app.render.probe as probe
+
+    real = probe.check
+
+    def no_egl(backend: str) -> None:
+        if backend == "egl":
+            raise OSError("egl: no EGL device found")
+        real(backend)
+
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.setattr(probe, "check", no_egl)
+    assert probe.usable_backend() == "osmesa"
+
+
+def test_osmesa_renders_the_same_picture_in_a_fresh_process(gl):
+    import subprocess
+    import sys
+
+    from app.domains import get_domain
+    from app.render import encode_frame
+
+    code = ("import sys; from app.domains import get_domain; from app.render import render_png; "
+            "d = get_domain('block_sorting'); "
+            "sys.stdout.buffer.write(render_png('block_sorting', d.initial_state('3'), 96, 72))")
+    env = {**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, timeout=120)
+    assert done.returncode == 0, done.stderr.decode()[-2000:]
+    state = get_domain("block_sorting").initial_state("3")
+    egl = encode_frame("block_sorting", state, 96, 72, (), "png")
+    assert done.stdout[:8] == b"\x89PNG\r\n\x1a\n"
+    here = np.asarray(Image.open(io.BytesIO(egl)).convert("RGB"), dtype=float)
+    there = np.asarray(Image.open(io.BytesIO(done.stdout)).convert("RGB"), dtype=float)
+    # Both are Mesa's llvmpipe here; a GPU EGL driver may differ by a few levels, not more.
+    assert there.shape == here.shape and np.abs(there - here).mean() < 4
