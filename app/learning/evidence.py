@@ -7,6 +7,7 @@ is derived evidence (e = derived) whose label an implication model decides.
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -68,6 +69,13 @@ class Options:
     def chosen_key(self) -> str:
         """The key of the action the collaborator took."""
         return self.keys[self.chosen]
+
+    @functools.cached_property
+    def z(self) -> np.ndarray:
+        """z(o) = [R_goal_c(s, a), φ_c(s, a)] of every feasible action (sec. 4), (n, d + 1)."""
+        z = np.column_stack([self.r_goal, self.phi])
+        z.setflags(write=False)
+        return z
 
     @property
     def unchosen(self) -> tuple[str, ...]:

@@ -109,7 +109,7 @@ class LinearGPClassifier:
     def latent_mean_and_variance(self, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean and variance of the Laplace posterior of f at `Z` (GPML Alg. 3.2, lines 4-6)."""
         X = self._design(Z)
-        return X @ self.theta_, np.einsum("ij,jk,ik->i", X, self.covariance_, X)
+        return X @ self.theta_, ((X @ self.covariance_) * X).sum(axis=1)
 
     def probability_moments(self, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """μ(o) and v(o): mean and variance of σ(f) at `Z` (v ≤ 1/4, so λ = 1 − 4v ∈ [0, 1])."""

@@ -89,7 +89,7 @@ def human(history, config, rng, llm=None):  # noqa: ANN001, ARG001 - shared sign
 
 def observation_features(o: Options) -> np.ndarray:
     """z(o) = [R_goal_c(s, a), φ_c(s, a)] for every feasible action of `o` (sec. 4), (n, d + 1)."""
-    return np.column_stack([o.r_goal, o.phi])
+    return o.z
 
 
 def direct_evidence(history: Sequence[Options]) -> tuple[np.ndarray, np.ndarray]:
@@ -113,20 +113,27 @@ Moments = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 def _relabel(
     history: Sequence[Options], moments: Moments, tau: float, use_prior: bool
 ) -> Labels:
-    """Label every unchosen action of the whole history from P of Eq. 4 (> τ means accepted)."""
+    """Label every unchosen action of the whole history from P of Eq. 4 (> τ means accepted).
+
+    All unchosen observations are scored in one call of `moments`, then split per set.
+    """
+    rows = [(o, [i for i in range(len(o.keys)) if i != o.chosen]) for o in history]
+    rows = [(o, others if o.direct is not None else []) for o, others in rows]
+    sizes = [len(others) for _, others in rows]
+    if sum(sizes) == 0:
+        return [{} for _ in history]
+    Z = np.vstack([observation_features(o)[others] for o, others in rows if others])
+    # P_Fixed = I(y' ≠ +) for a ≠ a' (sec. 4)
+    p_fixed = np.repeat([0.0 if o.direct else 1.0 for o, _ in rows], sizes)
+    mu, v = moments(Z)
+    p = mixture(p_fixed, mu, v) if use_prior else mu
+    accepted = (p > tau).tolist()
     labels: Labels = []
-    for o in history:
-        if o.direct is None:
-            labels.append({})
-            continue
-        others = [i for i in range(len(o.keys)) if i != o.chosen]
-        if not others:
-            labels.append({})
-            continue
-        mu, v = moments(observation_features(o)[others])
-        p_fixed = np.full(len(others), 0.0 if o.direct else 1.0)  # P_Fixed = I(y' ≠ +) for a ≠ a'
-        p = mixture(p_fixed, mu, v) if use_prior else mu
-        labels.append({o.keys[i]: bool(pi > tau) for i, pi in zip(others, p, strict=True)})
+    start = 0
+    for (o, others), n in zip(rows, sizes, strict=True):
+        chunk = accepted[start : start + n]
+        labels.append({o.keys[i]: a for i, a in zip(others, chunk, strict=True)})
+        start += n
     return labels
 
 

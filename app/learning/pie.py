@@ -8,6 +8,7 @@ padded (N, A) arrays so the log-likelihood and gradient of all k samples are two
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -38,6 +39,17 @@ class FeedbackArrays:
     valid: np.ndarray  # (N, A) bool: a ∈ f⁺ ∪ f⁻ (not padding)
     beta: np.ndarray  # (N,) β_m of each set's modality
     gamma: float
+
+    @functools.cached_property
+    def scaled_phi(self) -> np.ndarray:
+        """β_m γ φ flattened to (N·A, d): the linear map from w to the exponents of Eq. 1."""
+        n, width, d = self.phi.shape
+        return (self.beta[:, None, None] * self.gamma * self.phi).reshape(n * width, d)
+
+    @functools.cached_property
+    def scaled_goal(self) -> np.ndarray:
+        """β_m R_goal, (N, A)."""
+        return self.beta[:, None] * self.r_goal
 
     @property
     def n_sets(self) -> int:
@@ -101,31 +113,52 @@ def pack(
     return FeedbackArrays(r_goal, phi, accepted, valid, beta, float(gamma))
 
 
-def _masked_softmax(u: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Softmax over axis 1 restricted to `mask`, and its log-normaliser; u is (N, A, k)."""
-    shifted = np.where(mask[:, :, None], u, -np.inf)
-    top = shifted.max(axis=1, keepdims=True)
-    e = np.exp(shifted - top)
-    total = e.sum(axis=1, keepdims=True)
-    return e / total, (np.log(total) + top)[:, 0, :]
+_CHUNK = 256  # feedback sets per block: keeps the (block, A, k) temporaries in cache
+
+
+def _log_partitions(
+    u: np.ndarray, valid: np.ndarray, accepted: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """Softmax weights over f⁺ and over f⁺ ∪ f⁻ and both log-normalisers; u is (N, A, k).
+
+    One exponential serves both sums (f⁺ ⊂ f⁺ ∪ f⁻); rows whose f⁺ sum underflows are redone
+    with their own shift.
+    """
+    valid, accepted = valid[:, :, None], accepted[:, :, None]
+    top = np.where(valid, u, -np.inf).max(axis=1, keepdims=True)
+    e = np.exp(np.minimum(u - top, 0.0)) * valid
+    e_acc = e * accepted
+    total, total_acc = e.sum(axis=1, keepdims=True), e_acc.sum(axis=1, keepdims=True)
+    shift = top
+    rows = np.flatnonzero((total_acc[:, 0, :] < 1e-250).any(axis=1))
+    if rows.size:
+        shift = top.copy()
+        shift[rows] = np.where(accepted[rows], u[rows], -np.inf).max(axis=1, keepdims=True)
+        e_acc[rows] = np.exp(np.minimum(u[rows] - shift[rows], 0.0)) * accepted[rows]
+        total_acc[rows] = e_acc[rows].sum(axis=1, keepdims=True)
+    lse_all = (np.log(total) + top)[:, 0, :]
+    lse_acc = (np.log(total_acc) + shift)[:, 0, :]
+    return e_acc / total_acc, lse_acc, e / total, lse_all
 
 
 def value_and_gradient(arrays: FeedbackArrays, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """log L(w) of Eq. 1 and its gradient for each row of `w` (k, d): shapes (k,), (k, d)."""
     w = np.atleast_2d(np.asarray(w, float))
     k = w.shape[0]
-    if arrays.n_sets == 0:
-        return np.zeros(k), np.zeros_like(w)
-    n, width, d = arrays.phi.shape
-    scaled_phi = (arrays.beta[:, None, None] * arrays.gamma * arrays.phi).reshape(n * width, d)
-    # u[n, a, j] = β_m (R_goal + γ w_j·φ), Eq. 1's exponent
-    u = (arrays.beta[:, None] * arrays.r_goal)[:, :, None] + (scaled_phi @ w.T).reshape(n, width, k)
-    p_acc, lse_acc = _masked_softmax(u, arrays.accepted)
-    p_all, lse_all = _masked_softmax(u, arrays.valid)
-    value = (lse_acc - lse_all).sum(axis=0)
-    # ∂/∂w log P(f⁺|w) = β_m γ (E_{f⁺}[φ] − E_{f⁺∪f⁻}[φ]) under the Boltzmann weights
-    coef = (p_acc - p_all).reshape(n * width, k)
-    return value, (scaled_phi.T @ coef).T
+    value, grad = np.zeros(k), np.zeros_like(w)
+    n, width, _ = arrays.phi.shape
+    for lo in range(0, n, _CHUNK):
+        hi = min(lo + _CHUNK, n)
+        scaled_phi = arrays.scaled_phi[lo * width : hi * width]
+        # u[n, a, j] = β_m (R_goal + γ w_j·φ), Eq. 1's exponent
+        u = arrays.scaled_goal[lo:hi, :, None] + (scaled_phi @ w.T).reshape(hi - lo, width, k)
+        p_acc, lse_acc, p_all, lse_all = _log_partitions(
+            u, arrays.valid[lo:hi], arrays.accepted[lo:hi]
+        )
+        value += (lse_acc - lse_all).sum(axis=0)
+        # ∂/∂w log P(f⁺|w) = β_m γ (E_{f⁺}[φ] − E_{f⁺∪f⁻}[φ]) under the Boltzmann weights
+        grad += (scaled_phi.T @ (p_acc - p_all).reshape(-1, k)).T
+    return value, grad
 
 
 def log_likelihood(arrays: FeedbackArrays, w: np.ndarray) -> np.ndarray:

@@ -100,3 +100,15 @@ def test_refine_step_threshold_stops_early_and_zero_iterations_keeps_start() -> 
 def test_unknown_criterion() -> None:
     with pytest.raises(ValueError, match="valid: step, loglik, grad"):
         pie.refine(pie.pack([], [], 1.0, 1.0, 1.0, dim=2), np.ones((1, 2)), 0.1, 1, 0.1, "x")
+
+
+def test_accepted_set_far_below_the_maximum_does_not_underflow() -> None:
+    o = make_options([0.0, 800.0, 799.0], [[0.0], [0.0], [0.0]], chosen=0, direct=True)
+    other = make_options([0.0, 1.0], [[1.0], [0.0]], chosen=0, direct=True, t=1)
+    history = [o, other]
+    arrays = pie.pack(history, fixed_labels(history), 1.0, 1.0, 1.0)
+    value, grad = pie.value_and_gradient(arrays, np.array([[1.0]]))
+    # set 1: 0 − lse(0, 800, 799); set 2: u = [1, 1], log ½
+    expected = -800.0 - np.log1p(np.exp(-1.0)) - np.log(2.0)
+    assert value[0] == pytest.approx(expected, abs=1e-9)
+    assert np.isfinite(grad).all()
