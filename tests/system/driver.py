@@ -175,6 +175,41 @@ def run_participants(base_url: str, study_id: str, n: int, seed: int, recorder: 
     return [ledger for ledger in ledgers if ledger is not None]
 
 
+def run_during(base_url: str, study_id: str, n: int, seed: int, recorder: Recorder,
+               meanwhile: Callable[[], None], **kwargs) -> list[Ledger]:
+    """`n` threads run whole sessions back to back while `meanwhile()` runs in this thread;
+    then each finishes the session it is in."""
+    stop = threading.Event()
+    ledgers: list[Ledger] = []
+    errors: list[BaseException] = []
+    lock = threading.Lock()
+
+    def one(i: int) -> None:
+        k = 0
+        try:
+            while not stop.is_set():
+                ledger = Participant(base_url, study_id, seed * 100_000 + i * 1000 + k, recorder,
+                                     **kwargs).run()
+                with lock:
+                    ledgers.append(ledger)
+                k += 1
+        except BaseException as exc:  # collected and re-raised in the caller's thread
+            errors.append(exc)
+
+    threads = [threading.Thread(target=one, args=(i,), daemon=True) for i in range(n)]
+    for thread in threads:
+        thread.start()
+    try:
+        meanwhile()
+    finally:
+        stop.set()
+    for thread in threads:
+        thread.join()
+    if errors:
+        raise errors[0]
+    return ledgers
+
+
 def percentile(values: list[float], q: float) -> float:
     """The q-th percentile (0-100) of `values`, in milliseconds."""
     return float(np.percentile(np.asarray(values) * 1000, q)) if values else float("nan")
