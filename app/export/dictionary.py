@@ -27,6 +27,25 @@ def is_json(col: Col) -> bool:
     return col.kind == "json" or (col.source is not None and column_type(col).startswith("JSON"))
 
 
+def column_kind(col: Col) -> str:
+    """int | float | bool | str | json: how a flat-file reader restores the value."""
+    if is_json(col):
+        return "json"
+    if col.source is None:
+        return col.kind or "str"
+    table, name = col.source.split(".")
+    try:
+        python = Base.metadata.tables[table].c[name].type.python_type
+    except NotImplementedError:
+        return "str"
+    return {int: "int", float: "float", bool: "bool"}.get(python, "str")
+
+
+def column_kinds() -> dict[str, dict[str, str]]:
+    """Per table, per column, its `column_kind`."""
+    return {name: {c.name: column_kind(c) for c in cols} for name, (cols, _, _) in TABLES.items()}
+
+
 def json_columns() -> dict[str, list[str]]:
     """Per table, the columns holding JSON values (the reader decodes them)."""
     return {name: [c.name for c in cols if is_json(c)] for name, (cols, _, _) in TABLES.items()}

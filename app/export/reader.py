@@ -16,21 +16,21 @@ from app.export.writers import MANIFEST
 _BOOL = {"true": True, "false": False}
 
 
-def _cast(value: str) -> Any:
-    """CSV text back to bool / int / float / None where it was one."""
+def _cast(value: str, kind: str) -> Any:
+    """CSV text back to the column's kind (the manifest's column_kinds); empty is None."""
     if value == "":
         return None
-    if value in _BOOL:
+    if kind == "bool":
         return _BOOL[value]
-    for kind in (int, float):
-        try:
-            return kind(value)
-        except ValueError:
-            pass
+    if kind == "int":
+        return int(value)
+    if kind == "float":
+        return float(value)
     return value
 
 
-def _read_table(path: Path, fmt: str, json_cols: list[str]) -> list[dict[str, Any]]:
+def _read_table(path: Path, fmt: str, json_cols: list[str], kinds: dict[str, str]
+                ) -> list[dict[str, Any]]:
     if fmt == "jsonl":
         return [json.loads(line) for line in path.read_text().splitlines() if line]
     if fmt == "parquet":
@@ -39,7 +39,8 @@ def _read_table(path: Path, fmt: str, json_cols: list[str]) -> list[dict[str, An
         rows = pq.read_table(path).to_pylist()
     else:
         with path.open(newline="") as fh:
-            rows = [{k: _cast(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+            rows = [{k: _cast(v, kinds.get(k, "str")) for k, v in r.items()}
+                    for r in csv.DictReader(fh)]
     for row in rows:
         for c in json_cols:
             if isinstance(row.get(c), str):
@@ -51,8 +52,10 @@ def read_export(directory: Path) -> dict[str, list[dict[str, Any]]]:
     """Every table of an export written by `write_export`, values decoded."""
     manifest = json.loads((directory / MANIFEST).read_text())
     fmt = manifest["format"]
+    kinds = manifest.get("column_kinds", {})
     return {
-        name: _read_table(directory / f"{name}.{fmt}", fmt, manifest["json_columns"].get(name, []))
+        name: _read_table(directory / f"{name}.{fmt}", fmt, manifest["json_columns"].get(name, []),
+                          kinds.get(name, {}))
         for name in manifest["tables"]
     }
 
@@ -65,7 +68,8 @@ def traces_from_tables(
 
     The robot's set carries the explicit feedback (None when none was given), the human's set is
     always accepted (implicit), and both carry the participant's labels of unchosen actions.
-    Live metrics (the server's belief after each update) go into ``Trace.live``.
+    Live metrics (the server's belief after each update) go into ``Trace.live``, with ``refs``:
+    the (step_id, agent) of every Options.
     """
     from app.domains import get_domain
     from app.learning.evidence import options_for
@@ -93,7 +97,7 @@ def traces_from_tables(
             continue
         ep0 = rows[0][0]
         dom = get_domain(ep0["domain"])
-        history, steps = [], []
+        history, steps, step_ids = [], [], []
         for _ep, step in rows:
             state = dom.state_from_dict(step["state_before"])
             for agent, chosen, direct in (
@@ -103,6 +107,7 @@ def traces_from_tables(
                 history.append(options_for(dom, state, agent, step["t"], chosen, direct,
                                            labels.get((step["step_id"], agent))))
                 steps.append(int(step["n"]))
+                step_ids.append((int(step["step_id"]), agent))
         pid = str(sess["participant_id"])
         if per_task[(pid, ep0["domain"])] > 1:  # Study B: one task under two conditions
             pid = f"{pid}/b{block}"
@@ -111,7 +116,7 @@ def traces_from_tables(
             w_true=np.asarray(ep0["true_weights"], float), history=tuple(history),
             steps=tuple(steps), seed=int(ep0["seed"]), condition=ep0["condition"],
             live={**live.get((sid, block), {}), "session_id": sid, "block_index": block,
-                  "implication": ep0["implication"]},
+                  "implication": ep0["implication"], "refs": step_ids},
         ))
     return traces
 

@@ -74,6 +74,7 @@ def write_export(tables: dict[str, list[dict]], out: Path, fmt: str, study_id: s
     manifest = {
         "study_id": study_id, "format": fmt, "exclude_excluded": exclude_excluded,
         "created_at": datetime.now(UTC).isoformat(), "json_columns": json_cols,
+        "column_kinds": dictionary.column_kinds(),
         "tables": {name: len(rows) for name, rows in tables.items()},
     }
     (out / MANIFEST).write_text(json.dumps(manifest, indent=1))
