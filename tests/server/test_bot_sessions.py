@@ -46,6 +46,9 @@ def check_stored(app, record, study_id: str) -> None:
         assert [e.domain for e in task_episodes] == [
             b["domain"] for b in assignment.plan if not b["practice"]
             for _ in b["initial_states"]]
+        initial = db.scalars(select(m.BeliefSnapshot.block_index).where(
+            m.BeliefSnapshot.session_id == sess.id, m.BeliefSnapshot.phase == "initial")).all()
+        assert sorted(initial) == [b["index"] for b in assignment.plan]  # reset per block
         for block in assignment.plan:
             states = [e.initial_state_id for e in episodes if e.block_index == block["index"]]
             assert states == block["initial_states"]
