@@ -1,7 +1,7 @@
 """Rendering benchmark: ms per 640x480 frame per domain (first, uncached p50/p90 split into GL
 render / overlay / JPEG / PNG encode, cache hit), then frames/s of a 2-process pool vs in-process.
 
-Usage: .venv/bin/python bench/render.py [--frames 20] [--pool 2]
+Usage: .venv/bin/python bench/render.py [--frames 20] [--pool 2] [--rounds 3]
 Targets (issue 3): <= 60 ms p50 uncached incl. JPEG encode, <= 1 ms cache hit.
 """
 
@@ -102,6 +102,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--pool", type=int, default=2)
+    parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
     print(f"{W}x{H}, {args.frames} distinct uncached states per domain, MUJOCO_GL="
           f"{os.environ['MUJOCO_GL']}, {os.cpu_count()} CPUs")
@@ -112,16 +113,19 @@ def main() -> None:
     print(f"GL_RENDERER: {gl_info().get('renderer')}")
     jobs = [(d, get_domain(d).state_to_dict(s)) for d in DOMAINS
             for s in distinct_states(d, 12, seed=1)]
-    CACHE.clear()
-    t = time.perf_counter()
-    for d, s in jobs:
-        encode_frame(d, get_domain(d).state_from_dict(s), W, H, (), "jpeg")
-    inline = len(jobs) / (time.perf_counter() - t)
-    pooled = asyncio.run(pool_throughput(args.pool, jobs))
-    print(f"throughput over {len(jobs)} uncached JPEG frames: in-process {inline:5.1f} frames/s, "
-          f"pool of {args.pool} spawned workers {pooled:5.1f} frames/s, "
-          f"ratio {pooled / inline:.2f}x")
-
+    inline, pooled = [], []
+    for _ in range(args.rounds):  # interleaved: other load on the machine hits both alike
+        CACHE.clear()
+        t = time.perf_counter()
+        for d, s in jobs:
+            encode_frame(d, get_domain(d).state_from_dict(s), W, H, (), "jpeg")
+        inline.append(len(jobs) / (time.perf_counter() - t))
+        pooled.append(asyncio.run(pool_throughput(args.pool, jobs)))
+    ratios = [p / i for p, i in zip(pooled, inline, strict=True)]
+    print(f"throughput, {len(jobs)} uncached JPEG frames x {args.rounds} rounds (median): "
+          f"in-process {statistics.median(inline):5.1f} frames/s, pool of {args.pool} spawned "
+          f"workers {statistics.median(pooled):5.1f} frames/s, ratio "
+          f"{statistics.median(ratios):.2f}x (per round: {', '.join(f'{r:.2f}' for r in ratios)})")
 
 if __name__ == "__main__":
     main()

@@ -8,7 +8,7 @@ agent who moved them: ``"robot:ham"`` (orange), ``"human:cheese3"`` (blue) or pl
 from __future__ import annotations
 
 from collections.abc import Sequence
-from functools import cache
+from functools import cache, lru_cache
 from itertools import product
 from types import ModuleType
 
@@ -20,6 +20,7 @@ from app.render.renderer import Frame
 
 FONT_DIR = "/usr/share/fonts/truetype/dejavu/"
 AGENT_COLOURS = {"robot": (255, 128, 0), "human": (0, 150, 255), "": (230, 0, 200)}
+PLATE_COLOUR = (20, 24, 30, 165)
 AGENT_TAGS = {"robot": "robot moved", "human": "you moved", "": "moved"}
 Font = ImageFont.FreeTypeFont | ImageFont.ImageFont
 Box = tuple[float, float, float, float]  # left, top, right, bottom in pixels
@@ -55,21 +56,31 @@ def _overlaps(a: Box, b: Box) -> bool:
     return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
 
 
-def text_box(draw: ImageDraw.ImageDraw, xy: tuple[float, float], text: str, size: int,
-             taken: list[Box], bold: bool = False, anchor: str = "mt") -> None:
-    """`text` on a translucent dark plate at `xy`, nudged down past labels already in `taken`."""
+@lru_cache(maxsize=4096)
+def label_plate(text: str, size: int, bold: bool = False) -> Image.Image:
+    """White `text` on a translucent dark plate, drawn once per text and size (text is slow)."""
     f = font(size, bold)
     pad = max(1, size // 6)
-    x, y = xy
+    left, top, right, bottom = f.getbbox(text)
+    plate = Image.new("RGBA", (int(right - left) + 2 * pad, int(bottom - top) + 2 * pad),
+                      PLATE_COLOUR)
+    ImageDraw.Draw(plate).text((pad - left, pad - top), text, font=f, fill=(255, 255, 255, 255))
+    return plate
+
+
+def text_box(image: Image.Image, xy: tuple[float, float], text: str, size: int,
+             taken: list[Box], bold: bool = False) -> None:
+    """`text` centred under `xy` on a plate, nudged down past the plates already in `taken`."""
+    plate = label_plate(text, size, bold)
+    width, height = plate.size
+    x, y = round(xy[0] - width / 2), round(xy[1])
     for _ in range(4):
-        left, top, right, bottom = draw.textbbox((x, y), text, font=f, anchor=anchor)
-        plate = (left - pad, top - pad, right + pad, bottom + pad)
-        if not any(_overlaps(plate, other) for other in taken):
+        box = (x, y, x + width, y + height)
+        if not any(_overlaps(box, other) for other in taken):
             break
-        y += bottom - top + 2 * pad
-    taken.append(plate)
-    draw.rectangle(plate, fill=(20, 24, 30, 165))
-    draw.text((x, y), text, font=f, anchor=anchor, fill=(255, 255, 255, 255))
+        y += height
+    taken.append(box)
+    image.paste(plate, (x, y), plate)
 
 
 def draw_overlay(frame: Frame, scene: ModuleType, state: State,
@@ -85,16 +96,16 @@ def draw_overlay(frame: Frame, scene: ModuleType, state: State,
         if item not in piled:
             left, _, right, bottom = item_box(frame, item)
             label = frame.looks[item].label
-            text_box(draw, ((left + right) / 2, bottom + 1), label, small, taken)
+            text_box(image, ((left + right) / 2, bottom + 1), label, small, taken)
     for place, text in scene.PLACE_LABELS.items():
         if place not in frame.anchors:
             continue
         u, v = frame.project(frame.anchors[place])[0]
-        text_box(draw, (u, v), text, large, taken, bold=True)
+        text_box(image, (u, v), text, large, taken, bold=True)
         if place in scene.STACKS:
             listed = [frame.looks[i].label for i in state.items(place)] or ["(empty)"]
             for k, line in enumerate(_wrap(", ".join(listed), 26)):
-                text_box(draw, (u, v + (k + 1.4) * large * 1.25), line, small, taken)
+                text_box(image, (u, v + (k + 1.4) * large * 1.25), line, small, taken)
     _legend(draw, getattr(scene, "LEGEND", ()), frame.rgb.shape[:2], large)
     for entry in highlight:
         agent, item = parse_highlight(entry)

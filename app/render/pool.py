@@ -12,6 +12,7 @@ import asyncio
 import logging
 import multiprocessing
 import os
+import time
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -24,8 +25,10 @@ from app.render.cache import RenderCache
 log = logging.getLogger(__name__)
 
 
-def _init_worker(domains: Sequence[str]) -> None:
-    """Pick the GL backend, then compile every scene so the first request is not slow."""
+def _init_worker(domains: Sequence[str], gl_threads: int) -> None:
+    """Pin llvmpipe's thread count, compile every scene so the first request is not slow."""
+    if gl_threads:
+        os.environ["LP_NUM_THREADS"] = str(gl_threads)  # read when Mesa makes the context
     from app.render.renderer import scene_renderer
 
     for domain in domains:
@@ -38,11 +41,12 @@ def _render_job(domain: str, state: Mapping[str, Any], width: int, height: int,
     return encode_frame(domain, as_state(domain, state), width, height, highlight, fmt)
 
 
-def _worker_info() -> dict[str, str]:
-    """The worker's pid and GL backend / renderer, for the log and /healthz."""
+def _worker_info(hold: float = 0.0) -> dict[str, str]:
+    """The worker's pid and GL backend / renderer (after `hold` s, so jobs spread over workers)."""
     from app.render.renderer import gl_context, gl_info
 
     gl_context()
+    time.sleep(hold)
     return {"pid": str(os.getpid()), **gl_info()}
 
 
@@ -50,13 +54,15 @@ class RenderPool:
     """`size` spawned render processes behind an async API; started and stopped explicitly."""
 
     def __init__(self, size: int = 2, cache: RenderCache | None = None,
-                 timeout: float = 30.0, warm: Sequence[str] = DOMAINS) -> None:
+                 timeout: float = 30.0, warm: Sequence[str] = DOMAINS,
+                 gl_threads: int = 1) -> None:
         if size < 0:
             raise ValueError(f"pool size {size}: expected 0 (in-process) or more workers")
         self.size = size
         self.cache = CACHE if cache is None else cache
         self.timeout = timeout
         self.warm = tuple(warm)
+        self.gl_threads = gl_threads  # llvmpipe threads per worker; 0 keeps Mesa's default
         self._executor: ProcessPoolExecutor | None = None
 
     @property
@@ -69,14 +75,21 @@ class RenderPool:
         if self.size == 0 or self._executor is not None:
             return
         self._executor = self._spawn()
-        info = self._executor.submit(_worker_info).result(timeout=max(self.timeout, 60.0))
-        log.info("render pool: %d spawned workers, MUJOCO_GL=%s GL_RENDERER=%s", self.size,
+        deadline = time.monotonic() + max(self.timeout, 60.0)
+        ready: dict[str, dict[str, str]] = {}
+        while len(ready) < self.size and time.monotonic() < deadline:  # every worker warmed up
+            jobs = [self._executor.submit(_worker_info, 0.05) for _ in range(self.size)]
+            ready.update((i["pid"], i) for i in (job.result(timeout=max(self.timeout, 60.0))
+                                                  for job in jobs))
+        info = next(iter(ready.values()))
+        log.info("render pool: %d spawned workers, MUJOCO_GL=%s GL_RENDERER=%s", len(ready),
                  info.get("backend"), info.get("renderer"))
 
     def _spawn(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(max_workers=self.size,
                                    mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_init_worker, initargs=(self.warm,))
+                                   initializer=_init_worker,
+                                   initargs=(self.warm, self.gl_threads))
 
     def close(self) -> None:
         """Stop the workers (pending frames are cancelled)."""
