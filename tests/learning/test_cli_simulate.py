@@ -1,0 +1,62 @@
+"""``implied simulate``: table, JSON schema, byte-identical reruns, exit code 2 on bad arguments."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from app.cli import main
+
+ARGS = ["simulate", "--domain", "block_sorting", "--participants", "2", "--episodes", "1",
+        "--seed", "3", "--methods", "human,fixed"]
+
+
+def test_writes_the_schema_and_reruns_byte_identically(tmp_path: Path, capsys) -> None:
+    first, second = tmp_path / "a.json", tmp_path / "sub" / "b.json"
+    assert main([*ARGS, "--out", str(first)]) == 0
+    printed = capsys.readouterr().out
+    assert main([*ARGS, "--out", str(second)]) == 0
+    assert first.read_bytes() == second.read_bytes()
+    data = json.loads(first.read_text())
+    assert set(data) == {"domain", "participants", "eval_step", "methods"}
+    assert data["domain"] == "block_sorting" and data["participants"] == 2
+    assert list(data["methods"]) == ["human", "fixed"]
+    for stats in data["methods"].values():
+        assert set(stats) == {"f1", "l2", "conflict", "f1_curve"}
+        assert set(stats["f1"]) == {"mean", "se"}
+        assert len(stats["f1_curve"]) == data["eval_step"]
+    # the printed table has a row per method with the written numbers
+    human = data["methods"]["human"]["l2"]
+    assert "Fixed-Rule" in printed and "timestep inconsistency" in printed
+    row = printed.split("Human", 1)[1].splitlines()[0]
+    assert f"{human['mean']:.2f} ± {human['se']:.2f}" in row
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (["--domain", "pizza"], "invalid choice: 'pizza'"),
+        (["--methods", "human,oracle"], "unknown method(s) ['oracle']; valid: human"),
+        (["--methods", "fixed,fixed"], "listed twice"),
+        (["--participants", "0"], "must be >= 1"),
+        (["--seed", "x"], "invalid int value"),
+    ],
+)
+def test_bad_arguments_exit_2(change: list[str], message: str, capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([*ARGS, *change])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_too_many_episodes_exit_2(capsys) -> None:
+    assert main([*ARGS, "--episodes", "7"]) == 2
+    assert "exceeds the 6 initial states" in capsys.readouterr().err
+
+
+def test_llm_methods_need_an_endpoint(monkeypatch, capsys) -> None:
+    monkeypatch.delenv("IMPLIED_LLM_BASE_URL", raising=False)
+    assert main([*ARGS, "--methods", "llm"]) == 2
+    assert "IMPLIED_LLM_BASE_URL" in capsys.readouterr().err
