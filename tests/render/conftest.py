@@ -1,4 +1,7 @@
-"""Render tests need a GL backend: MUJOCO_GL=egl unless set; skip only when none can render."""
+"""Render tests need a GL backend: MUJOCO_GL=egl unless set; skip only when none can render.
+
+On CI (``CI`` or ``IMPLIED_REQUIRE_GL`` set) a missing backend fails instead of skipping.
+"""
 
 from __future__ import annotations
 
@@ -16,6 +19,8 @@ def gl() -> None:
 
     status = render_status()
     if status != "ok":
+        if os.environ.get("CI") or os.environ.get("IMPLIED_REQUIRE_GL"):
+            pytest.fail(f"no headless GL backend on CI: {status} (scripts/setup.sh installs one)")
         pytest.skip(f"no headless GL backend: {status}")
 
 

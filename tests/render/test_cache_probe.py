@@ -41,8 +41,8 @@ def test_the_key_ignores_recipe_and_name_but_not_the_places():
     assert frame_key("d", "v", a, 1, 1, (), "png") != frame_key("d", "v", c, 1, 1, (), "png")
 
 
-def test_probe_reports_ok_here_and_names_a_bad_backend(monkeypatch):
-    assert render_status() == "ok"  # CI must have a backend (scripts/setup.sh installs it)
+def test_probe_reports_ok_here_and_names_a_bad_backend(gl, monkeypatch):
+    assert render_status() == "ok"
     monkeypatch.setenv("MUJOCO_GL", "nonsense")
     assert "expected egl, osmesa" in render_status()
     check("osmesa")  # the fallback is installed too
