@@ -16,7 +16,14 @@ import numpy as np
 
 from app.evaluation.curves import f1_or_nan
 from app.evaluation.traces import Trace, human_labels
-from app.learning.implication import get_implication
+from app.learning.evidence import Options
+from app.learning.gp import LinearGPClassifier, zscore_fit
+from app.learning.implication import (
+    direct_evidence,
+    get_implication,
+    mixture,
+    observation_features,
+)
 from app.learning.learner import LearnerConfig
 
 # Appendix "GP Hyperparameter Search": σ_l² × σ_b² grid (25 settings) and KNN k (app. KNN).
@@ -67,16 +74,95 @@ def split_others(
     return train, val
 
 
+def direct_only(o: Options) -> Options:
+    """`o` reduced to its chosen action: the same direct evidence, nothing left to relabel.
+
+    Training participants contribute only direct evidence to the classifier, so their sets are
+    shrunk to the chosen action; the implication model then relabels validation sets only.
+    """
+    i = o.chosen
+    return replace(o, keys=(o.keys[i],), r_goal=o.r_goal[i:i + 1], phi=o.phi[i:i + 1],
+                   chosen=0, human_labels=None)
+
+
 def validation_f1(
     config: LearnerConfig, train: list[Trace], validation: list[Trace], seed: int
 ) -> float:
     """F1 on the validation participants' labels of a classifier fit on the pooled evidence."""
-    pooled = [o for t in train for o in t.history]
+    pooled = [direct_only(o) for t in train for o in t.history if o.direct is not None]
     held = [o for t in validation for o in t.history]
     labels, _ = get_implication(config.implication)(
         pooled + held, config, np.random.default_rng([seed, 8])
     )
     return f1_or_nan(labels[len(pooled):], human_labels(held))
+
+
+def _validation_sets(train: list[Trace], validation: list[Trace]):
+    """D (pooled direct evidence) and the validation sets to relabel, as arrays."""
+    pooled = [direct_only(o) for t in train for o in t.history if o.direct is not None]
+    held = [o for t in validation for o in t.history]
+    Z, y = direct_evidence(pooled + held)
+    rows = [(o, [i for i in range(len(o.keys)) if i != o.chosen]) for o in held]
+    query = [observation_features(o)[idx] for o, idx in rows if o.direct is not None and idx]
+    Q = np.vstack(query) if query else np.zeros((0, Z.shape[1] if Z.size else 0))
+    p_fixed = np.concatenate([np.full(len(idx), 0.0 if o.direct else 1.0)
+                              for o, idx in rows if o.direct is not None and idx] or [[]])
+    return Z, y, held, rows, Q, p_fixed
+
+
+def _labels_from(rows, p: np.ndarray, tau: float) -> list[dict[str, bool]]:
+    """Per validation set, label dicts from the flat probabilities (same order as `Q`)."""
+    out, j = [], 0
+    for o, idx in rows:
+        if o.direct is None or not idx:
+            out.append({})
+            continue
+        out.append({o.keys[i]: bool(p[j + n] > tau) for n, i in enumerate(idx)})
+        j += len(idx)
+    return out
+
+
+def grid_scores(
+    config: LearnerConfig, grid: tuple[dict, ...], train: list[Trace],
+    validation: list[Trace], seed: int,
+) -> tuple[float, ...]:
+    """`validation_f1` for every grid entry at once: one batched prediction per θ.
+
+    Same model as the learner's implication functions (its GP, KNN, z-scoring and Eq. 4
+    mixture); `tests/evaluation` checks it equals `validation_f1` entry by entry.
+    """
+    Z, y, held, rows, Q, p_fixed = _validation_sets(train, validation)
+    human = human_labels(held)
+    if y.size == 0 or y.all() or not y.any() or Q.shape[0] == 0:
+        labels = get_implication("fixed")(held, config, None)[0]
+        return tuple(f1_or_nan(labels, human) for _ in grid)
+    method = config.implication
+    if method == "implied_knn":
+        mean, scale = zscore_fit(Z)
+        train_z, q = (Z - mean) / scale, (Q - mean) / scale
+        kmax = min(max(int(g["knn_k"]) for g in grid), train_z.shape[0])
+        order = np.vstack([  # chunks keep the (m, n, d) difference array small
+            np.argsort(((q[a:a + 128, None, :] - train_z[None, :, :]) ** 2).sum(axis=2),
+                       axis=1, kind="stable")[:, :kmax]  # ties: earlier evidence first
+            for a in range(0, q.shape[0], 128)
+        ])
+        moments = []
+        for g in grid:
+            k = min(int(g["knn_k"]), train_z.shape[0])
+            mu = y[order[:, :k]].mean(axis=1)
+            moments.append((mu, mu * (1.0 - mu)))
+    else:
+        moments = []
+        for g in grid:
+            cfg = replace(config, **g)
+            gp = LinearGPClassifier(cfg.signal_variance, cfg.bias_variance, cfg.mc_samples,
+                                    random_state=np.random.default_rng([seed, 8])).fit(Z, y)
+            moments.append(gp.probability_moments(Q))
+    scores = []
+    for mu, v in moments:
+        p = mu if method == "no_prior" else mixture(p_fixed, mu, v)
+        scores.append(f1_or_nan(_labels_from(rows, p, config.tau), human))
+    return tuple(scores)
 
 
 def select(
@@ -87,12 +173,7 @@ def select(
     by_id = {t.participant: t for t in traces}
     train, val = split_others(list(by_id), held_out, seed)
     config = replace(base, implication=method)
-    scores = tuple(
-        validation_f1(
-            replace(config, **g), [by_id[p] for p in train], [by_id[p] for p in val], seed
-        )
-        for g in grid
-    )
+    scores = grid_scores(config, grid, [by_id[p] for p in train], [by_id[p] for p in val], seed)
     finite = np.nan_to_num(np.asarray(scores, dtype=float), nan=-1.0)
     chosen = dict(grid[int(np.argmax(finite))])  # ties -> first in grid order
     return Selection(held_out, method, train, val, chosen, scores)
