@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from urllib.parse import urlencode
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from sqlalchemy import func, select
 from app.db import models as m
 from tests.web.htmlform import Form, parse_form
 
+FORM = {"content-type": "application/x-www-form-urlencoded"}
 PROLIFIC = {"PROLIFIC_PID": "5f1a2b3c4d5e6f7a8b9c0d1e", "STUDY_ID": "s1", "SESSION_ID": "x1"}
 
 
@@ -204,10 +206,69 @@ def test_unknown_session_links_are_404_pages(app_client, path):
 
 
 def test_landing_lists_the_loaded_studies(app_client):
-    response = app_client.get("/", follow_redirects=False)
     studies = app_client.app.state.studies
-    if len(studies) == 1:
-        assert response.status_code == 303
+    assert {"test_a", "test_b"} <= set(studies)
+    response = app_client.get("/", follow_redirects=False)
+    assert response.status_code == 200
+    for study_id, config in studies.items():
+        assert f'href="/start/{study_id}"' in response.text and config.title in response.text
+
+
+SUBMISSION_TABLES = (m.Consent, m.Demographic, m.Episode, m.Step, m.ExplicitFeedback,
+                     m.UnchosenLabel, m.SurveyAnswer, m.Event)
+JUNK = ["", " ", "accept", "reject", "none", "yes", "maybe", "-1", "1e309", "nan", "A", "Z",
+        "WAIT", "PICK moon storage", "<b>x</b>", "ä" * 10, "9" * 12]
+
+
+def submission_rows(client) -> dict[str, int]:
+    """Rows of the tables a participant's submission writes (learner tables excluded)."""
+    with client.app.state.sessionmaker() as db:
+        return {t.__tablename__: db.scalar(select(func.count()).select_from(t))
+                for t in SUBMISSION_TABLES}
+
+
+def mutate(answer: list[tuple[str, str]], rng: np.random.Generator) -> list[tuple[str, str]]:
+    """`answer` with one random corruption a tampered or broken browser might send."""
+    answer = list(answer)
+    pick = int(rng.integers(6))
+    i = int(rng.integers(len(answer)))
+    junk = JUNK[int(rng.integers(len(JUNK)))]
+    if pick == 0:
+        del answer[i]
+    elif pick == 1:
+        answer[i] = (answer[i][0], junk)
+    elif pick == 2:
+        answer.append(answer[i])  # the same field twice
+    elif pick == 3:
+        answer.append((f"robot_label:{junk}", "accept"))
+    elif pick == 4:
+        answer.append((junk or "x", junk))
     else:
-        assert response.status_code == 200
-        assert all(f"/start/{k}" in response.text for k in studies)
+        answer = [(k, v) for k, v in answer if k not in ("position", "kind")] + [
+            ("position", junk), ("kind", "feedback")]
+    return answer
+
+
+def test_corrupted_forms_get_4xx_or_stale_and_store_nothing(app_client):
+    rng = np.random.default_rng(11)
+    url, html = start(app_client, "test_a")
+    outcomes = set()
+    for _ in range(120):
+        if 'id="completion-code"' in html:
+            break
+        form = parse_form(html)
+        answer = list(form.fill(rng).items())
+        corrupted = mutate(answer, rng)
+        before = submission_rows(app_client)
+        response = app_client.post(form.action, content=urlencode(corrupted), headers=FORM)
+        assert response.status_code in (200, 400, 413, 422), response.text[:1000]
+        if response.status_code != 200:
+            assert submission_rows(app_client) == before
+            outcomes.add(response.status_code)
+        else:  # stored (the corruption was harmless) or a stale post redirected
+            outcomes.add("ok")
+        html = app_client.get(url).text
+        if rng.random() < 0.5 and "completion-code" not in html:  # a clean answer half the time
+            clean = parse_form(html)
+            html = submit(app_client, clean, clean.fill(rng)).text
+    assert {422, "ok"} <= outcomes
