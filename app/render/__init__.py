@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 from collections.abc import Mapping, Sequence
+from functools import partial
 from typing import Any
 
 from app.domains import get_domain
@@ -36,6 +37,11 @@ CACHE = RenderCache()
 def as_state(domain_name: str, state: State | Mapping[str, Any]) -> State:
     """`state` as a State (dicts from another process go through the domain's state_from_dict)."""
     return state if isinstance(state, State) else get_domain(domain_name).state_from_dict(state)
+
+
+def as_highlight(highlight: Sequence[str] | str) -> tuple[str, ...]:
+    """`highlight` as a tuple of entries; a lone string is one entry, not its characters."""
+    return (highlight,) if isinstance(highlight, str) else tuple(highlight)
 
 
 def _encode(image: Any, fmt: str) -> bytes:
@@ -69,14 +75,20 @@ def encode_frame(domain_name: str, state: State, width: int, height: int,
 
 def render_image(domain_name: str, state: State | Mapping[str, Any], width: int = 640,
                  height: int = 480, highlight: Sequence[str] = (), fmt: str = "png") -> bytes:
-    """Encoded picture of `state` (`fmt` png or jpeg), from the cache when rendered before."""
+    """Encoded picture of `state` (`fmt` png or jpeg), from the cache when rendered before.
+
+    Callable from any thread: misses are rendered in the process's one render thread.
+    """
     state = as_state(domain_name, state)
-    highlight = tuple(highlight)
+    highlight = as_highlight(highlight)
     key = frame_cache_key(domain_name, state, width, height, highlight, fmt)
     cached = CACHE.get(key)
     if cached is not None:
         return cached
-    encoded = encode_frame(domain_name, state, width, height, highlight, fmt)
+    from app.render.renderer import in_render_thread
+
+    encoded = in_render_thread(partial(encode_frame, domain_name, state, width, height, highlight,
+                                       fmt))
     CACHE.put(key, encoded)
     return encoded
 

@@ -3,7 +3,7 @@
 Mesa serialises GL contexts inside one process, so threads do not add throughput; processes do
 (1.9-2.1x with two). Workers are *spawned*, never forked: a forked child would inherit the
 parent's GL and thread state. Encoded frames are cached in the parent, so a hit never crosses a
-process boundary. ``size=0`` renders synchronously in the calling thread (tests, one-user dev).
+process boundary. ``size=0`` renders in this process's one render thread (tests, one-user dev).
 """
 
 from __future__ import annotations
@@ -13,16 +13,18 @@ import logging
 import multiprocessing
 import os
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any
+from functools import partial
+from typing import Any, TypeVar
 
 from app.domains import DOMAINS
-from app.render import CACHE, as_state, encode_frame, frame_cache_key
+from app.render import CACHE, as_highlight, as_state, encode_frame, frame_cache_key
 from app.render.cache import RenderCache
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 
 def _init_worker(domains: Sequence[str], gl_threads: int) -> None:
@@ -48,6 +50,13 @@ def _worker_info(hold: float = 0.0) -> dict[str, str]:
     gl_context()
     time.sleep(hold)
     return {"pid": str(os.getpid()), **gl_info()}
+
+
+async def _in_process(job: Callable[[], T]) -> T:
+    """`job` in this process's render thread, awaited without blocking the event loop."""
+    from app.render.renderer import submit_to_render_thread
+
+    return await asyncio.wrap_future(submit_to_render_thread(job))
 
 
 class RenderPool:
@@ -100,14 +109,14 @@ class RenderPool:
     async def render(self, domain: str, state: Mapping[str, Any], width: int = 640,
                      height: int = 480, highlight: Sequence[str] = (), fmt: str = "jpeg") -> bytes:
         """The encoded frame of `state` (a ``state_to_dict`` dict), rendered off the loop."""
-        highlight = tuple(highlight)
+        highlight = as_highlight(highlight)
         key = frame_cache_key(domain, as_state(domain, state), width, height, highlight, fmt)
         cached = self.cache.get(key)
         if cached is not None:
             return cached
         args = (domain, dict(state), width, height, highlight, fmt)
         if self.size == 0:
-            frame = _render_job(*args)
+            frame = await _in_process(partial(_render_job, *args))
         else:
             frame = await self._submit(args)
         self.cache.put(key, frame)
@@ -134,7 +143,7 @@ class RenderPool:
     async def worker_info(self) -> dict[str, str]:
         """pid and GL details of one worker (of this process when size is 0)."""
         if self.size == 0:
-            return _worker_info()
+            return await _in_process(_worker_info)
         if self._executor is None:
             raise RuntimeError("RenderPool.worker_info before start()")
         return await asyncio.wrap_future(self._executor.submit(_worker_info))

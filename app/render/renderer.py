@@ -10,11 +10,16 @@ from __future__ import annotations
 
 import atexit
 import logging
+import os
+import queue
 import threading
+from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass
 from functools import cache
 from importlib import import_module
 from types import ModuleType
+from typing import TypeVar
 
 import numpy as np
 
@@ -28,6 +33,7 @@ select_backend()  # MUJOCO_GL must be set before the first `import mujoco`
 import mujoco  # noqa: E402
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 MAX_WIDTH, MAX_HEIGHT = 1280, 960  # the offscreen buffer every scene file declares
 CAMERA = "front"
@@ -197,3 +203,41 @@ def scene_renderer(domain: str) -> SceneRenderer:
 def render_frame(domain: str, state: State, width: int, height: int) -> Frame:
     """Render `state` of `domain` in this thread's context."""
     return scene_renderer(domain).render(state, width, height)
+
+
+_queue_lock = threading.Lock()
+_render_queue: tuple[int, queue.SimpleQueue] | None = None  # (pid, jobs) of the render thread
+
+
+def _serve(jobs: queue.SimpleQueue) -> None:
+    """The render thread: run jobs one at a time in this thread's GL context."""
+    while True:
+        job, future = jobs.get()
+        if future.set_running_or_notify_cancel():
+            try:
+                future.set_result(job())
+            except BaseException as error:  # handed to the caller, who re-raises it
+                future.set_exception(error)
+
+
+def submit_to_render_thread(job: Callable[[], T]) -> Future[T]:
+    """Queue `job` for this process's one render thread (made on first use, again after fork).
+
+    Mesa serialises GL contexts within a process, so more rendering threads would only add
+    contexts (and memory), never speed: every in-process render goes through this one thread.
+    """
+    global _render_queue
+    with _queue_lock:
+        if _render_queue is None or _render_queue[0] != os.getpid():
+            jobs: queue.SimpleQueue = queue.SimpleQueue()
+            threading.Thread(target=_serve, args=(jobs,), name="render", daemon=True).start()
+            _render_queue = (os.getpid(), jobs)
+        jobs = _render_queue[1]
+    future: Future[T] = Future()
+    jobs.put((job, future))
+    return future
+
+
+def in_render_thread(job: Callable[[], T]) -> T:
+    """Run `job` in the render thread and wait for its result (or its exception)."""
+    return submit_to_render_thread(job).result()

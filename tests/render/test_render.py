@@ -111,3 +111,16 @@ def test_each_thread_renders_with_its_own_context_to_the_same_bytes():
     thread.start()
     thread.join(timeout=60)
     assert there == [here]
+
+
+def test_renders_from_many_threads_share_one_render_thread():
+    from concurrent.futures import ThreadPoolExecutor
+
+    dom = get_domain("pizza")
+    state = dom.initial_state("meat")
+    want = render_png("pizza", state, W, H)
+    CACHE.clear()
+    with ThreadPoolExecutor(4) as threads:
+        got = list(threads.map(lambda _: render_png("pizza", state, W, H), range(4)))
+    assert got == [want] * 4
+    assert [t.name for t in threading.enumerate()].count("render") == 1
