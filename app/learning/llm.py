@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -152,20 +153,37 @@ def _state_lines(text: str) -> tuple[str, ...]:
     return tuple(line.strip().removeprefix("- ") for line in text.splitlines() if line.strip())
 
 
+def _executed(o: Options | None, after: tuple[str, ...]) -> str:
+    """The executed key, with the picked instance when the key names a collapsed kind.
+
+    ``PICK cucumber storage`` moved one cucumber; the next state's hand shows which, and the
+    paper's prompts print that instance (``PICK cucumber2 storage``).
+    """
+    if o is None:
+        return "(not recorded)"
+    parts = o.chosen_key.split()
+    hand = f"{o.collaborator}_hand: "
+    held = [line.removeprefix(hand) for line in after if line.startswith(hand)]
+    if parts[0] == "PICK" and len(parts) == 3 and held and re.sub(r"\d+$", "", held[0]) == parts[1]:
+        return " ".join([parts[0], held[0], parts[2]])
+    return o.chosen_key
+
+
 def _prompt_step(
-    history: Sequence[Options], task: int, members: list[int], goal: str
+    history: Sequence[Options], task: int, members: list[int], goal: str, after: str = ""
 ) -> PromptStep:
-    """A `PromptStep` from the robot and human `Options` of one step."""
+    """A `PromptStep` from the robot and human `Options` of one step (`after`: next state text)."""
     by_agent = {history[i].collaborator: history[i] for i in members}
     robot, human = by_agent.get("robot"), by_agent.get("human")
     first = history[members[0]]
+    next_lines = _state_lines(after)
     return PromptStep(
         task=task,
         step=first.t,
         goal=goal,
         state_lines=_state_lines(first.state_text),
-        robot=robot.chosen_key if robot else "(not recorded)",
-        human=human.chosen_key if human else "(not recorded)",
+        robot=_executed(robot, next_lines),
+        human=_executed(human, next_lines),
         feedback=robot.direct if robot else None,
         unchosen_robot=robot.unchosen if robot else (),
         unchosen_human=human.unchosen if human else (),
@@ -209,7 +227,12 @@ def _ask(
     with_history, with_belief = VARIANTS[variant]
     task, members = groups[g]
     current = _prompt_step(history, task, members, ctx.goal(task))
-    past = [_prompt_step(history, t, m, ctx.goal(t)) for t, m in groups[:g]] if with_history else []
+    past = []
+    if with_history:
+        for h, (t, members_h) in enumerate(groups[:g]):
+            nxt = groups[h + 1]
+            after = history[nxt[1][0]].state_text if nxt[0] == t else ""
+            past.append(_prompt_step(history, t, members_h, ctx.goal(t), after))
     belief = None
     if with_belief:
         if ctx.belief is None:

@@ -166,3 +166,62 @@ def test_belief_lines_count_samples_per_category() -> None:
 
 def test_block_goal_is_the_printed_one() -> None:
     assert f"Block-sorting goal: {BLOCK_GOAL}" in paper_prompts()[1]
+
+
+def _belief_samples(lines: list[str], d: int) -> np.ndarray:
+    """Samples (10, d) whose category counts are the printed ones (±0.9 strong, ±0.01 weak)."""
+    samples = np.zeros((10, d))
+    for j, line in enumerate(lines):
+        counts = [int(n) for n in re.findall(r"(\d+)/10", line)]
+        values = [0.9] * counts[0] + [0.01] * counts[1] + [-0.01] * counts[2] + [-0.9] * counts[3]
+        samples[:, j] = values
+    return samples
+
+
+@pytest.mark.parametrize(
+    "index, domain_name, starts", [(0, "sandwich", (1, 2)), (1, "block_sorting", (4, 3))]
+)
+def test_llm_model_sends_the_paper_prompt_from_real_domains(index, domain_name, starts) -> None:
+    """Replay the traces in the domains, build Options, and capture what llm_hb sends."""
+    from app.domains import get_domain
+    from app.learning.evidence import options_for
+    from app.learning.implication import get_implication
+    from app.learning.llm import LLMContext, goal_text
+
+    domain = get_domain(domain_name)
+    trace = json.loads(TRACES.read_text())[domain_name]
+    history = []
+    for task, start in zip(trace["tasks"], starts, strict=True):
+        state = domain.initial_state(start)
+        for step in task["steps"] + ([trace["current"]] if task is trace["tasks"][-1] else []):
+            good = step["feedback"] == "positive"
+            history.append(options_for(domain, state, "robot", step["step"], step["robot"], good))
+            history.append(options_for(domain, state, "human", step["step"], step["human"], True))
+            state = domain.step(state, step["robot"], step["human"])
+
+    class Capture:
+        prompts: list[str] = []
+
+        def complete(self, prompt: str) -> str:
+            self.prompts.append(prompt)
+            return "{}"
+
+    client = Capture()
+    goals = [goal_text(domain, domain.initial_state(s)) for s in starts]
+    belief = _belief_samples(trace["current"]["belief"], len(domain.feature_names))
+    ctx = LLMContext(client, domain_name, goals, belief, domain.feature_names)  # type: ignore[arg-type]
+    get_implication("llm_hb")(history, None, None, llm=ctx)
+    assert _order_free(client.prompts[-1]) == _order_free(paper_prompts()[index])
+
+
+def _order_free(prompt: str) -> tuple[list[str], list[list[str]], dict]:
+    """The prompt with the current step's action lists taken as sets.
+
+    The domains list feasible actions in their own order, which need not be the order the paper's
+    code printed them in; everything else must match line for line.
+    """
+    head, tail = prompt.split("- The unchosen actions:\n", 1)
+    lists, rest = tail.split("\n\n", 1)
+    shape = json.loads(rest.split("Return STRICT JSON only with this shape:\n", 1)[1])
+    sets = [sorted(line.split(": ", 1)[1].split(", ")) for line in lists.splitlines()]
+    return head.splitlines() + rest.split("{", 1)[0].splitlines(), sets, shape
