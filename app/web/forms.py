@@ -85,7 +85,8 @@ def parse_payload(kind: str, fields: Mapping[str, str], context: Mapping[str, An
     if kind == "preference":
         return {"option": _required_choice(fields, "option", "Please choose one of the options.")}
     if kind == "action":
-        return {"action": _required_choice(fields, "action", "Please choose your next action.")}
+        action = _required_choice(fields, "action", "Please choose your next action.")
+        return _with_client_time({"action": action}, fields)
     if kind == "feedback":
         return parse_feedback(fields, context)
     raise ValueError("This page has nothing to submit.")
@@ -153,9 +154,7 @@ def parse_feedback(fields: Mapping[str, str], context: Mapping[str, Any]) -> dic
                 label = _label(value)
                 if label is not None:
                     payload[target][name[len(prefix) :]] = label
-    client_time = fields.get("client_time", "").strip()
-    if client_time:
-        payload["client_time"] = _iso_time(client_time)
+    payload = _with_client_time(payload, fields)
     missing = missing_labels(payload, context)
     if missing:
         raise IncompleteForm("Please answer every question about the other actions.", missing)
@@ -186,6 +185,14 @@ def _label(value: str) -> bool | None:
     if value not in LABEL_VALUES:
         raise ValueError("Each label must be accept or reject.")
     return LABEL_VALUES[value]
+
+
+def _with_client_time(payload: dict, fields: Mapping[str, str]) -> dict:
+    """`payload` plus the browser's decision time, when study.js stamped one."""
+    client_time = fields.get("client_time", "").strip()
+    if client_time:
+        payload["client_time"] = _iso_time(client_time)
+    return payload
 
 
 def _iso_time(value: str) -> str:

@@ -29,6 +29,7 @@ router = APIRouter(include_in_schema=False, default_response_class=HTMLResponse)
 PRIVATE_HEADERS = {"Cache-Control": "no-store", "Referrer-Policy": "no-referrer"}
 RECRUITMENT_KEYS = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")
 MAX_LABEL = 64
+DEFAULT_BODY_LIMIT = 64 * 1024
 _TOKEN = re.compile(r"[A-Za-z0-9_\-]{16,128}")
 _RECRUITMENT_VALUE = re.compile(r"[A-Za-z0-9_\-.]{1,64}")
 _FORM_TYPES = ("application/x-www-form-urlencoded", "multipart/form-data")
@@ -59,7 +60,8 @@ class FormProblem(Exception):
 
 async def read_fields(request: Request) -> dict[str, str]:
     """The posted form as one string per name, within the size and field limits."""
-    limit = getattr(request.app.state, "max_body_bytes", 64 * 1024)
+    settings = getattr(request.app.state, "settings", None)
+    limit = getattr(settings, "max_body_bytes", None) or DEFAULT_BODY_LIMIT
     declared = request.headers.get("content-length", "")
     if declared.isdigit() and int(declared) > limit:
         raise FormProblem(413, "The form is too large.")

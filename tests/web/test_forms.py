@@ -141,3 +141,11 @@ def test_client_time_must_be_iso():
     context = CONTEXTS["feedback"] | {"label_unchosen": False}
     with pytest.raises(ValueError, match="time"):
         forms.parse_feedback({"feedback": "accept", "client_time": "yesterday"}, context)
+
+
+def test_the_action_carries_the_client_time_when_stamped():
+    fields = {"action": "WAIT", "client_time": "2026-01-02T03:04:05.123Z"}
+    assert forms.parse_payload("action", fields, CONTEXTS["action"]) == {
+        "action": "WAIT", "client_time": "2026-01-02T03:04:05.123Z"}
+    assert forms.parse_payload("action", {"action": "WAIT"}, CONTEXTS["action"]) == {
+        "action": "WAIT"}
