@@ -1,0 +1,112 @@
+"""``implied evaluate --study ID | --export DIR --methods ... --out report/``: section 5.1."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+HELP = "offline evaluation of implication models on recorded sessions (LOPO, tables, plots)"
+METHODS = ("fixed", "implied", "no_prior", "implied_knn", "human",
+           "llm", "llm_h", "llm_b", "llm_hb")
+
+
+def _methods(text: str) -> tuple[str, ...]:
+    names = tuple(m.strip() for m in text.split(",") if m.strip())
+    unknown = [m for m in names if m not in METHODS]
+    if not names or unknown or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(
+            f"bad method list {text!r}; valid (each once): {', '.join(METHODS)}")
+    return names
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Source (--study or --export), --methods, --out, variants, jobs."""
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--study", help="study id in the database")
+    source.add_argument("--export", type=Path, help="an export directory (implied export)")
+    parser.add_argument("--methods", type=_methods,
+                        default=("fixed", "implied", "no_prior", "implied_knn", "human"))
+    parser.add_argument("--out", type=Path, default=Path("report"))
+    parser.add_argument("--variants", default="both,explicit,implicit",
+                        help="both (Table 1), explicit (Table 2), implicit (Table 3)")
+    parser.add_argument("--taus", default="0.25,0.5,0.75", help="τ values of Table 4")
+    parser.add_argument("--n-jobs", type=int, default=-1, help="joblib workers (-1: all cores)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the LOPO splits")
+    parser.add_argument("--include-excluded", action="store_true")
+    parser.add_argument("--url", help="SQLAlchemy URL for --study")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a learner setting (default: the study's own settings)")
+
+
+def _base_config(traces, overrides: list[str]):
+    """The recorded sessions' learner settings (else the appendix defaults), plus --set."""
+    import json
+
+    from app.learning.learner import LearnerConfig
+
+    recorded = next((t.live.get("config") for t in traces if t.live.get("config")), None)
+    values = dict(recorded or LearnerConfig().to_dict())
+    for item in overrides:
+        key, _, raw = item.partition("=")
+        try:
+            values[key.strip()] = json.loads(raw)
+        except json.JSONDecodeError:
+            values[key.strip()] = raw
+    return LearnerConfig.from_dict(values)
+
+
+def _traces(args: argparse.Namespace):
+    from app.evaluation import sources
+
+    if args.export:
+        return sources.from_export(args.export, args.include_excluded)
+    from app.config import Settings
+    from app.db.engine import make_engine, make_sessionmaker
+
+    engine = make_engine(args.url or Settings().database_url)
+    with make_sessionmaker(engine)() as db:
+        traces = sources.from_database(db, args.study, args.include_excluded)
+    engine.dispose()
+    return traces
+
+
+def _llm(methods: tuple[str, ...]):
+    if not any(m.startswith("llm") for m in methods):
+        return None
+    from app.config import Settings
+    from app.learning.llm import LLMClient
+
+    s = Settings()
+    if not s.llm_base_url:
+        raise ValueError("LLM methods need IMPLIED_LLM_BASE_URL")
+    return LLMClient(s.llm_base_url, s.llm_model, s.llm_api_key, s.llm_timeout)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Load traces, run the evaluation, write report.json / report.html / plots."""
+    from app.evaluation.report import write_report
+    from app.evaluation.run import VARIANTS, evaluate
+
+    variants = tuple(v for v in args.variants.split(",") if v)
+    if any(v not in VARIANTS for v in variants):
+        print(f"evaluate: variants must be among {', '.join(VARIANTS)}", file=sys.stderr)
+        return 2
+    try:
+        traces = [t for t in _traces(args) if any(o.human_labels for o in t.history)]
+        llm = _llm(args.methods)
+        base = _base_config(traces, args.set)
+    except (ValueError, TypeError, FileNotFoundError) as exc:
+        print(f"evaluate: {exc}", file=sys.stderr)
+        return 2
+    if len({t.participant for t in traces}) < 3:
+        print("evaluate: need traces with implication labels from >= 3 participants",
+              file=sys.stderr)
+        return 2
+    result = evaluate(traces, args.methods, base=base, variants=variants,
+                      taus=tuple(float(x) for x in args.taus.split(",") if x),
+                      n_jobs=args.n_jobs, seed=args.seed, progress=not args.quiet, llm=llm)
+    paths = write_report(result, args.out)
+    print(f"wrote {paths['html']} and {paths['json']}")
+    return 0

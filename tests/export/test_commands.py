@@ -1,0 +1,78 @@
+"""The CLI: create-admin, export, evaluate (from the export directory and from the database)."""
+
+from __future__ import annotations
+
+import io
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from app.cli import main
+from tests.admin.conftest import admin_app
+from tests.bots import Bot, run_session
+from tests.export.test_export import _wait_for_updates
+
+
+@pytest.fixture(scope="module")
+def study_db(tmp_path_factory):
+    """Three bot participants of the test Study A in a SQLite file."""
+    from tests.conftest import make_settings, migrate
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from fastapi.testclient import TestClient
+    tmp = tmp_path_factory.mktemp("cli")
+    url = f"sqlite:///{tmp / 'cli.sqlite'}"
+    migrate(url)
+    with TestClient(admin_app(make_settings(url, tmp))) as client:
+        for seed in (1, 2, 3):
+            run_session(client, "test_a", Bot(np.random.default_rng(seed)))
+        _wait_for_updates(client)
+    return url
+
+
+def test_create_admin_reads_the_password_from_stdin(study_db, monkeypatch, capsys):
+    from sqlalchemy import create_engine, select
+    from sqlalchemy.orm import Session
+
+    from app.admin.auth import authenticate
+    from app.db.admin_models import AuditEntry
+
+    monkeypatch.setattr("sys.stdin", io.StringIO("s3cret-passphrase\n"))
+    assert main(["create-admin", "--username", "bob", "--role", "experimenter",
+                 "--password-stdin", "--url", study_db]) == 0
+    monkeypatch.setattr("sys.stdin", io.StringIO("short\n"))
+    assert main(["create-admin", "--username", "x", "--password-stdin", "--url", study_db]) == 2
+    with Session(create_engine(study_db)) as db:
+        user = authenticate(db, "bob", "s3cret-passphrase")
+        assert user is not None and user.role == "experimenter"
+        assert user.password_hash.startswith("$argon2id$")
+        assert authenticate(db, "bob", "wrong") is None
+        assert db.scalars(select(AuditEntry.action)).all()[-1] == "create_admin"
+
+
+def test_export_then_evaluate_writes_the_report(study_db, tmp_path, capsys):
+    out = tmp_path / "export"
+    assert main(["export", "--study", "test_a", "--format", "csv", "--out", str(out),
+                 "--url", study_db]) == 0
+    assert (out / "data-dictionary.md").exists() and (out / "labels.csv").exists()
+    assert main(["export", "--study", "nope", "--out", str(out), "--url", study_db]) == 2
+    report = tmp_path / "report"
+    args = ["evaluate", "--export", str(out), "--methods", "fixed,implied,human",
+            "--out", str(report), "--variants", "both", "--taus", "0.5", "--n-jobs", "1",
+            "--quiet", "--set", "max_iteration=30"]
+    assert main(args) == 0
+    data = json.loads((report / "report.json").read_text())
+    assert set(data["eval_steps"]) == {"sandwich", "block_sorting"}
+    assert data["base_config"]["max_iteration"] == 30
+    assert data["tables"]["both"]["sandwich"]["rows"]["human"]["f1"]["mean"] == 1.0
+    assert (report / "plots" / "f1_sandwich_both.svg").stat().st_size > 1000
+    db_report = tmp_path / "db_report"
+    args[2:3] = []  # same run from the database
+    args[1:2] = ["--study", "test_a", "--url", study_db]
+    args[args.index(str(report))] = str(db_report)
+    assert main(args) == 0
+    again = json.loads((db_report / "report.json").read_text())
+    assert again["tables"] == data["tables"]  # export -> evaluate == live data -> evaluate
