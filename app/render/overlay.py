@@ -1,8 +1,9 @@
 """Text and highlights drawn over a rendered frame with Pillow, so a layperson can read the scene.
 
-Every item gets its label under it, except on a pile (the sandwich, the pizza), which is listed
-bottom to top under the place's name. Highlighted items get a coloured frame and a tag naming the
-agent who moved them: ``"robot:ham"`` (orange), ``"human:cheese3"`` (blue) or plain ``"ham"``.
+Every item gets its label under it (in frames at least 360 px high), except on a pile (the
+sandwich, the pizza), which is listed bottom to top under the place's name. Highlighted items get
+a coloured frame and a tag naming the agent who moved them: ``"robot:ham"`` (orange),
+``"human:cheese3"`` (blue) or plain ``"ham"``.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from app.render.renderer import Frame
 FONT_DIR = "/usr/share/fonts/truetype/dejavu/"
 AGENT_COLOURS = {"robot": (255, 128, 0), "human": (0, 150, 255), "": (230, 0, 200)}
 PLATE_COLOUR = (20, 24, 30, 165)
+ITEM_LABEL_MIN_HEIGHT = 360  # smaller frames would be all labels: keep places, piles, highlights
 AGENT_TAGS = {"robot": "robot moved", "human": "you moved", "": "moved"}
 Font = ImageFont.FreeTypeFont | ImageFont.ImageFont
 Box = tuple[float, float, float, float]  # left, top, right, bottom in pixels
@@ -92,7 +94,8 @@ def draw_overlay(frame: Frame, scene: ModuleType, state: State,
     small, large = max(8, round(height / 50)), max(9, round(height / 36))
     taken: list[Box] = []
     piled = {i for loc, items in state.locations if loc in scene.STACKS for i in items}
-    for item in frame.positions if getattr(scene, "ITEM_LABELS", True) else ():
+    labelled = getattr(scene, "ITEM_LABELS", True) and height >= ITEM_LABEL_MIN_HEIGHT
+    for item in frame.positions if labelled else ():
         if item not in piled:
             left, _, right, bottom = item_box(frame, item)
             label = frame.looks[item].label
