@@ -58,3 +58,24 @@ def test_render_before_start_is_refused():
         asyncio.run(pool.render("pizza", dom.state_to_dict(dom.initial_state("combo"))))
     with pytest.raises(ValueError, match="pool size -1"):
         RenderPool(size=-1)
+
+
+def test_a_killed_worker_is_respawned_and_the_frame_still_comes():
+    import signal
+
+    dom = get_domain("sandwich")
+    state = dom.state_to_dict(dom.initial_state("5"))
+    pool = RenderPool(size=1, cache=RenderCache(), warm=())
+    pool.start()
+    try:
+        async def kill_then_render():
+            victim = (await pool.worker_info())["pid"]
+            os.kill(int(victim), signal.SIGKILL)
+            await asyncio.sleep(0.2)
+            frame = await pool.render("sandwich", state, 96, 72)
+            return victim, (await pool.worker_info())["pid"], frame
+
+        victim, survivor, frame = asyncio.run(kill_then_render())
+    finally:
+        pool.close()
+    assert survivor != victim and frame[:3] == b"\xff\xd8\xff"
