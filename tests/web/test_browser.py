@@ -102,3 +102,66 @@ def test_double_click_sends_one_answer_with_the_client_time(served, browser):
     payload = fake.submitted[-1][2]
     assert payload["feedback"] == "reject" and "T" in payload["client_time"]
     assert set(payload["robot_labels"].values()) == {False}
+
+
+@pytest.fixture
+def real_server(tmp_path) -> Iterator[str]:
+    """The real app (test studies, fresh SQLite DB) served by uvicorn in a thread."""
+    uvicorn = pytest.importorskip("uvicorn")
+    from app.main import create_app
+    from tests.conftest import make_settings, migrate
+
+    url = f"sqlite:///{tmp_path / 'browser.sqlite'}"
+    migrate(url)
+    port = free_port()
+    config = uvicorn.Config(create_app(make_settings(url, tmp_path)), host="127.0.0.1", port=port,
+                            log_level="error", ws="none", http="h11")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert server.started, "uvicorn did not start"
+    yield f"http://127.0.0.1:{port}"
+    server.should_exit = True
+    thread.join(timeout=20)
+
+
+def answer_page(page) -> str:
+    """Fill the current form like a participant (first choice everywhere) and submit it."""
+    kind = page.get_attribute("input[name=kind]", "value")
+    for box in page.query_selector_all("input[type=checkbox]"):
+        box.check()
+    names = page.eval_on_selector_all("input[type=radio]", "els => els.map(e => e.name)")
+    for name in dict.fromkeys(names):
+        page.check(f'input[type=radio][name="{name}"] >> nth=0')
+    for field in page.query_selector_all("input[type=number]"):
+        field.fill("30")
+    page.click("button[type=submit]")
+    return kind
+
+
+@pytest.mark.slow
+def test_a_study_b_session_in_the_browser(real_server, browser):
+    page = browser.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(f"{real_server}/start/test_b?PROLIFIC_PID=abc123")
+    page.click("button[type=submit]")
+    kinds = []
+    for _ in range(200):
+        page.wait_for_selector("#completion-code, input[name=kind]", state="attached")
+        if page.query_selector("#completion-code"):
+            break
+        before = page.get_attribute("input[name=position]", "value")
+        kinds.append(answer_page(page))
+        page.wait_for_function(
+            "p => !document.querySelector('input[name=position]') || "
+            "document.querySelector('input[name=position]').value !== p", arg=before)
+        if kinds[-1] == "action":  # the step's pictures are real JPEGs from the server
+            page.wait_for_function("() => [...document.querySelectorAll('.scene img')]"
+                                   ".every(i => i.complete && i.naturalWidth > 0)")
+    assert page.query_selector("#completion-code"), kinds
+    assert {"practice_intro", "condition_intro", "feedback", "comparison"} <= set(kinds)
+    assert errors == []
