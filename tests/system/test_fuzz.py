@@ -1,0 +1,344 @@
+"""Bad input: schemathesis on the JSON API, hypothesis on the domain and HTML form parsers, and
+hand-made hostile requests. Every one is answered 4xx (never 5xx) and stores nothing.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+from collections import Counter
+
+import httpx
+import pytest
+import schemathesis
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from schemathesis.specs.openapi.checks import positive_data_acceptance, status_code_conformance
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from app.db import models
+from tests.bots import API, Bot
+from tests.system import live
+from tests.system.checks import engine_for
+
+CASES: Counter = Counter()
+# Schema-valid requests may still be refused 4xx (the schema cannot say which payload a page
+# takes); undocumented 4xx codes are checked separately (test_error_statuses_are_documented).
+EXCLUDED = [positive_data_acceptance, status_code_conformance]
+EXAMPLES_PER_MODE = int(os.environ.get("IMPLIED_FUZZ_EXAMPLES", "200"))
+
+
+# --- schemathesis on /openapi.json ------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def real_tokens(server) -> list[str]:
+    """Sessions that exist, at several kinds of page, so fuzzed calls reach the flow's checks."""
+    tokens = []
+    with httpx.Client(base_url=server.url) as client:
+        for i, stop in enumerate(["consent", "demographics", "action", "feedback"]):
+            token, page = _start(client)
+            bot = Bot(__import__("numpy").random.default_rng(i))
+            while page["kind"] != stop:
+                page = _submit(client, token, page, bot.answer(page)).json()
+            tokens.append(token)
+    return tokens
+
+
+@pytest.fixture(scope="module")
+def api_schema(server):
+    """The live server's OpenAPI document, participant API operations only."""
+    schema = schemathesis.openapi.from_url(f"{server.url}/openapi.json")
+    return schema.include(path_regex="^/api/v1/")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _report_cases():
+    yield
+    if CASES:
+        print(f"\nschemathesis cases per operation: {dict(CASES)}; total {sum(CASES.values())}")
+
+
+_pick = itertools.count()
+
+
+def _aim(case, real_tokens: list[str]) -> None:
+    """Point some generated cases at real sessions and the real study, so the flow is reached."""
+    n = next(_pick)
+    params = case.path_parameters or {}
+    if "token" in params and n % 2 == 0:
+        params["token"] = real_tokens[n // 2 % len(real_tokens)]
+    if "study_id" in params and n % 3 == 0:
+        params["study_id"] = live.TINY_STUDY_ID
+    if (case.operation.path.startswith("/api/v1/session/") or case.operation.path == \
+            "/api/v1/session") and n % 2 == 0:
+        case.headers = {**(case.headers or {}),
+                        "Authorization": f"Bearer {real_tokens[n // 2 % len(real_tokens)]}"}
+
+
+@pytest.mark.parametrize("mode", [schemathesis.GenerationMode.POSITIVE,
+                                  schemathesis.GenerationMode.NEGATIVE])
+def test_api_conforms_and_never_5xx(api_schema, server, real_tokens, mode):
+    """Generated requests, valid and invalid, on every operation: no 5xx, content types, headers
+    and bodies match the schema, schema-invalid requests are rejected."""
+    strategy = api_schema.as_strategy(generation_mode=mode)
+
+    @settings(max_examples=EXAMPLES_PER_MODE, deadline=None,
+              suppress_health_check=list(HealthCheck))
+    @given(case=strategy)
+    def check(case):
+        _aim(case, real_tokens)
+        CASES[f"{mode.value} {case.method} {case.operation.path}"] += 1
+        case.call_and_validate(base_url=server.url, excluded_checks=EXCLUDED)
+
+    check()
+
+
+def _documented(openapi: dict, path: str, method: str) -> set[int]:
+    return {int(code) for code in openapi["paths"][path][method]["responses"]}
+
+
+def test_error_statuses_are_documented(server, real_tokens):
+    """Malformed and oversized bodies get 4xx codes the OpenAPI document lists for the route."""
+    openapi = httpx.get(f"{server.url}/openapi.json").json()
+    documented = _documented(openapi, "/api/v1/sessions/{token}/submit", "post")
+    url = f"{server.url}{API}/sessions/{real_tokens[0]}/submit"
+    headers = {"content-type": "application/json"}
+    bodies = {"truncated JSON": b'{"position": ', "not UTF-8": b"\x81\x0f\xf0{",
+              "oversized body": b" " * (65 * 1024)}
+    got = {k: httpx.post(url, content=v, headers=headers).status_code for k, v in bodies.items()}
+    assert all(400 <= code < 500 for code in got.values()), got
+    undocumented = {k: v for k, v in got.items() if v not in documented}
+    assert undocumented == {}, f"documented {sorted(documented)}"
+
+
+# --- hand-made hostile requests: all 4xx, nothing stored --------------------------------------
+
+
+def _start(client: httpx.Client) -> tuple[str, dict]:
+    response = client.post(f"{API}/studies/{live.TINY_STUDY_ID}/sessions",
+                           json={"recruitment": {}, "label": None})
+    assert response.status_code == 201, response.text
+    return response.json()["token"], response.json()["page"]
+
+
+def _submit(client: httpx.Client, token: str, page: dict, payload: dict) -> httpx.Response:
+    return client.post(f"{API}/sessions/{token}/submit",
+                       json={"position": page["position"], "kind": page["kind"],
+                             "payload": payload})
+
+
+STORED = [models.Participant, models.StudySession, models.Consent, models.Demographic,
+          models.Step, models.ExplicitFeedback, models.UnchosenLabel, models.LearnerUpdate,
+          models.SurveyAnswer, models.Event, models.Episode]
+
+
+def row_counts(db_url: str) -> dict[str, int]:
+    """Rows in every participant-data table."""
+    engine = engine_for(db_url)
+    try:
+        with Session(engine) as db:
+            return {m.__tablename__: db.scalar(select(func.count()).select_from(m))
+                    for m in STORED}
+    finally:
+        engine.dispose()
+
+
+@pytest.fixture
+def at_feedback(server):
+    """A session at its first feedback page: (client, token, page)."""
+    with httpx.Client(base_url=server.url, timeout=30) as client:
+        token, page = _start(client)
+        bot = Bot(__import__("numpy").random.default_rng(5))
+        while page["kind"] != "feedback":
+            page = _submit(client, token, page, bot.answer(page)).json()
+        yield client, token, page
+
+
+def _label_sets(page: dict) -> list[tuple[str, dict]]:
+    """Feedback payloads whose label sets do not match the offered unchosen actions."""
+    ctx = page["context"]
+    robot = {a["key"]: True for a in ctx["robot_unchosen"]}
+    human = {a["key"]: False for a in ctx["human_unchosen"]}
+    offered_robot = next(iter(robot), None)
+    cases = [
+        ("robot label missing", {**robot} if not robot else dict(list(robot.items())[1:])),
+        ("label for a chosen action", {**robot, ctx["robot_action"]["key"]: True}),
+        ("label for an unknown action", {**robot, "fly(moon)": True}),
+        ("label not a boolean", {**robot, **({offered_robot: "yes"} if offered_robot else
+                                              {"x": "yes"})}),
+    ]
+    return [(name, {"feedback": "accept", "robot_labels": labels, "human_labels": human})
+            for name, labels in cases if labels != robot] + [
+        ("human labels as a list", {"feedback": "accept", "robot_labels": robot,
+                                    "human_labels": list(human)}),
+        ("human label for the robot's action", {
+            "feedback": "accept", "robot_labels": robot,
+            "human_labels": {**human, ctx["robot_action"]["key"]: True}}),
+        ("feedback missing", {"robot_labels": robot, "human_labels": human}),
+        ("feedback not accept/reject", {"feedback": "maybe", "robot_labels": robot,
+                                        "human_labels": human}),
+    ]
+
+
+def test_label_sets_not_matching_the_offered_actions_are_refused(server, at_feedback):
+    """Every mismatching label set: 422, no step, label or update stored, still at feedback."""
+    client, token, page = at_feedback
+    before = row_counts(server.db_url)
+    for name, payload in _label_sets(page):
+        response = _submit(client, token, page, payload)
+        assert response.status_code == 422, (name, response.status_code, response.text)
+    assert row_counts(server.db_url) == before
+    current = client.get(f"{API}/sessions/{token}").json()
+    assert (current["kind"], current["position"]) == ("feedback", page["position"])
+
+
+def _hostile_requests(token: str, page: dict, limit: int) -> list[tuple[str, dict]]:
+    big = {"position": page["position"], "kind": page["kind"],
+           "payload": {"feedback": "accept", "robot_labels": {"x" * 100: True},
+                       "human_labels": {}, "pad": "y" * (limit + 10)}}
+    submit = f"{API}/sessions/{token}/submit"
+    good = json.dumps({"position": page["position"], "kind": page["kind"], "payload": {}})
+    return [
+        ("oversized JSON", dict(method="POST", url=submit, content=json.dumps(big),
+                                headers={"content-type": "application/json"})),
+        ("oversized, no length", dict(method="POST", url=submit,
+                                      content=iter([b"{" + b" " * (limit + 10) + b"}"]),
+                                      headers={"content-type": "application/json"})),
+        ("text/plain body", dict(method="POST", url=submit, content=good,
+                                 headers={"content-type": "text/plain"})),
+        ("form body to the API", dict(method="POST", url=submit,
+                                      data={"position": str(page["position"]),
+                                            "kind": page["kind"]})),
+        ("not JSON", dict(method="POST", url=submit, content=b"{\"position\": 1,",
+                          headers={"content-type": "application/json"})),
+        ("JSON array", dict(method="POST", url=submit, content=b"[1, 2]",
+                            headers={"content-type": "application/json"})),
+        ("payload not an object", dict(method="POST", url=submit, json={
+            "position": page["position"], "kind": page["kind"], "payload": [1]})),
+        ("unknown envelope field", dict(method="POST", url=submit, json={
+            "position": page["position"], "kind": page["kind"], "payload": {}, "x": 1})),
+        ("negative position", dict(method="POST", url=submit, json={
+            "position": -1, "kind": page["kind"], "payload": {}})),
+        ("unknown token", dict(method="POST", url=f"{API}/sessions/{'A' * 43}/submit",
+                               json={"position": 0, "kind": "consent",
+                                     "payload": {"consent": True}})),
+        ("malformed token", dict(method="GET", url=f"{API}/sessions/../../etc/passwd")),
+        ("unknown study", dict(method="POST", url=f"{API}/studies/no_such_study/sessions",
+                               json={"recruitment": {}, "label": None})),
+        ("unknown recruitment id", dict(method="POST",
+                                        url=f"{API}/studies/{live.TINY_STUDY_ID}/sessions",
+                                        json={"recruitment": {"EMAIL": "a@b.c"}})),
+        ("bearer without token", dict(method="GET", url=f"{API}/session")),
+        ("unknown image", dict(method="GET", url=f"/s/{token}/img/e999999t0.jpg")),
+        ("image of nobody", dict(method="GET", url=f"/s/{'B' * 43}/img/e1t0.jpg")),
+        ("unknown session page", dict(method="GET", url=f"/s/{'C' * 43}")),
+        ("form to unknown session", dict(method="POST", url=f"/s/{'C' * 43}",
+                                         data={"position": "0", "kind": "consent",
+                                               "consent": "yes"})),
+        ("JSON to the form route", dict(method="POST", url=f"/s/{token}", json={
+            "position": page["position"], "kind": page["kind"]})),
+        ("oversized form", dict(method="POST", url=f"/s/{token}", data={
+            "position": str(page["position"]), "kind": page["kind"],
+            "pad": "z" * (limit + 10)})),
+    ]
+
+
+def test_hostile_requests_are_4xx_and_store_nothing(server, at_feedback):
+    """Oversized bodies, wrong content types, malformed JSON, unknown ids: 4xx, no rows added."""
+    client, token, page = at_feedback
+    before = row_counts(server.db_url)
+    limit = 64 * 1024
+    for name, request in _hostile_requests(token, page, limit):
+        response = client.request(**request)
+        assert 400 <= response.status_code < 500, (name, response.status_code,
+                                                    response.text[:300])
+    assert row_counts(server.db_url) == before
+    current = client.get(f"{API}/sessions/{token}").json()
+    assert (current["kind"], current["position"]) == ("feedback", page["position"])
+
+
+# --- hypothesis: HTML form posts to a live session page ---------------------------------------
+
+_names = st.sampled_from(["position", "kind", "consent", "option", "action", "feedback",
+                          "gender", "age", "robot_label:x", "human_label:y", "client_time",
+                          "csrf_token", "comments"]) | st.text(max_size=12)
+_values = st.text(max_size=40) | st.sampled_from(["0", "1", "yes", "accept", "reject", "-1",
+                                                   "1e309", "NaN", "<script>", "\x00"])
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck))
+@given(fields=st.dictionaries(_names, _values, max_size=8), keep_envelope=st.booleans())
+def test_random_form_posts_never_5xx(server, at_feedback, fields, keep_envelope):
+    """Arbitrary form fields posted to a session page: never 5xx; a refused post moves nothing."""
+    client, token, page = at_feedback
+    if keep_envelope:
+        fields = {**fields, "position": str(page["position"]), "kind": page["kind"]}
+    response = client.post(f"/s/{token}", data=fields, follow_redirects=False)
+    assert response.status_code < 500, response.text[:300]
+    current = client.get(f"{API}/sessions/{token}").json()
+    if response.status_code != 303:
+        assert current["position"] == page["position"]
+
+
+# --- hypothesis: the domains' state parser ----------------------------------------------------
+
+
+def _domain_names() -> list[str]:
+    from app.domains import DOMAINS
+
+    return list(DOMAINS)
+
+
+_json = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+                     lambda inner: st.lists(inner, max_size=4)
+                     | st.dictionaries(st.text(max_size=8), inner, max_size=4), max_leaves=12)
+
+
+@st.composite
+def _mutated_state(draw, name: str):
+    """A valid initial state of domain `name` with a few random edits (move, copy, drop, junk)."""
+    from app.domains import get_domain
+
+    dom = get_domain(name)
+    ids = sorted(str(i) for i in dom.initial_state_ids)
+    raw = dom.initial_state(int(s) if (s := draw(st.sampled_from(ids))).isdigit() else s)
+    data = json.loads(json.dumps(dom.state_to_dict(raw)))
+    for _ in range(draw(st.integers(0, 3))):
+        keys = sorted(data)
+        key = draw(st.sampled_from(keys)) if keys else "x"
+        edit = draw(st.sampled_from(["move", "copy", "drop", "junk", "new"]))
+        items = data.get(key)
+        if edit in ("move", "copy") and isinstance(items, list) and items:
+            target = draw(st.sampled_from(keys))
+            if isinstance(data.get(target), list):
+                item = items[draw(st.integers(0, len(items) - 1))]
+                if edit == "move":
+                    items.remove(item)
+                data[target].append(item)
+        elif edit == "drop" and keys:
+            data.pop(key)
+        elif edit == "junk":
+            data[key] = draw(_json)
+        else:
+            data[draw(st.text(max_size=6))] = draw(_json)
+    return dom, data
+
+
+@pytest.mark.parametrize("name", _domain_names())
+def test_state_from_dict_accepts_or_says_why(name):
+    """Any edited state dict: a ValueError, or a state that round-trips through state_to_dict."""
+
+    @settings(max_examples=150, deadline=None)
+    @given(sample=_mutated_state(name))
+    def check(sample):
+        dom, data = sample
+        try:
+            state = dom.state_from_dict(data)
+        except ValueError:
+            return
+        assert dom.state_from_dict(dom.state_to_dict(state)) == state
+
+    check()
