@@ -14,6 +14,7 @@ from sqlalchemy import text
 
 from app.config import REPO_ROOT, Settings
 from app.db.engine import make_engine, make_sessionmaker
+from app.study.beliefs import OptionsCache
 from app.study.flow import FlowError
 from app.study.loading import load_studies
 from app.study.updates import UpdateWorker
@@ -29,13 +30,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     engine = make_engine(settings.database_url)
     factory = make_sessionmaker(engine)
     llm = _llm_client(settings)
-    factory.configure(info={"update_wait_seconds": settings.update_wait_seconds, "llm": llm})
+    factory.configure(info={"update_wait_seconds": settings.update_wait_seconds, "llm": llm,
+                            "options_cache": OptionsCache()})
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         TokenRedactor.install()
         with factory() as db:
             app.state.studies = load_studies(db, settings.studies)
+        _warm_imports()
         app.state.render_pool = _start_render_pool(settings)
         worker = UpdateWorker(factory, settings.update_workers, llm_factory=lambda: llm)
         worker.start()
@@ -124,6 +127,14 @@ def _include_pages(app: FastAPI) -> None:
         from fastapi.staticfiles import StaticFiles
 
         app.mount("/static", StaticFiles(directory=Path(static)), name="static")
+
+
+def _warm_imports() -> None:
+    """Import the learner before the first participant needs it (first-request latency)."""
+    import app.learning.evidence  # noqa: F401
+    import app.learning.implication  # noqa: F401
+    import app.learning.learner  # noqa: F401
+    import app.learning.policy  # noqa: F401
 
 
 def _start_render_pool(settings: Settings):

@@ -141,16 +141,51 @@ def history(db: Session, session_id: int, block: int, upto_n: int | None = None)
             select(UnchosenLabel.step_id, UnchosenLabel.agent, UnchosenLabel.action_key,
                    UnchosenLabel.accepted).where(UnchosenLabel.step_id.in_(step_ids))):
         labels.setdefault((step_id, agent), {})[key] = accepted
+    cache = db.info.get("options_cache")
     options, refs = [], []
     for ep, step in rows:
-        dom = get_domain(ep.domain)
-        state = dom.state_from_dict(step.state_before)
+        dom, state = get_domain(ep.domain), None
         for agent, chosen, direct in (("robot", step.robot_action, feedback.get(step.id)),
                                       ("human", step.human_action, True)):
-            options.append(options_for(dom, state, agent, step.t, chosen, direct,
-                                       labels.get((step.id, agent))))
+            given = labels.get((step.id, agent))
+            key = (step.id, agent, direct, tuple(sorted(given.items())) if given else None)
+            found = cache.get(key) if cache is not None else None
+            if found is None:
+                state = state or dom.state_from_dict(step.state_before)
+                found = options_for(dom, state, agent, step.t, chosen, direct, given)
+                if cache is not None:
+                    cache.put(key, found)
+            options.append(found)
             refs.append((step.id, agent))
     return options, refs
+
+
+class OptionsCache:
+    """Bounded LRU of built Options per (step, agent, evidence): steps never change once stored,
+    so each update rebuilds only the new step's feedback sets (one cache per app and database)."""
+
+    def __init__(self, maxsize: int = 50_000) -> None:
+        from collections import OrderedDict
+        from threading import Lock
+
+        self.maxsize = maxsize
+        self._items: OrderedDict = OrderedDict()
+        self._lock = Lock()
+
+    def get(self, key: tuple) -> Any:
+        """The cached Options, or None."""
+        with self._lock:
+            if key in self._items:
+                self._items.move_to_end(key)
+                return self._items[key]
+        return None
+
+    def put(self, key: tuple, value: Any) -> None:
+        """Remember `value`, dropping the least recently used entry when full."""
+        with self._lock:
+            self._items[key] = value
+            if len(self._items) > self.maxsize:
+                self._items.popitem(last=False)
 
 
 def fit_practice_beta(db: Session, sess: Any, cfg: StudyConfig, ep: Episode) -> dict[str, float]:

@@ -11,7 +11,6 @@ from __future__ import annotations
 import secrets
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from functools import lru_cache
 from typing import Any
 from uuid import uuid4
 
@@ -152,16 +151,16 @@ def submit(db: Session, token: str, position: int, kind: str, payload: dict) -> 
 # --- configs and lookups ----------------------------------------------------------------------
 
 
-@lru_cache(maxsize=64)
-def _parse_config(content_hash: str, config_json: str) -> StudyConfig:
-    return StudyConfig.model_validate_json(config_json)
+_CONFIGS: dict[tuple[str, str], StudyConfig] = {}
 
 
 def study_config(version: StudyVersion) -> StudyConfig:
-    """The validated config of a stored study version (cached by content hash)."""
-    import json
-
-    return _parse_config(version.content_hash, json.dumps(version.config, sort_keys=True))
+    """The validated config of a stored study version (cached by study id and content hash)."""
+    key = (version.study_id, version.content_hash)
+    config = _CONFIGS.get(key)
+    if config is None:
+        config = _CONFIGS[key] = StudyConfig.model_validate(version.config)
+    return config
 
 
 def _cfg(db: Session, sess: StudySession) -> StudyConfig:

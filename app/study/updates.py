@@ -16,7 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from sqlalchemy import event, select, update
+from sqlalchemy import event, insert, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.base import utcnow
@@ -93,12 +93,14 @@ def _store(db: Session, upd: LearnerUpdate, refs: list, result: Any, before: Any
         if claimed != 1:
             db.rollback()
             return False
-        db.add_all(
-            DerivedLabel(update_id=upd.id, step_id=step_id, model=upd.implication, agent=agent,
-                         action_key=key, accepted=bool(value))
+        rows = [
+            {"update_id": upd.id, "step_id": step_id, "model": upd.implication, "agent": agent,
+             "action_key": key, "accepted": bool(value)}
             for (step_id, agent), labels in zip(refs, result.labels, strict=True)
             for key, value in sorted(labels.items())
-        )
+        ]
+        if rows:  # one executemany: the whole history is relabelled at every update
+            db.execute(insert(DerivedLabel), rows)
         db.add(beliefs.snapshot_row(before, upd.session_id, upd.block_index, "before", seed,
                                     upd.id))
         db.add(beliefs.snapshot_row(result.belief, upd.session_id, upd.block_index, "after",
@@ -203,7 +205,8 @@ class UpdateWorker:
         for thread in self._threads:
             thread.join(timeout)
         self._threads.clear()
-        event.remove(self.factory, "after_commit", self._after_commit)
+        if event.contains(self.factory, "after_commit", self._after_commit):
+            event.remove(self.factory, "after_commit", self._after_commit)
 
     def _loop(self) -> None:
         while not self._stop.is_set():

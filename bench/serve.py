@@ -1,0 +1,171 @@
+"""Load benchmark: the server in a subprocess (uvicorn), N concurrent simulated participants.
+
+Each participant walks Study A through the JSON API (consent → demographics → instructions →
+preference → `--steps` action/feedback steps), fetching every image the pages show (render
+included), with `--think` seconds (±50 %) between pages like a person reading. Prints p50/p95 of
+the turnaround per endpoint and the learner-update time the server stored; the N=1 run is the
+baseline the N=50 run is compared with (ratio of p95s, same process).
+
+    .venv/bin/python bench/serve.py --participants 1 50 --steps 12 --think 1.0
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from tests.bots import Bot  # noqa: E402
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_server(workdir: Path, port: int, pool: int) -> tuple[subprocess.Popen, str]:
+    """Migrate a fresh SQLite DB and start uvicorn on it; returns (process, db url)."""
+    url = f"sqlite:///{workdir / 'bench.sqlite'}"
+    env = {**os.environ, "IMPLIED_DATABASE_URL": url, "IMPLIED_VAR_DIR": str(workdir),
+           "IMPLIED_STUDIES": json.dumps([str(ROOT / "studies" / "study_a.toml")]),
+           "IMPLIED_RENDER_POOL_SIZE": str(pool), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    py = sys.executable
+    subprocess.run([py, "-m", "app.cli", "migrate", "--url", url], check=True, env=env, cwd=ROOT,
+                   stdout=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [py, "-m", "uvicorn", "--factory", "app.main:create_app", "--host", "127.0.0.1",
+         "--port", str(port), "--log-level", "warning", "--no-access-log"],
+        env=env, cwd=ROOT)
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline:
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=2).status_code == 200:
+                return proc, url
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.3)
+    proc.kill()
+    raise RuntimeError("server did not become healthy")
+
+
+async def participant(client: httpx.AsyncClient, index: int, steps: int, think: float,
+                      timings: dict[str, list[float]]) -> None:
+    """One simulated participant through `steps` joint steps."""
+    rng = np.random.default_rng(index)
+    bot = Bot(rng, simulated=True)
+
+    async def timed(name: str, method: str, url: str, **kw) -> httpx.Response:
+        t0 = time.perf_counter()
+        response = await client.request(method, url, **kw)
+        timings[name].append((time.perf_counter() - t0) * 1000)
+        response.raise_for_status()
+        return response
+
+    async def pause() -> None:
+        if think > 0:
+            await asyncio.sleep(think * (0.5 + rng.random()))
+
+    data = (await timed("POST sessions", "POST", "/api/v1/studies/study_a/sessions",
+                        json={"recruitment": {}, "label": f"bench-{index}"})).json()
+    token, page = data["token"], data["page"]
+    done = 0
+    while page["kind"] != "complete" and done < steps:
+        for key in ("image_url", "before_image_url", "after_image_url"):
+            if key in page["context"]:
+                await timed("GET image", "GET", page["context"][key])
+        await pause()
+        body = {"position": page["position"], "kind": page["kind"],
+                "payload": bot.answer(page)}
+        done += page["kind"] == "feedback"
+        page = (await timed(f"submit {page['kind']}", "POST",
+                            f"/api/v1/sessions/{token}/submit", json=body)).json()
+
+
+def update_times(url: str) -> list[float]:
+    from sqlalchemy import create_engine, text
+
+    engine = create_engine(url)
+    with engine.connect() as conn:
+        rows = conn.execute(text("SELECT duration_ms FROM learner_updates "
+                                 "WHERE status = 'done'")).scalars().all()
+    engine.dispose()
+    return [float(r) for r in rows]
+
+
+def pct(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q)) if values else float("nan")
+
+
+async def run(n: int, steps: int, think: float, pool: int) -> dict[str, list[float]]:
+    with tempfile.TemporaryDirectory() as tmp:
+        port = free_port()
+        proc, url = start_server(Path(tmp), port, pool)
+        try:
+            timings: dict[str, list[float]] = defaultdict(list)
+            limits = httpx.Limits(max_connections=n + 10)
+            async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}", timeout=60,
+                                         limits=limits) as client:
+                t0 = time.perf_counter()
+                await asyncio.gather(*(participant(client, i, steps, think, timings)
+                                       for i in range(n)))
+                wall = time.perf_counter() - t0
+            await asyncio.sleep(1.0)
+            timings["learner update (server)"] = update_times(url)
+        finally:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    print(f"\nN={n} participants, {steps} steps each, think {think}s, render pool {pool}, "
+          f"wall {wall:.1f}s")
+    print(f"{'endpoint':28s} {'count':>6s} {'p50 ms':>8s} {'p95 ms':>8s} {'max ms':>8s}")
+    for name in sorted(timings):
+        values = timings[name]
+        print(f"{name:28s} {len(values):6d} {pct(values, 50):8.1f} {pct(values, 95):8.1f} "
+              f"{max(values) if values else float('nan'):8.1f}")
+    return timings
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--participants", type=int, nargs="+", default=[1, 50])
+    parser.add_argument("--steps", type=int, default=12)
+    parser.add_argument("--think", type=float, default=1.0)
+    parser.add_argument("--pool", type=int, default=2)
+    args = parser.parse_args()
+    results = {n: asyncio.run(run(n, args.steps, args.think, args.pool))
+               for n in args.participants}
+    if len(results) > 1:
+        base, *rest = args.participants
+        requests = [k for k in results[base] if k != "learner update (server)"]
+        for n in rest:
+            p95 = statistics.fmean(pct(results[n][k], 95) / pct(results[base][k], 95)
+                                   for k in requests if results[base][k] and results[n][k])
+            every = [v for k in requests for v in results[n][k]]
+            print(f"\nN={n}: all requests p95 {pct(every, 95):.1f} ms; mean p95 ratio vs "
+                  f"N={base}: {p95:.2f}x")
+    base_all = [v for k, vs in results[args.participants[0]].items()
+                if k != "learner update (server)" for v in vs]
+    print(f"N={args.participants[0]}: all requests p95 {pct(base_all, 95):.1f} ms")
+
+
+if __name__ == "__main__":
+    main()
