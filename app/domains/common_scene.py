@@ -43,6 +43,19 @@ def item_sort_key(item: str) -> tuple[str, int]:
     return (match.group(1), int(match.group(2))) if match else (item, 0)
 
 
+UNKNOWN_KIND: KindLook = ("box", (0.03, 0.03, 0.01), (0.6, 0.6, 0.6, 1.0), "")
+
+
+def kind_look(item: str, kinds: dict[str, KindLook]) -> Look:
+    """`item`'s look by kind (``cheese3`` -> "cheese 3"); unknown kinds are grey, named cubes."""
+    kind, number = item_sort_key(item)
+    if kind not in kinds:
+        shape, size, rgba, _ = UNKNOWN_KIND
+        return Look(shape, size, rgba, item)
+    shape, size, rgba, label = kinds[kind]
+    return Look(shape, size, rgba, f"{label} {number}" if number else label)
+
+
 def all_items(locations: Iterable[tuple[str, Sequence[str]]]) -> tuple[str, ...]:
     """Every item of a state's ``locations``, in a canonical order independent of where it is."""
     return tuple(sorted({i for _, items in locations for i in items}, key=item_sort_key))

@@ -17,7 +17,7 @@ from app.domains.common_scene import (
     Position,
     all_items,
     anchors,
-    item_sort_key,
+    kind_look,
     ringed,
     station_layout,
 )
@@ -45,17 +45,11 @@ _KINDS: dict[str, KindLook] = {
     "mushroom": ("ellipsoid", (0.026, 0.026, 0.012), (0.86, 0.79, 0.66, 1.0), "mushroom"),
     "pineapple": ("cylinder", (0.021, 0.021, 0.01), (0.96, 0.58, 0.02, 1.0), "pineapple"),
 }
-_UNKNOWN: KindLook = ("box", (0.03, 0.03, 0.01), (0.6, 0.6, 0.6, 1.0), "")
 
 
 def look(item: str) -> Look:
-    """The look of `item` by its kind (``sauce2`` -> sauce), numbered like the action keys."""
-    kind, number = item_sort_key(item)
-    if kind not in _KINDS:
-        shape, size, rgba, _ = _UNKNOWN
-        return Look(shape, size, rgba, item)
-    shape, size, rgba, label = _KINDS[kind]
-    return Look(shape, size, rgba, f"{label} {number}" if number else label)
+    """The look of `item` by its kind (``sauce2``), numbered like the action keys."""
+    return kind_look(item, _KINDS)
 
 
 @cache

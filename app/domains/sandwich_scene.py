@@ -12,7 +12,7 @@ from app.domains.common_scene import (
     Position,
     all_items,
     anchors,
-    item_sort_key,
+    kind_look,
     stacked,
     station_layout,
 )
@@ -38,17 +38,11 @@ _KINDS: dict[str, KindLook] = {
     "tomato": ("cylinder", (0.032, 0.032, 0.005), (0.90, 0.14, 0.10, 1.0), "tomato"),
     "cucumber": ("cylinder", (0.024, 0.024, 0.005), (0.35, 0.68, 0.22, 1.0), "cucumber"),
 }
-_UNKNOWN: KindLook = ("box", (0.03, 0.03, 0.01), (0.6, 0.6, 0.6, 1.0), "")
 
 
 def look(item: str) -> Look:
-    """The look of `item` by its kind (``cheese3`` -> cheese), numbered like the action keys."""
-    kind, number = item_sort_key(item)
-    if kind not in _KINDS:
-        shape, size, rgba, _ = _UNKNOWN
-        return Look(shape, size, rgba, item)
-    shape, size, rgba, label = _KINDS[kind]
-    return Look(shape, size, rgba, f"{label} {number}" if number else label)
+    """The look of `item` by its kind (``cheese3``), numbered like the action keys."""
+    return kind_look(item, _KINDS)
 
 
 @cache
