@@ -296,3 +296,13 @@ def test_start_form_without_recruitment_asks_for_a_label(client, fake_flow):
     assert response.status_code == 303
     assert fake_flow.started == [("demo", {}, "P07")]
     assert client.post("/start/demo", data={"PROLIFIC_PID": "<x>"}).status_code == 422
+
+
+def test_progress_names_the_practice_and_counts_steps_from_one(client, fake_flow):
+    page = goto(fake_flow, "action")
+    page.context["progress"] = {"task": 0, "tasks": 2, "episode": 1, "episodes": 1, "step": 0}
+    html = client.get(URL).text
+    assert "Practice" in html and "Step 1" in html and "Task 0" not in html
+    page.context["progress"] = {"task": 2, "tasks": 2, "episode": 3, "episodes": 3, "step": 4}
+    html = client.get(URL).text
+    assert "Task 2 of 2" in html and "Round 3 of 3" in html and "Step 5" in html
