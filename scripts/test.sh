@@ -12,6 +12,7 @@ if command -v pg_isready >/dev/null && ! pg_isready -q -h 127.0.0.1 -p 5432; the
 fi
 export IMPLIED_TEST_POSTGRES_URL=${IMPLIED_TEST_POSTGRES_URL:-postgresql+psycopg://postgres@127.0.0.1:5432/test}
 export MUJOCO_GL=${MUJOCO_GL:-egl}
+export IMPLIED_REQUIRE_GL=1  # render tests fail, not skip, when no GL backend can be created
 
 .venv/bin/ruff check app tests bench migrations
 .venv/bin/python -m pytest -n 2 "$@"
