@@ -80,13 +80,15 @@ class LiveServer:
     """One server process (group) on a free loopback port; `kill()` is SIGKILL, `start()` again."""
 
     def __init__(self, db_url: str, workdir: Path, studies: list[Path] | None = None,
-                 workers: int = 1, extra_env: dict[str, str] | None = None) -> None:
+                 workers: int = 1, extra_env: dict[str, str] | None = None,
+                 factory: str = "app.main:create_app") -> None:
         self.db_url = db_url
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.studies = studies or [TINY_STUDY]
         self.workers = workers
         self.extra_env = extra_env or {}
+        self.factory = factory
         self.port = free_port()
         self.proc: subprocess.Popen | None = None
         self.starts = 0
@@ -116,10 +118,10 @@ class LiveServer:
     def command(self) -> list[str]:
         """uvicorn for one worker, gunicorn + uvicorn workers for more."""
         if self.workers == 1:
-            return [str(VENV_BIN / "uvicorn"), "--factory", "app.main:create_app",
+            return [str(VENV_BIN / "uvicorn"), "--factory", self.factory,
                     "--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning",
                     "--no-access-log"]
-        return [str(VENV_BIN / "gunicorn"), "app.main:create_app()", "-k",
+        return [str(VENV_BIN / "gunicorn"), f"{self.factory}()", "-k",
                 "uvicorn.workers.UvicornWorker", "-w", str(self.workers), "-b",
                 f"127.0.0.1:{self.port}", "--log-level", "warning", "--graceful-timeout", "5",
                 "--timeout", "120"]
@@ -193,9 +195,12 @@ class LiveServer:
 
 @contextmanager
 def sqlite_server(tmp_path: Path, **kwargs) -> Iterator[LiveServer]:
-    """A migrated temp SQLite DB and one uvicorn worker on it."""
+    """A migrated temp SQLite DB and one uvicorn worker on it (IMPLIED_TEST_APP_FACTORY may name
+    another ``module:factory`` importable from the server's directory, for local experiments)."""
     url = f"sqlite:///{tmp_path / 'live.sqlite'}"
     migrate(url)
+    if os.environ.get("IMPLIED_TEST_APP_FACTORY"):
+        kwargs.setdefault("factory", os.environ["IMPLIED_TEST_APP_FACTORY"])
     with LiveServer(url, tmp_path / "server", **kwargs) as server:
         yield server
 
@@ -207,3 +212,11 @@ def postgres_server(tmp_path: Path, workers: int = 2, **kwargs) -> Iterator[Live
         migrate(url)
         with LiveServer(url, tmp_path / "server", workers=workers, **kwargs) as server:
             yield server
+
+
+def create_admin(db_url: str, username: str, password: str, role: str = "admin") -> None:
+    """An account made the way a lab makes one: ``implied create-admin --password-stdin``."""
+    subprocess.run([str(VENV_BIN / "implied"), "create-admin", "--username", username,
+                    "--role", role, "--password-stdin", "--url", db_url],
+                   input=f"{password}\n", text=True, check=True, capture_output=True,
+                   cwd=REPO, env=_base_env())
