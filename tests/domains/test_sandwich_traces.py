@@ -110,3 +110,16 @@ def test_every_recorded_action_is_feasible_by_instance_key(task):
         for agent in ("robot", "human"):
             assert DOM.legal(state, agent, step[agent]).verb == step[agent].split()[0]
         state = DOM.step(state, step["robot"], step["human"])
+
+
+def _printed(state: dict[str, list[str]]) -> str:
+    """A recorded state in the prompt's layout (the trace keeps the paper's printed order)."""
+    return "\n".join(f"- {loc}: {', '.join(items) or '(empty)'}" for loc, items in state.items())
+
+
+@pytest.mark.parametrize("task", TRACES["tasks"], ids=lambda t: f"task{t['task']}")
+def test_describe_prints_every_recorded_state_as_the_prompt_does(task):
+    state = DOM.initial_state(INITIAL_OF_TASK[task["task"]])
+    for step in task["steps"]:
+        assert DOM.describe(state) == _printed(step["state"]), f"task {task['task']} {step['step']}"
+        state = DOM.step(state, step["robot"], step["human"])
