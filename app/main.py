@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -17,7 +18,7 @@ from app.db.engine import make_engine, make_sessionmaker
 from app.study.beliefs import OptionsCache
 from app.study.flow import FlowError
 from app.study.loading import load_studies
-from app.study.updates import UpdateWorker
+from app.study.updates import DONE_SIGNAL, UpdateWorker
 from app.web import api, images
 from app.web.middleware import BodyLimitMiddleware, SecurityHeadersMiddleware, TokenRedactor
 
@@ -31,7 +32,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     factory = make_sessionmaker(engine)
     llm = _llm_client(settings)
     factory.configure(info={"update_wait_seconds": settings.update_wait_seconds, "llm": llm,
-                            "options_cache": OptionsCache()})
+                            "options_cache": OptionsCache(),
+                            DONE_SIGNAL: threading.Condition()})
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -40,7 +42,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             app.state.studies = load_studies(db, settings.studies)
         _warm_imports()
         app.state.render_pool = _start_render_pool(settings)
-        worker = UpdateWorker(factory, settings.update_workers, llm_factory=lambda: llm)
+        worker = UpdateWorker(factory, settings.update_workers, llm_factory=lambda: llm,
+                              processes=settings.update_processes)
         worker.start()
         app.state.update_worker = worker
         try:

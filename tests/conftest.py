@@ -149,7 +149,7 @@ def make_settings(db_url: str, tmp_path: Path, studies: list[Path] | None = None
         database_url=db_url,
         studies=studies or available_test_studies(),
         render_pool_size=0, var_dir=tmp_path / "var", secret_key="test-secret",
-        update_wait_seconds=5.0,
+        update_wait_seconds=5.0, update_processes=0,
     )
     values.update(overrides)
     return Settings(_env_file=None, **values)

@@ -16,6 +16,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.config import ensure_sqlite_dir
 
 SQLITE_BUSY_TIMEOUT_MS = 30_000
+READ_ONLY = "implied_read_only"
 
 
 def is_sqlite(url: str) -> bool:
@@ -51,7 +52,14 @@ def _install_sqlite_recipe(engine: Engine) -> None:
 
     @event.listens_for(engine, "begin")
     def _on_begin(conn: Any) -> None:
-        conn.exec_driver_sql("BEGIN IMMEDIATE")
+        read_only = conn.get_execution_options().get(READ_ONLY, False)
+        conn.exec_driver_sql("BEGIN" if read_only else "BEGIN IMMEDIATE")
+
+
+def read_only(db: Session) -> None:
+    """Mark `db`'s next transaction as a reader: on SQLite a deferred BEGIN, which in WAL mode
+    never waits for or blocks the writer (call before the transaction's first statement)."""
+    db.connection(execution_options={READ_ONLY: True})
 
 
 def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:

@@ -19,6 +19,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.db.base import utcnow
+from app.db.engine import read_only
 from app.db.models import (
     Assignment,
     Consent,
@@ -112,6 +113,7 @@ def start_session(db: Session, study_id: str, recruitment: dict[str, str],
 def current_page(db: Session, token: str) -> Page:
     """The page the participant is on (unknown token → FlowError 404)."""
     try:
+        read_only(db)
         sess = _session(db, token)
         page = _page(db, sess)
         db.commit()
@@ -670,6 +672,7 @@ def _step_outcome(dom, state, robot_key: str, human_key: str):
 def _await_previous_update(db: Session, token: str) -> None:
     """Before acting, let the previous step's update finish (bounded wait, then run it here)."""
     try:
+        read_only(db)
         sess = _session(db, token)
         sess_id, block = sess.id, sess.block_index
         wait = db.info.get("update_wait_seconds", 5.0)

@@ -8,6 +8,7 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from app.db.engine import read_only
 from app.db.models import Episode, Step
 from app.study.flow import FlowError, session_by_token
 
@@ -21,6 +22,7 @@ def image_state(db: Session, token: str, ref: str) -> tuple[str, dict[str, Any],
         raise FlowError(404, "unknown image")
     episode_id, t = int(match[1]), int(match[2])
     try:
+        read_only(db)
         sess = session_by_token(db, token)
         ep = db.get(Episode, episode_id)
         if ep is None or ep.session_id != sess.id:

@@ -10,9 +10,11 @@ a killed process go back to pending and are re-run.
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -20,12 +22,20 @@ from sqlalchemy import event, insert, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.base import utcnow
+from app.db.engine import read_only
 from app.db.models import DerivedLabel, LearnerUpdate, Step
 from app.study import beliefs
 
 log = logging.getLogger(__name__)
 MAX_ATTEMPTS = 3
+DONE_SIGNAL = "implied_update_done"  # Session.info key of a threading.Condition
 _ANNOUNCED = "implied_new_updates"
+
+
+def _warm_learner() -> None:
+    """Import the learner in a fresh pool process before its first update."""
+    import app.learning.learner  # noqa: F401
+    import app.learning.policy  # noqa: F401
 
 
 def announce(db: Session, update_id: int) -> None:
@@ -33,11 +43,21 @@ def announce(db: Session, update_id: int) -> None:
     db.info.setdefault(_ANNOUNCED, []).append(update_id)
 
 
-def run_update(db: Session, update_id: int, llm: Any = None) -> bool:
-    """Compute and store one update; True when this call stored it (False: already done)."""
-    from app.learning.learner import LearnerConfig
+def compute(config: Any, options: list, before: Any, seed: int, n: int, llm: Any = None):
+    """The learner update itself (module level, so a process pool can run it)."""
     from app.learning.learner import update as pie_update
     from app.learning.policy import seed_rng
+
+    return pie_update(config, options, before, seed_rng(seed, 2, n), llm=llm)
+
+
+def run_update(db: Session, update_id: int, llm: Any = None,
+               executor: Executor | None = None) -> bool:
+    """Compute and store one update; True when this call stored it (False: already done).
+
+    With `executor` (a process pool) the computation runs there, off this process's GIL.
+    """
+    from app.learning.learner import LearnerConfig
 
     try:
         upd = db.get(LearnerUpdate, update_id, populate_existing=True)
@@ -45,7 +65,7 @@ def run_update(db: Session, update_id: int, llm: Any = None) -> bool:
             db.commit()
             return False
         step = db.get(Step, upd.step_id)
-        _run_predecessors(db, upd, step, llm)
+        _run_predecessors(db, upd, step, llm, executor)
         before_row = beliefs.latest_snapshot(db, upd.session_id, upd.block_index, before_n=step.n)
         before = beliefs.to_belief(before_row)
         options, refs = beliefs.history(db, upd.session_id, upd.block_index, upto_n=step.n)
@@ -59,7 +79,10 @@ def run_update(db: Session, update_id: int, llm: Any = None) -> bool:
         raise
     started = time.perf_counter()
     try:
-        result = pie_update(config, options, before, seed_rng(seed, 2, step.n), llm=llm)
+        if executor is not None and llm is None:
+            result = executor.submit(compute, config, options, before, seed, step.n).result()
+        else:
+            result = compute(config, options, before, seed, step.n, llm)
     except Exception as exc:  # a learner bug must not lose the step: record it, retry later
         log.exception("learner update %s failed", update_id)
         _record_failure(db, update_id, exc)
@@ -68,7 +91,8 @@ def run_update(db: Session, update_id: int, llm: Any = None) -> bool:
     return _store(db, upd, refs, result, before, seed, duration_ms)
 
 
-def _run_predecessors(db: Session, upd: LearnerUpdate, step: Step, llm: Any) -> None:
+def _run_predecessors(db: Session, upd: LearnerUpdate, step: Step, llm: Any,
+                      executor: Executor | None = None) -> None:
     """Earlier updates of the same block first, so each starts from its predecessor's belief."""
     earlier = db.scalars(
         select(LearnerUpdate.id).join(Step, Step.id == LearnerUpdate.step_id)
@@ -78,7 +102,7 @@ def _run_predecessors(db: Session, upd: LearnerUpdate, step: Step, llm: Any) -> 
                LearnerUpdate.attempts < MAX_ATTEMPTS)
         .order_by(Step.n)).all()
     for update_id in earlier:
-        run_update(db, update_id, llm)
+        run_update(db, update_id, llm, executor)
 
 
 def _store(db: Session, upd: LearnerUpdate, refs: list, result: Any, before: Any, seed: int,
@@ -109,6 +133,10 @@ def _store(db: Session, upd: LearnerUpdate, refs: list, result: Any, before: Any
     except BaseException:
         db.rollback()
         raise
+    finished = db.info.get(DONE_SIGNAL)
+    if finished is not None:
+        with finished:
+            finished.notify_all()
     return True
 
 
@@ -149,20 +177,24 @@ def wait_or_run(db: Session, session_id: int, block: int, wait_seconds: float,
                 llm: Any = None) -> None:
     """Wait (bounded) for the block's open updates, then run whatever is still open here."""
     deadline = time.monotonic() + wait_seconds
-    delay = 0.005
+    finished = db.info.get(DONE_SIGNAL)
     while True:
         try:
+            read_only(db)
             pending = open_updates(db, session_id, block)
             db.commit()
         except BaseException:
             db.rollback()
             raise
-        if not pending:
-            return
-        if time.monotonic() >= deadline:
+        remaining = deadline - time.monotonic()
+        if not pending or remaining <= 0:
             break
-        time.sleep(delay)
-        delay = min(delay * 2, 0.05)
+        # woken when this process stores an update; the timeout covers other processes
+        if finished is not None:
+            with finished:
+                finished.wait(min(remaining, 0.25))
+        else:
+            time.sleep(min(remaining, 0.05))
     for update_id in pending:
         run_update(db, update_id, llm)
 
@@ -171,9 +203,12 @@ class UpdateWorker:
     """A small thread pool that runs pending updates; woken after each commit that adds one."""
 
     def __init__(self, factory: sessionmaker[Session], workers: int = 1,
-                 llm_factory: Callable[[], Any] | None = None, poll_seconds: float = 1.0):
+                 llm_factory: Callable[[], Any] | None = None, poll_seconds: float = 1.0,
+                 processes: int = 0):
         self.factory = factory
         self.workers = max(1, workers)
+        self.processes = processes
+        self._executor: Executor | None = None
         self.llm = llm_factory() if llm_factory else None
         self.poll_seconds = poll_seconds
         self._wake = threading.Event()
@@ -191,6 +226,12 @@ class UpdateWorker:
             db.execute(update(LearnerUpdate).where(LearnerUpdate.status == "running")
                        .values(status="pending"))
             db.commit()
+        if self.processes > 0 and self._executor is None:
+            self._executor = ProcessPoolExecutor(
+                self.processes, mp_context=multiprocessing.get_context("spawn"),
+                initializer=_warm_learner)
+            for _ in range(self.processes):  # spawn now, not on the first participant's update
+                self._executor.submit(_warm_learner).result()
         self._stop.clear()
         self._wake.set()
         for i in range(self.workers):
@@ -205,6 +246,9 @@ class UpdateWorker:
         for thread in self._threads:
             thread.join(timeout)
         self._threads.clear()
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
         if event.contains(self.factory, "after_commit", self._after_commit):
             event.remove(self.factory, "after_commit", self._after_commit)
 
@@ -233,6 +277,6 @@ class UpdateWorker:
                     .values(status="running")).rowcount
                 db.commit()
                 if claimed == 1:
-                    run_update(db, update_id, self.llm)
+                    run_update(db, update_id, self.llm, self._executor)
                     return True
         return False

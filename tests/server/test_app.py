@@ -106,3 +106,24 @@ def test_settings_from_environment(monkeypatch, tmp_path):
     assert settings.database_url == "sqlite:///x.sqlite" and settings.update_workers == 3
     key = settings.resolved_secret_key()
     assert len(key) >= 32 and settings.resolved_secret_key() == key
+
+
+def test_updates_computed_in_a_process_pool(tmp_path, _migrated_templates):
+    """The deployed default computes updates in a spawned process; results are the same rows."""
+    import shutil
+
+    from sqlalchemy import select
+
+    from app.db import models as m
+    from app.main import create_app
+    from tests.conftest import TestClient, make_settings
+    from tests.server.test_bot_sessions import check_stored
+
+    path = tmp_path / "implied.sqlite"
+    shutil.copyfile(_migrated_templates["sqlite"], path)
+    settings = make_settings(f"sqlite:///{path}", tmp_path, update_processes=1)
+    with TestClient(create_app(settings)) as client:
+        record = run_session(client, "test_a", Bot(np.random.default_rng(8), simulated=True))
+        check_stored(client.app, record, "test_a")
+        with client.app.state.sessionmaker() as db:
+            assert db.scalars(select(m.LearnerUpdate.status)).all()
