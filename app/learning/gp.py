@@ -51,6 +51,12 @@ def sigmoid_moments(
     return p.mean(axis=-1), p.var(axis=-1)
 
 
+def _log_posterior(X: np.ndarray, t: np.ndarray, theta: np.ndarray) -> float:
+    """Ψ(θ) = Σ log σ(±f) − ½‖θ‖², the Laplace objective (log σ(f) = −log(1 + e^−f))."""
+    f = X @ theta
+    return float(-np.logaddexp(0.0, -np.where(t > 0, f, -f)).sum() - 0.5 * theta @ theta)
+
+
 class LinearGPClassifier:
     """Binary GP classifier with a linear-plus-bias kernel, logistic likelihood, Laplace posterior.
 
@@ -90,15 +96,20 @@ class LinearGPClassifier:
         self.mean_, self.scale_ = zscore_fit(Z)
         X = self._design(Z)
         theta = np.zeros(X.shape[1])
+        objective = _log_posterior(X, t, theta)
         self.n_iter_ = 0
         for _ in range(self.max_iter):
             self.n_iter_ += 1
-            # Newton step on Σ log p(y|f) − ½‖θ‖² (GPML Algorithm 3.1, in weight space)
+            # Newton step on Ψ(θ) = Σ log p(y|f) − ½‖θ‖² (GPML Algorithm 3.1, in weight space)
             pi = expit(X @ theta)
             hessian = (X.T * (pi * (1.0 - pi))) @ X + np.eye(X.shape[1])
             delta = np.linalg.solve(hessian, X.T @ (t - pi) - theta)
-            theta = theta + delta
-            if np.max(np.abs(delta)) < self.tol:
+            step, new_objective = 1.0, _log_posterior(X, t, theta + delta)
+            while new_objective < objective and step > 1e-8:  # damp only if Ψ would drop
+                step /= 2.0
+                new_objective = _log_posterior(X, t, theta + step * delta)
+            theta, objective = theta + step * delta, new_objective
+            if np.max(np.abs(step * delta)) < self.tol:
                 break
         pi = expit(X @ theta)
         self.theta_ = theta

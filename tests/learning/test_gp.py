@@ -107,3 +107,12 @@ def test_zscoring_uses_training_statistics_and_survives_constant_columns() -> No
 def test_fit_rejects_bad_labels() -> None:
     with pytest.raises(ValueError, match="0/1"):
         LinearGPClassifier().fit(np.zeros((2, 1)), np.array([0, 2]))
+
+
+def test_separable_far_apart_data_converges() -> None:
+    Z = np.concatenate([np.full((20, 1), -50.0), np.full((20, 1), 50.0)])
+    y = np.r_[np.zeros(20), np.ones(20)]
+    gp = LinearGPClassifier(signal_variance=4.0).fit(Z, y)
+    mu, v = gp.probability_moments(np.array([[-50.0], [50.0]]))
+    assert gp.n_iter_ < gp.max_iter
+    assert mu[0] < 0.1 < 0.9 < mu[1] and (v < 0.05).all()
