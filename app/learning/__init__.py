@@ -21,7 +21,7 @@ o = (s, a, c, m, t, e) one feasible action of an ``Options``: s -> ``state_text`
 y′ (direct label)      ``Options.direct`` (bool, None = no feedback this step)
 derived labels         ``labels``: list (one per Options) of {unchosen key: accepted?}
 D                      ``implication.direct_evidence(history)`` -> Z (|D|, d + 1), y (|D|,)
-z(o)                   ``implication.observation_features(o)`` = [R_goal_c, φ_c] (n, d + 1)
+z(o)                   ``Options.z`` = [R_goal_c, φ_c] (n, d + 1)
 μ(o), v(o)             ``LinearGPClassifier.probability_moments(Z)`` (mean, var of σ(f)), v ≤ 1/4
 λ(o) = 1 − 4v(o)       ``implication.mixture(p_fixed, mu, v)`` (Eq. 4)
 τ                      ``LearnerConfig.tau`` (accepted iff P > τ)

@@ -146,3 +146,11 @@ def test_update_over_a_real_domain_rollout(name: str) -> None:
     assert result.info["n_direct"] == len(history)
     for o, labels in zip(history, result.labels, strict=True):
         assert set(labels) == set(o.unchosen)
+
+
+@pytest.mark.parametrize("implication", ["fixed", "implied", "no_prior", "implied_knn", "human"])
+def test_update_on_an_empty_history_keeps_the_belief(implication: str) -> None:
+    belief = initial_belief(3, seed_rng(4, 0))
+    result = update(LearnerConfig(implication=implication), [], belief, seed_rng(4, 2))
+    np.testing.assert_allclose(result.belief.samples, belief.samples, rtol=0, atol=1e-15)
+    assert result.labels == [] and result.info["iterations"] == [0] * 10
