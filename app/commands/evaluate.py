@@ -36,6 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--include-excluded", action="store_true")
     parser.add_argument("--url", help="SQLAlchemy URL for --study")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument("--horizon", choices=("full", "eval"), default="full",
+                        help="replay every step (full curves) or stop at the evaluation step")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a learner setting (default: the study's own settings)")
 
@@ -106,7 +108,8 @@ def run(args: argparse.Namespace) -> int:
         return 2
     result = evaluate(traces, args.methods, base=base, variants=variants,
                       taus=tuple(float(x) for x in args.taus.split(",") if x),
-                      n_jobs=args.n_jobs, seed=args.seed, progress=not args.quiet, llm=llm)
+                      n_jobs=args.n_jobs, seed=args.seed, progress=not args.quiet, llm=llm,
+                      horizon=args.horizon)
     paths = write_report(result, args.out)
     print(f"wrote {paths['html']} and {paths['json']}")
     return 0

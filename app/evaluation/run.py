@@ -88,8 +88,15 @@ def evaluate(
     seed: int = 0,
     progress: bool = True,
     llm=None,
+    horizon: str = "full",
 ) -> Evaluation:
-    """Run the whole offline evaluation on `traces` (one per participant and task)."""
+    """Run the whole offline evaluation on `traces` (one per participant and task).
+
+    `horizon` "full" replays every recorded step (curves to the end); "eval" stops at the
+    earliest completion step, where every table is read (same tables, shorter curves).
+    """
+    if horizon not in ("full", "eval"):
+        raise ValueError(f"horizon must be 'full' or 'eval', got {horizon!r}")
     base = base or LearnerConfig()
     tasks = by_task(traces)
     eval_steps = {task: earliest_completion_step(ts) for task, ts in tasks.items()}
@@ -112,6 +119,7 @@ def evaluate(
     chosen = {k: s.chosen for k, s in zip(sel_keys, selections, strict=True)}
 
     # 2. Replays: every method × variant × participant, plus τ sensitivity for IMPLIED.
+    last = {task: (None if horizon == "full" else step) for task, step in eval_steps.items()}
     rep_jobs = []
     for task, ts in tasks.items():
         for variant in variants:
@@ -120,7 +128,8 @@ def evaluate(
                     over = chosen.get((task, variant, method, t.participant), {})
                     cfg = _config(base, variant, method, **over)
                     rep_jobs.append(delayed(replay)(
-                        t, cfg, variant, eval_step=eval_steps[task], llm=llm))
+                        t, cfg, variant, max_step=last[task], eval_step=eval_steps[task],
+                        llm=llm))
         if "implied" in methods and "both" in variants:
             for t in ts:
                 for tau in taus:
@@ -129,7 +138,8 @@ def evaluate(
                     over = chosen.get((task, "both", "implied", t.participant), {})
                     cfg = _config(base, "both", "implied", tau=tau, **over)
                     rep_jobs.append(delayed(replay)(
-                        t, cfg, f"tau={tau:g}", eval_step=eval_steps[task], llm=llm))
+                        t, cfg, f"tau={tau:g}", max_step=last[task],
+                        eval_step=eval_steps[task], llm=llm))
     result.curves = _run(rep_jobs, n_jobs, "replays", progress)
 
     result.tables = {v: _table(result, v) for v in variants}
