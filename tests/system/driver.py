@@ -70,6 +70,7 @@ class Participant:
 
     def __init__(self, base_url: str, study_id: str, seed: int, recorder: Recorder,
                  resilient: bool = False, images: bool = False, patience: float = 60.0,
+                 think: float = 0.0,
                  on_resume: Callable[[Ledger, dict, dict], None] | None = None) -> None:
         self.base = base_url
         self.study_id = study_id
@@ -78,6 +79,8 @@ class Participant:
         self.resilient = resilient
         self.images = images
         self.patience = patience
+        self.think = think  # mean seconds a person spends on a page (exponential), 0: none
+        self.think_rng = np.random.default_rng(seed + 7)
         self.on_resume = on_resume
         self.ledger = Ledger()
         self.client = httpx.Client(base_url=base_url, timeout=30.0)
@@ -121,6 +124,8 @@ class Participant:
         if self.images and page["kind"] == "action":
             self._retrying("image", "GET", page["context"]["image_url"])
         payload = self.bot.answer(page)
+        if self.think:
+            time.sleep(float(self.think_rng.exponential(self.think)))
         sent = Sent(page["kind"], page["position"], payload, acked=False)
         body = {"position": page["position"], "kind": page["kind"], "payload": payload}
         try:

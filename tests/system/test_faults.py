@@ -23,7 +23,7 @@ from tests.system.driver import Recorder, run_during
 
 pytestmark = pytest.mark.slow
 KILLS = int(os.environ.get("IMPLIED_TEST_KILLS", "10"))
-N = 6
+N = 4
 
 
 def _open_updates(db_url: str) -> int:
@@ -39,7 +39,7 @@ def _open_updates(db_url: str) -> int:
 def _kill_loop(server: live.LiveServer, rng: np.random.Generator, report: dict) -> None:
     """KILLS times: let the load run a random while, SIGKILL, note open updates, restart."""
     for _ in range(KILLS):
-        time.sleep(float(rng.uniform(0.3, 1.5)))
+        time.sleep(float(rng.uniform(0.2, 1.0)))
         server.kill()
         report["open_at_kill"].append(_open_updates(server.db_url))
         server.start()
