@@ -66,6 +66,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, help="write the JSON results here")
     parser.add_argument("--condition", choices=("human", "fixed"), default="human",
                         help="implication the robot learns with online (Study A condition)")
+    parser.add_argument("--criterion", choices=("step", "loglik", "grad"), default="step",
+                        help="PIE convergence criterion (learner default: step length)")
     parser.add_argument("--n-jobs", type=int, default=1, help="joblib workers over participants")
     for name in ("beta", "noise", "tolerance", "threshold"):
         parser.add_argument(f"--human-{name}", type=float, help=f"simulated human's {name}")
@@ -143,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
     human_model = {k: v for k, v in human_model.items() if v is not None}
     try:
         llm = _llm_client(args.methods)
-        config = LearnerConfig(implication=args.condition)
+        config = LearnerConfig(implication=args.condition, criterion=args.criterion)
         cohort = simulate_cohort(domain, args.participants, args.episodes, args.seed, config,
                                  human_model)
     except ValueError as exc:

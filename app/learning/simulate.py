@@ -53,7 +53,7 @@ __all__ = [
 
 # Defaults of the human model (tuned so the fixed rule disagrees with the labels roughly as much as
 # it did with the paper's participants; see docs/learning_sim.md for the measured figures).
-HUMAN_DEFAULTS: dict[str, float] = {"beta": 2.0, "noise": 0.5, "tolerance": 1.0, "threshold": 0.0}
+HUMAN_DEFAULTS: dict[str, float] = {"beta": 2.0, "noise": 0.25, "tolerance": 0.0, "threshold": 1.0}
 MAX_STEPS = 150  # an episode that has not completed by then is cut (recorded as not completed)
 
 

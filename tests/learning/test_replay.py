@@ -66,3 +66,18 @@ def test_bad_arguments_raise(cohort) -> None:
         replay(cohort, ("llm_hb",))
     with pytest.raises(ValueError, match="unknown implication"):
         replay(cohort, ("nope",), eval_step=2)
+
+
+def test_seeded_cohort_orders_the_methods_as_far_as_the_simulation_supports() -> None:
+    """A deterministic small cohort (seed 0, not searched): Human and IMPLIED beat the fixed rule.
+
+    F1: Human (the oracle) > IMPLIED > Fixed-Rule; L2: Human < Fixed-Rule. The paper's third
+    claim, IMPLIED < Fixed-Rule on L2, is NOT asserted: this simulated human does not reproduce it
+    reliably (docs/learning_sim.md gives the measured figures).
+    """
+    cohort = simulate_cohort(BLOCKS, 3, 1, seed=0)
+    result = replay(cohort, ("human", "implied", "fixed"), seed=0)["methods"]
+    f1 = {m: stats["f1"]["mean"] for m, stats in result.items()}
+    l2 = {m: stats["l2"]["mean"] for m, stats in result.items()}
+    assert f1["human"] == 1.0 > f1["implied"] > f1["fixed"]
+    assert l2["human"] < l2["fixed"]
