@@ -191,3 +191,28 @@ def test_missing_context_is_a_clear_error() -> None:
     ctx = LLMContext(LLMClient("http://127.0.0.1:9", "m"), "sandwich")
     with pytest.raises(ValueError, match="goals has 0 entries"):
         get_implication("llm")(history(1), None, None, llm=ctx)
+
+
+def test_replay_asks_the_llm_once_per_step_with_belief_and_goal(server) -> None:
+    from app.domains import get_domain
+    from app.learning.replay import replay
+    from app.learning.simulate import simulate_cohort
+
+    server.answer = answer_with(lambda agent, key: "accepted")
+    cohort = simulate_cohort(get_domain("sandwich"), 1, 1, seed=1)
+    result = replay(cohort, ("llm_hb",), eval_step=3, llm=_client(server))
+    prompts = [r["body"]["messages"][0]["content"] for r in server.requests]
+    assert len(prompts) == 3 and result["methods"]["llm_hb"]["f1"]["mean"] is not None
+    goal = "Sandwich recipe goal: " + cohort_goal(cohort)
+    for t, prompt in enumerate(prompts):
+        assert f"Current step (Task 1, Step {t}):" in prompt and goal in prompt
+        assert "Latest belief over preference before incorporating the CURRENT step:" in prompt
+    assert "Step 1\n  State:" in prompts[2] and "Step 1\n" not in prompts[1]
+
+
+def cohort_goal(cohort) -> str:
+    from app.domains import get_domain
+    from app.learning.llm import goal_text
+
+    domain = get_domain(cohort.domain)
+    return goal_text(domain, domain.initial_state(cohort.participants[0].episodes[0].initial_state))
