@@ -25,10 +25,20 @@ from app.learning.prompts import (
     sandwich_goal_text,
 )
 
+DATA = Path(__file__).resolve().parents[1] / "data"
 SHARED = Path("/work/shared")
-PAPER = SHARED / "paper" / "implied-paper.tex"
-TRACES = SHARED / "data" / "paper_traces.json"
-pytestmark = pytest.mark.skipif(not PAPER.exists(), reason="paper not available")
+
+
+def _first(*candidates: Path) -> Path:
+    """The first existing path (the repo's tests/data copy, then the shared spec folder)."""
+    return next((p for p in candidates if p.exists()), candidates[0])
+
+
+PAPER = _first(DATA / "implied-paper.tex", SHARED / "paper" / "implied-paper.tex")
+TRACES = _first(DATA / "paper_traces.json", SHARED / "data" / "paper_traces.json")
+pytestmark = pytest.mark.skipif(
+    not (PAPER.exists() and TRACES.exists()), reason=f"needs {PAPER} and {TRACES}"
+)
 
 _LINE = re.compile(
     r"\\noindent\\hspace\*\{([\d.]+)em\}\{\\(?:ttfamily|normalfont\\bfseries) (.*)\}\\par"
