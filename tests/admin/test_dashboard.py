@@ -124,3 +124,29 @@ def test_audit_log_view_and_export_record_each_action(client):
     assert ",login," in csv_text and ",audit_export," in csv_text
     client.post("/admin/logout", data={"csrf_token": token})
     assert [e.action for e in _audit(client)] == ["login", "audit_export", "logout"]
+
+
+def test_sessions_table_flags_stalled_and_abandoned_sessions(client):
+    from datetime import timedelta
+
+    from app.admin import monitor
+    from app.db.base import utcnow
+    from tests.bots import start
+
+    tokens = [start(client, "test_a", None)[0] for _ in range(3)]
+    ids = [session_id_of(client, t) for t in tokens]
+    with client.app.state.sessionmaker() as db:
+        for sid, idle in zip(ids, (timedelta(0), timedelta(minutes=10), timedelta(hours=3)),
+                             strict=True):
+            db.get(m.StudySession, sid).last_activity = utcnow() - idle
+        db.commit()
+        rows = {r.id: r for r in monitor.session_rows(db, "test_a")}
+    assert [(rows[i].status, rows[i].stalled) for i in ids] == [
+        ("active", False), ("active", True), ("abandoned", False)]
+    assert rows[ids[1]].seconds_idle >= 600
+    cells = monitor.cell_counts(list(rows.values()))
+    assert sum(c.get("active", 0) for c in cells.values()) == 2
+    assert sum(c.get("abandoned", 0) for c in cells.values()) == 1
+    login(client)
+    table = client.get("/admin/studies/test_a/sessions").text
+    assert table.count("stalled</td>") == 1 and "abandoned" in table
