@@ -198,7 +198,8 @@ def expected_steps(acked: list[tuple[str, int, dict]]) -> list[tuple[str, list, 
 
 
 def admin_login(page, base: str) -> None:
-    page.goto(f"{base}/admin/")
+    response = page.goto(f"{base}/admin/")
+    assert response.status == 200, f"/admin/ answers {response.status}: admin router mounted?"
     page.wait_for_selector("input[name=username]")
     shot(page, "admin_login")
     page.locator("input[name=username]").fill(ADMIN)

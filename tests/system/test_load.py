@@ -8,12 +8,16 @@ from __future__ import annotations
 
 import copy
 import os
+import threading
 
+import httpx
+import numpy as np
 import pytest
 
+from tests.bots import API, Bot
 from tests.system import live
 from tests.system.checks import check_all, wait_for_updates
-from tests.system.driver import Recorder, run_participants
+from tests.system.driver import Ledger, Recorder, Sent, run_participants
 
 pytestmark = pytest.mark.slow
 N = int(os.environ.get("IMPLIED_TEST_LOAD_N", "8"))
@@ -45,15 +49,52 @@ def _checker_sees_a_lost_label(server: live.LiveServer, ledger) -> None:
 
 
 def test_sqlite_one_worker(tmp_path):
-    """N participants at once on SQLite: every step, label and snapshot stored exactly once."""
+    """N participants at once on SQLite: every step, label and snapshot stored exactly once; then
+    every page of one session answered by 8 identical simultaneous POSTs (a double-clicking
+    participant, a retrying proxy): each answer stored once."""
     with live.sqlite_server(tmp_path) as server:
         _run_and_check(server, N, seed=11)
+        _identical_posts(server)
 
 
 @pytest.mark.postgres
 def test_postgres_two_workers(tmp_path):
-    """N participants at once on PostgreSQL behind gunicorn with two uvicorn workers."""
+    """N participants at once on PostgreSQL behind gunicorn with two uvicorn workers; then the
+    identical-POST race, where the two workers compete for the session row."""
     if not live.postgres_admin_url():
         pytest.skip("IMPLIED_TEST_POSTGRES_URL is not set")
     with live.postgres_server(tmp_path, workers=2) as server:
         _run_and_check(server, N, seed=12)
+        _identical_posts(server)
+
+
+def _identical_posts(server: live.LiveServer, copies: int = 8) -> None:
+    """The same feedback POSTed `copies` times at once: one 200, the rest 409, one step stored."""
+    with httpx.Client(base_url=server.url, timeout=30) as client:
+        data = client.post(f"{API}/studies/{live.TINY_STUDY_ID}/sessions", json={}).json()
+        token, page, bot = data["token"], data["page"], Bot(np.random.default_rng(3))
+        ledger = Ledger(token)
+        while page["kind"] != "complete":
+            payload = bot.answer(page)
+            body = {"position": page["position"], "kind": page["kind"], "payload": payload}
+            barrier = threading.Barrier(copies)
+            results: list[httpx.Response] = []
+
+            def post(body=body, barrier=barrier, results=results) -> None:
+                with httpx.Client(base_url=server.url, timeout=60) as c:
+                    barrier.wait()
+                    results.append(c.post(f"{API}/sessions/{token}/submit", json=body))
+
+            threads = [threading.Thread(target=post) for _ in range(copies)]
+            for thread in threads:
+                thread.start()
+            for thread in threads:
+                thread.join()
+            codes = sorted(r.status_code for r in results)
+            assert codes == [200] + [409] * (copies - 1), (page["kind"], codes)
+            ledger.sent.append(Sent(page["kind"], page["position"], payload, acked=True))
+            page = next(r for r in results if r.status_code == 200).json()
+    wait_for_updates(server.db_url)
+    problems, expected, stored = check_all(server.db_url, [ledger])
+    assert problems == [] and stored == expected
+

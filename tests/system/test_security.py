@@ -29,6 +29,8 @@ URLSAFE = set("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789-_"
 @pytest.fixture(scope="module")
 def admin_server(server) -> live.LiveServer:
     """The module's live server with an admin account made by ``implied create-admin``."""
+    mounted = httpx.get(f"{server.url}/admin/login").status_code
+    assert mounted == 200, f"/admin/login answers {mounted}: is the admin router in create_app?"
     live.create_admin(server.db_url, ADMIN, PASSWORD)
     live.create_admin(server.db_url, "ratelimited", PASSWORD)
     return server
