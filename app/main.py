@@ -20,7 +20,12 @@ from app.study.flow import FlowError
 from app.study.loading import load_studies
 from app.study.updates import DONE_SIGNAL, UpdateWorker
 from app.web import api, images
-from app.web.middleware import BodyLimitMiddleware, SecurityHeadersMiddleware, TokenRedactor
+from app.web.middleware import (
+    BodyLimitMiddleware,
+    SecurityHeadersMiddleware,
+    ServerTimingMiddleware,
+    TokenRedactor,
+)
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +68,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.render_pool = None
     app.add_middleware(SecurityHeadersMiddleware)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
+    app.add_middleware(ServerTimingMiddleware)
     _add_error_handlers(app)
     app.include_router(api.router)
     app.include_router(images.router)

@@ -51,7 +51,8 @@ def start_server(workdir: Path, port: int, pool: int) -> tuple[subprocess.Popen,
                    stdout=subprocess.DEVNULL)
     proc = subprocess.Popen(
         [py, "-m", "uvicorn", "--factory", "app.main:create_app", "--host", "127.0.0.1",
-         "--port", str(port), "--log-level", "warning", "--no-access-log"],
+         "--port", str(port), "--log-level", "warning", "--no-access-log",
+         "--timeout-keep-alive", "120"],
         env=env, cwd=ROOT)
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline:
@@ -75,6 +76,9 @@ async def participant(client: httpx.AsyncClient, index: int, steps: int, think: 
         t0 = time.perf_counter()
         response = await client.request(method, url, **kw)
         timings[name].append((time.perf_counter() - t0) * 1000)
+        server = response.headers.get("server-timing", "")
+        if server.startswith("app;dur="):
+            timings[f"{name} [server]"].append(float(server[8:]))
         response.raise_for_status()
         return response
 
@@ -155,16 +159,22 @@ def main() -> None:
                for n in args.participants}
     if len(results) > 1:
         base, *rest = args.participants
-        requests = [k for k in results[base] if k != "learner update (server)"]
+        requests = [k for k in results[base]
+                    if k != "learner update (server)" and not k.endswith("[server]")]
         for n in rest:
             p95 = statistics.fmean(pct(results[n][k], 95) / pct(results[base][k], 95)
                                    for k in requests if results[base][k] and results[n][k])
-            every = [v for k in requests for v in results[n][k]]
-            print(f"\nN={n}: all requests p95 {pct(every, 95):.1f} ms; mean p95 ratio vs "
-                  f"N={base}: {p95:.2f}x")
-    base_all = [v for k, vs in results[args.participants[0]].items()
-                if k != "learner update (server)" for v in vs]
-    print(f"N={args.participants[0]}: all requests p95 {pct(base_all, 95):.1f} ms")
+            print(f"\nN={n}: mean p95 ratio vs N={base}: {p95:.2f}x")
+    for n, timings in results.items():
+        client = [v for k in timings if k in requests_of(timings) for v in timings[k]]
+        server = [v for k in timings if k.endswith("[server]") for v in timings[k]]
+        print(f"N={n}: all requests p95 {pct(client, 95):.1f} ms client-side, "
+              f"{pct(server, 95):.1f} ms server-side")
+
+
+def requests_of(timings: dict[str, list[float]]) -> list[str]:
+    """Client-side request timings (not the server-side or learner entries)."""
+    return [k for k in timings if k != "learner update (server)" and not k.endswith("[server]")]
 
 
 if __name__ == "__main__":

@@ -59,7 +59,8 @@ def _install_sqlite_recipe(engine: Engine) -> None:
 def read_only(db: Session) -> None:
     """Mark `db`'s next transaction as a reader: on SQLite a deferred BEGIN, which in WAL mode
     never waits for or blocks the writer (call before the transaction's first statement)."""
-    db.connection(execution_options={READ_ONLY: True})
+    if not db.in_transaction():  # inside a transaction it keeps the mode it began with
+        db.connection(execution_options={READ_ONLY: True})
 
 
 def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:

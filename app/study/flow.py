@@ -141,13 +141,11 @@ def submit(db: Session, token: str, position: int, kind: str, payload: dict) -> 
         sess.last_activity = utcnow()
         db.add(Event(session_id=sess.id, kind=f"submit:{kind}", position=position,
                      data={"next": sess.page_kind}))
-        db.flush()
-        page = _page(db, sess)
         db.commit()
     except BaseException:
         db.rollback()
         raise
-    return page
+    return current_page(db, token)  # built after the commit: the write lock is held briefly
 
 
 # --- configs and lookups ----------------------------------------------------------------------

@@ -51,8 +51,23 @@ def compute(config: Any, options: list, before: Any, seed: int, n: int, llm: Any
     return pie_update(config, options, before, seed_rng(seed, 2, n), llm=llm)
 
 
+def _claim(db: Session, update_id: int, from_status: tuple[str, ...]) -> bool:
+    """Mark an update running (one more attempt); False when it is done or not in from_status."""
+    try:
+        claimed = db.execute(
+            update(LearnerUpdate)
+            .where(LearnerUpdate.id == update_id, LearnerUpdate.status.in_(from_status))
+            .values(status="running", attempts=LearnerUpdate.attempts + 1, started_at=utcnow())
+        ).rowcount
+        db.commit()
+    except BaseException:
+        db.rollback()
+        raise
+    return claimed == 1
+
+
 def run_update(db: Session, update_id: int, llm: Any = None,
-               executor: Executor | None = None) -> bool:
+               executor: Executor | None = None, claimed: bool = False) -> bool:
     """Compute and store one update; True when this call stored it (False: already done).
 
     With `executor` (a process pool) the computation runs there, off this process's GIL.
@@ -60,19 +75,26 @@ def run_update(db: Session, update_id: int, llm: Any = None,
     from app.learning.learner import LearnerConfig
 
     try:
+        read_only(db)
         upd = db.get(LearnerUpdate, update_id, populate_existing=True)
         if upd is None or upd.status == "done":
             db.commit()
             return False
         step = db.get(Step, upd.step_id)
-        _run_predecessors(db, upd, step, llm, executor)
+        db.commit()
+    except BaseException:
+        db.rollback()
+        raise
+    _run_predecessors(db, upd, step, llm, executor)
+    if not claimed and not _claim(db, update_id, from_status=("pending", "running", "failed")):
+        return False
+    try:
+        read_only(db)  # reads take no write lock (SQLite WAL)
         before_row = beliefs.latest_snapshot(db, upd.session_id, upd.block_index, before_n=step.n)
         before = beliefs.to_belief(before_row)
         options, refs = beliefs.history(db, upd.session_id, upd.block_index, upto_n=step.n)
         seed = before_row.seed
         config = LearnerConfig.from_dict(upd.config)
-        db.execute(update(LearnerUpdate).where(LearnerUpdate.id == update_id)
-                   .values(attempts=LearnerUpdate.attempts + 1, started_at=utcnow()))
         db.commit()
     except BaseException:
         db.rollback()
@@ -94,13 +116,19 @@ def run_update(db: Session, update_id: int, llm: Any = None,
 def _run_predecessors(db: Session, upd: LearnerUpdate, step: Step, llm: Any,
                       executor: Executor | None = None) -> None:
     """Earlier updates of the same block first, so each starts from its predecessor's belief."""
-    earlier = db.scalars(
-        select(LearnerUpdate.id).join(Step, Step.id == LearnerUpdate.step_id)
-        .where(LearnerUpdate.session_id == upd.session_id,
-               LearnerUpdate.block_index == upd.block_index, Step.n < step.n,
-               LearnerUpdate.status.in_(("pending", "running")),
-               LearnerUpdate.attempts < MAX_ATTEMPTS)
-        .order_by(Step.n)).all()
+    try:
+        read_only(db)
+        earlier = db.scalars(
+            select(LearnerUpdate.id).join(Step, Step.id == LearnerUpdate.step_id)
+            .where(LearnerUpdate.session_id == upd.session_id,
+                   LearnerUpdate.block_index == upd.block_index, Step.n < step.n,
+                   LearnerUpdate.status.in_(("pending", "running")),
+                   LearnerUpdate.attempts < MAX_ATTEMPTS)
+            .order_by(Step.n)).all()
+        db.commit()
+    except BaseException:
+        db.rollback()
+        raise
     for update_id in earlier:
         run_update(db, update_id, llm, executor)
 
@@ -266,17 +294,13 @@ class UpdateWorker:
     def _run_one(self) -> bool:
         """Claim the oldest pending update and run it; False when there was none."""
         with self.factory() as db:
+            read_only(db)
             candidates = db.scalars(
                 select(LearnerUpdate.id).where(LearnerUpdate.status == "pending")
                 .order_by(LearnerUpdate.id).limit(self.workers)).all()
             db.commit()
             for update_id in candidates:
-                claimed = db.execute(
-                    update(LearnerUpdate)
-                    .where(LearnerUpdate.id == update_id, LearnerUpdate.status == "pending")
-                    .values(status="running")).rowcount
-                db.commit()
-                if claimed == 1:
-                    run_update(db, update_id, self.llm, self._executor)
+                if _claim(db, update_id, from_status=("pending",)):
+                    run_update(db, update_id, self.llm, self._executor, claimed=True)
                     return True
         return False

@@ -75,7 +75,7 @@ def check_stored(app, record, study_id: str) -> None:
         assert events == len(record.submissions) + 1 + (1 if sess.fitted_beta else 0) + 1
         session_id = sess.id
     updates = wait_updates_done(app, session_id)
-    assert [u.status for u in updates] == ["done"] * len(steps)
+    assert [(u.status, u.error) for u in updates] == [("done", None)] * len(steps)
     with app.state.sessionmaker() as db:
         any_derived = False
         for upd in updates:
