@@ -114,29 +114,38 @@ def main(argv: list[str] | None = None) -> int:
             server = stack.enter_context(live.postgres_server(tmp, workers=args.workers))
         print(f"backend {args.backend}, think {args.think} s, images {args.images}, "
               f"server {' '.join(server.command()[:2])}")
-        base, elapsed, ledgers = run_level(server, 1, 2, args.think, args.images, args.seed)
-        baseline = {k: percentile(v, 95) for k, v in base.by_endpoint().items()}
-        report("baseline N=1", base, elapsed, len(ledgers), None)
-        rec, elapsed, more = run_level(server, args.n, args.rounds, args.think, args.images,
-                                       args.seed + 10_000)
-        report(f"N={args.n}", rec, elapsed, len(more), baseline)
-        ledgers += more
-        best = None
-        for level in [int(x) for x in args.ramp.split(",") if x.strip()]:
-            rec, elapsed, more = run_level(server, level, args.rounds, args.think, args.images,
-                                           args.seed + 20_000 + level * 1000)
-            ledgers += more
-            p95 = overall_p95(rec)
-            print(f"ramp N={level}: p95 {p95:.1f} ms, {len(rec.rows) / elapsed:.1f} req/s, "
-                  f"5xx {len(rec.server_errors())}")
-            if p95 < P95_TARGET_MS and not rec.server_errors():
-                best = level
-            else:
-                break
-        if args.ramp:
-            print(f"max N with p95 < {P95_TARGET_MS:.0f} ms (levels tried): {best}")
-        verify(server, ledgers)
+        try:
+            run_all(server, args)
+        except BaseException:
+            print(f"--- server log (end) ---\n{server.log(8000)}", file=sys.stderr)
+            raise
     return 0
+
+
+def run_all(server: live.LiveServer, args: argparse.Namespace) -> None:
+    """Baseline, the N level, the ramp, then the exact-storage check."""
+    base, elapsed, ledgers = run_level(server, 1, 2, args.think, args.images, args.seed)
+    baseline = {k: percentile(v, 95) for k, v in base.by_endpoint().items()}
+    report("baseline N=1", base, elapsed, len(ledgers), None)
+    rec, elapsed, more = run_level(server, args.n, args.rounds, args.think, args.images,
+                                   args.seed + 10_000)
+    report(f"N={args.n}", rec, elapsed, len(more), baseline)
+    ledgers += more
+    best = None
+    for level in [int(x) for x in args.ramp.split(",") if x.strip()]:
+        rec, elapsed, more = run_level(server, level, args.rounds, args.think, args.images,
+                                       args.seed + 20_000 + level * 1000)
+        ledgers += more
+        p95 = overall_p95(rec)
+        print(f"ramp N={level}: p95 {p95:.1f} ms, {len(rec.rows) / elapsed:.1f} req/s, "
+              f"5xx {len(rec.server_errors())}")
+        if p95 < P95_TARGET_MS and not rec.server_errors():
+            best = level
+        else:
+            break
+    if args.ramp:
+        print(f"max N with p95 < {P95_TARGET_MS:.0f} ms (levels tried): {best}")
+    verify(server, ledgers)
 
 
 if __name__ == "__main__":
