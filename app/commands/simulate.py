@@ -42,6 +42,16 @@ def _positive(text: str) -> int:
     return value
 
 
+def _threshold(text: str) -> float | str:
+    """argparse type: a number, or 'none' for no absolute bar."""
+    if text.lower() == "none":
+        return "none"
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'none', got {text!r}") from None
+
+
 def _methods(text: str) -> list[str]:
     """argparse type: comma-separated implication names, each known, none repeated."""
     names = [m.strip() for m in text.split(",") if m.strip()]
@@ -69,8 +79,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--criterion", choices=("step", "loglik", "grad"), default="step",
                         help="PIE convergence criterion (learner default: step length)")
     parser.add_argument("--n-jobs", type=int, default=1, help="joblib workers over participants")
-    for name in ("beta", "noise", "tolerance", "threshold"):
+    for name in ("beta", "noise", "tolerance"):
         parser.add_argument(f"--human-{name}", type=float, help=f"simulated human's {name}")
+    parser.add_argument("--human-threshold", type=_threshold,
+                        help="simulated human's absolute acceptance bar ('none' = off, default)")
 
 
 def _cell(stat: dict[str, Any]) -> str:
@@ -143,6 +155,8 @@ def run(args: argparse.Namespace) -> int:
     human_model = {k: getattr(args, f"human_{k}") for k in ("beta", "noise", "tolerance",
                                                               "threshold")}
     human_model = {k: v for k, v in human_model.items() if v is not None}
+    if human_model.get("threshold") == "none":
+        human_model["threshold"] = None
     try:
         llm = _llm_client(args.methods)
         config = LearnerConfig(implication=args.condition, criterion=args.criterion)

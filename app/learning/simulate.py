@@ -53,7 +53,10 @@ __all__ = [
 
 # Defaults of the human model (tuned so the fixed rule disagrees with the labels roughly as much as
 # it did with the paper's participants; see docs/learning_sim.md for the measured figures).
-HUMAN_DEFAULTS: dict[str, float] = {"beta": 2.0, "noise": 0.25, "tolerance": 0.0, "threshold": 1.0}
+# threshold None = off: the judge is purely relative ("within `tolerance` of the best").
+HUMAN_DEFAULTS: dict[str, float | None] = {
+    "beta": 2.0, "noise": 0.25, "tolerance": 0.5, "threshold": None,
+}
 MAX_STEPS = 150  # an episode that has not completed by then is cut (recorded as not completed)
 
 
@@ -69,7 +72,8 @@ class SimulatedHuman:
     """A participant with true preference `option`: acts on R_H, judges actions of both agents.
 
     beta: rationality of its own action choice; noise: SD of the reward noise of each judgement;
-    threshold: the combined reward an action must reach to be accepted on its own merit;
+    threshold: the combined reward an action must reach to be accepted on its own merit
+    (None: no such bar, only nearness to the best counts);
     tolerance: how far below the best available reward an action may fall and still be accepted.
     """
 
@@ -78,10 +82,10 @@ class SimulatedHuman:
         domain: Any,
         option: str,
         rng: np.random.Generator,
-        beta: float = HUMAN_DEFAULTS["beta"],
-        noise: float = HUMAN_DEFAULTS["noise"],
-        tolerance: float = HUMAN_DEFAULTS["tolerance"],
-        threshold: float = HUMAN_DEFAULTS["threshold"],
+        beta: float = 2.0,
+        noise: float = 0.25,
+        tolerance: float = 0.5,
+        threshold: float | None = HUMAN_DEFAULTS["threshold"],
         gamma: float = 5.0,
     ) -> None:
         if option not in domain.preference_options:
@@ -99,7 +103,7 @@ class SimulatedHuman:
         self.gamma = gamma
         self.w = np.asarray(domain.preference_options[option], dtype=float)
 
-    def params(self) -> dict[str, float]:
+    def params(self) -> dict[str, float | None]:
         """The model's parameters, for the record."""
         return {"beta": self.beta, "noise": self.noise, "tolerance": self.tolerance,
                 "threshold": self.threshold, "gamma": self.gamma}
@@ -120,7 +124,9 @@ class SimulatedHuman:
         """Accepted? per feasible action of `agent`: good enough or near the best, noisily."""
         keys, reward = self.rewards(state, agent)
         noisy = reward + self.noise * self.rng.standard_normal(len(keys))
-        bar = min(self.threshold, reward.max() - self.tolerance)
+        bar = reward.max() - self.tolerance
+        if self.threshold is not None:
+            bar = min(self.threshold, bar)
         return {k: bool(v >= bar) for k, v in zip(keys, noisy, strict=True)}
 
     def respond(self, state: Any, robot_key: str, human_key: str) -> tuple[bool, dict, dict]:
@@ -174,7 +180,7 @@ class Cohort:
     domain_version: str
     seed: int
     config: dict[str, Any]
-    human_model: dict[str, float]
+    human_model: dict[str, float | None]
     participants: tuple[Participant, ...] = field(default=())
 
     def to_dict(self) -> dict[str, Any]:
@@ -275,7 +281,7 @@ def run_episode(
 
 def _participant(
     domain: Any, index: int, option: str, episodes: int, seed: int, config: LearnerConfig,
-    human_model: Mapping[str, float], max_steps: int,
+    human_model: Mapping[str, float | None], max_steps: int,
 ) -> Participant:
     """One participant: initial states drawn without replacement, belief kept across episodes."""
     rng = np.random.default_rng([seed, index, 3])  # purpose 3 = simulated human
@@ -302,7 +308,7 @@ def simulate_cohort(
     episodes: int = 3,
     seed: int = 0,
     config: LearnerConfig | None = None,
-    human_model: Mapping[str, float] | None = None,
+    human_model: Mapping[str, float | None] | None = None,
     options: Sequence[str] | None = None,
     max_steps: int = MAX_STEPS,
 ) -> Cohort:

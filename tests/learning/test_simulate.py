@@ -36,11 +36,12 @@ def _rewards(state, agent: str, w: np.ndarray) -> tuple[list[str], np.ndarray]:
 
 def test_noise_free_judgement_is_the_documented_rule() -> None:
     state = BLOCKS.initial_state(4)
-    for threshold, tolerance in ((0.0, 1.0), (1e9, 0.0), (-1e9, 0.5)):
+    for threshold, tolerance in ((0.0, 1.0), (None, 0.5), (None, 0.0), (-1e9, 0.5)):
         human = _human(noise=0.0, threshold=threshold, tolerance=tolerance)
         for agent in ("robot", "human"):
             keys, reward = _rewards(state, agent, human.w)
-            bar = min(threshold, reward.max() - tolerance)
+            bar = reward.max() - tolerance if threshold is None else min(threshold, reward.max())
+            bar = min(bar, reward.max() - tolerance)
             assert human.judge(state, agent) == {
                 k: bool(r >= bar) for k, r in zip(keys, reward, strict=True)
             }
