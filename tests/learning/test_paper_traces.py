@@ -12,9 +12,9 @@ from app.domains import get_domain
 from app.learning import LearnerConfig, initial_belief, options_for, seed_rng, update
 from app.learning.implication import fixed_labels
 
-TRACES = Path("/work/shared/data/paper_traces.json")
+TRACES = Path(__file__).resolve().parents[1] / "data" / "paper_traces.json"  # tests/data copy
 if not TRACES.exists():
-    TRACES = Path(__file__).resolve().parents[2] / "data" / "paper_traces.json"
+    TRACES = Path("/work/shared/data/paper_traces.json")
 
 
 # data/README.md: the tasks start from these initial states
