@@ -48,6 +48,8 @@ class Selection:
     validation: tuple[str, ...]
     chosen: dict
     scores: tuple[float, ...]  # validation F1 per grid entry, grid order
+    task: str = ""
+    variant: str = ""
 
     def to_dict(self) -> dict:
         """JSON-able record."""
@@ -58,6 +60,8 @@ class Selection:
             "validation": list(self.validation),
             "chosen": self.chosen,
             "scores": [None if np.isnan(s) else s for s in self.scores],
+            "task": self.task,
+            "variant": self.variant,
         }
 
 
@@ -176,4 +180,11 @@ def select(
     scores = grid_scores(config, grid, [by_id[p] for p in train], [by_id[p] for p in val], seed)
     finite = np.nan_to_num(np.asarray(scores, dtype=float), nan=-1.0)
     chosen = dict(grid[int(np.argmax(finite))])  # ties -> first in grid order
-    return Selection(held_out, method, train, val, chosen, scores)
+    return Selection(held_out, method, train, val, chosen, scores, task=traces[0].task)
+
+
+def select_all(
+    method: str, traces: list[Trace], base: LearnerConfig, seed: int = 0
+) -> list[Selection]:
+    """`select` for every participant of one task in turn (one job: the traces travel once)."""
+    return [select(method, t.participant, traces, base, seed) for t in traces]

@@ -55,8 +55,20 @@ class Evaluation:
             "tau": self.tau,
             "inconsistency": self.inconsistency,
             "selections": [s.to_dict() for s in self.selections],
+            "most_selected": most_selected(self.selections),
             "curves": [c.to_dict() for c in self.curves],
         }
+
+
+def most_selected(selections: list[lopo.Selection]) -> dict[str, dict]:
+    """Per task/variant/method, how often each setting was chosen across folds (appendix)."""
+    out: dict[str, dict] = {}
+    for s in selections:
+        key = f"{s.task}/{s.variant}/{s.method}"
+        label = ", ".join(f"{k}={v:g}" for k, v in sorted(s.chosen.items()))
+        out.setdefault(key, {})
+        out[key][label] = out[key].get(label, 0) + 1
+    return {k: dict(sorted(v.items(), key=lambda kv: -kv[1])) for k, v in out.items()}
 
 
 def _variant(traces: list[Trace], variant: str) -> list[Trace]:
@@ -102,7 +114,8 @@ def evaluate(
     eval_steps = {task: earliest_completion_step(ts) for task, ts in tasks.items()}
     result = Evaluation(tuple(methods), eval_steps, base_config=base.to_dict())
 
-    # 1. LOPO choices (held-out participant never used for its own fold).
+    # 1. LOPO choices (held-out participant never used for its own fold); one job per
+    #    (task, variant, method) so each task's traces are sent to a worker once.
     sel_keys, sel_jobs = [], []
     for task, ts in tasks.items():
         for variant in variants:
@@ -110,13 +123,14 @@ def evaluate(
             for method in methods:
                 if method not in lopo.TUNED or len(vts) < 3:
                     continue
-                cfg = _config(base, variant, method)
-                for t in vts:
-                    sel_keys.append((task, variant, method, t.participant))
-                    sel_jobs.append(delayed(lopo.select)(method, t.participant, vts, cfg, seed))
-    selections = _run(sel_jobs, n_jobs, "LOPO selection", progress)
-    result.selections = selections
-    chosen = {k: s.chosen for k, s in zip(sel_keys, selections, strict=True)}
+                sel_keys.append((task, variant, method))
+                sel_jobs.append(delayed(lopo.select_all)(
+                    method, vts, _config(base, variant, method), seed))
+    chosen = {}
+    for key, batch in zip(sel_keys, _run(sel_jobs, n_jobs, "LOPO selection", progress),
+                          strict=True):
+        result.selections += [replace(s, variant=key[1]) for s in batch]
+        chosen.update({(*key, s.held_out): s.chosen for s in batch})
 
     # 2. Replays: every method × variant × participant, plus τ sensitivity for IMPLIED.
     last = {task: (None if horizon == "full" else step) for task, step in eval_steps.items()}
