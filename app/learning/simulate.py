@@ -5,11 +5,11 @@ combined reward of sec. 2, R_c(s, a) = R_goal_c(s, a) + γ w·φ_c(s, a), for ei
 
 * Acting (implicit feedback): Boltzmann-rational on R_H, P(a) ∝ exp(β R_H(s, a)).
 * Judging (explicit feedback and every label): an action of c is *accepted* iff its noisy reward
-  clears an absolute bar (it helps the task without going against the preference), or comes
-  within `tolerance` of the best action c had (so the best available move is never condemned):
-  R_c(s, a) + ε_a ≥ min(threshold, max_a' R_c(s, a') − tolerance), ε_a ~ N(0, noise²) drawn
-  once per judgement. The robot's executed action gets its button press from this rule; every
-  unchosen robot action and every unchosen own action is labelled by it as well.
+  comes within `tolerance` of the best action c had, R_c(s, a) + ε_a ≥ max_a' R_c(s, a') −
+  tolerance, ε_a ~ N(0, noise²) drawn once per judgement. With `threshold` set, an action that
+  clears that absolute bar passes too (bar = min(threshold, max R_c − tolerance)). The robot's
+  executed action gets its button press from this rule; every unchosen robot action and every
+  unchosen own action is labelled by it as well.
 
 The fixed rule (sec. 2) instead labels every alternative with the opposite of the chosen action's
 label, so it disagrees with this human whenever several actions are (nearly) equally good or
@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from app.learning.evidence import Options, options_for
+from app.learning.evidence import Options, match_key, options_for
 from app.learning.learner import Belief, LearnerConfig, initial_belief, update
 from app.learning.policy import (
     PURPOSE_INITIAL_BELIEF,
@@ -130,11 +130,14 @@ class SimulatedHuman:
         return {k: bool(v >= bar) for k, v in zip(keys, noisy, strict=True)}
 
     def respond(self, state: Any, robot_key: str, human_key: str) -> tuple[bool, dict, dict]:
-        """Button press on the robot's action and labels of both agents' unchosen actions."""
+        """Button press on the robot's action and labels of both agents' unchosen actions.
+
+        Keys may name an instance of a collapsed action (``PICK cucumber2 storage``).
+        """
         robot = self.judge(state, "robot")
         human = self.judge(state, "human")
-        feedback = robot.pop(robot_key)
-        human.pop(human_key)
+        feedback = robot.pop(tuple(robot)[match_key(tuple(robot), robot_key)])
+        human.pop(tuple(human)[match_key(tuple(human), human_key)])
         return feedback, robot, human
 
 

@@ -116,3 +116,13 @@ def test_labels_differ_from_the_fixed_rule_sometimes() -> None:
         ts = metrics.timestep_inconsistency(hist)
         ls = metrics.label_inconsistency(hist)
         assert 0.0 < ls <= ts < 1.0
+
+
+def test_respond_accepts_instance_keys_of_collapsed_actions() -> None:
+    sandwich = get_domain("sandwich")
+    state = sandwich.initial_state(1)
+    human = SimulatedHuman(sandwich, "A", np.random.default_rng(0))
+    keys = [a.key for a in sandwich.feasible_actions(state, "robot")]
+    assert "PICK cucumber storage" in keys
+    _, labels, _ = human.respond(state, "PICK cucumber2 storage", "WAIT")
+    assert set(labels) == set(keys) - {"PICK cucumber storage"}
