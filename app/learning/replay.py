@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -30,7 +30,7 @@ from app.learning.learner import LearnerConfig, initial_belief, update
 from app.learning.policy import PURPOSE_INITIAL_BELIEF, PURPOSE_UPDATE, seed_rng
 from app.learning.simulate import Cohort, episode_seed, participant_history
 
-__all__ = ["DEFAULT_METHODS", "replay", "replay_participant"]
+__all__ = ["DEFAULT_METHODS", "Recorded", "replay", "replay_participant", "replay_recorded"]
 
 DEFAULT_METHODS = ("human", "implied", "fixed", "no_prior", "implied_knn")
 LLM_METHODS = ("llm", "llm_h", "llm_b", "llm_hb")
@@ -111,6 +111,56 @@ def _summary(rows: list[dict[str, Any]], eval_step: int) -> dict[str, Any]:
     return out
 
 
+@dataclass(frozen=True)
+class Recorded:
+    """One participant's recorded session: the history, their true w, episode initial states."""
+
+    participant: int  # stable id (seeds the initial belief)
+    history: Sequence[Options]
+    w_true: np.ndarray
+    initial_states: tuple[str, ...] = ()  # per episode (the LLM prompts' task goals)
+
+
+def replay_recorded(
+    domain_name: str,
+    sessions: Sequence[Recorded],
+    methods: Sequence[str] = DEFAULT_METHODS,
+    config: LearnerConfig | None = None,
+    seed: int = 0,
+    n_jobs: int = 1,
+    eval_step: int | None = None,
+    method_configs: Mapping[str, LearnerConfig] | None = None,
+    llm: Any = None,
+) -> dict[str, Any]:
+    """Every method on every recorded session (e.g. re-imported study data); see `replay`."""
+    base = config or LearnerConfig()
+    overrides = dict(method_configs or {})
+    if not sessions:
+        raise ValueError("need at least one recorded session")
+    if any(m in LLM_METHODS for m in methods) and llm is None:
+        raise ValueError("the LLM methods need llm=LLMClient(...)")
+    counts = [metrics.step_count(r.history) for r in sessions]
+    step = metrics.earliest_completion_step(counts) if eval_step is None else int(eval_step)
+    if not 1 <= step <= min(counts):
+        raise ValueError(f"eval_step {step} outside 1..{min(counts)} (the shortest participant)")
+    jobs = [
+        delayed(replay_participant)(
+            domain_name, r.history, np.asarray(r.w_true, float), m, overrides.get(m, base),
+            episode_seed(seed, r.participant, 0), step, llm, r.initial_states,
+        )
+        for m in methods
+        for r in sessions
+    ]
+    rows = Parallel(n_jobs=n_jobs)(jobs)
+    n = len(sessions)
+    return {
+        "domain": domain_name,
+        "participants": n,
+        "eval_step": step,
+        "methods": {m: _summary(rows[i * n:(i + 1) * n], step) for i, m in enumerate(methods)},
+    }
+
+
 def replay(
     cohort: Cohort,
     methods: Sequence[str] = DEFAULT_METHODS,
@@ -128,29 +178,11 @@ def replay(
     LLM methods use. `eval_step` defaults to the earliest task-completion step.
     """
     domain = get_domain(cohort.domain)
-    base = config or LearnerConfig.from_dict(cohort.config)
-    overrides = dict(method_configs or {})
-    if any(m in LLM_METHODS for m in methods) and llm is None:
-        raise ValueError("the LLM methods need llm=LLMClient(...)")
-    histories = [participant_history(domain, p) for p in cohort.participants]
-    counts = [metrics.step_count(h) for h in histories]
-    step = metrics.earliest_completion_step(counts) if eval_step is None else int(eval_step)
-    if not 1 <= step <= min(counts):
-        raise ValueError(f"eval_step {step} outside 1..{min(counts)} (the shortest participant)")
-    jobs = [
-        delayed(replay_participant)(
-            cohort.domain, hist, np.asarray(p.w_true), m, overrides.get(m, base),
-            episode_seed(seed, p.participant, 0), step, llm,
-            [e.initial_state for e in p.episodes],
-        )
-        for m in methods
-        for p, hist in zip(cohort.participants, histories, strict=True)
+    sessions = [
+        Recorded(p.participant, participant_history(domain, p), np.asarray(p.w_true),
+                 tuple(e.initial_state for e in p.episodes))
+        for p in cohort.participants
     ]
-    rows = Parallel(n_jobs=n_jobs)(jobs)
-    n = len(histories)
-    return {
-        "domain": cohort.domain,
-        "participants": n,
-        "eval_step": step,
-        "methods": {m: _summary(rows[i * n:(i + 1) * n], step) for i, m in enumerate(methods)},
-    }
+    base = config or LearnerConfig.from_dict(cohort.config)
+    return replay_recorded(cohort.domain, sessions, methods, base, seed, n_jobs, eval_step,
+                           method_configs, llm)

@@ -82,3 +82,16 @@ def test_seeded_small_cohort_human_le_implied_lt_fixed_on_l2() -> None:
     l2 = {m: stats["l2"]["mean"] for m, stats in result.items()}
     assert l2["human"] <= l2["implied"] < l2["fixed"]
     assert f1["human"] == 1.0 > f1["implied"] > f1["fixed"]
+
+
+def test_recorded_sessions_replay_like_the_cohort(cohort) -> None:
+    from app.learning.replay import Recorded, replay_recorded
+    from app.learning.simulate import participant_history
+
+    sessions = [Recorded(p.participant, participant_history(BLOCKS, p), np.asarray(p.w_true))
+                for p in cohort.participants]
+    config = _config(cohort)
+    direct = replay_recorded("block_sorting", sessions, ("fixed",), config, seed=3, eval_step=4)
+    assert direct == replay(cohort, ("fixed",), seed=3, eval_step=4)
+    with pytest.raises(ValueError, match="at least one"):
+        replay_recorded("block_sorting", [], ("fixed",))
