@@ -30,7 +30,7 @@ class Settings(BaseSettings):
     render_width: int = 640
     render_height: int = 480
     max_body_bytes: int = 64 * 1024
-    update_workers: int = 2  # threads claiming pending updates
+    update_workers: int = 4  # threads claiming pending updates (they mostly wait on I/O)
     update_processes: int = 2  # spawned processes computing them (0 = in the worker thread)
     update_wait_seconds: float = 5.0  # bound on the wait for a belief update before acting
     llm_base_url: str | None = None

@@ -40,12 +40,14 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(workdir: Path, port: int, pool: int) -> tuple[subprocess.Popen, str]:
+def start_server(workdir: Path, port: int, pool: int,
+                 update_workers: int) -> tuple[subprocess.Popen, str]:
     """Migrate a fresh SQLite DB and start uvicorn on it; returns (process, db url)."""
     url = f"sqlite:///{workdir / 'bench.sqlite'}"
     env = {**os.environ, "IMPLIED_DATABASE_URL": url, "IMPLIED_VAR_DIR": str(workdir),
            "IMPLIED_STUDIES": json.dumps([str(ROOT / "studies" / "study_a.toml")]),
-           "IMPLIED_RENDER_POOL_SIZE": str(pool), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+           "IMPLIED_RENDER_POOL_SIZE": str(pool), "IMPLIED_UPDATE_WORKERS": str(update_workers),
+           "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     py = sys.executable
     subprocess.run([py, "-m", "app.cli", "migrate", "--url", url], check=True, env=env, cwd=ROOT,
                    stdout=subprocess.DEVNULL)
@@ -117,10 +119,11 @@ def pct(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else float("nan")
 
 
-async def run(n: int, steps: int, think: float, pool: int) -> dict[str, list[float]]:
+async def run(n: int, steps: int, think: float, pool: int,
+              update_workers: int) -> dict[str, list[float]]:
     with tempfile.TemporaryDirectory() as tmp:
         port = free_port()
-        proc, url = start_server(Path(tmp), port, pool)
+        proc, url = start_server(Path(tmp), port, pool, update_workers)
         try:
             timings: dict[str, list[float]] = defaultdict(list)
             limits = httpx.Limits(max_connections=n + 10)
@@ -139,7 +142,7 @@ async def run(n: int, steps: int, think: float, pool: int) -> dict[str, list[flo
             except subprocess.TimeoutExpired:
                 proc.kill()
     print(f"\nN={n} participants, {steps} steps each, think {think}s, render pool {pool}, "
-          f"wall {wall:.1f}s")
+          f"update threads {update_workers}, wall {wall:.1f}s")
     print(f"{'endpoint':28s} {'count':>6s} {'p50 ms':>8s} {'p95 ms':>8s} {'max ms':>8s}")
     for name in sorted(timings):
         values = timings[name]
@@ -154,8 +157,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=12)
     parser.add_argument("--think", type=float, default=1.0)
     parser.add_argument("--pool", type=int, default=2)
+    parser.add_argument("--update-workers", type=int, default=4)
     args = parser.parse_args()
-    results = {n: asyncio.run(run(n, args.steps, args.think, args.pool))
+    results = {n: asyncio.run(run(n, args.steps, args.think, args.pool, args.update_workers))
                for n in args.participants}
     if len(results) > 1:
         base, *rest = args.participants

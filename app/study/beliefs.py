@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, defer
 
 from app.db.models import (
     BeliefSnapshot,
@@ -120,7 +120,11 @@ def practice_weights(dom: Any, weights: dict[str, float]) -> np.ndarray:
 
 def block_steps(db: Session, session_id: int, block: int, upto_n: int | None = None) -> list:
     """(episode, step) rows of a block in order, optionally up to block step `upto_n`."""
+    heavy = (Step.state_before, Step.state_after, Step.robot_probs, Step.robot_feasible,
+             Step.human_feasible, Step.belief_estimate)  # JSON parsed only when needed
     query = (select(Episode, Step).join(Step, Step.episode_id == Episode.id)
+             .options(*(defer(c) for c in heavy),
+                      defer(Episode.initial_state), defer(Episode.current_state))
              .where(Episode.session_id == session_id, Episode.block_index == block))
     if upto_n is not None:
         query = query.where(Step.n <= upto_n)
