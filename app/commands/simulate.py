@@ -42,6 +42,14 @@ def _positive(text: str) -> int:
     return value
 
 
+def _jobs(text: str) -> int:
+    """argparse type: joblib's n_jobs, a positive count or -1 for every core."""
+    value = int(text) if text.lstrip("-").isdigit() else 0
+    if value == 0 or value < -1:
+        raise argparse.ArgumentTypeError(f"expected a count >= 1 or -1, got {text!r}")
+    return value
+
+
 def _threshold(text: str) -> float | str:
     """argparse type: a number, or 'none' for no absolute bar."""
     if text.lower() == "none":
@@ -78,7 +86,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="implication the robot learns with online (Study A condition)")
     parser.add_argument("--criterion", choices=("step", "loglik", "grad"), default="step",
                         help="PIE convergence criterion (learner default: step length)")
-    parser.add_argument("--n-jobs", type=int, default=1, help="joblib workers over participants")
+    parser.add_argument("--n-jobs", type=_jobs, default=1,
+                        help="joblib workers over participants (-1 = every core)")
     for name in ("beta", "noise", "tolerance"):
         parser.add_argument(f"--human-{name}", type=float, help=f"simulated human's {name}")
     parser.add_argument("--human-threshold", type=_threshold,

@@ -42,6 +42,8 @@ def test_writes_the_schema_and_reruns_byte_identically(tmp_path: Path, capsys) -
         (["--methods", "fixed,fixed"], "listed twice"),
         (["--participants", "0"], "must be >= 1"),
         (["--seed", "x"], "invalid int value"),
+        (["--n-jobs", "0"], "expected a count >= 1 or -1"),
+        (["--human-threshold", "high"], "expected a number or 'none'"),
     ],
 )
 def test_bad_arguments_exit_2(change: list[str], message: str, capsys) -> None:
