@@ -205,11 +205,32 @@ def sqlite_server(tmp_path: Path, **kwargs) -> Iterator[LiveServer]:
         yield server
 
 
+def preload_studies(url: str, studies: list[Path]) -> None:
+    """Store the study versions before the server starts, as a first one-worker start would."""
+    from sqlalchemy import create_engine
+    from sqlalchemy.orm import Session
+
+    from app.study.loading import load_studies
+
+    engine = create_engine(url)
+    try:
+        with Session(engine) as db:
+            load_studies(db, studies)
+    finally:
+        engine.dispose()
+
+
 @contextmanager
-def postgres_server(tmp_path: Path, workers: int = 2, **kwargs) -> Iterator[LiveServer]:
-    """A fresh migrated PostgreSQL DB and gunicorn with `workers` uvicorn workers on it."""
+def postgres_server(tmp_path: Path, workers: int = 2, preload: bool = True,
+                    **kwargs) -> Iterator[LiveServer]:
+    """A fresh migrated PostgreSQL DB and gunicorn with `workers` uvicorn workers on it.
+
+    `preload` stores the studies first, so the workers' simultaneous first start does not race
+    on inserting them (test_fresh_database_boots_with_many_workers covers that race itself)."""
     with fresh_postgres() as url:
         migrate(url)
+        if preload:
+            preload_studies(url, kwargs.get("studies") or [TINY_STUDY])
         with LiveServer(url, tmp_path / "server", workers=workers, **kwargs) as server:
             yield server
 

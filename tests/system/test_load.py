@@ -98,3 +98,13 @@ def _identical_posts(server: live.LiveServer, copies: int = 8) -> None:
     problems, expected, stored = check_all(server.db_url, [ledger])
     assert problems == [] and stored == expected
 
+
+
+@pytest.mark.postgres
+def test_fresh_database_boots_with_many_workers(tmp_path):
+    """gunicorn -w 4 on a fresh database: every worker loads the studies at once; all must boot."""
+    if not live.postgres_admin_url():
+        pytest.skip("IMPLIED_TEST_POSTGRES_URL is not set")
+    for attempt in range(3):
+        with live.postgres_server(tmp_path / str(attempt), workers=4, preload=False) as server:
+            assert httpx.get(f"{server.url}/healthz", timeout=10).json()["db"] == "ok"
