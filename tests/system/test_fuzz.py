@@ -276,11 +276,11 @@ def test_random_form_posts_never_5xx(server, at_feedback, fields, keep_envelope)
     client, token, page = at_feedback
     if keep_envelope:
         fields = {**fields, "position": str(page["position"]), "kind": page["kind"]}
+    before = client.get(f"{API}/sessions/{token}").json()["position"]
     response = client.post(f"/s/{token}", data=fields, follow_redirects=False)
     assert response.status_code < 500, response.text[:300]
-    current = client.get(f"{API}/sessions/{token}").json()
     if response.status_code != 303:
-        assert current["position"] == page["position"]
+        assert client.get(f"{API}/sessions/{token}").json()["position"] == before
 
 
 # --- hypothesis: the domains' state parser ----------------------------------------------------

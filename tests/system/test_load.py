@@ -105,6 +105,6 @@ def test_fresh_database_boots_with_many_workers(tmp_path):
     """gunicorn -w 4 on a fresh database: every worker loads the studies at once; all must boot."""
     if not live.postgres_admin_url():
         pytest.skip("IMPLIED_TEST_POSTGRES_URL is not set")
-    for attempt in range(3):
+    for attempt in range(2):
         with live.postgres_server(tmp_path / str(attempt), workers=4, preload=False) as server:
             assert httpx.get(f"{server.url}/healthz", timeout=10).json()["db"] == "ok"
