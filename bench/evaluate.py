@@ -42,6 +42,11 @@ def cohort(participants: int, seed: int) -> list:
     return traces
 
 
+def load() -> str:
+    """The 1-minute load average: the machine is shared, so figures need it beside them."""
+    return f"load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
+
+
 def timed(traces: list, n_jobs: int, full: bool, horizon: str) -> tuple[float, object]:
     """Wall time of one evaluation."""
     variants = ("both", "explicit", "implicit") if full else ("both",)
@@ -71,14 +76,15 @@ def main() -> None:
     parallel, result = timed(traces, args.n_jobs, args.full, args.horizon)
     print(f"evaluation n_jobs={args.n_jobs} horizon={args.horizon}: {parallel:.1f} s "
           f"({len(result.selections)} LOPO choices, {len(result.curves)} replays; "
-          f"target < 120 s)")
+          f"target < 120 s; {load()})")
     for task, table in result.tables["both"].items():
         cells = ", ".join(f"{m} L2 {r['l2']['mean']:.2f} F1 {r['f1']['mean']:.2f}"
                           for m, r in table["rows"].items())
         print(f"  {task} @ step {table['step'] + 1}: {cells}")
     if not args.skip_serial:
         serial, _ = timed(traces, 1, args.full, args.horizon)
-        print(f"evaluation n_jobs=1: {serial:.1f} s; speed-up x{serial / parallel:.2f}")
+        print(f"evaluation n_jobs=1: {serial:.1f} s ({load()}); "
+              f"speed-up x{serial / parallel:.2f}")
 
 
 if __name__ == "__main__":
