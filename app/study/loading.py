@@ -6,6 +6,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.db.models import Study, StudyVersion
@@ -29,17 +30,26 @@ def load_studies(db: Session, paths: Iterable[Path]) -> dict[str, StudyConfig]:
 
 
 def store_version(db: Session, config: StudyConfig, source: str, digest: str) -> StudyVersion:
-    """The StudyVersion of (study, digest), created when the content is new."""
-    study = db.get(Study, config.id)
-    if study is None:
-        db.add(Study(id=config.id, title=config.title))
-    else:
-        study.title = config.title
-    version = db.scalars(select(StudyVersion).where(
-        StudyVersion.study_id == config.id, StudyVersion.content_hash == digest)).first()
-    if version is None:
-        version = StudyVersion(study_id=config.id, content_hash=digest,
-                               config=config.model_dump(mode="json"), source=source)
-        db.add(version)
-        db.flush()
-    return version
+    """The StudyVersion of (study, digest), created when the content is new.
+
+    Several server processes may start at once on a fresh database: each insert runs in a
+    savepoint, and losing the race to another process's insert just means reading its row.
+    """
+    if db.get(Study, config.id) is None:
+        _insert_once(db, Study(id=config.id, title=config.title))
+    db.get(Study, config.id).title = config.title
+    query = select(StudyVersion).where(StudyVersion.study_id == config.id,
+                                       StudyVersion.content_hash == digest)
+    if db.scalars(query).first() is None:
+        _insert_once(db, StudyVersion(study_id=config.id, content_hash=digest,
+                                      config=config.model_dump(mode="json"), source=source))
+    return db.scalars(query).one()
+
+
+def _insert_once(db: Session, row: object) -> None:
+    """Insert `row` unless a concurrent transaction inserted the same key first."""
+    try:
+        with db.begin_nested():
+            db.add(row)
+    except IntegrityError:
+        pass
