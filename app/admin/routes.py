@@ -132,6 +132,37 @@ def dashboard(request: Request, db: DB, admin: AdminDep) -> HTMLResponse:
     return _page(request, "index.html", studies=monitor.studies(db))
 
 
+@router.post("/studies/upload")
+def upload_config(
+    request: Request, db: DB, admin: PostAdminDep,
+    source: Annotated[str, Form(max_length=60_000)],
+) -> Response:
+    """Store a new config version (TOML); new sessions use it, running ones keep theirs."""
+    import hashlib
+
+    from pydantic import ValidationError
+
+    from app.study.config import check_domains, parse_study
+    from app.study.loading import store_version
+
+    require_admin_role(admin)
+    try:
+        config = parse_study(source)
+        check_domains(config)
+    except (ValidationError, ValueError, ImportError) as exc:  # tomllib errors are ValueErrors
+        db.rollback()
+        message = f"config rejected: {str(exc).splitlines()[0][:300]}"
+        return _page(request, "index.html", status=422, studies=monitor.studies(db),
+                     error=message, source=source)
+    digest = hashlib.sha256(source.encode()).hexdigest()
+    version = store_version(db, config, source, digest)
+    audit.record(db, admin.username, admin.role, "config_upload", f"study:{config.id}",
+                 content_hash=digest, version_id=version.id)
+    db.commit()
+    request.app.state.studies[config.id] = config  # the landing page's list (this worker)
+    return _see_other(f"/admin/studies/{config.id}")
+
+
 def _study(db: DB, study_id: str) -> m.Study:
     study = db.get(m.Study, study_id)
     if study is None:

@@ -150,3 +150,35 @@ def test_sessions_table_flags_stalled_and_abandoned_sessions(client):
     login(client)
     table = client.get("/admin/studies/test_a/sessions").text
     assert table.count("stalled</td>") == 1 and "abandoned" in table
+
+
+def test_config_upload_stores_a_new_version_and_is_audited(client):
+    from pathlib import Path
+
+    from app.study.config import parse_study
+
+    source = (Path(__file__).parent.parent / "server" / "studies" / "test_a.toml").read_text()
+    changed = source.replace('title = "Test study A (short)"', 'title = "Test A, version 2"')
+    assert changed != source
+    login(client, "eve")
+    assert client.post("/admin/studies/upload", data={
+        "source": changed, "csrf_token": csrf_of(client)}).status_code == 403
+    client.cookies.clear()
+    login(client)
+    token = csrf_of(client)
+    bad = client.post("/admin/studies/upload", data={"source": "id = [", "csrf_token": token})
+    assert bad.status_code == 422 and "config rejected" in bad.text
+    r = client.post("/admin/studies/upload", data={"source": changed, "csrf_token": token},
+                    follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == "/admin/studies/test_a"
+    with client.app.state.sessionmaker() as db:
+        versions = db.scalars(select(m.StudyVersion).where(m.StudyVersion.study_id == "test_a")
+                              .order_by(m.StudyVersion.id)).all()
+        assert len(versions) == 2 and versions[-1].source == changed
+        assert parse_study(versions[-1].source).title == "Test A, version 2"
+    uploads = [e for e in _audit(client) if e.action == "config_upload"]
+    assert len(uploads) == 1 and uploads[0].detail["version_id"] == versions[-1].id
+    record = run_bot(client, seed=5)  # a new session runs on the new version
+    with client.app.state.sessionmaker() as db:
+        sess = db.get(m.StudySession, session_id_of(client, record.token))
+        assert sess.study_version_id == versions[-1].id
