@@ -58,6 +58,7 @@ def metric_over_time(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     n = max((len(r) for rows in series.values() for r in rows), default=0)
     fig, ax = plt.subplots(figsize=(4.2, 3.2), dpi=120)
@@ -68,6 +69,7 @@ def metric_over_time(
         ax.plot(steps, mean, label=NAMES.get(method, method), color=colour, lw=1.6)
         ax.fill_between(steps, mean - se, mean + se, color=colour, alpha=0.2, lw=0)
     ax.axvline(eval_step + 1, ls="--", color="k", lw=1, label="earliest completion")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("timestep")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
