@@ -163,6 +163,8 @@ def _label_sets(page: dict) -> list[tuple[str, dict]]:
     robot = {a["key"]: True for a in ctx["robot_unchosen"]}
     human = {a["key"]: False for a in ctx["human_unchosen"]}
     offered_robot = next(iter(robot), None)
+    human_offered = {a["key"] for a in ctx["human_unchosen"]} | {ctx["human_action"]["key"]}
+    robot_only = [k for k in [ctx["robot_action"]["key"], *robot] if k not in human_offered]
     cases = [
         ("robot label missing", {**robot} if not robot else dict(list(robot.items())[1:])),
         ("label for a chosen action", {**robot, ctx["robot_action"]["key"]: True}),
@@ -174,9 +176,14 @@ def _label_sets(page: dict) -> list[tuple[str, dict]]:
             for name, labels in cases if labels != robot] + [
         ("human labels as a list", {"feedback": "accept", "robot_labels": robot,
                                     "human_labels": list(human)}),
-        ("human label for the robot's action", {
+    ] + [
+        ("human label for an action only the robot had", {
+            "feedback": "accept", "robot_labels": robot, "human_labels": {**human, key: True}})
+        for key in robot_only[:1]
+    ] + [
+        ("human label for the participant's own chosen action", {
             "feedback": "accept", "robot_labels": robot,
-            "human_labels": {**human, ctx["robot_action"]["key"]: True}}),
+            "human_labels": {**human, ctx["human_action"]["key"]: True}}),
         ("feedback missing", {"robot_labels": robot, "human_labels": human}),
         ("feedback not accept/reject", {"feedback": "maybe", "robot_labels": robot,
                                         "human_labels": human}),

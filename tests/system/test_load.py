@@ -34,6 +34,8 @@ def _run_and_check(server: live.LiveServer, n: int, seed: int) -> None:
     problems, expected, stored = check_all(server.db_url, ledgers)
     assert problems == []
     assert stored == expected
+    print(f"\nload: {n} participants, {len(recorder.rows)} requests, 5xx 0, "
+          f"submitted {sum(expected.values())} records, stored {sum(stored.values())}")
     assert expected["steps"] >= 2 * n and expected["labels"] > 0  # the sessions did real work
     _checker_sees_a_lost_label(server, ledgers[0])
 
