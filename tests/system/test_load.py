@@ -102,11 +102,43 @@ def _identical_posts(server: live.LiveServer, copies: int = 8) -> None:
 
 
 
+
 @pytest.mark.postgres
-def test_fresh_database_boots_with_many_workers(tmp_path):
-    """gunicorn -w 4 on a fresh database: every worker loads the studies at once; all must boot."""
+def test_workers_loading_the_studies_at_once_on_a_fresh_database(monkeypatch):
+    """Each gunicorn worker runs load_studies at start; two at once on a fresh DB must both
+    succeed (seen live: one worker failed with UniqueViolation on pk_studies, and gunicorn shut
+    down with "Worker failed to boot")."""
     if not live.postgres_admin_url():
         pytest.skip("IMPLIED_TEST_POSTGRES_URL is not set")
-    for attempt in range(2):
-        with live.postgres_server(tmp_path / str(attempt), workers=4, preload=False) as server:
-            assert httpx.get(f"{server.url}/healthz", timeout=10).json()["db"] == "ok"
+    from sqlalchemy.orm import Session
+
+    from app.db.engine import make_engine
+    from app.study import loading
+
+    barrier = threading.Barrier(2, timeout=10)
+    original = loading.store_version
+
+    def in_step(*args, **kwargs):
+        barrier.wait()  # both workers look for the study before either has committed it
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(loading, "store_version", in_step)
+    with live.fresh_postgres() as url:
+        live.migrate(url)
+        engine = make_engine(url)
+        errors: list[BaseException] = []
+
+        def worker() -> None:
+            try:
+                with Session(engine) as db:
+                    loading.load_studies(db, [live.TINY_STUDY])
+            except BaseException as exc:  # reported below
+                errors.append(exc)
+
+        threads = [threading.Thread(target=worker) for _ in range(2)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        engine.dispose()
+    assert errors == []
