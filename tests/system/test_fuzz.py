@@ -14,7 +14,7 @@ import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from schemathesis.specs.openapi.checks import positive_data_acceptance, status_code_conformance
+from schemathesis.specs.openapi.checks import positive_data_acceptance
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
@@ -24,9 +24,8 @@ from tests.system import live
 from tests.system.checks import engine_for
 
 CASES: Counter = Counter()
-# Schema-valid requests may still be refused 4xx (the schema cannot say which payload a page
-# takes); undocumented 4xx codes are checked separately (test_error_statuses_are_documented).
-EXCLUDED = [positive_data_acceptance, status_code_conformance]
+# Schema-valid requests may still be refused 4xx: the schema cannot say which payload a page takes.
+EXCLUDED = [positive_data_acceptance]
 EXAMPLES_PER_MODE = int(os.environ.get("IMPLIED_FUZZ_EXAMPLES", "200"))
 
 
@@ -81,8 +80,8 @@ def _aim(case, real_tokens: list[str]) -> None:
 @pytest.mark.parametrize("mode", [schemathesis.GenerationMode.POSITIVE,
                                   schemathesis.GenerationMode.NEGATIVE])
 def test_api_conforms_and_never_5xx(api_schema, server, real_tokens, mode):
-    """Generated requests, valid and invalid, on every operation: no 5xx, content types, headers
-    and bodies match the schema, schema-invalid requests are rejected."""
+    """Generated requests, valid and invalid, on every operation: no 5xx; status codes, content
+    types, headers and bodies match the schema; schema-invalid requests are rejected."""
     strategy = api_schema.as_strategy(generation_mode=mode)
 
     @settings(max_examples=EXAMPLES_PER_MODE, deadline=None,
