@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import logging
 import threading
 from collections.abc import AsyncIterator
@@ -123,14 +124,15 @@ def _describe(error: dict) -> str:
 
 
 def _include_pages(app: FastAPI) -> None:
-    """The participant pages and /static, when those parts of the project exist."""
-    try:
-        from app.web import pages
-    except ImportError as exc:
-        if exc.name != "app.web.pages":
-            raise
-    else:
-        app.include_router(pages.router)
+    """The participant pages, the admin area and /static, when those parts exist."""
+    for module_name in ("app.web.pages", "app.admin.routes"):
+        try:
+            module = importlib.import_module(module_name)
+        except ImportError as exc:
+            if exc.name != module_name:
+                raise
+        else:
+            app.include_router(module.router)
     static = REPO_ROOT / "static"
     if static.is_dir():
         from fastapi.staticfiles import StaticFiles

@@ -68,6 +68,8 @@ class StaleOut(BaseModel):
 
 
 _ERRORS = {404: {"model": ErrorOut}, 422: {"model": ErrorOut}}
+_BODY_ERRORS = {400: {"model": ErrorOut, "description": "body is not valid UTF-8 / JSON"},
+                413: {"model": ErrorOut, "description": "body larger than max_body_bytes"}}
 
 
 def page_out(page: flow.Page) -> PageOut:
@@ -87,7 +89,7 @@ def _bearer(authorization: str | None) -> str:
 
 
 @router.post("/studies/{study_id}/sessions", response_model=StartOut, status_code=201,
-             responses=_ERRORS)
+             responses={**_ERRORS, **_BODY_ERRORS})
 def start(study_id: Annotated[str, Path(max_length=64)], body: StartIn,
           db: SessionDep) -> StartOut:
     """Start a session in a study (assignment is balanced over the study's cells)."""
@@ -102,7 +104,7 @@ def get_page(token: TokenPath, db: SessionDep) -> PageOut:
 
 
 @router.post("/sessions/{token}/submit", response_model=PageOut,
-             responses={**_ERRORS, 409: {"model": StaleOut}})
+             responses={**_ERRORS, **_BODY_ERRORS, 409: {"model": StaleOut}})
 def submit(token: TokenPath, body: SubmitIn, db: SessionDep) -> PageOut | JSONResponse:
     """Answer the current page; returns the next one (409 + current page when stale)."""
     return _submit(db, token, body)
@@ -116,7 +118,8 @@ def get_page_bearer(db: SessionDep,
 
 
 @router.post("/session/submit", response_model=PageOut,
-             responses={**_ERRORS, 401: {"model": ErrorOut}, 409: {"model": StaleOut}})
+             responses={**_ERRORS, **_BODY_ERRORS, 401: {"model": ErrorOut},
+                        409: {"model": StaleOut}})
 def submit_bearer(body: SubmitIn, db: SessionDep,
                   authorization: Annotated[str | None, Header()] = None) -> PageOut | JSONResponse:
     """Answer the current page of the bearer token's session."""
