@@ -86,6 +86,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="implication the robot learns with online (Study A condition)")
     parser.add_argument("--criterion", choices=("step", "loglik", "grad"), default="step",
                         help="PIE convergence criterion (learner default: step length)")
+    parser.add_argument("--gp-variance", choices=("latent", "bernoulli"), default="latent",
+                        help="v of IMPLIED's λ = 1 − 4v: Var[σ(f)] (spec-notes) or μ(1 − μ)")
     parser.add_argument("--n-jobs", type=_jobs, default=1,
                         help="joblib workers over participants (-1 = every core)")
     for name in ("beta", "noise", "tolerance"):
@@ -168,7 +170,8 @@ def run(args: argparse.Namespace) -> int:
         human_model["threshold"] = None
     try:
         llm = _llm_client(args.methods)
-        config = LearnerConfig(implication=args.condition, criterion=args.criterion)
+        config = LearnerConfig(implication=args.condition, criterion=args.criterion,
+                               gp_variance=args.gp_variance)
         cohort = simulate_cohort(domain, args.participants, args.episodes, args.seed, config,
                                  human_model)
     except ValueError as exc:

@@ -148,11 +148,19 @@ def _learned(history, config, rng, moments_for, model: str, use_prior: bool):  #
 
 
 def _gp_moments(Z, y, config, rng) -> Moments:  # noqa: ANN001
-    """μ, v of σ(f) from the linear GP fitted on D."""
+    """μ, v of σ(f) from the linear GP fitted on D (v per `config.gp_variance`)."""
     gp = LinearGPClassifier(
         config.signal_variance, config.bias_variance, config.mc_samples, random_state=rng
     ).fit(Z, y)
-    return gp.probability_moments
+    if getattr(config, "gp_variance", "latent") == "latent":
+        return gp.probability_moments
+
+    def bernoulli(query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # appendix: v ≈ μ(1 − μ), so λ = 1 − 4v = 4(μ − ½)²
+        mu = gp.probability_moments(query)[0]
+        return mu, mu * (1.0 - mu)
+
+    return bernoulli
 
 
 def _knn_moments(Z, y, config, rng) -> Moments:  # noqa: ANN001, ARG001

@@ -14,7 +14,12 @@ from app.learning import pie
 from app.learning.evidence import Options
 from app.learning.implication import get_implication
 
-__all__ = ["LearnerConfig", "Belief", "UpdateResult", "initial_belief", "update"]
+__all__ = ["GP_VARIANCES", "LearnerConfig", "Belief", "UpdateResult", "initial_belief", "update"]
+
+# v(o) in λ = 1 − 4v (sec. 4, appendix): "latent" = Var[σ(f)] under the latent posterior
+# (spec-notes); "bernoulli" = μ(1 − μ), the appendix's derivation (λ = 4(μ − ½)²) and what
+# GPflow's Bernoulli predict_y returns as the variance.
+GP_VARIANCES = ("latent", "bernoulli")
 
 
 @dataclass(frozen=True)
@@ -39,6 +44,7 @@ class LearnerConfig:
     mc_samples: int | None = None  # None = Gauss–Hermite quadrature
     use_explicit: bool = True
     use_implicit: bool = True
+    gp_variance: str = "latent"  # v of λ = 1 − 4v: "latent" Var[σ(f)] | "bernoulli" μ(1 − μ)
 
     def __post_init__(self) -> None:
         if self.criterion not in pie.CRITERIA:
@@ -57,6 +63,10 @@ class LearnerConfig:
             raise ValueError("weight_samples and knn_k must be >= 1, max_iteration >= 0")
         if not 0.0 <= self.tau <= 1.0:
             raise ValueError(f"tau must lie in [0, 1], got {self.tau!r}")
+        if self.gp_variance not in GP_VARIANCES:
+            raise ValueError(
+                f"unknown gp_variance {self.gp_variance!r}; valid: {', '.join(GP_VARIANCES)}"
+            )
         if self.mc_samples is not None and self.mc_samples < 1:
             raise ValueError(f"mc_samples must be None or >= 1, got {self.mc_samples!r}")
 

@@ -140,3 +140,29 @@ def test_unknown_name_lists_valid_ones_and_register_adds() -> None:
     register("test_all_accepted", everything_accepted)
     assert get_implication("test_all_accepted") is everything_accepted
     assert "test_all_accepted" in implication_names()
+
+
+def test_bernoulli_variance_uses_lambda_four_mu_minus_half_squared() -> None:
+    rng = np.random.default_rng(2)
+    history = _evidence_history(15, rng)
+    config = LearnerConfig(implication="implied", gp_variance="bernoulli")
+    labels, _ = get_implication("implied")(history, config, rng)
+    latent, _ = get_implication("implied")(history, LearnerConfig(implication="implied"), rng)
+    Z, y = direct_evidence(history)
+    gp = LinearGPClassifier(config.signal_variance, config.bias_variance).fit(Z, y)
+    for o, lab in zip(history, labels, strict=True):
+        others = [i for i in range(4) if i != o.chosen]
+        mu = gp.probability_moments(observation_features(o)[others])[0]
+        p_fixed = 0.0 if o.direct else 1.0
+        lam = 4.0 * (mu - 0.5) ** 2  # appendix: λ = 1 − 4μ(1 − μ)
+        p = (1.0 - lam) * p_fixed + lam * mu
+        assert lab == {o.keys[i]: bool(pi > 0.5) for i, pi in zip(others, p, strict=True)}
+    # Var[σ(f)] ≤ μ(1 − μ): the Bernoulli λ is never larger, so it never departs more often
+    fixed = fixed_labels(history)
+
+    def departures(lab) -> int:  # noqa: ANN001
+        return sum(a[k] != f[k] for a, f in zip(lab, fixed, strict=True) for k in f)
+
+    assert departures(labels) <= departures(latent)
+    with pytest.raises(ValueError, match="gp_variance"):
+        LearnerConfig(gp_variance="nope")
