@@ -68,19 +68,20 @@ def test_bad_arguments_raise(cohort) -> None:
         replay(cohort, ("nope",), eval_step=2)
 
 
-def test_seeded_small_cohort_human_le_implied_lt_fixed_on_l2() -> None:
-    """Block sorting, 6 participants x 1 episode, default human model, seed 1 (deterministic).
+def test_seeded_small_cohort_human_labels_beat_both_and_implied_f1_beats_fixed() -> None:
+    """Block sorting, 6 participants x 1 episode, default human model and learner, seed 0.
 
-    L2: Human <= IMPLIED < Fixed-Rule; F1: Human (the oracle, 1.0) > IMPLIED > Fixed-Rule.
-    The L2 ordering is small and seed-dependent in this simulation: over seeds 0-5 it holds for
-    1, 2, 4, 5 and fails for 0 and 3 (IMPLIED 0.007 / 0.018 above Fixed-Rule); seed 1 is the first
-    seed for which it holds. Human < Fixed-Rule held for all six (docs/learning_sim.md).
+    Asserts only what held for every seed 0-5 (docs/learning_sim.md): L2 Human < IMPLIED and
+    Human < Fixed-Rule; F1 Human (the oracle, 1.0) > IMPLIED > Fixed-Rule; IMPLIED's L2 within
+    0.03 of Fixed-Rule's. IMPLIED < Fixed-Rule on L2 is NOT asserted: it held for seeds 1, 2, 4,
+    5 and failed for 0 and 3 (IMPLIED 0.007 / 0.018 above Fixed-Rule).
     """
-    cohort = simulate_cohort(BLOCKS, 6, 1, seed=1)
-    result = replay(cohort, ("human", "implied", "fixed"), seed=1)["methods"]
+    cohort = simulate_cohort(BLOCKS, 6, 1, seed=0)
+    result = replay(cohort, ("human", "implied", "fixed"), seed=0)["methods"]
     f1 = {m: stats["f1"]["mean"] for m, stats in result.items()}
     l2 = {m: stats["l2"]["mean"] for m, stats in result.items()}
-    assert l2["human"] <= l2["implied"] < l2["fixed"]
+    assert l2["human"] < min(l2["implied"], l2["fixed"])
+    assert abs(l2["implied"] - l2["fixed"]) < 0.03
     assert f1["human"] == 1.0 > f1["implied"] > f1["fixed"]
 
 
