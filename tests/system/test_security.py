@@ -111,13 +111,22 @@ def _common_prefix(a: str, b: str) -> str:
 
 
 def test_participant_pages_are_private(client):
-    """Session pages and API answers are never cached and never leak the token as a referrer."""
+    """Session pages and API answers are never cached and never leak the token as a referrer;
+    any cookie the participant side sets is HttpOnly and SameSite."""
     token, _ = _start(client)
+    start = client.post(f"/start/{live.TINY_STUDY_ID}", data={"label": "p1"},
+                        follow_redirects=False)
+    assert start.status_code == 303
+    responses = [start, client.get(f"/start/{live.TINY_STUDY_ID}"), client.get("/")]
     for url in (f"/s/{token}", f"{API}/sessions/{token}"):
         response = client.get(url)
+        responses.append(response)
         assert response.headers["cache-control"] == "no-store"
         assert response.headers["referrer-policy"] == "no-referrer"
         assert response.headers["x-content-type-options"] == "nosniff"
+    for response in responses:
+        for name, morsel in _set_cookies(response).items():
+            assert morsel["httponly"] and morsel["samesite"].lower() in ("lax", "strict"), name
 
 
 # --- escaping of free text --------------------------------------------------------------------
