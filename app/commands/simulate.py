@@ -88,6 +88,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="PIE convergence criterion (learner default: step length)")
     parser.add_argument("--gp-variance", choices=("latent", "bernoulli"), default="latent",
                         help="v of IMPLIED's λ = 1 − 4v: Var[σ(f)] (spec-notes) or μ(1 − μ)")
+    parser.add_argument("--gp-scope", choices=("pooled", "collaborator"), default="pooled",
+                        help="IMPLIED's GP: one on all direct evidence, or one per collaborator")
     parser.add_argument("--n-jobs", type=_jobs, default=1,
                         help="joblib workers over participants (-1 = every core)")
     for name in ("beta", "noise", "tolerance"):
@@ -171,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         llm = _llm_client(args.methods)
         config = LearnerConfig(implication=args.condition, criterion=args.criterion,
-                               gp_variance=args.gp_variance)
+                               gp_variance=args.gp_variance, gp_scope=args.gp_scope)
         cohort = simulate_cohort(domain, args.participants, args.episodes, args.seed, config,
                                  human_model)
     except ValueError as exc:

@@ -138,7 +138,32 @@ def _relabel(
 
 
 def _learned(history, config, rng, moments_for, model: str, use_prior: bool):  # noqa: ANN001
-    """Fit P_learned on D and relabel; D lacking a label class leaves P undefined: fixed."""
+    """Fit P_learned on D and relabel; D lacking a label class leaves P undefined: fixed.
+
+    `config.gp_scope` "pooled" (spec-notes): one classifier on the direct evidence of both
+    collaborators; "collaborator": one per collaborator, each on its own direct evidence and
+    labelling only its own sets (the human's implicit evidence is all accepted, so its sets keep
+    the fixed rule).
+    """
+    if getattr(config, "gp_scope", "pooled") == "pooled":
+        return _learned_on(history, config, rng, moments_for, model, use_prior)
+    labels: Labels = [{} for _ in history]
+    info: dict[str, Any] = {"model": model, "n_direct": 0, "n_accepted": 0, "fitted": False}
+    for who in dict.fromkeys(o.collaborator for o in history):
+        idx = [i for i, o in enumerate(history) if o.collaborator == who]
+        part, sub = _learned_on([history[i] for i in idx], config, rng, moments_for, model,
+                                use_prior)
+        for i, lab in zip(idx, part, strict=True):
+            labels[i] = lab
+        info["n_direct"] += sub["n_direct"]
+        info["n_accepted"] += sub["n_accepted"]
+        info["fitted"] = bool(info["fitted"] or sub["fitted"])
+        info[f"fitted_{who}"] = sub["fitted"]
+    return labels, info
+
+
+def _learned_on(history, config, rng, moments_for, model: str, use_prior: bool):  # noqa: ANN001
+    """`_learned` with one classifier on all of `history`'s direct evidence."""
     Z, y = direct_evidence(history)
     info: dict[str, Any] = {"model": model, "n_direct": int(y.size), "n_accepted": int(y.sum())}
     if y.size == 0 or y.all() or not y.any():

@@ -14,12 +14,18 @@ from app.learning import pie
 from app.learning.evidence import Options
 from app.learning.implication import get_implication
 
-__all__ = ["GP_VARIANCES", "LearnerConfig", "Belief", "UpdateResult", "initial_belief", "update"]
+__all__ = [
+    "GP_SCOPES", "GP_VARIANCES", "LearnerConfig", "Belief", "UpdateResult", "initial_belief",
+    "update",
+]
 
 # v(o) in λ = 1 − 4v (sec. 4, appendix): "latent" = Var[σ(f)] under the latent posterior
 # (spec-notes); "bernoulli" = μ(1 − μ), the appendix's derivation (λ = 4(μ − ½)²) and what
 # GPflow's Bernoulli predict_y returns as the variance.
 GP_VARIANCES = ("latent", "bernoulli")
+# Training set of P_learned: "pooled" = all of D, both collaborators (Eq. 3, spec-notes);
+# "collaborator" = one classifier per collaborator on its own direct evidence.
+GP_SCOPES = ("pooled", "collaborator")
 
 
 @dataclass(frozen=True)
@@ -45,6 +51,7 @@ class LearnerConfig:
     use_explicit: bool = True
     use_implicit: bool = True
     gp_variance: str = "latent"  # v of λ = 1 − 4v: "latent" Var[σ(f)] | "bernoulli" μ(1 − μ)
+    gp_scope: str = "pooled"  # P_learned: "pooled" one GP on D | "collaborator" one per c
 
     def __post_init__(self) -> None:
         if self.criterion not in pie.CRITERIA:
@@ -67,6 +74,8 @@ class LearnerConfig:
             raise ValueError(
                 f"unknown gp_variance {self.gp_variance!r}; valid: {', '.join(GP_VARIANCES)}"
             )
+        if self.gp_scope not in GP_SCOPES:
+            raise ValueError(f"unknown gp_scope {self.gp_scope!r}; valid: {', '.join(GP_SCOPES)}")
         if self.mc_samples is not None and self.mc_samples < 1:
             raise ValueError(f"mc_samples must be None or >= 1, got {self.mc_samples!r}")
 

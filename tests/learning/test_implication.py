@@ -166,3 +166,21 @@ def test_bernoulli_variance_uses_lambda_four_mu_minus_half_squared() -> None:
     assert departures(labels) <= departures(latent)
     with pytest.raises(ValueError, match="gp_variance"):
         LearnerConfig(gp_variance="nope")
+
+
+def test_collaborator_scope_fits_the_robot_gp_on_robot_evidence_only() -> None:
+    rng = np.random.default_rng(5)
+    robot = _evidence_history(20, rng)
+    humans = [make_options(np.zeros(4), rng.normal(size=(4, 2)), 0, True, "human", t=t)
+              for t in range(20)]
+    history = [o for pair in zip(robot, humans, strict=True) for o in pair]
+    config = LearnerConfig(implication="implied", gp_scope="collaborator")
+    labels, info = get_implication("implied")(history, config, rng)
+    alone, _ = get_implication("implied")(robot, LearnerConfig(implication="implied"), rng)
+    # robot sets: exactly the pooled model on robot evidence alone; human sets (all accepted
+    # implicit evidence, P_learned undefined): the fixed rule
+    assert labels[0::2] == alone and labels[1::2] == fixed_labels(humans)
+    assert info["fitted_robot"] is True and info["fitted_human"] is False
+    assert info["n_direct"] == 40
+    with pytest.raises(ValueError, match="gp_scope"):
+        LearnerConfig(gp_scope="nope")
