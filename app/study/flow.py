@@ -81,6 +81,10 @@ def start_session(db: Session, study_id: str, recruitment: dict[str, str],
         ).first()
         if version is None:
             raise FlowError(404, f"unknown study {study_id!r}")
+        resumed = _resume_token(db, study_id, recruitment)
+        if resumed is not None:
+            db.commit()
+            return resumed
         cfg = study_config(version)
         participant = Participant(id=uuid4().hex, label=label)
         db.add(participant)
@@ -334,6 +338,21 @@ def _unchosen(pending: dict, agent: str) -> list[str]:
 
 
 # --- validation helpers -----------------------------------------------------------------------
+
+
+def _resume_token(db: Session, study_id: str, recruitment: dict[str, str]) -> str | None:
+    """This recruit's earlier session of the study: reopening the study link resumes it."""
+    pid = recruitment.get("PROLIFIC_PID")
+    if not pid:
+        return None  # a generic label is not an identity; only the recruiter's id resumes
+    return db.scalars(
+        select(StudySession.token)
+        .join(StudyVersion, StudyVersion.id == StudySession.study_version_id)
+        .join(RecruitmentId, RecruitmentId.participant_id == StudySession.participant_id)
+        .where(StudyVersion.study_id == study_id, RecruitmentId.name == "PROLIFIC_PID",
+               RecruitmentId.value == pid)
+        .order_by(StudySession.id).limit(1)
+    ).first()
 
 
 def _check_recruitment(recruitment: dict[str, str], label: str | None) -> None:

@@ -73,3 +73,23 @@ def test_the_rerun_gives_the_same_belief(app_settings):
             again = db.scalars(select(m.BeliefSnapshot.samples).where(
                 m.BeliefSnapshot.update_id == upd.id, m.BeliefSnapshot.phase == "after")).one()
     assert np.array_equal(np.asarray(first), np.asarray(again))
+
+
+def test_reopening_the_study_link_with_the_same_prolific_id_resumes(app_client):
+    """A participant who closed the tab gets their own session back, not a second assignment."""
+    ids = {"PROLIFIC_PID": "5f1e2d3c4b5a697887766554", "STUDY_ID": "s1"}
+    first = app_client.post("/api/v1/studies/test_a/sessions", json={"recruitment": ids})
+    assert first.status_code == 201, first.text
+    token = first.json()["token"]
+    page = first.json()["page"]
+    moved = app_client.post(f"/api/v1/sessions/{token}/submit", json={
+        "position": page["position"], "kind": "consent", "payload": {"consent": True}})
+    assert moved.status_code == 200, moved.text
+    again = app_client.post("/api/v1/studies/test_a/sessions", json={"recruitment": ids})
+    assert again.json()["token"] == token
+    assert again.json()["page"] == moved.json()
+    other = app_client.post("/api/v1/studies/test_a/sessions",
+                            json={"recruitment": {"PROLIFIC_PID": "another"}})
+    assert other.json()["token"] != token
+    with app_client.app.state.sessionmaker() as db:
+        assert len(db.scalars(select(m.StudySession)).all()) == 2
