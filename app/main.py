@@ -111,8 +111,12 @@ def _add_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(RequestValidationError)
     async def invalid_request(_request: Request, exc: RequestValidationError) -> JSONResponse:
         problems = [_describe(e) for e in exc.errors()]
-        return JSONResponse({"detail": "; ".join(problems), "errors": problems},
-                            status_code=422)
+        body: dict = {"detail": "; ".join(problems), "errors": problems}
+        unknown = sorted(str(e["loc"][-1]) for e in exc.errors()
+                         if e.get("type") == "extra_forbidden" and e.get("loc"))
+        if unknown:
+            body["unknown"] = unknown  # the same key the flow's own 422s use
+        return JSONResponse(body, status_code=422)
 
 
 def _describe(error: dict) -> str:

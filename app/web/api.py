@@ -28,11 +28,23 @@ class PageOut(BaseModel):
     context: dict[str, Any]
 
 
+RecruitmentText = Annotated[str, Field(min_length=1, max_length=200)]
+
+
+class RecruitmentIn(BaseModel):
+    """The recruiter's ids; the schema lists exactly the ones the flow accepts."""
+
+    model_config = ConfigDict(extra="forbid")
+    PROLIFIC_PID: RecruitmentText | None = None
+    STUDY_ID: RecruitmentText | None = None
+    SESSION_ID: RecruitmentText | None = None
+
+
 class StartIn(BaseModel):
     """Recruitment ids (PROLIFIC_PID, STUDY_ID, SESSION_ID) and/or a generic participant label."""
 
     model_config = ConfigDict(extra="forbid")
-    recruitment: dict[str, Annotated[str, Field(min_length=1, max_length=200)]] = {}
+    recruitment: RecruitmentIn = RecruitmentIn()
     label: Annotated[str, Field(max_length=200)] | None = None
 
 
@@ -93,7 +105,8 @@ def _bearer(authorization: str | None) -> str:
 def start(study_id: Annotated[str, Path(max_length=64)], body: StartIn,
           db: SessionDep) -> StartOut:
     """Start a session in a study (assignment is balanced over the study's cells)."""
-    token = flow.start_session(db, study_id, body.recruitment, body.label)
+    token = flow.start_session(db, study_id, body.recruitment.model_dump(exclude_none=True),
+                               body.label)
     return StartOut(token=token, page=page_out(flow.current_page(db, token)))
 
 
