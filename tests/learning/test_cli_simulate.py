@@ -44,6 +44,8 @@ def test_writes_the_schema_and_reruns_byte_identically(tmp_path: Path, capsys) -
         (["--seed", "x"], "invalid int value"),
         (["--n-jobs", "0"], "expected a count >= 1 or -1"),
         (["--human-threshold", "high"], "expected a number or 'none'"),
+        (["--gp-variance", "exact"], "invalid choice: 'exact'"),
+        (["--gp-scope", "agent"], "invalid choice: 'agent'"),
     ],
 )
 def test_bad_arguments_exit_2(change: list[str], message: str, capsys) -> None:
@@ -62,3 +64,21 @@ def test_llm_methods_need_an_endpoint(monkeypatch, capsys) -> None:
     monkeypatch.delenv("IMPLIED_LLM_BASE_URL", raising=False)
     assert main([*ARGS, "--methods", "llm"]) == 2
     assert "IMPLIED_LLM_BASE_URL" in capsys.readouterr().err
+
+
+def test_gp_options_reach_the_replayed_config(monkeypatch, capsys) -> None:
+    import app.learning.replay as replay_module
+
+    seen = []
+    original = replay_module.replay
+
+    def spy(cohort, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003
+        seen.append(cohort.config)
+        return original(cohort, *args, **kwargs)
+
+    monkeypatch.setattr(replay_module, "replay", spy)
+    argv = [*ARGS, "--methods", "implied", "--gp-variance", "bernoulli", "--gp-scope",
+            "collaborator"]
+    assert main(argv) == 0
+    assert seen[0]["gp_variance"] == "bernoulli" and seen[0]["gp_scope"] == "collaborator"
+    assert "IMPLIED" in capsys.readouterr().out
