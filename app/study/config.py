@@ -82,6 +82,8 @@ class LearningSpec(_Strict):
     mc_samples: int | None = None
     use_explicit: bool = True
     use_implicit: bool = True
+    gp_variance: Literal["latent", "bernoulli"] = "latent"  # v in λ = 1 − 4v
+    gp_scope: Literal["pooled", "collaborator"] = "pooled"  # GP on all of D or per c
 
 
 class StudyConfig(_Strict):

@@ -127,3 +127,14 @@ def test_updates_computed_in_a_process_pool(tmp_path, _migrated_templates):
         check_stored(client.app, record, "test_a")
         with client.app.state.sessionmaker() as db:
             assert db.scalars(select(m.LearnerUpdate.status)).all()
+
+
+def test_every_learner_parameter_is_a_study_config_value():
+    """A study file can set everything LearnerConfig has except the per-condition model."""
+    import dataclasses
+
+    from app.learning.learner import LearnerConfig
+    from app.study.config import LearningSpec
+
+    learner = {f.name for f in dataclasses.fields(LearnerConfig)} - {"implication"}
+    assert learner == set(LearningSpec.model_fields)
