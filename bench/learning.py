@@ -56,6 +56,7 @@ def synthetic_history(steps: int, rng: np.random.Generator) -> list[Options]:
 
 def median_ms(fn: Callable[[], object], repeats: int) -> float:
     """Median wall time of `fn` in milliseconds."""
+    fn()  # warm-up: first-call imports and allocations are not the steady state
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -120,8 +121,8 @@ def bench_gp() -> None:
             gpc = GaussianProcessClassifier(kernel, optimizer=None).fit(Zs, y)
             return gpc.latent_mean_and_variance(Zs), gpc.predict_proba(Zs)
 
-        ours_ms = median_ms(ours, 9)
-        theirs_ms = median_ms(theirs, 1 if n == 1000 else 5)
+        ours_ms = median_ms(ours, 51)
+        theirs_ms = median_ms(theirs, 1 if n == 1000 else 9)
         print(f"n={n:>5}  ours {ours_ms:8.2f} ms  sklearn {theirs_ms:9.2f} ms  "
               f"speed-up x{theirs_ms / ours_ms:.0f}")
 

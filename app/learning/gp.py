@@ -98,19 +98,22 @@ class LinearGPClassifier:
         theta = np.zeros(X.shape[1])
         objective = _log_posterior(X, t, theta)
         self.n_iter_ = 0
+        eye = np.eye(X.shape[1])
         for _ in range(self.max_iter):
             self.n_iter_ += 1
             # Newton step on Ψ(θ) = Σ log p(y|f) − ½‖θ‖² (GPML Algorithm 3.1, in weight space)
             pi = expit(X @ theta)
-            hessian = (X.T * (pi * (1.0 - pi))) @ X + np.eye(X.shape[1])
+            hessian = (X.T * (pi * (1.0 - pi))) @ X + eye
             delta = np.linalg.solve(hessian, X.T @ (t - pi) - theta)
+            if np.max(np.abs(delta)) < self.tol:
+                break  # at the mode: a further step would only add rounding noise
+            # damp only if Ψ would really drop; rounding-level drops near the mode are accepted
+            floor = objective - 1e-12 * (1.0 + abs(objective))
             step, new_objective = 1.0, _log_posterior(X, t, theta + delta)
-            while new_objective < objective and step > 1e-8:  # damp only if Ψ would drop
+            while new_objective < floor and step > 1e-8:
                 step /= 2.0
                 new_objective = _log_posterior(X, t, theta + step * delta)
             theta, objective = theta + step * delta, new_objective
-            if np.max(np.abs(step * delta)) < self.tol:
-                break
         pi = expit(X @ theta)
         self.theta_ = theta
         self.covariance_ = np.linalg.inv((X.T * (pi * (1.0 - pi))) @ X + np.eye(X.shape[1]))
