@@ -37,7 +37,7 @@
 
   /* "Mark the rest as ..." buttons for a list of accept/reject pairs; they fill unanswered rows only. */
   function addBulkButtons(root) {
-    root.querySelectorAll("[data-label-list]").forEach(function (list) {
+    root.querySelectorAll("[data-label-list][data-shortcuts]").forEach(function (list) {
       if (list.dataset.bulkReady) { return; }
       list.dataset.bulkReady = "1";
       var bar = document.createElement("div");

@@ -103,6 +103,8 @@ class StudyConfig(_Strict):
     tasks: list[TaskSpec] = Field(min_length=1)
     counterbalance_tasks: bool = True
     label_unchosen: bool = True
+    # "mark the rest …" buttons on label lists: off by default, a bulk answer may bias labels
+    label_shortcuts: bool = False
     feedback_optional: bool = False
     max_steps: int = Field(default=60, ge=1)  # safety cut-off of one episode
     reservation_minutes: float = 90.0  # an active session counts for balance this long

@@ -297,6 +297,7 @@ def _ctx_feedback(db, sess, cfg):
         "robot_unchosen": [action_entry(k) for k in _unchosen(p, "robot")],
         "human_unchosen": [action_entry(k) for k in _unchosen(p, "human")],
         "label_unchosen": cfg.label_unchosen,
+        "label_shortcuts": cfg.label_shortcuts,
         "feedback_optional": cfg.feedback_optional,
     }
 

@@ -41,7 +41,8 @@ def contexts(study_b: bool = False) -> dict[str, dict[str, Any]]:
         "after_image_url": "/s/t/img/1_1.jpg", "human_action": act("PUT ham sandwich"),
         "robot_action": act("PICK ham storage"), "robot_blocked": False,
         "robot_unchosen": ROBOT_UNCHOSEN, "human_unchosen": HUMAN_UNCHOSEN,
-        "label_unchosen": not study_b, "feedback_optional": study_b,
+        "label_unchosen": not study_b, "label_shortcuts": not study_b,
+        "feedback_optional": study_b,
     }
     by_kind = {
         "consent": {"consent_text": "First paragraph.\n\nSecond paragraph.",

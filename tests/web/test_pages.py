@@ -306,3 +306,21 @@ def test_progress_names_the_practice_and_counts_steps_from_one(client, fake_flow
     page.context["progress"] = {"task": 2, "tasks": 2, "episode": 3, "episodes": 3, "step": 4}
     html = client.get(URL).text
     assert "Task 2 of 2" in html and "Round 3 of 3" in html and "Step 5" in html
+
+
+def test_label_shortcuts_appear_only_when_the_study_turns_them_on(client, fake_flow):
+    """A bulk 'mark the rest' answer may bias labels, so study.js adds it only on request."""
+    page = goto(fake_flow, "feedback")
+    page.context["label_shortcuts"] = True
+    assert client.get(URL).text.count("data-shortcuts") == 2
+    page.context["label_shortcuts"] = False
+    assert "data-shortcuts" not in client.get(URL).text
+
+
+def test_shipped_studies_leave_label_shortcuts_off():
+    from pathlib import Path
+
+    from app.study.config import parse_study
+
+    for path in sorted(Path(__file__).resolve().parents[2].joinpath("studies").glob("*.toml")):
+        assert parse_study(path.read_text()).label_shortcuts is False, path
