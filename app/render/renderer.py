@@ -164,10 +164,14 @@ def close_thread() -> None:
     _local.gl, _local.renderers = None, {}
     if context is None:
         return
-    context.make_current()
-    for renderer in renderers.values():
-        renderer.context.free()
-    context.free()
+    try:
+        context.make_current()
+        for renderer in renderers.values():
+            renderer.context.free()
+        context.free()
+    except Exception:  # at exit the EGL display may already be terminated
+        if hasattr(context, "_context"):
+            context._context = None  # nothing left to free: keep GLContext.__del__ from retrying
 
 
 def _log_gl_renderer() -> None:
