@@ -31,6 +31,7 @@ class Curve:
     conflict: float = float("nan")  # conflict proportion at the evaluation step
     labels: list[dict[str, bool]] = field(default_factory=list)  # derived labels at the end
     config: dict = field(default_factory=dict)
+    fallbacks: list[dict] = field(default_factory=list)  # LLM answers left to the fixed rule
 
     def to_dict(self) -> dict:
         """JSON-able record (nan -> None)."""
@@ -43,6 +44,7 @@ class Curve:
             "l2": _jsonable(self.l2),
             "conflict": None if np.isnan(self.conflict) else float(self.conflict),
             "config": self.config,
+            "llm_fallbacks": self.fallbacks,
         }
 
 
@@ -55,6 +57,19 @@ def f1_or_nan(derived: list[dict[str, bool]], human: list[dict[str, bool]]) -> f
     if not any(human):
         return float("nan")
     return float(metrics.f1_score(derived, human))
+
+
+def _llm_context(trace: Trace, config: LearnerConfig, client):  # noqa: ANN001, ANN202
+    """An LLMContext for an LLM method (goal text per episode from the trace), else None."""
+    if not config.implication.startswith("llm"):
+        return None
+    if client is None:
+        raise ValueError(f"implication {config.implication!r} needs an LLM client (llm=...)")
+    from app.domains import get_domain
+    from app.learning.llm import LLMContext
+
+    dom = get_domain(trace.task)
+    return LLMContext(client, dom.NAME, trace.goals, feature_names=tuple(dom.feature_names))
 
 
 def replay(
@@ -73,14 +88,19 @@ def replay(
     l2 = np.full(last + 1, np.nan)
     estimates = np.zeros((last + 1, dim))
     labels: list[dict[str, bool]] = []
+    ctx = _llm_context(trace, config, llm)
+    fallbacks: list[dict] = []
     for t in range(last + 1):
         history = trace.upto(t)
         if not history:  # a step without feedback in this variant: belief unchanged
             estimates[t] = belief.estimate
             l2[t] = metrics.l2_error(belief.estimate, trace.w_true)
             continue
-        result = update(config, history, belief, seed_rng(trace.seed, 2, t), llm=llm)
+        if ctx is not None:
+            ctx.belief = belief.samples  # the belief before this step's update (LLM-B, LLM-HB)
+        result = update(config, history, belief, seed_rng(trace.seed, 2, t), llm=ctx)
         belief, labels = result.belief, result.labels
+        fallbacks += result.info.get("fallbacks", [])
         estimates[t] = belief.estimate
         f1[t] = f1_or_nan(labels, human_labels(history))
         l2[t] = metrics.l2_error(belief.estimate, trace.w_true)
@@ -95,5 +115,5 @@ def replay(
         )
     return Curve(
         trace.participant, trace.task, config.implication, variant, f1, l2, estimates,
-        conflict, labels, config.to_dict(),
+        conflict, labels, config.to_dict(), fallbacks,
     )

@@ -193,6 +193,8 @@ def _table(result: Evaluation, variant: str, methods=None, label=None) -> dict:
             if not curves:
                 continue
             rows[method] = _cell(curves, step)
+            if method.startswith("llm"):  # actions the fixed rule labelled instead of the LLM
+                rows[method]["llm_fallbacks"] = sum(len(c.fallbacks) for c in curves)
             for metric in per_metric:
                 if metric == "f1" and method == "human":
                     continue  # human labels are the ground truth of F1

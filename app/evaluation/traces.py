@@ -25,6 +25,7 @@ class Trace:
     seed: int = 0
     condition: str = ""
     live: dict = field(default_factory=dict)  # live metrics recorded by the server, if any
+    goals: tuple[str, ...] = ()  # per episode, the LLM prompts' goal text (sandwich only)
 
     @property
     def n_steps(self) -> int:

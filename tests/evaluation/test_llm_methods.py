@@ -1,0 +1,117 @@
+"""The offline evaluation's LLM methods end to end, against a local OpenAI-compatible server."""
+
+from __future__ import annotations
+
+import json
+import re
+import threading
+from collections.abc import Iterator
+from http.server import ThreadingHTTPServer
+
+import numpy as np
+import pytest
+
+from app.evaluation.report import write_report
+from app.evaluation.run import evaluate
+from app.learning.learner import LearnerConfig
+from app.learning.llm import LLMClient
+from tests.evaluation.cohort import cohort
+from tests.learning.test_llm import _Handler, answer_with, shape_of
+
+FAST = LearnerConfig(max_iteration=30)
+TASK = "block_sorting"
+
+
+@pytest.fixture
+def server() -> Iterator[ThreadingHTTPServer]:
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), _Handler)
+    httpd.requests = []  # type: ignore[attr-defined]
+    httpd.answer = answer_with(lambda agent, key: "accepted")  # type: ignore[attr-defined]
+    thread = threading.Thread(target=httpd.serve_forever, args=(0.02,), daemon=True)
+    thread.start()
+    yield httpd
+    httpd.shutdown()
+    httpd.server_close()
+    thread.join()
+
+
+def _url(httpd: ThreadingHTTPServer) -> str:
+    host, port = httpd.server_address[:2]
+    return f"http://{host}:{port}/v1"
+
+
+def _prompts(httpd: ThreadingHTTPServer) -> list[str]:
+    return [r["body"]["messages"][0]["content"] for r in httpd.requests]  # type: ignore[attr-defined]
+
+
+def _run(httpd: ThreadingHTTPServer, methods: tuple[str, ...]):
+    traces = cohort(3, episodes=("1",), max_steps=3)
+    client = LLMClient(_url(httpd), "test-model", timeout=5)
+    result = evaluate(traces, methods=methods, base=FAST, variants=("both",), progress=False,
+                      llm=client, horizon="eval")
+    return traces, result
+
+
+def test_llm_hb_rows_are_finite_and_prompts_follow_the_paper(server, tmp_path) -> None:
+    traces, result = _run(server, ("fixed", "llm_hb"))
+    paths = write_report(result, tmp_path)
+    row = json.loads(paths["json"].read_text())["tables"]["both"][TASK]["rows"]["llm_hb"]
+    assert np.isfinite(row["f1"]["mean"]) and np.isfinite(row["l2"]["mean"])
+    assert 0.0 <= row["conflict"]["mean"] <= 1.0 and row["llm_fallbacks"] == 0
+    assert "llm_hb" in paths["html"].read_text().lower()
+    # one call per step of every participant (past steps are remembered, not re-asked)
+    prompts = _prompts(server)
+    step = result.eval_steps[TASK]
+    assert len(prompts) == len(traces) * (step + 1)
+    # the last prompt of the first participant: current step's unchosen actions, history, belief
+    first = traces[0]
+    robot, human = first.history[2 * step], first.history[2 * step + 1]
+    last = prompts[step]
+    assert f"Current step (Task 1, Step {step}):" in last
+    assert "Latest belief over preference before incorporating the CURRENT step:" in last
+    assert re.search(r"\bStep 0\n  State:", last)
+    shape = shape_of(last)
+    assert sorted(shape["Robot"]) == sorted(robot.unchosen)
+    assert sorted(shape["Human"]) == sorted(human.unchosen)
+    # a model accepting every alternative differs from the fixed rule somewhere
+    curves = result.curves_for(TASK, "both", "llm_hb")
+    assert all(all(lab.values()) for c in curves for lab in c.labels)
+    fixed = result.curves_for(TASK, "both", "fixed")
+    assert any(not all(lab.values()) for c in fixed for lab in c.labels)
+
+
+def test_reduced_llm_prompt_has_no_history_or_belief(server) -> None:
+    _, result = _run(server, ("llm",))
+    assert np.isfinite(result.tables["both"][TASK]["rows"]["llm"]["l2"]["mean"])
+    for prompt in _prompts(server):
+        assert "Current step (Task 1, Step" in prompt
+        assert "Latest belief" not in prompt and "Step 0\n  State:" not in prompt
+
+
+def test_invalid_json_falls_back_to_the_fixed_rule_and_is_recorded(server, tmp_path) -> None:
+    server.answer = lambda prompt: "Sure! Robot: accepted"  # type: ignore[attr-defined]
+    _, result = _run(server, ("fixed", "llm_h"))
+    llm = result.curves_for(TASK, "both", "llm_h")
+    fixed = result.curves_for(TASK, "both", "fixed")
+    for a, b in zip(llm, fixed, strict=True):
+        assert a.labels == b.labels
+        np.testing.assert_allclose(a.f1, b.f1)
+        assert a.fallbacks and all(f["reason"].startswith("invalid JSON") for f in a.fallbacks)
+        assert not b.fallbacks
+    row = result.tables["both"][TASK]["rows"]["llm_h"]
+    assert row["llm_fallbacks"] == sum(len(c.fallbacks) for c in llm) > 0
+    data = json.loads(write_report(result, tmp_path)["json"].read_text())
+    assert any(c["llm_fallbacks"] for c in data["curves"] if c["method"] == "llm_h")
+
+
+def test_cli_reads_the_endpoint_from_settings(server, monkeypatch) -> None:
+    from app.commands import evaluate as command
+
+    monkeypatch.setenv("IMPLIED_LLM_BASE_URL", _url(server))
+    monkeypatch.setenv("IMPLIED_LLM_MODEL", "env-model")
+    client = command._llm(("fixed", "llm_b"))
+    assert client.base_url == _url(server) and client.model == "env-model"
+    assert command._llm(("fixed",)) is None
+    monkeypatch.setenv("IMPLIED_LLM_BASE_URL", "")
+    with pytest.raises(ValueError, match="IMPLIED_LLM_BASE_URL"):
+        command._llm(("llm",))
