@@ -13,6 +13,7 @@ from app.evaluation.traces import Trace
 def from_cohort(cohort: Any) -> list[Trace]:
     """Traces of a simulated cohort (`app.learning.simulate.Cohort`), one per participant."""
     from app.domains import get_domain
+    from app.learning.llm import goal_text
     from app.learning.simulate import episode_history, episode_seed
 
     dom = get_domain(cohort.domain)
@@ -30,6 +31,7 @@ def from_cohort(cohort: Any) -> list[Trace]:
             w_true=np.asarray(p.w_true, float), history=tuple(history), steps=tuple(steps),
             seed=episode_seed(cohort.seed, p.participant, 0),
             condition=str(cohort.config.get("implication", "")),
+            goals=tuple(goal_text(dom, dom.initial_state(ep.initial_state)) for ep in p.episodes),
         ))
     return traces
 
@@ -38,7 +40,8 @@ def from_export(directory: Path, include_excluded: bool = False) -> list[Trace]:
     """Traces of an export directory written by `implied export`."""
     from app.export.reader import read_export, traces_from_tables
 
-    return traces_from_tables(read_export(directory), include_excluded=include_excluded)
+    data = read_export(directory)
+    return with_goals(traces_from_tables(data, include_excluded=include_excluded), data)
 
 
 def from_database(db: Any, study_id: str, include_excluded: bool = False) -> list[Trace]:
@@ -47,4 +50,27 @@ def from_database(db: Any, study_id: str, include_excluded: bool = False) -> lis
     from app.export.reader import traces_from_tables
 
     data = tables.build(db, study_id, exclude_excluded=not include_excluded)
-    return traces_from_tables(data, include_excluded=include_excluded)
+    return with_goals(traces_from_tables(data, include_excluded=include_excluded), data)
+
+
+def with_goals(traces: list[Trace], tables: dict[str, list[dict[str, Any]]]) -> list[Trace]:
+    """Each trace with the LLM prompts' goal text of its recorded episodes, in block order."""
+    from dataclasses import replace
+
+    from app.domains import get_domain
+    from app.learning.llm import goal_text
+
+    stepped = {s["episode_id"] for s in tables["steps"]}
+    out = []
+    for t in traces:
+        key = (t.live.get("session_id"), t.live.get("block_index"))
+        eps = sorted(
+            (e for e in tables["episodes"]
+             if (e["session_id"], e["block_index"]) == key and not e["practice"]
+             and e["episode_id"] in stepped),
+            key=lambda e: e["episode_index"],
+        )
+        dom = get_domain(t.task)
+        goals = tuple(goal_text(dom, dom.state_from_dict(e["initial_state"])) for e in eps)
+        out.append(replace(t, goals=goals))
+    return out

@@ -115,3 +115,47 @@ def test_cli_reads_the_endpoint_from_settings(server, monkeypatch) -> None:
     monkeypatch.setenv("IMPLIED_LLM_BASE_URL", "")
     with pytest.raises(ValueError, match="IMPLIED_LLM_BASE_URL"):
         command._llm(("llm",))
+
+
+def test_sandwich_prompts_carry_each_episodes_recipe_goal(server) -> None:
+    from app.domains import get_domain
+    from app.evaluation.curves import replay
+    from app.evaluation.sources import from_cohort
+    from app.learning.llm import goal_text
+    from app.learning.simulate import simulate_cohort
+
+    dom = get_domain("sandwich")
+    sim = simulate_cohort(dom, 1, 1, seed=1)
+    (trace,) = from_cohort(sim)
+    episode = sim.participants[0].episodes[0]
+    assert trace.goals == (goal_text(dom, dom.initial_state(episode.initial_state)),)
+    client = LLMClient(_url(server), "test-model", timeout=5)
+    curve = replay(trace, LearnerConfig(max_iteration=30, implication="llm_b"), max_step=2,
+                   llm=client)
+    prompts = _prompts(server)
+    assert len(prompts) == 3 and np.isfinite(curve.l2).all()
+    assert all(trace.goals[0] in p and "Latest belief" in p for p in prompts)
+
+
+def test_recorded_traces_get_the_goals_of_their_stepped_episodes_in_order() -> None:
+    from app.domains import get_domain
+    from app.evaluation.sources import with_goals
+    from app.evaluation.traces import Trace
+    from app.learning.llm import goal_text
+
+    dom = get_domain("sandwich")
+    state = {w: dom.state_to_dict(dom.initial_state(w)) for w in ("1", "2", "3")}
+
+    def episode(eid: int, index: int, which: str, practice: bool = False) -> dict:
+        return {"episode_id": eid, "session_id": 7, "block_index": 1, "episode_index": index,
+                "practice": practice, "initial_state": state[which]}
+
+    tables = {
+        "episodes": [episode(12, 1, "3"), episode(11, 0, "2"), episode(10, 0, "1", True),
+                     episode(13, 2, "1")],  # 10: practice, 13: no steps recorded
+        "steps": [{"episode_id": e} for e in (10, 11, 12)],
+    }
+    trace = Trace("p", "sandwich", np.ones(2), (), (), live={"session_id": 7, "block_index": 1})
+    (out,) = with_goals([trace], tables)
+    assert out.goals == tuple(goal_text(dom, dom.initial_state(w)) for w in ("2", "3"))
+    assert out.goals[0] != out.goals[1]
