@@ -2,31 +2,14 @@
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import pytest
 
 from app.domains import get_domain
+from tests.domains.paper_traces import INITIAL_OF_TASK, load_traces
 
 DOM = get_domain("block_sorting")
-_CANDIDATES = (
-    Path(__file__).resolve().parents[1] / "data" / "paper_traces.json",
-    Path("/work/shared/data/paper_traces.json"),
-)
-# Prompt task -> the appendix initial state it starts from (the prompt's Step 0 layout).
-INITIAL_OF_TASK = {1: 4, 2: 3}
-
-
-def _traces() -> dict:
-    """The transcribed traces (tests/data copy first, the shared data set otherwise)."""
-    for path in _CANDIDATES:
-        if path.exists():
-            return json.loads(path.read_text())["block_sorting"]
-    pytest.fail(f"paper_traces.json not found in {[str(p) for p in _CANDIDATES]}")
-
-
-TRACES = _traces()
+TRACES = load_traces("block_sorting")
+INITIAL = INITIAL_OF_TASK["block_sorting"]  # prompt task -> initial state (its Step 0 layout)
 
 
 def _as_recorded(state) -> dict[str, list[str]]:
@@ -48,13 +31,13 @@ def _replay(task: dict, state):
 
 @pytest.mark.parametrize("task", TRACES["tasks"], ids=lambda t: f"task{t['task']}")
 def test_trace_replays_state_by_state(task: dict) -> None:
-    initial = DOM.initial_state(INITIAL_OF_TASK[task["task"]])
+    initial = DOM.initial_state(INITIAL[task["task"]])
     _replay(task, initial)
 
 
 def test_task1_ends_with_every_block_sorted() -> None:
     task = TRACES["tasks"][0]
-    final = _replay(task, DOM.initial_state(INITIAL_OF_TASK[1]))
+    final = _replay(task, DOM.initial_state(INITIAL[1]))
     assert DOM.is_complete(final)
     # The last joint action (robot places its block in red, human waits) completes the sort.
     last = task["steps"][-1]
@@ -65,7 +48,7 @@ def test_task1_ends_with_every_block_sorted() -> None:
 
 def test_task2_reaches_the_current_step() -> None:
     current = TRACES["current"]
-    state = _replay(TRACES["tasks"][1], DOM.initial_state(INITIAL_OF_TASK[2]))
+    state = _replay(TRACES["tasks"][1], DOM.initial_state(INITIAL[2]))
     assert _as_recorded(state) == current["state"]
 
 

@@ -2,19 +2,14 @@
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import pytest
 
 from app.domains import get_domain
+from tests.domains.paper_traces import INITIAL_OF_TASK, load_traces
 
 DOM = get_domain("sandwich")
-_CANDIDATES = (
-    Path(__file__).resolve().parents[1] / "data" / "paper_traces.json",
-    Path("/work/shared/data/paper_traces.json"),
-)
-INITIAL_OF_TASK = {1: 1, 2: 2}  # prompt task -> the appendix initial state (its recipe)
+TRACES = load_traces("sandwich")
+INITIAL = INITIAL_OF_TASK["sandwich"]  # prompt task -> the appendix initial state (its recipe)
 UNORDERED = ("storage", "workspace")  # the prompts list these alphabetically
 # The current step's state exactly as the paper prints it (Task 2, Step 4).
 PRINTED_CURRENT = """\
@@ -24,17 +19,6 @@ PRINTED_CURRENT = """\
 - storage: bacon, beef_patty, bread_slice1, bread_slice2, bread_slice3, bread_slice4, cheese1, \
 cheese4, cucumber1, cucumber2, cucumber3, ham, tomato1, tomato2
 - workspace: cheese3"""
-
-
-def _traces() -> dict:
-    """The transcribed traces (tests/data copy first, the shared data set otherwise)."""
-    for path in _CANDIDATES:
-        if path.exists():
-            return json.loads(path.read_text())["sandwich"]
-    pytest.fail(f"paper_traces.json not found in {[str(p) for p in _CANDIDATES]}")
-
-
-TRACES = _traces()
 
 
 def _recorded(locations: dict[str, list[str]]) -> dict[str, list[str]]:
@@ -51,7 +35,7 @@ def _as_recorded(state) -> dict[str, list[str]]:
 
 def _replay(task: dict):
     """Replay `task` from its initial state, checking every recorded state; the final state."""
-    state = DOM.initial_state(INITIAL_OF_TASK[task["task"]])
+    state = DOM.initial_state(INITIAL[task["task"]])
     for step in task["steps"]:
         assert _as_recorded(state) == _recorded(step["state"]), (
             f"task {task['task']} {step['step']}"
@@ -68,7 +52,7 @@ def test_trace_replays_state_by_state(task):
 
 @pytest.mark.parametrize("task", TRACES["tasks"], ids=lambda t: f"task{t['task']}")
 def test_goal_text_matches_prompt(task):
-    assert DOM.recipe_text(DOM.initial_state(INITIAL_OF_TASK[task["task"]])) == task["goal"]
+    assert DOM.recipe_text(DOM.initial_state(INITIAL[task["task"]])) == task["goal"]
 
 
 def test_task1_ends_complete_and_task2_does_not():
@@ -105,7 +89,7 @@ def test_current_step_executes_and_describe_prints_the_prompt_state():
 
 @pytest.mark.parametrize("task", TRACES["tasks"], ids=lambda t: f"task{t['task']}")
 def test_every_recorded_action_is_feasible_by_instance_key(task):
-    state = DOM.initial_state(INITIAL_OF_TASK[task["task"]])
+    state = DOM.initial_state(INITIAL[task["task"]])
     for step in task["steps"]:
         for agent in ("robot", "human"):
             assert DOM.legal(state, agent, step[agent]).verb == step[agent].split()[0]
@@ -119,7 +103,7 @@ def _printed(state: dict[str, list[str]]) -> str:
 
 @pytest.mark.parametrize("task", TRACES["tasks"], ids=lambda t: f"task{t['task']}")
 def test_describe_prints_every_recorded_state_as_the_prompt_does(task):
-    state = DOM.initial_state(INITIAL_OF_TASK[task["task"]])
+    state = DOM.initial_state(INITIAL[task["task"]])
     for step in task["steps"]:
         assert DOM.describe(state) == _printed(step["state"]), f"task {task['task']} {step['step']}"
         state = DOM.step(state, step["robot"], step["human"])

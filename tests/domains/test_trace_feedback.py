@@ -11,36 +11,23 @@ flipped feature sign breaks this (flipping the mid rule drops D from 16/19 to 6/
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import pytest
 
 from app.domains import get_domain
+from tests.domains.paper_traces import INITIAL_OF_TASK, load_traces
 
 GAMMA = 5.0  # appendix parameter table
-_CANDIDATES = (
-    Path(__file__).resolve().parents[1] / "data" / "paper_traces.json",
-    Path("/work/shared/data/paper_traces.json"),
-)
-# domain -> (prompt task -> appendix initial state, the option the feedback describes)
-TRACES = {"sandwich": ({1: 1, 2: 2}, "C"), "block_sorting": ({1: 4, 2: 3}, "D")}
-
-
-def _traces(name: str) -> dict:
-    for path in _CANDIDATES:
-        if path.exists():
-            return json.loads(path.read_text())[name]
-    pytest.fail("paper_traces.json not found")
+# domain -> the option its printed feedback describes
+OPTION = {"sandwich": "C", "block_sorting": "D"}
 
 
 def agreement(name: str, option: str) -> float:
     """Fraction of recorded robot actions where 'positive' == 'an argmax of R_R under option'."""
     dom = get_domain(name)
     w = dom.preference_options[option]
-    initial, _ = TRACES[name]
+    initial = INITIAL_OF_TASK[name]
     hits = total = 0
-    for task in _traces(name)["tasks"]:
+    for task in load_traces(name)["tasks"]:
         state = dom.initial_state(initial[task["task"]])
         for step in task["steps"]:
             scores = {
@@ -56,9 +43,9 @@ def agreement(name: str, option: str) -> float:
     return hits / total
 
 
-@pytest.mark.parametrize("name", sorted(TRACES))
+@pytest.mark.parametrize("name", sorted(OPTION))
 def test_printed_feedback_is_explained_by_the_described_option(name):
-    option = TRACES[name][1]
+    option = OPTION[name]
     described = agreement(name, option)
     assert described >= 0.8
     others = {o: agreement(name, o) for o in "ABCDEF" if o != option}
