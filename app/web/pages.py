@@ -20,6 +20,7 @@ from starlette.exceptions import HTTPException
 from starlette.formparsers import MultiPartException
 
 from app.study import flow
+from app.study.flow import RECRUITMENT_KEYS
 from app.web import forms
 from app.web.deps import SessionDep
 from app.web.templating import templates
@@ -27,7 +28,6 @@ from app.web.templating import templates
 router = APIRouter(include_in_schema=False, default_response_class=HTMLResponse)
 
 PRIVATE_HEADERS = {"Cache-Control": "no-store", "Referrer-Policy": "no-referrer"}
-RECRUITMENT_KEYS = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")
 MAX_LABEL = 64
 DEFAULT_BODY_LIMIT = 64 * 1024
 _TOKEN = re.compile(r"[A-Za-z0-9_\-]{16,128}")
