@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import re
+import time
 from typing import Any
 
 Scope = dict[str, Any]
@@ -17,6 +18,7 @@ _SECURITY = [
     (b"x-frame-options", b"DENY"),
     (b"content-security-policy", CSP.encode()),
 ]
+_SECURITY_NAMES = frozenset(name for name, _ in _SECURITY)
 
 
 class BodyLimitMiddleware:
@@ -75,7 +77,7 @@ class SecurityHeadersMiddleware:
         async def send_with_headers(message: dict) -> None:
             if message["type"] == "http.response.start":
                 headers = [h for h in message.get("headers", [])
-                           if h[0].lower() not in {k for k, _ in _SECURITY}]
+                           if h[0].lower() not in _SECURITY_NAMES]
                 headers.extend(_SECURITY)
                 names = {h[0].lower() for h in headers}
                 if no_store and b"cache-control" not in names:
@@ -117,8 +119,6 @@ class ServerTimingMiddleware:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        import time
-
         started = time.perf_counter()
 
         async def send_timed(message: dict) -> None:
