@@ -14,21 +14,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from app.evaluation.methods import NAMES
+
 HELP = "simulate a Study A cohort and replay it with each implication model (Table 1 with F1)"
 
 DOMAIN_CHOICES = ("sandwich", "block_sorting")
 DEFAULT_METHODS = "human,implied,fixed,no_prior,implied_knn"
-NAMES = {
-    "human": "Human",
-    "implied": "IMPLIED",
-    "fixed": "Fixed-Rule",
-    "no_prior": "No-Prior",
-    "implied_knn": "IMPLIED-KNN",
-    "llm": "LLM",
-    "llm_h": "LLM-H",
-    "llm_b": "LLM-B",
-    "llm_hb": "LLM-HB",
-}
 
 
 def _positive(text: str) -> int:

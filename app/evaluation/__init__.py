@@ -2,5 +2,6 @@
 
 Modules: `traces` (one participant × task as feedback sets), `sources` (DB, export, simulated
 cohort), `lopo` (leave-one-participant-out hyperparameters), `curves` (one replay), `run` (the
-whole evaluation, joblib-parallel), `stats` (mean ± SE, MixedLM), `plots`, `report`.
+whole evaluation, joblib-parallel), `stats` (mean ± SE, MixedLM), `plots`, `report`,
+`methods` (display names).
 """

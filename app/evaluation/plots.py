@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from app.evaluation.methods import NAMES
+
 # Paper colours (\examplesymbol in the tables).
 COLOURS = {
     "implied": "#FF7F0E",
@@ -17,17 +19,6 @@ COLOURS = {
     "llm_b": "#12505B",
     "llm_hb": "#A4333D",
     "human": "#1F77B4",
-}
-NAMES = {
-    "implied": "IMPLIED",
-    "fixed": "Fixed-Rule",
-    "no_prior": "No-Prior",
-    "implied_knn": "IMPLIED-KNN",
-    "llm": "LLM",
-    "llm_h": "LLM-H",
-    "llm_b": "LLM-B",
-    "llm_hb": "LLM-HB",
-    "human": "Human",
 }
 
 

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
-from app.evaluation.plots import NAMES, metric_over_time
+from app.evaluation.methods import NAMES
+from app.evaluation.plots import metric_over_time
 from app.evaluation.run import Evaluation
 
 TEMPLATES = Path(__file__).parent / "templates"
