@@ -2,7 +2,7 @@
 
 That is the inner loop of the learner and of rollouts (target ≤ 500 µs per state). States come from
 seeded random rollouts of both agents. Three passes over the same distinct states:
-  no-cache  the domain's caches are cleared before every state (needs ``dom.cache_clear``),
+  no-cache  the domain's caches are cleared before every state (``dom.cache_clear``),
   cold      caches cleared once, each state seen for the first time (a rollout),
   warm      the same states again (the learner re-scoring its history).
 Run: ``.venv/bin/python bench/domains.py [--rollouts N] [--repeat R]``.
@@ -11,7 +11,6 @@ Run: ``.venv/bin/python bench/domains.py [--rollouts N] [--repeat R]``.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 from collections.abc import Callable
 
@@ -65,24 +64,18 @@ def per_state_us(states: list, body: Callable[[object], object], repeat: int, be
     return best * 1e6
 
 
-def bench(name: str, rollouts: int, repeat: int) -> tuple | None:
-    """(name, states, actions/state, no-cache µs, cold µs, warm µs) or None if not written yet."""
-    try:
-        dom = get_domain(name)
-    except ModuleNotFoundError:
-        return None
-    clear = getattr(dom, "cache_clear", None)
+def bench(name: str, rollouts: int, repeat: int) -> tuple:
+    """(name, states, actions/state, no-cache µs, cold µs, warm µs)."""
+    dom = get_domain(name)
     states = sample_states(dom, rollouts)
     actions = sum(score_state(dom, s) for s in states) / len(states)
-    no_cache = float("nan")
-    if clear is not None:
 
-        def uncached(state) -> None:
-            clear()
-            score_state(dom, state)
+    def uncached(state) -> None:
+        dom.cache_clear()
+        score_state(dom, state)
 
-        no_cache = per_state_us(states, uncached, repeat)
-    cold = per_state_us(states, lambda s: score_state(dom, s), repeat, before=clear)
+    no_cache = per_state_us(states, uncached, repeat)
+    cold = per_state_us(states, lambda s: score_state(dom, s), repeat, before=dom.cache_clear)
     warm = per_state_us(states, lambda s: score_state(dom, s), repeat)
     return name, len(states), actions, no_cache, cold, warm
 
@@ -96,12 +89,8 @@ def main() -> None:
     header = ("domain", "states", "actions/st", "no-cache µs", "cold µs", "warm µs", "nc/warm")
     print("{:<14}{:>8}{:>12}{:>13}{:>10}{:>10}{:>9}".format(*header))
     for name in DOMAINS:
-        row = bench(name, args.rollouts, args.repeat)
-        if row is None:
-            print(f"{name:<14} (module not written yet)")
-            continue
-        name_, n, acts, nc, cold, warm = row
-        ok = "ok" if max(cold, cold if math.isnan(nc) else nc) <= TARGET_US else "OVER TARGET"
+        name_, n, acts, nc, cold, warm = bench(name, args.rollouts, args.repeat)
+        ok = "ok" if max(cold, nc) <= TARGET_US else "OVER TARGET"
         print(f"{name_:<14}{n:>8}{acts:>12.1f}{nc:>13.1f}{cold:>10.1f}{warm:>10.1f}"
               f"{nc / warm:>8.1f}x  {ok}")
     print(f"target: ≤ {TARGET_US:.0f} µs per state (cold and no-cache)")
