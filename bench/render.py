@@ -20,7 +20,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from app.domains import DOMAINS, get_domain  # noqa: E402
 from app.domains.base import State  # noqa: E402
-from app.render import CACHE, encode_frame, render_jpeg  # noqa: E402
+from app.render import (  # noqa: E402
+    CACHE,
+    JPEG_QUALITY,
+    PNG_COMPRESS_LEVEL,
+    encode_frame,
+    render_jpeg,
+)
 from app.render.cache import RenderCache  # noqa: E402
 
 W, H = 640, 480
@@ -62,9 +68,9 @@ def per_domain(domain: str, frames: int) -> None:
         t1 = time.perf_counter()
         image = draw_overlay(frame, scene_module(domain), state, ())
         t2 = time.perf_counter()
-        image.save(io.BytesIO(), "JPEG", quality=85)
+        image.save(io.BytesIO(), "JPEG", quality=JPEG_QUALITY)
         t3 = time.perf_counter()
-        image.save(io.BytesIO(), "PNG", compress_level=3)
+        image.save(io.BytesIO(), "PNG", compress_level=PNG_COMPRESS_LEVEL)
         t4 = time.perf_counter()
         gl.append(t1 - t0)
         overlay.append(t2 - t1)
