@@ -4,32 +4,18 @@ from __future__ import annotations
 
 import io
 import json
-import warnings
 
-import numpy as np
 import pytest
 
 from app.cli import main
-from tests.admin.conftest import admin_app
-from tests.bots import Bot, run_session
-from tests.export.test_export import _wait_for_updates
+from tests.export.conftest import bot_study
 
 
 @pytest.fixture(scope="module")
 def study_db(tmp_path_factory):
     """Three bot participants of the test Study A in a SQLite file."""
-    from tests.conftest import make_settings, migrate
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        from fastapi.testclient import TestClient
-    tmp = tmp_path_factory.mktemp("cli")
-    url = f"sqlite:///{tmp / 'cli.sqlite'}"
-    migrate(url)
-    with TestClient(admin_app(make_settings(url, tmp))) as client:
-        for seed in (1, 2, 3):
-            run_session(client, "test_a", Bot(np.random.default_rng(seed)))
-        _wait_for_updates(client)
+    with bot_study(tmp_path_factory.mktemp("cli"), (1, 2, 3)) as (url, _, _):
+        pass
     return url
 
 

@@ -11,46 +11,16 @@ from app.evaluation.curves import replay
 from app.export import dictionary, tables, writers
 from app.export.reader import read_export, traces_from_tables
 from app.learning.learner import LearnerConfig
-from tests.admin.conftest import admin_app
-from tests.bots import Bot, run_session
+from tests.export.conftest import bot_study
 
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
     """Two bot sessions of the test Study A and their tables (one DB for the module)."""
-    import warnings
-
-    from tests.conftest import make_settings, migrate
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        from fastapi.testclient import TestClient
     tmp = tmp_path_factory.mktemp("export")
-    url = f"sqlite:///{tmp / 'export.sqlite'}"
-    migrate(url)
-    with TestClient(admin_app(make_settings(url, tmp))) as client:
-        records = [run_session(client, "test_a", Bot(np.random.default_rng(s))) for s in (1, 2)]
-        _wait_for_updates(client)
-        with client.app.state.sessionmaker() as db:
-            yield records, tables.build(db, "test_a")
-
-
-def _wait_for_updates(client, tries: int = 600) -> None:
-    """The belief updates run off the request path: let the last ones finish."""
-    import time
-
-    from sqlalchemy import func, select
-
-    from app.db.models import LearnerUpdate
-
-    for _ in range(tries):
-        with client.app.state.sessionmaker() as db:
-            pending = db.scalar(select(func.count()).select_from(LearnerUpdate)
-                                .where(LearnerUpdate.status != "done"))
-        if not pending:
-            return
-        time.sleep(0.05)
-    raise AssertionError("learner updates did not finish")
+    with (bot_study(tmp, (1, 2)) as (_, client, records),
+          client.app.state.sessionmaker() as db):
+        yield records, tables.build(db, "test_a")
 
 
 def test_every_table_has_rows_and_its_documented_columns(exported):
