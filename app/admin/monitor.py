@@ -71,9 +71,12 @@ def session_rows(db: Session, study_id: str, now: datetime | None = None) -> lis
         .outerjoin(SessionExclusion, SessionExclusion.session_id == m.StudySession.id)
         .where(m.StudyVersion.study_id == study_id).order_by(m.StudySession.id.desc())
     )
-    steps = dict(db.execute(
+    steps = dict(db.execute(  # only this study's sessions (the table refreshes every 5 s)
         select(m.Episode.session_id, func.max(m.Episode.steps_done))
-        .where(m.Episode.status == "active").group_by(m.Episode.session_id)).all())
+        .join(m.StudySession, m.StudySession.id == m.Episode.session_id)
+        .join(m.StudyVersion, m.StudyVersion.id == m.StudySession.study_version_id)
+        .where(m.Episode.status == "active", m.StudyVersion.study_id == study_id)
+        .group_by(m.Episode.session_id)).all())
     rows = []
     for s, p, a, x in db.execute(query):
         idle = (now - _aware(s.last_activity)).total_seconds()
