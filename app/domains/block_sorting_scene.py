@@ -6,7 +6,6 @@ Blocks are told apart by colour (blue, pink, yellow) and shape: a cube (square),
 
 from __future__ import annotations
 
-from functools import cache
 from pathlib import Path
 
 from app.domains.base import State
@@ -53,14 +52,9 @@ def look(item: str) -> Look:
     return Look(geom, size, rgba, item.replace("_", " "), mesh)
 
 
-@cache
-def _places() -> dict[str, Position]:
-    return anchors(XML)
-
-
 def layout(state: State) -> dict[str, Position]:
     """Where every block of `state` is drawn: a 3 x 3 grid per region, or under a hand."""
-    places = _places()
+    places = anchors(XML)
     looks = {i: look(i) for i in all_items(state.locations)}
     placed: dict[str, Position] = {}
     for location, here in state.locations:

@@ -10,9 +10,11 @@ from __future__ import annotations
 import math
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
+from types import MappingProxyType
 
 Position = tuple[float, float, float]
 HIDDEN: Position = (0.0, -40.0, -5.0)  # behind the camera: items absent from a state
@@ -136,10 +138,12 @@ def _pos(element: ET.Element) -> Position:
     return (x, y, z)
 
 
-def anchors(xml_path: Path) -> dict[str, Position]:
+@cache
+def anchors(xml_path: Path) -> Mapping[str, Position]:
     """World positions of the named sites of a scene file: where slots, stacks and hands are.
 
-    Bodies holding anchor sites must not be rotated (positions are summed along the body chain).
+    Parsed once per file (every layout reads them). Bodies holding anchor sites must not be
+    rotated (positions are summed along the body chain).
     """
     found: dict[str, Position] = {}
 
@@ -157,7 +161,7 @@ def anchors(xml_path: Path) -> dict[str, Position]:
     worldbody = ET.parse(xml_path).getroot().find("worldbody")
     if worldbody is not None:
         walk(worldbody, (0.0, 0.0, 0.0))
-    return found
+    return MappingProxyType(found)
 
 
 def ringed(items: Sequence[str], centre: Position, looks: dict[str, Look],
@@ -179,7 +183,7 @@ def ringed(items: Sequence[str], centre: Position, looks: dict[str, Look],
 
 
 def station_layout(state_locations: Sequence[tuple[str, Sequence[str]]],
-                   places: dict[str, Position], looks: dict[str, Look], kinds: Sequence[str],
+                   places: Mapping[str, Position], looks: dict[str, Look], kinds: Sequence[str],
                    product: str, spread: Spread) -> dict[str, Position]:
     """Layout of a storage / workspace / product station (sandwich, pizza).
 

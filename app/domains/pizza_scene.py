@@ -7,7 +7,6 @@ hand on the pizza side; toppings spread over the pizza in placement order instea
 from __future__ import annotations
 
 from collections.abc import Sequence
-from functools import cache
 from pathlib import Path
 
 from app.domains.base import State
@@ -52,11 +51,6 @@ def look(item: str) -> Look:
     return kind_look(item, _KINDS)
 
 
-@cache
-def _places() -> dict[str, Position]:
-    return anchors(XML)
-
-
 def _spread(items: Sequence[str], centre: Position, looks: dict[str, Look]) -> dict[str, Position]:
     """Centre, then 6 spots at 6.5 cm and 9 at 11.5 cm: 16 toppings fit on the 14.5 cm pizza."""
     return ringed(items, centre, looks, rings=((0.0, 1), (0.065, 6), (0.115, 9)))
@@ -65,4 +59,4 @@ def _spread(items: Sequence[str], centre: Position, looks: dict[str, Look]) -> d
 def layout(state: State) -> dict[str, Position]:
     """Where every item of `state` is drawn: shelf spot, workspace slot, on the pizza, a hand."""
     looks = {i: look(i) for i in all_items(state.locations)}
-    return station_layout(state.locations, _places(), looks, tuple(_KINDS), "pizza", _spread)
+    return station_layout(state.locations, anchors(XML), looks, tuple(_KINDS), "pizza", _spread)

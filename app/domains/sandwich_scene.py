@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from functools import cache
 from pathlib import Path
 
 from app.domains.base import State
@@ -45,12 +44,7 @@ def look(item: str) -> Look:
     return kind_look(item, _KINDS)
 
 
-@cache
-def _places() -> dict[str, Position]:
-    return anchors(XML)
-
-
 def layout(state: State) -> dict[str, Position]:
     """Where every item of `state` is drawn: shelf spot, workspace slot, the pile, a hand."""
     looks = {i: look(i) for i in all_items(state.locations)}
-    return station_layout(state.locations, _places(), looks, tuple(_KINDS), "sandwich", stacked)
+    return station_layout(state.locations, anchors(XML), looks, tuple(_KINDS), "sandwich", stacked)
