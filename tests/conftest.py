@@ -31,7 +31,6 @@ def _postgres_admin_url() -> str | None:
 
 def _fresh_postgres_db(admin_url: str, name: str, template: str | None = None) -> str:
     from sqlalchemy import create_engine, text
-    from sqlalchemy.engine import make_url
 
     engine = create_engine(admin_url, isolation_level="AUTOCOMMIT")
     with engine.connect() as conn:
@@ -39,7 +38,7 @@ def _fresh_postgres_db(admin_url: str, name: str, template: str | None = None) -
         clause = f' TEMPLATE "{template}"' if template else ""
         conn.execute(text(f'CREATE DATABASE "{name}"{clause}'))
     engine.dispose()
-    return make_url(admin_url).set(database=name).render_as_string(hide_password=False)
+    return _url_of(admin_url, name)
 
 
 def _drop_postgres_db(admin_url: str, name: str) -> None:
@@ -49,6 +48,20 @@ def _drop_postgres_db(admin_url: str, name: str) -> None:
     with engine.connect() as conn:
         conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
     engine.dispose()
+
+
+def _test_postgres_db(template: str | None = None) -> Iterator[str]:
+    """A PostgreSQL database of its own for one test (skip when no server is configured)."""
+    admin = _postgres_admin_url()
+    if not admin:
+        pytest.skip("IMPLIED_TEST_POSTGRES_URL is not set")
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw")
+    name = f"implied_{worker}_{os.getpid()}_{next(_counter)}"
+    url = _fresh_postgres_db(admin, name, template=template)
+    try:
+        yield url
+    finally:
+        _drop_postgres_db(admin, name)
 
 
 def migrate(url: str) -> None:
@@ -64,16 +77,7 @@ def empty_db_url(request, tmp_path) -> Iterator[str]:
     if request.param == "sqlite":
         yield f"sqlite:///{tmp_path / 'implied.sqlite'}"
         return
-    admin = _postgres_admin_url()
-    if not admin:
-        pytest.skip("IMPLIED_TEST_POSTGRES_URL is not set")
-    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw")
-    name = f"implied_{worker}_{os.getpid()}_{next(_counter)}"
-    url = _fresh_postgres_db(admin, name)
-    try:
-        yield url
-    finally:
-        _drop_postgres_db(admin, name)
+    yield from _test_postgres_db()
 
 
 @pytest.fixture(scope="session")
@@ -115,16 +119,7 @@ def db_url(request, tmp_path, _migrated_templates) -> Iterator[str]:
         shutil.copyfile(_migrated_templates["sqlite"], path)
         yield f"sqlite:///{path}"
         return
-    admin = _postgres_admin_url()
-    if not admin:
-        pytest.skip("IMPLIED_TEST_POSTGRES_URL is not set")
-    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw")
-    name = f"implied_{worker}_{os.getpid()}_{next(_counter)}"
-    url = _fresh_postgres_db(admin, name, template=_migrated_templates["postgresql"])
-    try:
-        yield url
-    finally:
-        _drop_postgres_db(admin, name)
+    yield from _test_postgres_db(template=_migrated_templates.get("postgresql"))
 
 
 def available_test_studies() -> list[Path]:
