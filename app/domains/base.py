@@ -94,6 +94,13 @@ class Domain(Protocol):
     ) -> tuple[State, bool]: ...
 
 
+def check_agent(agent: str) -> Agent:
+    """`agent` if it is one of AGENTS, else a ValueError naming the valid ones."""
+    if agent not in AGENTS:
+        raise ValueError(f"unknown agent {agent!r}; valid: {', '.join(AGENTS)}")
+    return agent  # type: ignore[return-value]
+
+
 def unit(vector: Sequence[float]) -> np.ndarray:
     """`vector` scaled to unit Euclidean norm (preference options are unit-norm, spec-notes)."""
     v = np.asarray(vector, dtype=float)

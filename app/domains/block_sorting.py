@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from app.domains.base import AGENTS, WAIT, Action, Agent, State, unit
+from app.domains.base import WAIT, Action, Agent, State, check_agent, unit
 
 __all__ = [
     "BINS",
@@ -127,13 +127,6 @@ _INITIAL: dict[str, dict[str, tuple[str, ...]]] = {
         "right": ("yellow_square", "yellow_polygon", "yellow_trapezoid"),
     },
 }
-
-
-def _check_agent(agent: str) -> Agent:
-    """`agent` if it is one of AGENTS, else a ValueError naming the valid ones."""
-    if agent not in AGENTS:
-        raise ValueError(f"unknown agent {agent!r}; valid: {', '.join(AGENTS)}")
-    return agent  # type: ignore[return-value]
 
 
 def _held(state: State, agent: Agent) -> str | None:
@@ -301,12 +294,12 @@ class BlockSorting:
 
     def feasible_actions(self, state: State, agent: Agent) -> list[Action]:
         """The actions `agent` can take in `state` (appendix "Action space"), WAIT last."""
-        return [row[0] for row in _table(state, _check_agent(agent)).values()]
+        return [row[0] for row in _table(state, check_agent(agent)).values()]
 
     def legal(self, state: State, agent: Agent, action: Action | str) -> Action:
         """The feasible action `action` names; otherwise a ValueError listing the legal keys."""
         key = action if isinstance(action, str) else action.key
-        row = _table(state, _check_agent(agent)).get(key)
+        row = _table(state, check_agent(agent)).get(key)
         if row is None:
             legal = list(_table(state, agent))
             raise ValueError(f"illegal {agent} action {key!r}; legal: {legal}")
@@ -329,12 +322,12 @@ class BlockSorting:
 
     def goal_reward(self, state: State, agent: Agent, action: Action | str) -> float:
         """R_goal of `agent`'s action in `state`: appendix cases, step cost −0.3, +10 completion."""
-        return _row(state, _check_agent(agent), action)[1]
+        return _row(state, check_agent(agent), action)[1]
 
     def features(self, state: State, agent: Agent, action: Action | str) -> np.ndarray:
         """φ_agent(s, a) ∈ {−1, 0, 1}^9 in feature_names order (appendix, mid-region rule)."""
         phi = np.zeros(len(FEATURE_NAMES))
-        entry = _row(state, _check_agent(agent), action)[2]
+        entry = _row(state, check_agent(agent), action)[2]
         if entry is not None:
             phi[entry[0]] = entry[1]
         return phi

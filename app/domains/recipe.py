@@ -19,7 +19,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from app.domains.base import AGENTS, WAIT, Action, Agent, State, unit
+from app.domains.base import WAIT, Action, Agent, State, check_agent, unit
 
 __all__ = [
     "CAPACITY",
@@ -271,7 +271,7 @@ class RecipeDomain:
 
     def feasible_actions(self, state: State, agent: Agent) -> list[Action]:
         """`agent`'s actions in `state`, instances collapsed by kind per location, WAIT last."""
-        return [e.action for e in self._table(state, _check_agent(agent)).entries]
+        return [e.action for e in self._table(state, check_agent(agent)).entries]
 
     def goal_reward(self, state: State, agent: Agent, action: Action | str) -> float:
         """R_goal: step cost −0.3 + the appendix case + 10 if it completes (spec-notes)."""
@@ -297,7 +297,7 @@ class RecipeDomain:
         self, state: State, agent: Agent, action: Action | str
     ) -> tuple[_Entry, str | None]:
         """(entry, instance) for a listed or instance key; illegal keys raise ValueError."""
-        table = self._table(state, _check_agent(agent))
+        table = self._table(state, check_agent(agent))
         key = action if isinstance(action, str) else action.key
         found = table.by_key.get(key)
         if found is None:
@@ -556,13 +556,6 @@ class RecipeDomain:
         """Empty the per-state caches (benchmarks measure the uncached cost with it)."""
         self._table.cache_clear()
         self._counts.cache_clear()
-
-
-def _check_agent(agent: str) -> Agent:
-    """`agent` if it is one of AGENTS, else a ValueError naming the valid ones."""
-    if agent not in AGENTS:
-        raise ValueError(f"unknown agent {agent!r}; valid: {', '.join(AGENTS)}")
-    return agent  # type: ignore[return-value]
 
 
 def _toward(agent: Agent, action: Action) -> bool:
