@@ -23,25 +23,31 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def _serve(uvicorn, app, timeout: float, **options) -> Iterator[int]:
+    """Serve `app` with uvicorn in a thread; yields its port once started, stops it after."""
+    port = free_port()
+    config = uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error", ws="none",
+                            http="h11", **options)
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + timeout
+    while not server.started and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert server.started, "uvicorn did not start"
+    yield port
+    server.should_exit = True
+    thread.join(timeout=timeout)
+
+
 @pytest.fixture
 def served(monkeypatch) -> Iterator[tuple[str, FakeFlow]]:
     """The pages app on a local port (uvicorn in a thread) with a fresh fake flow."""
     uvicorn = pytest.importorskip("uvicorn")
     fake = FakeFlow(one_page_each())
     monkeypatch.setattr("app.web.pages.flow", fake)
-    port = free_port()
-    config = uvicorn.Config(pages_app(), host="127.0.0.1", port=port, log_level="error",
-                            ws="none", lifespan="off", http="h11")
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 10
-    while not server.started and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert server.started, "uvicorn did not start"
-    yield f"http://127.0.0.1:{port}/s/{TOKEN}", fake
-    server.should_exit = True
-    thread.join(timeout=10)
+    for port in _serve(uvicorn, pages_app(), 10, lifespan="off"):
+        yield f"http://127.0.0.1:{port}/s/{TOKEN}", fake
 
 
 @pytest.fixture(scope="module")
@@ -113,19 +119,8 @@ def real_server(tmp_path) -> Iterator[str]:
 
     url = f"sqlite:///{tmp_path / 'browser.sqlite'}"
     migrate(url)
-    port = free_port()
-    config = uvicorn.Config(create_app(make_settings(url, tmp_path)), host="127.0.0.1", port=port,
-                            log_level="error", ws="none", http="h11")
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert server.started, "uvicorn did not start"
-    yield f"http://127.0.0.1:{port}"
-    server.should_exit = True
-    thread.join(timeout=20)
+    for port in _serve(uvicorn, create_app(make_settings(url, tmp_path)), 20):
+        yield f"http://127.0.0.1:{port}"
 
 
 def answer_page(page) -> str:
