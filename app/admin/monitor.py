@@ -44,12 +44,17 @@ class SessionRow:
     excluded: str | None
 
 
+def latest_version(db: Session, study_id: str) -> m.StudyVersion | None:
+    """The config version new sessions of the study start with."""
+    return db.scalars(select(m.StudyVersion).where(m.StudyVersion.study_id == study_id)
+                      .order_by(m.StudyVersion.id.desc()).limit(1)).first()
+
+
 def studies(db: Session) -> list[dict[str, Any]]:
     """Every study with its latest config and session counts by status."""
     out = []
     for study in db.scalars(select(m.Study).order_by(m.Study.id)):
-        version = db.scalars(select(m.StudyVersion).where(m.StudyVersion.study_id == study.id)
-                             .order_by(m.StudyVersion.id.desc()).limit(1)).first()
+        version = latest_version(db, study.id)
         rows = session_rows(db, study.id)
         counts: dict[str, int] = defaultdict(int)
         for r in rows:

@@ -175,10 +175,8 @@ def study_page(request: Request, db: DB, admin: AdminDep, study_id: str) -> HTML
     """One study: config, cell balance, the live sessions table."""
     study = _study(db, study_id)
     rows = monitor.session_rows(db, study_id)
-    version = db.scalars(select(m.StudyVersion).where(m.StudyVersion.study_id == study_id)
-                         .order_by(m.StudyVersion.id.desc()).limit(1)).first()
-    return _page(request, "study.html", study=study, version=version, rows=rows,
-                 cells=monitor.cell_counts(rows), formats=("csv", "parquet", "jsonl"))
+    return _page(request, "study.html", study=study, version=monitor.latest_version(db, study_id),
+                 rows=rows, cells=monitor.cell_counts(rows), formats=("csv", "parquet", "jsonl"))
 
 
 @router.get("/studies/{study_id}/sessions", response_class=HTMLResponse)
