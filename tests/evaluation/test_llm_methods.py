@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import re
-import threading
 from collections.abc import Iterator
 from http.server import ThreadingHTTPServer
 
@@ -16,7 +15,7 @@ from app.evaluation.run import evaluate
 from app.learning.learner import LearnerConfig
 from app.learning.llm import LLMClient
 from tests.evaluation.cohort import cohort
-from tests.learning.test_llm import _Handler, answer_with, shape_of
+from tests.learning.fake_openai import answer_with, base_url, serving, shape_of
 
 FAST = LearnerConfig(max_iteration=30)
 TASK = "block_sorting"
@@ -24,20 +23,8 @@ TASK = "block_sorting"
 
 @pytest.fixture
 def server() -> Iterator[ThreadingHTTPServer]:
-    httpd = ThreadingHTTPServer(("127.0.0.1", 0), _Handler)
-    httpd.requests = []  # type: ignore[attr-defined]
-    httpd.answer = answer_with(lambda agent, key: "accepted")  # type: ignore[attr-defined]
-    thread = threading.Thread(target=httpd.serve_forever, args=(0.02,), daemon=True)
-    thread.start()
-    yield httpd
-    httpd.shutdown()
-    httpd.server_close()
-    thread.join()
-
-
-def _url(httpd: ThreadingHTTPServer) -> str:
-    host, port = httpd.server_address[:2]
-    return f"http://{host}:{port}/v1"
+    with serving(answer_with(lambda agent, key: "accepted")) as httpd:
+        yield httpd
 
 
 def _prompts(httpd: ThreadingHTTPServer) -> list[str]:
@@ -46,7 +33,7 @@ def _prompts(httpd: ThreadingHTTPServer) -> list[str]:
 
 def _run(httpd: ThreadingHTTPServer, methods: tuple[str, ...]):
     traces = cohort(3, episodes=("1",), max_steps=3)
-    client = LLMClient(_url(httpd), "test-model", timeout=5)
+    client = LLMClient(base_url(httpd), "test-model", timeout=5)
     result = evaluate(traces, methods=methods, base=FAST, variants=("both",), progress=False,
                       llm=client, horizon="eval")
     return traces, result
@@ -107,10 +94,10 @@ def test_invalid_json_falls_back_to_the_fixed_rule_and_is_recorded(server, tmp_p
 def test_cli_reads_the_endpoint_from_settings(server, monkeypatch) -> None:
     from app.commands import evaluate as command
 
-    monkeypatch.setenv("IMPLIED_LLM_BASE_URL", _url(server))
+    monkeypatch.setenv("IMPLIED_LLM_BASE_URL", base_url(server))
     monkeypatch.setenv("IMPLIED_LLM_MODEL", "env-model")
     client = command._llm(("fixed", "llm_b"))
-    assert client.base_url == _url(server) and client.model == "env-model"
+    assert client.base_url == base_url(server) and client.model == "env-model"
     assert command._llm(("fixed",)) is None
     monkeypatch.setenv("IMPLIED_LLM_BASE_URL", "")
     with pytest.raises(ValueError, match="IMPLIED_LLM_BASE_URL"):
@@ -129,7 +116,7 @@ def test_sandwich_prompts_carry_each_episodes_recipe_goal(server) -> None:
     (trace,) = from_cohort(sim)
     episode = sim.participants[0].episodes[0]
     assert trace.goals == (goal_text(dom, dom.initial_state(episode.initial_state)),)
-    client = LLMClient(_url(server), "test-model", timeout=5)
+    client = LLMClient(base_url(server), "test-model", timeout=5)
     curve = replay(trace, LearnerConfig(max_iteration=30, implication="llm_b"), max_step=2,
                    llm=client)
     prompts = _prompts(server)

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import json
 import re
-import threading
-from collections.abc import Callable, Iterator
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from collections.abc import Iterator
+from http.server import ThreadingHTTPServer
 
 import numpy as np
 import pytest
@@ -14,60 +13,17 @@ import pytest
 from app.learning.evidence import Options
 from app.learning.implication import fixed_labels, get_implication
 from app.learning.llm import LLMClient, LLMContext, group_steps, parse_answer
-
-Answer = Callable[[str], str]
-
-
-class _Handler(BaseHTTPRequestHandler):
-    """Answers /chat/completions with `server.answer(prompt)`; records every request body."""
-
-    def do_POST(self) -> None:  # noqa: N802 - http.server API
-        body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
-        self.server.requests.append({"path": self.path, "body": body,  # type: ignore[attr-defined]
-                                     "auth": self.headers.get("Authorization")})
-        content = self.server.answer(body["messages"][-1]["content"])  # type: ignore[attr-defined]
-        payload = json.dumps({"choices": [{"message": {"role": "assistant", "content": content}}]})
-        self.send_response(200)
-        self.send_header("Content-Type", "application/json")
-        self.end_headers()
-        self.wfile.write(payload.encode())
-
-    def log_message(self, *args: object) -> None:
-        """Keep test output quiet."""
+from tests.learning.fake_openai import answer_with, base_url, serving, shape_of
 
 
 @pytest.fixture
 def server() -> Iterator[ThreadingHTTPServer]:
-    httpd = ThreadingHTTPServer(("127.0.0.1", 0), _Handler)
-    httpd.requests = []  # type: ignore[attr-defined]
-    httpd.answer = lambda prompt: "{}"  # type: ignore[attr-defined]
-    thread = threading.Thread(target=httpd.serve_forever, args=(0.02,), daemon=True)
-    thread.start()
-    yield httpd
-    httpd.shutdown()
-    httpd.server_close()
-    thread.join()
+    with serving(lambda prompt: "{}") as httpd:
+        yield httpd
 
 
 def _client(httpd: ThreadingHTTPServer) -> LLMClient:
-    host, port = httpd.server_address[:2]
-    return LLMClient(f"http://{host}:{port}/v1", "test-model", api_key="k3y", timeout=5)
-
-
-def shape_of(prompt: str) -> dict[str, dict[str, str]]:
-    """The JSON shape a prompt asks for (what a compliant model fills in)."""
-    shape = prompt.split("Return STRICT JSON only with this shape:\n", 1)[1]
-    return json.loads(shape)
-
-
-def answer_with(choose: Callable[[str, str], str]) -> Answer:
-    """A model that fills every asked key with `choose(agent, key)`."""
-
-    def answer(prompt: str) -> str:
-        shape = shape_of(prompt)
-        return json.dumps({a: {k: choose(a, k) for k in keys} for a, keys in shape.items()})
-
-    return answer
+    return LLMClient(base_url(httpd), "test-model", api_key="k3y", timeout=5)
 
 
 def _options(t: int, agent: str, keys: list[str], chosen: int, direct: bool) -> Options:
