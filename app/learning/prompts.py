@@ -19,6 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.domains import sandwich
+from app.domains.recipe import kind_of
+
 __all__ = [
     "VARIANTS",
     "PromptStep",
@@ -212,30 +215,17 @@ _DOMAINS = {
     "block_sorting": (_BLOCK_INTRO, "Block-sorting goal"),
 }
 
-# Sandwich item -> ingredient type printed after each action key, "PICK ham storage (meat)".
+# Sandwich item kind or goal class -> ingredient type printed after each action key,
+# "PICK ham storage (meat)"; the domain's own tables (app/domains/sandwich.py).
 _SANDWICH_TYPES = {
-    "bread_slice": "bread",
-    "bread": "bread",
-    "cheese": "cheese",
-    "bacon": "meat",
-    "ham": "meat",
-    "beef_patty": "meat",
-    "beef": "meat",
-    "tomato": "veggie",
-    "cucumber": "veggie",
+    **sandwich.CLASS_TYPE,
+    **{kind: sandwich.CLASS_TYPE[c] for kind, c in sandwich.GOAL_CLASS.items()},
 }
 
-# Recipe goal classes in the order the sandwich prompt lists them, with singular/plural words.
-_SANDWICH_GOAL_WORDS = {
-    "cheese": ("cheese", "cheeses"),
-    "bread": ("bread", "breads"),
-    "bacon": ("bacon", "bacons"),
-    "ham": ("ham", "hams"),
-    "beef": ("beef patty", "beef patties"),
-    "tomato": ("tomato", "tomatoes"),
-    "cucumber": ("cucumber", "cucumbers"),
-}
-_GOAL_ALIASES = {"bread_slice": "bread", "beef_patty": "beef"}
+# Recipe goal classes in the order the sandwich prompt lists them, with singular/plural words;
+# an item kind that names its class differently (bread_slice -> bread) is accepted as an alias.
+_SANDWICH_GOAL_WORDS = sandwich.CLASS_WORDS
+_GOAL_ALIASES = {kind: c for kind, c in sandwich.GOAL_CLASS.items() if kind != c}
 
 # Belief dimension wording per feature name (prompt "Latest belief over preference ...").
 _SANDWICH_BELIEF = {
@@ -246,17 +236,12 @@ _SANDWICH_BELIEF = {
 }
 
 
-def _item_kind(item: str) -> str:
-    """`cheese3` -> `cheese`: interchangeable instances share a kind (spec-notes)."""
-    return re.sub(r"\d+$", "", item)
-
-
 def display_key(domain: str, key: str) -> str:
     """The action as the prompt prints it: sandwich keys get their ingredient type appended."""
     parts = key.split()
     if domain != "sandwich" or len(parts) < 2:
         return key
-    kind = _SANDWICH_TYPES.get(_item_kind(parts[1]))
+    kind = _SANDWICH_TYPES.get(kind_of(parts[1]))
     return f"{key} ({kind})" if kind else key
 
 
