@@ -34,6 +34,11 @@ def _iso(value: datetime | None) -> str | None:
     return None if value is None else value.isoformat()
 
 
+def _plain(value: Any) -> Any:
+    """A column value as exported: datetimes as ISO 8601, everything else as stored."""
+    return value.isoformat() if isinstance(value, datetime) else value
+
+
 def _session_ids(db: Session, study_id: str, exclude_excluded: bool) -> list[int]:
     query = (
         select(m.StudySession.id)
@@ -124,21 +129,6 @@ EPISODES = [
 ]
 
 
-def episodes_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
-    """One row per episode."""
-    query = select(m.Episode).where(m.Episode.session_id.in_(ids)).order_by(m.Episode.id)
-    for e in db.scalars(query):
-        yield {
-            "episode_id": e.id, "session_id": e.session_id, "block_index": e.block_index,
-            "episode_index": e.episode_index, "condition": e.condition,
-            "implication": e.implication, "practice": e.practice, "domain": e.domain,
-            "domain_version": e.domain_version, "initial_state_id": e.initial_state_id,
-            "initial_state": e.initial_state, "true_option": e.true_option,
-            "true_weights": e.true_weights, "seed": e.seed, "status": e.status,
-            "steps_done": e.steps_done, "started_at": _iso(e.started_at),
-            "completed_at": _iso(e.completed_at),
-        }
-
 
 STEPS = [
     Col("step_id", "stable id of the step", "steps.id"),
@@ -155,17 +145,6 @@ STEPS = [
     Col("belief_estimate", "ŵ the robot acted on", "steps.belief_estimate", "feature weights"),
 ]
 
-
-def steps_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
-    """One row per joint step."""
-    for s in _steps(db, ids):
-        yield {
-            "step_id": s.id, "episode_id": s.episode_id, "session_id": s.session_id, "t": s.t,
-            "n": s.n, "state_before": s.state_before, "state_after": s.state_after,
-            "robot_action": s.robot_action, "human_action": s.human_action,
-            "robot_blocked": s.robot_blocked, "render_ref": s.render_ref,
-            "belief_estimate": s.belief_estimate,
-        }
 
 
 ACTIONS = [
@@ -285,16 +264,6 @@ UPDATES = [
 ]
 
 
-def updates_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
-    """One row per learner update."""
-    query = (select(m.LearnerUpdate).where(m.LearnerUpdate.session_id.in_(ids))
-             .order_by(m.LearnerUpdate.id))
-    for u in db.scalars(query):
-        yield {"update_id": u.id, "session_id": u.session_id, "step_id": u.step_id,
-               "block_index": u.block_index, "implication": u.implication, "status": u.status,
-               "attempts": u.attempts, "config": u.config, "info": u.info,
-               "duration_ms": u.duration_ms}
-
 
 BELIEFS = [
     Col("snapshot_id", "stable id of the snapshot", "belief_snapshots.id"),
@@ -312,16 +281,6 @@ BELIEFS = [
     Col("created_at", "when stored", "belief_snapshots.created_at", "ISO 8601 UTC"),
 ]
 
-
-def beliefs_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
-    """Every belief snapshot."""
-    query = (select(m.BeliefSnapshot).where(m.BeliefSnapshot.session_id.in_(ids))
-             .order_by(m.BeliefSnapshot.id))
-    for b in db.scalars(query):
-        yield {"snapshot_id": b.id, "session_id": b.session_id, "block_index": b.block_index,
-               "update_id": b.update_id, "phase": b.phase, "samples": b.samples,
-               "estimate": b.estimate, "iterations": b.iterations, "seed": b.seed,
-               "created_at": _iso(b.created_at)}
 
 
 SURVEYS = [
@@ -383,14 +342,29 @@ EVENTS = [
 ]
 
 
-def events_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
-    """The sessions' event log."""
-    for e in db.scalars(select(m.Event).where(m.Event.session_id.in_(ids)).order_by(m.Event.id)):
-        yield {"event_id": e.id, "session_id": e.session_id, "kind": e.kind,
-               "position": e.position, "data": e.data, "created_at": _iso(e.created_at)}
-
 
 Rows = Callable[[Session, list[int]], Iterator[dict[str, Any]]]
+
+
+def _column_rows(model: type, cols: list[Col]) -> Rows:
+    """Rows of one model's own columns, named as in `cols` (datetimes as ISO 8601)."""
+    attrs = [(c.name, c.source.split(".", 1)[1]) for c in cols]
+    assert all(c.source.startswith(f"{model.__tablename__}.") for c in cols), model
+
+    def rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
+        query = select(model).where(model.session_id.in_(ids)).order_by(model.id)
+        for row in db.scalars(query):
+            yield {name: _plain(getattr(row, attr)) for name, attr in attrs}
+
+    return rows
+
+
+episodes_rows = _column_rows(m.Episode, EPISODES)  # one row per episode
+steps_rows = _column_rows(m.Step, STEPS)  # one row per joint step
+updates_rows = _column_rows(m.LearnerUpdate, UPDATES)  # one row per learner update
+beliefs_rows = _column_rows(m.BeliefSnapshot, BELIEFS)  # every belief snapshot
+events_rows = _column_rows(m.Event, EVENTS)  # the sessions' event log
+
 TABLES: dict[str, tuple[list[Col], Rows, str]] = {
     "sessions": (SESSIONS, sessions_rows, "one row per session"),
     "episodes": (EPISODES, episodes_rows, "one row per episode"),
