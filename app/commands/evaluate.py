@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from app.commands.simulate import llm_client as _llm
+
 HELP = "offline evaluation of implication models on recorded sessions (LOPO, tables, plots)"
 METHODS = ("fixed", "implied", "no_prior", "implied_knn", "human",
            "llm", "llm_h", "llm_b", "llm_hb")
@@ -72,18 +74,6 @@ def _traces(args: argparse.Namespace):
         traces = sources.from_database(db, args.study, args.include_excluded)
     engine.dispose()
     return traces
-
-
-def _llm(methods: tuple[str, ...]):
-    if not any(m.startswith("llm") for m in methods):
-        return None
-    from app.config import Settings
-    from app.learning.llm import LLMClient
-
-    s = Settings()
-    if not s.llm_base_url:
-        raise ValueError("LLM methods need IMPLIED_LLM_BASE_URL")
-    return LLMClient(s.llm_base_url, s.llm_model, s.llm_api_key, s.llm_timeout)
 
 
 def run(args: argparse.Namespace) -> int:

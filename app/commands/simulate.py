@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -118,7 +119,7 @@ def _schema(result: dict[str, Any]) -> dict[str, Any]:
     return {**{k: result[k] for k in ("domain", "participants", "eval_step")}, "methods": methods}
 
 
-def _llm_client(methods: list[str]) -> Any:
+def llm_client(methods: Sequence[str]) -> Any:
     """The LLMClient from settings when an LLM method is asked for (None otherwise)."""
     if not any(m.startswith("llm") for m in methods):
         return None
@@ -162,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
     if human_model.get("threshold") == "none":
         human_model["threshold"] = None
     try:
-        llm = _llm_client(args.methods)
+        llm = llm_client(args.methods)
         config = LearnerConfig(implication=args.condition, criterion=args.criterion,
                                gp_variance=args.gp_variance, gp_scope=args.gp_scope)
         cohort = simulate_cohort(domain, args.participants, args.episodes, args.seed, config,
