@@ -478,11 +478,12 @@ def _submit_action(db, sess, cfg, payload):
                         {"unknown": [str(key)], "allowed": human_keys})
     block = _plan(db, sess)[sess.block_index]
     belief = beliefs.current(db, sess.id, sess.block_index)
+    n = _block_step(db, ep)
     robot = beliefs.robot_choice(dom, state, beliefs.learner_config(cfg, sess, block), belief,
-                                 ep.seed, _block_step(db, ep))
+                                 ep.seed, n)
     new_state, blocked = _step_outcome(dom, state, robot["key"], key)
     sess.pending = {
-        "episode_id": ep.id, "t": ep.steps_done, "n": _block_step(db, ep),
+        "episode_id": ep.id, "t": ep.steps_done, "n": n,
         "human_action": key, "human_feasible": human_keys,
         "robot_action": robot["key"], "robot_feasible": robot["keys"],
         "robot_probs": robot["probs"], "robot_blocked": bool(blocked),
