@@ -38,9 +38,10 @@ def write_parquet(path: Path, columns: list[str], rows: list[dict], json_cols: l
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    flat = [_flat(r, json_cols) for r in rows]  # once per row, not once per row and column
     arrays = {}
     for c in columns:
-        values = [_flat(r, json_cols)[c] for r in rows]
+        values = [f[c] for f in flat]
         if all(v is None for v in values):
             arrays[c] = pa.array(values, type=pa.string())
         elif any(isinstance(v, float) for v in values):
