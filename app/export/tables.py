@@ -129,7 +129,6 @@ EPISODES = [
 ]
 
 
-
 STEPS = [
     Col("step_id", "stable id of the step", "steps.id"),
     Col("episode_id", "episode it belongs to", "steps.episode_id"),
@@ -144,7 +143,6 @@ STEPS = [
     Col("render_ref", "reference of the rendered after-image", "steps.render_ref"),
     Col("belief_estimate", "ŵ the robot acted on", "steps.belief_estimate", "feature weights"),
 ]
-
 
 
 ACTIONS = [
@@ -264,7 +262,6 @@ UPDATES = [
 ]
 
 
-
 BELIEFS = [
     Col("snapshot_id", "stable id of the snapshot", "belief_snapshots.id"),
     Col("session_id", "session", "belief_snapshots.session_id"),
@@ -280,7 +277,6 @@ BELIEFS = [
     Col("seed", "block seed", "belief_snapshots.seed"),
     Col("created_at", "when stored", "belief_snapshots.created_at", "ISO 8601 UTC"),
 ]
-
 
 
 SURVEYS = [
@@ -340,7 +336,6 @@ EVENTS = [
     Col("data", "event detail", "events.data"),
     Col("created_at", "when", "events.created_at", "ISO 8601 UTC"),
 ]
-
 
 
 Rows = Callable[[Session, list[int]], Iterator[dict[str, Any]]]
