@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import secrets
 from dataclasses import dataclass
-from datetime import UTC, datetime, timedelta
+from datetime import timedelta
 
 from argon2 import PasswordHasher
 from argon2.exceptions import InvalidHashError, VerificationError
@@ -18,7 +18,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.db.admin_models import ROLES, AdminSession, AdminUser
-from app.db.base import utcnow
+from app.db.base import as_utc, utcnow
 
 COOKIE = "implied_admin"
 _hasher = PasswordHasher()  # argon2id, library defaults (RFC 9106 low-memory profile)
@@ -110,11 +110,6 @@ def cookie_value(secret: str, sid: str) -> str:
     return signer(secret).dumps(sid)
 
 
-def _aware(dt: datetime) -> datetime:
-    """SQLite returns naive datetimes for timezone columns: they are stored in UTC."""
-    return dt if dt.tzinfo else dt.replace(tzinfo=UTC)
-
-
 def load_admin(db: Session, secret: str, cookie: str | None, max_age: float) -> Admin | None:
     """The account behind a signed cookie, or None if absent, forged, expired or revoked."""
     if not cookie:
@@ -124,7 +119,7 @@ def load_admin(db: Session, secret: str, cookie: str | None, max_age: float) -> 
     except BadSignature:
         return None
     row = db.get(AdminSession, sid) if isinstance(sid, str) else None
-    if row is None or row.revoked_at is not None or _aware(row.expires_at) <= utcnow():
+    if row is None or row.revoked_at is not None or as_utc(row.expires_at) <= utcnow():
         return None
     user = db.get(AdminUser, row.user_id)
     if user is None or not user.active:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from dataclasses import dataclass
-from datetime import UTC, datetime, timedelta
+from datetime import datetime, timedelta
 from typing import Any
 
 import numpy as np
@@ -13,14 +13,10 @@ from sqlalchemy.orm import Session
 
 from app.db import models as m
 from app.db.admin_models import SessionExclusion
-from app.db.base import utcnow
+from app.db.base import as_utc, utcnow
 
 STALLED_AFTER = timedelta(minutes=5)  # active, nothing submitted for this long
 ABANDONED_AFTER = timedelta(minutes=90)  # = the assignment's default reservation window
-
-
-def _aware(dt: datetime | None) -> datetime | None:
-    return None if dt is None else (dt if dt.tzinfo else dt.replace(tzinfo=UTC))
 
 
 @dataclass(frozen=True)
@@ -84,7 +80,7 @@ def session_rows(db: Session, study_id: str, now: datetime | None = None) -> lis
         .group_by(m.Episode.session_id)).all())
     rows = []
     for s, p, a, x in db.execute(query):
-        idle = (now - _aware(s.last_activity)).total_seconds()
+        idle = (now - as_utc(s.last_activity)).total_seconds()
         status = s.status
         if status == "active" and idle > ABANDONED_AFTER.total_seconds():
             status = "abandoned"
@@ -93,7 +89,7 @@ def session_rows(db: Session, study_id: str, now: datetime | None = None) -> lis
             conditions=", ".join(a.conditions) if a else "–",
             task_order=", ".join(a.task_order) if a else "–", page_kind=s.page_kind,
             block=s.block_index, episode=s.episode_index, step=int(steps.get(s.id, 0) or 0),
-            seconds_idle=idle, last_activity=_aware(s.last_activity),
+            seconds_idle=idle, last_activity=as_utc(s.last_activity),
             stalled=status == "active" and idle > STALLED_AFTER.total_seconds(),
             status=status, excluded=x.reason if x else None,
         ))

@@ -22,6 +22,11 @@ def utcnow() -> datetime:
     return datetime.now(UTC)
 
 
+def as_utc(ts: datetime) -> datetime:
+    """`ts` as an aware UTC time: SQLite returns naive datetimes for timezone columns."""
+    return ts if ts.tzinfo else ts.replace(tzinfo=UTC)
+
+
 class Base(DeclarativeBase):
     """Base of every model (the admin engineer's models share this metadata)."""
 

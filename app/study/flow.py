@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import secrets
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
+from datetime import datetime
 from typing import Any
 from uuid import uuid4
 
@@ -701,7 +701,3 @@ def _await_previous_update(db: Session, token: str) -> None:
         raise
     updates.wait_or_run(db, sess_id, block, wait, llm=db.info.get("llm"))
 
-
-def utc(ts: datetime) -> datetime:
-    """`ts` as an aware UTC time (SQLite returns naive datetimes)."""
-    return ts if ts.tzinfo else ts.replace(tzinfo=UTC)
