@@ -142,13 +142,13 @@ def upload_config(
 
     from pydantic import ValidationError
 
-    from app.study.config import check_domains, parse_study
+    from app.study.config import check_study, parse_study
     from app.study.loading import store_version
 
     require_admin_role(admin)
     try:
         config = parse_study(source)
-        check_domains(config)
+        check_study(config)
     except (ValidationError, ValueError, ImportError) as exc:  # tomllib errors are ValueErrors
         db.rollback()
         message = f"config rejected: {str(exc).splitlines()[0][:300]}"

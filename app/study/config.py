@@ -158,5 +158,21 @@ def check_domains(config: StudyConfig) -> None:
             raise ValueError(f"practice weights: unknown features {bad}; valid: {valid}")
 
 
+def check_learning(config: StudyConfig) -> None:
+    """Fail at load, not inside a participant's request, on learner values the learner refuses."""
+    from app.learning.implication import get_implication
+    from app.learning.learner import LearnerConfig
+
+    for condition in config.conditions:
+        get_implication(condition.implication)  # ValueError naming the valid models
+    LearnerConfig.from_dict(config.learning.model_dump())  # ValueError naming the bad value
+
+
+def check_study(config: StudyConfig) -> None:
+    """Every check that needs the domains or the learner: what pydantic alone cannot see."""
+    check_domains(config)
+    check_learning(config)
+
+
 def _state_ids(dom: Any) -> set[str]:
     return {str(s) for s in dom.initial_state_ids}

@@ -10,7 +10,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.db.models import Study, StudyVersion
-from app.study.config import StudyConfig, check_domains, load_study_file
+from app.study.config import StudyConfig, check_study, load_study_file
 
 
 def load_studies(db: Session, paths: Iterable[Path]) -> dict[str, StudyConfig]:
@@ -19,7 +19,7 @@ def load_studies(db: Session, paths: Iterable[Path]) -> dict[str, StudyConfig]:
     try:
         for path in paths:
             config, source, digest = load_study_file(Path(path))
-            check_domains(config)
+            check_study(config)
             store_version(db, config, source, digest)
             loaded[config.id] = config
         db.commit()

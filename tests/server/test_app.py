@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -138,3 +139,35 @@ def test_every_learner_parameter_is_a_study_config_value():
 
     learner = {f.name for f in dataclasses.fields(LearnerConfig)} - {"implication"}
     assert learner == set(LearningSpec.model_fields)
+
+
+@pytest.mark.parametrize(("section", "line", "named"), [
+    ("[learning]", "tau = 1.5", "tau"),
+    ("[learning]", 'criterion = "newton"', "criterion"),
+    ("[learning]", "knn_k = 0", "knn_k"),
+    (None, 'implication = "oracle"', "oracle"),
+])
+def test_learner_values_are_refused_when_the_study_loads(tmp_path, section, line, named):
+    """A bad learner value stops the load with its name, not a participant's request later."""
+    from app.db import models as m
+    from app.db.engine import make_engine, make_sessionmaker
+    from app.study.config import check_study, parse_study
+    from app.study.loading import load_studies
+
+    source = (Path(__file__).parent / "studies" / "test_a.toml").read_text()
+    if section is None:
+        assert 'implication = "fixed"' in source
+        source = source.replace('implication = "fixed"', line, 1)
+    else:
+        source = source.replace(f"{section}\n", f"{section}\n{line}\n", 1)
+    config = parse_study(source)  # the schema alone cannot see these
+    with pytest.raises(ValueError, match=named):
+        check_study(config)
+    path = tmp_path / "bad.toml"
+    path.write_text(source)
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    m.Base.metadata.create_all(make_engine(url))
+    with make_sessionmaker(make_engine(url))() as db:
+        with pytest.raises(ValueError, match=named):
+            load_studies(db, [path])
+        assert db.query(m.StudyVersion).count() == 0
