@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from app.evaluation.traces import Trace, human_labels
+from app.evaluation.traces import Trace
 from app.learning import metrics
 from app.learning.learner import LearnerConfig, initial_belief, update
 from app.learning.policy import seed_rng
@@ -50,13 +50,6 @@ class Curve:
 
 def _jsonable(values: np.ndarray) -> list[float | None]:
     return [None if np.isnan(v) else float(v) for v in values]
-
-
-def f1_or_nan(derived: list[dict[str, bool]], human: list[dict[str, bool]]) -> float:
-    """F1 with "accepted" positive over all unchosen labels; nan when nothing is labelled yet."""
-    if not any(human):
-        return float("nan")
-    return float(metrics.f1_score(derived, human))
 
 
 def _llm_context(trace: Trace, config: LearnerConfig, client):  # noqa: ANN001, ANN202
@@ -102,7 +95,7 @@ def replay(
         belief, labels = result.belief, result.labels
         fallbacks += result.info.get("fallbacks", [])
         estimates[t] = belief.estimate
-        f1[t] = f1_or_nan(labels, human_labels(history))
+        f1[t] = metrics.f1_score(labels, metrics.human_labels(history))
         l2[t] = metrics.l2_error(belief.estimate, trace.w_true)
     conflict = float("nan")
     if eval_step is not None and eval_step <= last:

@@ -14,8 +14,7 @@ from itertools import product
 
 import numpy as np
 
-from app.evaluation.curves import f1_or_nan
-from app.evaluation.traces import Trace, human_labels
+from app.evaluation.traces import Trace
 from app.learning.evidence import Options
 from app.learning.gp import LinearGPClassifier, zscore_fit
 from app.learning.implication import (
@@ -25,6 +24,7 @@ from app.learning.implication import (
     observation_features,
 )
 from app.learning.learner import LearnerConfig
+from app.learning.metrics import f1_score, human_labels
 
 # Appendix "GP Hyperparameter Search": σ_l² × σ_b² grid (25 settings) and KNN k (app. KNN).
 SIGNAL_VARIANCES = (0.25, 0.5, 1.0, 2.0, 4.0)
@@ -98,7 +98,7 @@ def validation_f1(
     labels, _ = get_implication(config.implication)(
         pooled + held, config, np.random.default_rng([seed, 8])
     )
-    return f1_or_nan(labels[len(pooled):], human_labels(held))
+    return f1_score(labels[len(pooled):], human_labels(held))
 
 
 def _validation_sets(train: list[Trace], validation: list[Trace]):
@@ -139,7 +139,7 @@ def grid_scores(
     human = human_labels(held)
     if y.size == 0 or y.all() or not y.any() or Q.shape[0] == 0:
         labels = get_implication("fixed")(held, config, None)[0]
-        return tuple(f1_or_nan(labels, human) for _ in grid)
+        return tuple(f1_score(labels, human) for _ in grid)
     method = config.implication
     if method == "implied_knn":
         mean, scale = zscore_fit(Z)
@@ -165,7 +165,7 @@ def grid_scores(
     scores = []
     for mu, v in moments:
         p = mu if method == "no_prior" else mixture(p_fixed, mu, v)
-        scores.append(f1_or_nan(_labels_from(rows, p, config.tau), human))
+        scores.append(f1_score(_labels_from(rows, p, config.tau), human))
     return tuple(scores)
 
 

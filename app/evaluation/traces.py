@@ -52,11 +52,6 @@ def earliest_completion_step(traces: list[Trace]) -> int:
     return min(t.n_steps for t in traces) - 1
 
 
-def human_labels(history: list[Options]) -> list[dict[str, bool]]:
-    """The participant's ground-truth implication labels, one dict per Options ({} if none)."""
-    return [dict(o.human_labels or {}) for o in history]
-
-
 def by_task(traces: list[Trace]) -> dict[str, list[Trace]]:
     """Traces grouped by task name, participants in a stable order."""
     out: dict[str, list[Trace]] = {}
