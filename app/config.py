@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import secrets
+import tempfile
 from functools import lru_cache
 from pathlib import Path
 
@@ -41,14 +43,26 @@ class Settings(BaseSettings):
     var_dir: Path = VAR_DIR
 
     def resolved_secret_key(self) -> str:
-        """The configured secret, else one generated once and kept in `var_dir/secret_key`."""
+        """The configured secret, else one generated once and kept in `var_dir/secret_key`.
+
+        Several processes may start at once on a fresh `var_dir`: the key is written to a private
+        temporary file and hard-linked into place, so exactly one key wins and nobody reads a
+        half-written file.
+        """
         if self.secret_key:
             return self.secret_key
         self.var_dir.mkdir(parents=True, exist_ok=True)
         path = self.var_dir / "secret_key"
         if not path.exists():
-            path.write_text(secrets.token_urlsafe(48))
-            path.chmod(0o600)
+            fd, tmp = tempfile.mkstemp(dir=self.var_dir, prefix=".secret_key.")
+            try:
+                with os.fdopen(fd, "w") as f:  # mkstemp creates it 0600
+                    f.write(secrets.token_urlsafe(48))
+                os.link(tmp, path)
+            except FileExistsError:
+                pass  # another process linked its key first; use that one
+            finally:
+                os.unlink(tmp)
         return path.read_text().strip()
 
 

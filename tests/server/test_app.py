@@ -171,3 +171,18 @@ def test_learner_values_are_refused_when_the_study_loads(tmp_path, section, line
         with pytest.raises(ValueError, match=named):
             load_studies(db, [path])
         assert db.query(m.StudyVersion).count() == 0
+
+
+def test_processes_starting_together_share_one_generated_secret(tmp_path):
+    """Racing first starts on a fresh var dir all end up with the same key, and no stray files."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(4) as pool:
+        keys = set(pool.map(_generated_secret, [str(tmp_path)] * 8))
+    assert len(keys) == 1 and len(keys.pop()) >= 32
+    assert [p.name for p in tmp_path.iterdir()] == ["secret_key"]
+    assert (tmp_path / "secret_key").stat().st_mode & 0o777 == 0o600
+
+
+def _generated_secret(var_dir: str) -> str:
+    return Settings(_env_file=None, var_dir=Path(var_dir), secret_key=None).resolved_secret_key()
