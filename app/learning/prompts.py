@@ -58,7 +58,22 @@ class PromptStep:
     unchosen_human: tuple[str, ...] = ()
 
 
-_SANDWICH_INTRO = """\
+# Printed word for word in both tasks' prompts (appendix).
+_COLLABORATION = """\
+In each step, you (Robot) and the human act simultaneously.
+The human also gives explicit binary feedback (positive or negative) on your executed action.
+
+The objective of the collaboration is to achieve the task goal efficiently while also ensuring \
+that robot and human actions align with the human's preference for how the task should be \
+performed.
+
+In the collaboration, the human has a fixed latent preference that defines how the goal should be \
+achieved, and the human consistently follows this preference when selecting actions and providing \
+feedback.
+The human's actions and explicit binary feedback to you reflect both task-goal progress and this \
+preference."""
+
+_SANDWICH_INTRO = f"""\
 You are a robot collaborating with a human to make a sandwich together.
 
 In the environment, there are three areas: the storage, the workspace, and the sandwich area.
@@ -82,18 +97,7 @@ The human can:
 - WAIT.
 
 You can only reach storage/workspace. The human can only reach workspace/sandwich.
-In each step, you (Robot) and the human act simultaneously.
-The human also gives explicit binary feedback (positive or negative) on your executed action.
-
-The objective of the collaboration is to achieve the task goal efficiently while also ensuring \
-that robot and human actions align with the human's preference for how the task should be \
-performed.
-
-In the collaboration, the human has a fixed latent preference that defines how the goal should be \
-achieved, and the human consistently follows this preference when selecting actions and providing \
-feedback.
-The human's actions and explicit binary feedback to you reflect both task-goal progress and this \
-preference.
+{_COLLABORATION}
 
 The goal of each sandwich-making task is to complete a specific target sandwich in as few steps as \
 possible, and the task goal may change when a new task begins.
@@ -123,7 +127,7 @@ bread ingredients.
 In each task, you know the target sandwich recipe goal, but you do not know the human's latent \
 preference. Infer it from interaction history and feedback."""
 
-_BLOCK_INTRO = """\
+_BLOCK_INTRO = f"""\
 You are a robot collaborating with a human to sort the blocks on the table together.
 
 In the environment, there are nine unique blocks:
@@ -148,18 +152,7 @@ The middle panel can be reached by both you and the human.
 Both you and the human can pick blocks from and place blocks into reachable areas. All areas can \
 contain any number of blocks.
 
-In each step, you (Robot) and the human act simultaneously.
-The human also gives explicit binary feedback (positive or negative) on your executed action.
-
-The objective of the collaboration is to achieve the task goal efficiently while also ensuring \
-that robot and human actions align with the human's preference for how the task should be \
-performed.
-
-In the collaboration, the human has a fixed latent preference that defines how the goal should be \
-achieved, and the human consistently follows this preference when selecting actions and providing \
-feedback.
-The human's actions and explicit binary feedback to you reflect both task-goal progress and this \
-preference.
+{_COLLABORATION}
 
 The goal of each block-sorting task is to place all blocks into either the red bin or the green \
 bin in as few steps as possible.
