@@ -83,7 +83,8 @@ class Bot:
         if self._human is None or domain != self._human.domain.NAME:
             dom = get_domain(domain)
             option = self.option if self.option in dom.preference_options else "A"
-            self._human = SimulatedHuman(dom, option, self.rng)
+            # β = 2: a brisk participant (server tests need sessions, not a calibrated human)
+            self._human = SimulatedHuman(dom, option, self.rng, beta=2.0)
         return self._human
 
     def _action(self, ctx: dict[str, Any]) -> str:

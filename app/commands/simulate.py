@@ -85,7 +85,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n-jobs", type=_jobs, default=1,
                         help="joblib workers over participants (-1 = every core)")
     for name in ("beta", "noise", "tolerance"):
-        parser.add_argument(f"--human-{name}", type=float, help=f"simulated human's {name}")
+        parser.add_argument(f"--human-{name}", type=float,
+                            help=f"simulated human's {name} (default: simulate.HUMAN_DEFAULTS)")
     parser.add_argument("--human-threshold", type=_threshold,
                         help="simulated human's absolute acceptance bar ('none' = off, default)")
 

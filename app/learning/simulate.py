@@ -3,7 +3,9 @@
 The human model. A participant holds a true preference option (unit w of the domain) and the
 combined reward of sec. 2, R_c(s, a) = R_goal_c(s, a) + γ w·φ_c(s, a), for either collaborator c.
 
-* Acting (implicit feedback): Boltzmann-rational on R_H, P(a) ∝ exp(β R_H(s, a)).
+* Acting (implicit feedback): Boltzmann-rational on R_H, P(a) ∝ exp(β R_H(s, a)), by default
+  with β = 0.5, half the rationality PIE's β_imp = 1 assumes (people act less carefully than
+  they judge; `HUMAN_DEFAULTS`).
 * Judging (explicit feedback and every label): an action of c is *accepted* iff its noisy reward
   comes within `tolerance` of the best action c had, R_c(s, a) + ε_a ≥ max_a' R_c(s, a') −
   tolerance, ε_a ~ N(0, noise²) drawn once per judgement. With `threshold` set, an action that
@@ -51,11 +53,13 @@ __all__ = [
     "simulate_cohort",
 ]
 
-# Defaults of the human model (tuned so the fixed rule disagrees with the labels roughly as much as
-# it did with the paper's participants; see docs/learning_sim.md for the measured figures).
+# Defaults of the human model, calibrated on the paper's sec. 3 (docs/learning_sim.md): acting at
+# half the rationality PIE assumes (β_imp = 1) is what makes the participant's own labels beat the
+# fixed rule on L2 by about the paper's margin (Human vs Fixed-Rule 0.40 vs 0.60 in block sorting,
+# paper 0.39 vs 0.60); at β = 2 the fixed rule is the right implicit model and the gap vanishes.
 # threshold None = off: the judge is purely relative ("within `tolerance` of the best").
 HUMAN_DEFAULTS: dict[str, float | None] = {
-    "beta": 2.0, "noise": 0.25, "tolerance": 0.5, "threshold": None,
+    "beta": 0.5, "noise": 0.25, "tolerance": 0.5, "threshold": None,
 }
 MAX_STEPS = 150  # an episode that has not completed by then is cut (recorded as not completed)
 
@@ -82,9 +86,9 @@ class SimulatedHuman:
         domain: Any,
         option: str,
         rng: np.random.Generator,
-        beta: float = 2.0,
-        noise: float = 0.25,
-        tolerance: float = 0.5,
+        beta: float = HUMAN_DEFAULTS["beta"],
+        noise: float = HUMAN_DEFAULTS["noise"],
+        tolerance: float = HUMAN_DEFAULTS["tolerance"],
         threshold: float | None = HUMAN_DEFAULTS["threshold"],
         gamma: float = 5.0,
     ) -> None:

@@ -68,20 +68,19 @@ def test_bad_arguments_raise(cohort) -> None:
         replay(cohort, ("nope",), eval_step=2)
 
 
-def test_seeded_small_cohort_human_labels_beat_both_and_implied_f1_beats_fixed() -> None:
-    """Block sorting, 6 participants x 1 episode, default human model and learner, seed 0.
+def test_seeded_cohort_orders_human_implied_fixed_on_l2_as_table_1() -> None:
+    """Block sorting, 18 participants x 3 episodes (Study A's size), defaults, seed 0.
 
-    Asserts only what held for every seed 0-5 (docs/learning_sim.md): L2 Human < IMPLIED and
-    Human < Fixed-Rule; F1 Human (the oracle, 1.0) > IMPLIED > Fixed-Rule; IMPLIED's L2 within
-    0.03 of Fixed-Rule's. IMPLIED < Fixed-Rule on L2 is NOT asserted: it held for seeds 1, 2, 4,
-    5 and failed for 0 and 3 (IMPLIED 0.007 / 0.018 above Fixed-Rule).
+    Table 1's ordering, Human <= IMPLIED < Fixed-Rule on L2 at the earliest completion step, and
+    F1 Human (the oracle) > IMPLIED > Fixed-Rule. `bench/implication_gap.py` measured the same
+    ordering on every cohort seed 0-7 (docs/learning_sim.md); sandwich making does not show it
+    (IMPLIED above Fixed-Rule there), so it is not asserted for sandwich.
     """
-    cohort = simulate_cohort(BLOCKS, 6, 1, seed=0)
+    cohort = simulate_cohort(BLOCKS, 18, 3, seed=0)
     result = replay(cohort, ("human", "implied", "fixed"), seed=0)["methods"]
     f1 = {m: stats["f1"]["mean"] for m, stats in result.items()}
     l2 = {m: stats["l2"]["mean"] for m, stats in result.items()}
-    assert l2["human"] < min(l2["implied"], l2["fixed"])
-    assert abs(l2["implied"] - l2["fixed"]) < 0.03
+    assert l2["human"] <= l2["implied"] < l2["fixed"]
     assert f1["human"] == 1.0 > f1["implied"] > f1["fixed"]
 
 
