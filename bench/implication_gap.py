@@ -7,8 +7,8 @@ and two diagnostics of IMPLIED's GP at the end of each history: the share of the
 sets it labels all-accepted (such a set carries no information: `pie.pack` drops it) and its
 acceptance rate of unchosen actions next to the participant's.
 
-    .venv/bin/python bench/implication_gap.py [--participants 6] [--seeds 0,1,2,3]
-        [--criteria step,loglik,grad] [--domains sandwich,block_sorting]
+    .venv/bin/python bench/implication_gap.py [--participants 18] [--seeds 0,1,2,3,4,5,6,7]
+        [--criteria step] [--domains sandwich,block_sorting] [--human-beta 0.5]
 
 Not part of the test suite: it is the measurement behind issue 4's note and docs/learning_sim.md.
 """
@@ -52,12 +52,14 @@ def gp_diagnostics(domain: object, cohort: object, config: LearnerConfig) -> tup
     return tuple(float(np.mean(x)) for x in (full_implied, full_human, acc_implied, acc_human))
 
 
-def run_one(domain_name: str, participants: int, seed: int, criterion: str) -> dict:
+def run_one(domain_name: str, participants: int, seed: int, criterion: str,
+            human_beta: float | None = None) -> dict:
     """One cohort, one criterion: L2 and F1 per method plus the GP diagnostics."""
     domain = get_domain(domain_name)
     config = replace(LearnerConfig(), criterion=criterion)
+    human = {} if human_beta is None else {"beta": human_beta}
     cohort = simulate_cohort(domain, participants, 3, seed,
-                             config=replace(config, implication="human"))
+                             config=replace(config, implication="human"), human_model=human)
     result = replay(cohort, METHODS, config=config, seed=seed, n_jobs=2)["methods"]
     row = {m: (result[m]["l2"]["mean"], result[m]["f1"]["mean"]) for m in METHODS}
     return {"methods": row, "diag": gp_diagnostics(domain, cohort, config)}
@@ -66,9 +68,11 @@ def run_one(domain_name: str, participants: int, seed: int, criterion: str) -> d
 def main(argv: list[str] | None = None) -> int:
     """Print one line per (domain, criterion, seed) and a holds-count per (domain, criterion)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--participants", type=int, default=6)
-    parser.add_argument("--seeds", default="0,1,2,3")
-    parser.add_argument("--criteria", default="step,loglik,grad")
+    parser.add_argument("--participants", type=int, default=18)
+    parser.add_argument("--seeds", default="0,1,2,3,4,5,6,7")
+    parser.add_argument("--criteria", default="step", help="comma-separated: step,loglik,grad")
+    parser.add_argument("--human-beta", type=float, default=None,
+                        help="the simulated human's β (default: simulate.HUMAN_DEFAULTS)")
     parser.add_argument("--domains", default="sandwich,block_sorting")
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
@@ -78,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         for criterion in args.criteria.split(","):
             holds = 0
             for seed in seeds:
-                out = run_one(domain_name, args.participants, seed, criterion)
+                out = run_one(domain_name, args.participants, seed, criterion, args.human_beta)
                 (lh, _), (li, fi), (lf, ff) = (out["methods"][m] for m in METHODS)
                 ok = lh <= li < lf
                 holds += ok
