@@ -13,8 +13,9 @@ import numpy as np
 
 from app.evaluation.traces import Trace
 from app.learning import metrics
-from app.learning.learner import LearnerConfig, initial_belief, update
+from app.learning.learner import LearnerConfig, initial_belief
 from app.learning.policy import seed_rng
+from app.learning.replay import replay_updates
 
 
 @dataclass(frozen=True)
@@ -83,19 +84,14 @@ def replay(
     labels: list[dict[str, bool]] = []
     ctx = _llm_context(trace, config, llm)
     fallbacks: list[dict] = []
-    for t in range(last + 1):
-        history = trace.upto(t)
-        if not history:  # a step without feedback in this variant: belief unchanged
-            estimates[t] = belief.estimate
-            l2[t] = metrics.l2_error(belief.estimate, trace.w_true)
-            continue
-        if ctx is not None:
-            ctx.belief = belief.samples  # the belief before this step's update (LLM-B, LLM-HB)
-        result = update(config, history, belief, seed_rng(trace.seed, 2, t), llm=ctx)
-        belief, labels = result.belief, result.labels
-        fallbacks += result.info.get("fallbacks", [])
+    histories = [trace.upto(t) for t in range(last + 1)]
+    updates = replay_updates(config, histories, belief, trace.seed, ctx)
+    for t, (history, result) in enumerate(zip(histories, updates, strict=True)):
+        if result is not None:  # None: a step without feedback in this variant, belief unchanged
+            belief, labels = result.belief, result.labels
+            fallbacks += result.info.get("fallbacks", [])
+            f1[t] = metrics.f1_score(labels, metrics.human_labels(history))
         estimates[t] = belief.estimate
-        f1[t] = metrics.f1_score(labels, metrics.human_labels(history))
         l2[t] = metrics.l2_error(belief.estimate, trace.w_true)
     conflict = float("nan")
     if eval_step is not None and eval_step <= last:

@@ -16,7 +16,7 @@ method alike; joblib only spreads participants over processes.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -26,11 +26,18 @@ from joblib import Parallel, delayed
 from app.domains import get_domain
 from app.learning import metrics
 from app.learning.evidence import Options
-from app.learning.learner import LearnerConfig, initial_belief, update
+from app.learning.learner import Belief, LearnerConfig, UpdateResult, initial_belief, update
 from app.learning.policy import PURPOSE_INITIAL_BELIEF, PURPOSE_UPDATE, seed_rng
 from app.learning.simulate import Cohort, episode_seed, participant_history
 
-__all__ = ["DEFAULT_METHODS", "Recorded", "replay", "replay_participant", "replay_recorded"]
+__all__ = [
+    "DEFAULT_METHODS",
+    "Recorded",
+    "replay",
+    "replay_participant",
+    "replay_recorded",
+    "replay_updates",
+]
 
 DEFAULT_METHODS = ("human", "implied", "fixed", "no_prior", "implied_knn")
 LLM_METHODS = ("llm", "llm_h", "llm_b", "llm_hb")
@@ -48,6 +55,30 @@ def _step_ends(history: Sequence[Options]) -> list[int]:
     """For each global step s, the history length that includes steps 0..s."""
     steps = metrics.step_index(history)
     return [i + 1 for i in range(len(steps)) if i + 1 == len(steps) or steps[i + 1] != steps[i]]
+
+
+def replay_updates(
+    config: LearnerConfig,
+    histories: Iterable[Sequence[Options]],
+    belief: Belief,
+    seed: int,
+    llm: Any = None,
+) -> Iterator[UpdateResult | None]:
+    """PIE re-run step by step, as the server runs it: one update per history prefix.
+
+    Step s updates with `seed_rng(seed, 2, s)`; an empty prefix (a step without feedback in a
+    modality-only variant) leaves the belief as it was and yields None. An LLM context sees the
+    belief *before* the step's update (LLM-B, LLM-HB).
+    """
+    for s, history in enumerate(histories):
+        if not history:
+            yield None
+            continue
+        if llm is not None:
+            llm.belief = belief.samples
+        result = update(config, history, belief, seed_rng(seed, PURPOSE_UPDATE, s), llm=llm)
+        belief = result.belief
+        yield result
 
 
 def replay_participant(
@@ -71,10 +102,8 @@ def replay_participant(
     reference = metrics.human_labels(history)
     curve: list[float] = []
     fallbacks = 0
-    for s, end in enumerate(ends):
-        if ctx is not None:
-            ctx.belief = belief.samples  # the belief before this step's update (LLM-B, LLM-HB)
-        result = update(config, history[:end], belief, seed_rng(seed, PURPOSE_UPDATE, s), llm=ctx)
+    updates = replay_updates(config, (history[:end] for end in ends), belief, seed, ctx)
+    for end, result in zip(ends, updates, strict=True):
         belief = result.belief
         curve.append(metrics.f1_score(result.labels, reference[:end]))
         fallbacks += len(result.info.get("fallbacks", ()))
