@@ -47,23 +47,40 @@ class Settings(BaseSettings):
 
         Several processes may start at once on a fresh `var_dir`: the key is written to a private
         temporary file and hard-linked into place, so exactly one key wins and nobody reads a
-        half-written file.
+        half-written file. An empty key file is an error, never an empty signing key.
         """
         if self.secret_key:
             return self.secret_key
         self.var_dir.mkdir(parents=True, exist_ok=True)
         path = self.var_dir / "secret_key"
         if not path.exists():
-            fd, tmp = tempfile.mkstemp(dir=self.var_dir, prefix=".secret_key.")
+            _create_once(path, secrets.token_urlsafe(48))
+        key = path.read_text().strip()
+        if not key:
+            raise RuntimeError(f"{path} is empty: delete it (a new key is generated) or set "
+                               "IMPLIED_SECRET_KEY")
+        return key
+
+
+def _create_once(path: Path, text: str) -> None:
+    """Write `text` to `path` (mode 0600) unless another process creates it first."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")  # mode 0600
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            pass  # another process linked its key first; use that one
+        except OSError:  # a filesystem without hard links: an exclusive rename-free create
             try:
-                with os.fdopen(fd, "w") as f:  # mkstemp creates it 0600
-                    f.write(secrets.token_urlsafe(48))
-                os.link(tmp, path)
+                out = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600)
             except FileExistsError:
-                pass  # another process linked its key first; use that one
-            finally:
-                os.unlink(tmp)
-        return path.read_text().strip()
+                return
+            with os.fdopen(out, "w") as f:
+                f.write(text)
+    finally:
+        os.unlink(tmp)
 
 
 def ensure_sqlite_dir(url: str) -> None:

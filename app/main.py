@@ -63,6 +63,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="implied-study", version="0.1.0", lifespan=lifespan,
                   docs_url=None, redoc_url=None)  # Swagger UI would load third-party assets
     app.state.settings = settings
+    app.state.secret_key = settings.resolved_secret_key()  # an unwritable var dir fails here
     app.state.engine = engine
     app.state.sessionmaker = factory
     app.state.studies = {}

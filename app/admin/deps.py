@@ -16,11 +16,8 @@ LOGIN_PATH = "/admin/login"
 
 
 def secret(request: Request) -> str:
-    """The app's signing secret, resolved (and the key file read) once per app."""
-    state = request.app.state
-    if getattr(state, "secret_key", None) is None:
-        state.secret_key = state.settings.resolved_secret_key()
-    return state.secret_key
+    """The app's signing secret (resolved once, in `create_app`)."""
+    return request.app.state.secret_key
 
 
 def admin_settings(request: Request) -> auth.AdminSettings:

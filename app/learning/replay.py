@@ -104,6 +104,7 @@ def replay_participant(
     fallbacks = 0
     updates = replay_updates(config, (history[:end] for end in ends), belief, seed, ctx)
     for end, result in zip(ends, updates, strict=True):
+        assert result is not None  # every prefix here holds at least one step
         belief = result.belief
         curve.append(metrics.f1_score(result.labels, reference[:end]))
         fallbacks += len(result.info.get("fallbacks", ()))

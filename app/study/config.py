@@ -160,10 +160,15 @@ def check_domains(config: StudyConfig) -> None:
 
 def check_learning(config: StudyConfig) -> None:
     """Fail at load, not inside a participant's request, on learner values the learner refuses."""
-    from app.learning.implication import get_implication
+    from app.learning.implication import LLM_NAMES, get_implication
     from app.learning.learner import LearnerConfig
 
     for condition in config.conditions:
+        if condition.implication in LLM_NAMES:
+            raise ValueError(
+                f"condition {condition.name!r}: {condition.implication!r} is an offline baseline "
+                "(sec. 5.1), not a live condition; evaluate it with `implied evaluate` or "
+                "`implied simulate --methods`. Live: fixed, human, implied, no_prior, implied_knn")
         get_implication(condition.implication)  # ValueError naming the valid models
     LearnerConfig.from_dict(config.learning.model_dump())  # ValueError naming the bad value
 

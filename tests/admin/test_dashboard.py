@@ -182,3 +182,10 @@ def test_config_upload_stores_a_new_version_and_is_audited(client):
     with client.app.state.sessionmaker() as db:
         sess = db.get(m.StudySession, session_id_of(client, record.token))
         assert sess.study_version_id == versions[-1].id
+
+
+def test_dashboard_pages_load_their_stylesheets(client):
+    page = client.get("/admin/login").text
+    for sheet in ("/static/style.css", "/static/admin.css"):
+        assert f'href="{sheet}"' in page
+        assert client.get(sheet).headers["content-type"].startswith("text/css")

@@ -146,6 +146,7 @@ def test_every_learner_parameter_is_a_study_config_value():
     ("[learning]", 'criterion = "newton"', "criterion"),
     ("[learning]", "knn_k = 0", "knn_k"),
     (None, 'implication = "oracle"', "oracle"),
+    (None, 'implication = "llm_hb"', "offline baseline"),
 ])
 def test_learner_values_are_refused_when_the_study_loads(tmp_path, section, line, named):
     """A bad learner value stops the load with its name, not a participant's request later."""
@@ -186,3 +187,23 @@ def test_processes_starting_together_share_one_generated_secret(tmp_path):
 
 def _generated_secret(var_dir: str) -> str:
     return Settings(_env_file=None, var_dir=Path(var_dir), secret_key=None).resolved_secret_key()
+
+
+def test_an_empty_key_file_is_refused_not_used(tmp_path):
+    (tmp_path / "secret_key").write_text("\n")
+    with pytest.raises(RuntimeError, match="empty"):
+        Settings(_env_file=None, var_dir=tmp_path, secret_key=None).resolved_secret_key()
+
+
+def test_a_filesystem_without_hard_links_still_gets_one_private_key(tmp_path, monkeypatch):
+    import os
+
+    def no_links(src, dst):
+        raise OSError(95, "Operation not supported")
+
+    monkeypatch.setattr(os, "link", no_links)
+    settings = Settings(_env_file=None, var_dir=tmp_path, secret_key=None)
+    key = settings.resolved_secret_key()
+    assert len(key) >= 32 and settings.resolved_secret_key() == key
+    assert [p.name for p in tmp_path.iterdir()] == ["secret_key"]
+    assert (tmp_path / "secret_key").stat().st_mode & 0o777 == 0o600
