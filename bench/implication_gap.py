@@ -1,11 +1,12 @@
 """Experiment: does the simulated cohort order Human ≤ IMPLIED < Fixed-Rule on L2 (Table 1)?
 
-Simulates small Study A cohorts (robot learning online from the participants' labels), replays
-each with Human, IMPLIED and Fixed-Rule under each PIE stopping criterion, and prints L2 and F1 at
-the earliest completion step, the IMPLIED / Fixed-Rule L2 ratio (baseline: Fixed-Rule, same run)
-and two diagnostics of IMPLIED's GP at the end of each history: the share of the human's feedback
-sets it labels all-accepted (such a set carries no information: `pie.pack` drops it) and its
-acceptance rate of unchosen actions next to the participant's.
+Simulates Study-A-sized cohorts (18 participants × 3 episodes by default; the robot learning online
+from the participants' labels), replays each with Human, IMPLIED and Fixed-Rule under each PIE
+stopping criterion, and prints L2 and F1 at the earliest completion step, the IMPLIED / Fixed-Rule
+L2 ratio (baseline: Fixed-Rule, same run) and two diagnostics of IMPLIED's GP at the end of each
+history: the share of the human's feedback sets it labels all-accepted (such a set carries no
+information: `pie.pack` drops it) and its acceptance rate of unchosen actions next to the
+participant's.
 
     .venv/bin/python bench/implication_gap.py [--participants 18] [--seeds 0,1,2,3,4,5,6,7]
         [--criteria step] [--domains sandwich,block_sorting] [--human-beta 0.5]
@@ -19,6 +20,7 @@ import argparse
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,7 +35,7 @@ from app.learning.simulate import participant_history, simulate_cohort  # noqa: 
 METHODS = ("human", "implied", "fixed")
 
 
-def gp_diagnostics(domain: object, cohort: object, config: LearnerConfig) -> tuple[float, ...]:
+def gp_diagnostics(domain: Any, cohort: Any, config: LearnerConfig) -> tuple[float, ...]:
     """(all-accepted human sets under IMPLIED, under the labels; IMPLIED and label accept rates)."""
     implied = get_implication("implied")
     full_implied, full_human, acc_implied, acc_human = [], [], [], []

@@ -4,8 +4,8 @@ The human model. A participant holds a true preference option (unit w of the dom
 combined reward of sec. 2, R_c(s, a) = R_goal_c(s, a) + γ w·φ_c(s, a), for either collaborator c.
 
 * Acting (implicit feedback): Boltzmann-rational on R_H, P(a) ∝ exp(β R_H(s, a)), by default
-  with β = 0.5, half the rationality PIE's β_imp = 1 assumes (people act less carefully than
-  they judge; `HUMAN_DEFAULTS`).
+  with β = 0.5, half the rationality PIE's β_imp = 1 assumes (a modelling assumption, see
+  `HUMAN_DEFAULTS`).
 * Judging (explicit feedback and every label): an action of c is *accepted* iff its noisy reward
   comes within `tolerance` of the best action c had, R_c(s, a) + ε_a ≥ max_a' R_c(s, a') −
   tolerance, ε_a ~ N(0, noise²) drawn once per judgement. With `threshold` set, an action that
@@ -53,13 +53,16 @@ __all__ = [
     "simulate_cohort",
 ]
 
-# Defaults of the human model, calibrated on the paper's sec. 3 (docs/learning_sim.md): acting at
-# half the rationality PIE assumes (β_imp = 1) is what makes the participant's own labels beat the
-# fixed rule on L2 by about the paper's margin (Human vs Fixed-Rule 0.40 vs 0.60 in block sorting,
-# paper 0.39 vs 0.60); at β = 2 the fixed rule is the right implicit model and the gap vanishes.
+# Defaults of the human model (docs/learning_sim.md, "Calibration of β"). Acting at half the
+# rationality PIE assumes (β_imp = 1) is a modelling assumption: with it the participant's own
+# labels beat the fixed rule on L2 by about the paper's margin (block sorting Human vs Fixed-Rule
+# 0.40 vs 0.60, paper 0.39 vs 0.60); at β ≥ β_imp the fixed rule's implicit sets are close to the
+# human's own choice model and the gap vanishes. The price: in sandwich the human then disagrees
+# with the fixed rule on its own actions far more than the paper's participants did.
 # threshold None = off: the judge is purely relative ("within `tolerance` of the best").
+BETA, NOISE, TOLERANCE = 0.5, 0.25, 0.5
 HUMAN_DEFAULTS: dict[str, float | None] = {
-    "beta": 0.5, "noise": 0.25, "tolerance": 0.5, "threshold": None,
+    "beta": BETA, "noise": NOISE, "tolerance": TOLERANCE, "threshold": None,
 }
 MAX_STEPS = 150  # an episode that has not completed by then is cut (recorded as not completed)
 
@@ -86,10 +89,10 @@ class SimulatedHuman:
         domain: Any,
         option: str,
         rng: np.random.Generator,
-        beta: float = HUMAN_DEFAULTS["beta"],
-        noise: float = HUMAN_DEFAULTS["noise"],
-        tolerance: float = HUMAN_DEFAULTS["tolerance"],
-        threshold: float | None = HUMAN_DEFAULTS["threshold"],
+        beta: float = BETA,
+        noise: float = NOISE,
+        tolerance: float = TOLERANCE,
+        threshold: float | None = None,
         gamma: float = 5.0,
     ) -> None:
         if option not in domain.preference_options:
