@@ -23,7 +23,7 @@ from app.learning.implication import (
     mixture,
     observation_features,
 )
-from app.learning.learner import LearnerConfig
+from app.learning.learner import LearnerConfig, learns_from
 from app.learning.metrics import f1_score, human_labels
 
 # Appendix "GP Hyperparameter Search": σ_l² × σ_b² grid (25 settings) and KNN k (app. KNN).
@@ -98,15 +98,25 @@ def validation_f1(
     labels, _ = get_implication(config.implication)(
         pooled + held, config, np.random.default_rng([seed, 8])
     )
-    return f1_score(labels[len(pooled):], human_labels(held))
+    return f1_score(_scored(config, held, labels[len(pooled):]), human_labels(held))
 
 
-def _validation_sets(train: list[Trace], validation: list[Trace]):
-    """D (pooled direct evidence) and the validation sets to relabel, as arrays."""
+def _scored(config: LearnerConfig, held: list[Options], labels: list) -> list:
+    """The labels a modality-only variant is scored on: {} for the other modality's sets."""
+    return [dict(lab) if learns_from(config, o) else {}
+            for o, lab in zip(held, labels, strict=True)]
+
+
+def _validation_sets(config: LearnerConfig, train: list[Trace], validation: list[Trace]):
+    """D (pooled direct evidence, every modality) and the validation sets to relabel, as arrays.
+
+    A set of a modality the variant does not learn from is not relabelled (no query rows).
+    """
     pooled = [direct_only(o) for t in train for o in t.history if o.direct is not None]
     held = [o for t in validation for o in t.history]
     Z, y = direct_evidence(pooled + held)
-    rows = [(o, [i for i in range(len(o.keys)) if i != o.chosen]) for o in held]
+    rows = [(o, [i for i in range(len(o.keys)) if i != o.chosen and learns_from(config, o)])
+            for o in held]
     query = [observation_features(o)[idx] for o, idx in rows if o.direct is not None and idx]
     Q = np.vstack(query) if query else np.zeros((0, Z.shape[1] if Z.size else 0))
     p_fixed = np.concatenate([np.full(len(idx), 0.0 if o.direct else 1.0)
@@ -135,10 +145,10 @@ def grid_scores(
     Same model as the learner's implication functions (its GP, KNN, z-scoring and Eq. 4
     mixture); `tests/evaluation` checks it equals `validation_f1` entry by entry.
     """
-    Z, y, held, rows, Q, p_fixed = _validation_sets(train, validation)
+    Z, y, held, rows, Q, p_fixed = _validation_sets(config, train, validation)
     human = human_labels(held)
     if y.size == 0 or y.all() or not y.any() or Q.shape[0] == 0:
-        labels = get_implication("fixed")(held, config, None)[0]
+        labels = _scored(config, held, get_implication("fixed")(held, config, None)[0])
         return tuple(f1_score(labels, human) for _ in grid)
     method = config.implication
     if method == "implied_knn":

@@ -117,15 +117,16 @@ def evaluate(
     # 1. LOPO choices (held-out participant never used for its own fold); one job per
     #    (task, variant, method) so each task's traces are sent to a worker once.
     sel_keys, sel_jobs = [], []
+    #    Variants keep the whole traces: the config's use_explicit / use_implicit restrict what
+    #    is learned from and scored, while P_learned trains on all direct evidence (Eq. 3).
     for task, ts in tasks.items():
         for variant in variants:
-            vts = _variant(ts, variant)
             for method in methods:
-                if method not in lopo.TUNED or len(vts) < 3:
+                if method not in lopo.TUNED or len(ts) < 3:
                     continue
                 sel_keys.append((task, variant, method))
                 sel_jobs.append(delayed(lopo.select_all)(
-                    method, vts, _config(base, variant, method), seed))
+                    method, ts, _config(base, variant, method), seed))
     chosen = {}
     for key, batch in zip(sel_keys, _run(sel_jobs, n_jobs, "LOPO selection", progress),
                           strict=True):
@@ -137,7 +138,7 @@ def evaluate(
     rep_jobs = []
     for task, ts in tasks.items():
         for variant in variants:
-            for t in _variant(ts, variant):
+            for t in ts:
                 for method in methods:
                     over = chosen.get((task, variant, method, t.participant), {})
                     cfg = _config(base, variant, method, **over)

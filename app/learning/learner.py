@@ -16,7 +16,7 @@ from app.learning.implication import get_implication
 
 __all__ = [
     "GP_SCOPES", "GP_VARIANCES", "LearnerConfig", "Belief", "UpdateResult", "initial_belief",
-    "update",
+    "learns_from", "update",
 ]
 
 # v(o) in λ = 1 − 4v (sec. 4, appendix): "latent" = Var[σ(f)] under the latent posterior
@@ -150,7 +150,7 @@ class UpdateResult:
     info: dict
 
 
-def _used(config: LearnerConfig, o: Options) -> bool:
+def learns_from(config: LearnerConfig, o: Options) -> bool:
     """Whether `o`'s modality takes part in learning (appendix explicit-only / implicit-only)."""
     return config.use_explicit if o.modality == "explicit" else config.use_implicit
 
@@ -164,14 +164,17 @@ def update(
 ) -> UpdateResult:
     """Relabel the derived evidence of the whole history, then refine the belief on Eq. 1.
 
-    Sets of a disabled modality are neither labelled nor learned from (their labels are {}).
+    Sets of a disabled modality are not learned from and report no labels ({}), but their direct
+    evidence still trains P_learned: D of Eq. 3 is all direct evidence. (With implicit evidence
+    alone D is all accepted and IMPLIED would equal the fixed rule, yet the appendix's
+    implicit-only IMPLIED differs from it in both tasks.)
     """
-    used = [i for i, o in enumerate(history) if _used(config, o)]
+    every, info = get_implication(config.implication)(history, config, rng, llm=llm)
+    labels = [dict(lab) if learns_from(config, o) else {}
+              for o, lab in zip(history, every, strict=True)]
+    used = [i for i, o in enumerate(history) if learns_from(config, o)]
     subset = [history[i] for i in used]
-    sub_labels, info = get_implication(config.implication)(subset, config, rng, llm=llm)
-    labels: list[dict[str, bool]] = [{} for _ in history]
-    for i, lab in zip(used, sub_labels, strict=True):
-        labels[i] = dict(lab)
+    sub_labels = [labels[i] for i in used]
     dim = belief.samples.shape[1]
     arrays = pie.pack(subset, sub_labels, config.beta_exp, config.beta_imp, config.gamma, dim)
     if config.warm_start:

@@ -18,6 +18,7 @@ from app.learning import (
     seed_rng,
     update,
 )
+from app.learning.implication import get_implication
 from app.learning.metrics import l2_error
 from app.learning.policy import combined_reward
 from tests.learning.helpers import random_history
@@ -154,3 +155,22 @@ def test_update_on_an_empty_history_keeps_the_belief(implication: str) -> None:
     result = update(LearnerConfig(implication=implication), [], belief, seed_rng(4, 2))
     np.testing.assert_allclose(result.belief.samples, belief.samples, rtol=0, atol=1e-15)
     assert result.labels == [] and result.info["iterations"] == [0] * 10
+
+
+def test_a_disabled_modality_still_trains_the_classifier() -> None:
+    """Implicit-only IMPLIED learns P_learned from the robot's direct evidence too (Eq. 3's D).
+
+    The human's implicit evidence is all accepted, so a classifier on it alone would be
+    undefined and IMPLIED would equal the fixed rule; with D holding both modalities it differs.
+    """
+    history = random_history(np.random.default_rng(3), steps=8)
+    implicit_only = LearnerConfig(implication="implied", use_explicit=False)
+    full = get_implication("implied")(history, implicit_only, seed_rng(1, 2))[0]
+    result = update(implicit_only, history, initial_belief(4, seed_rng(1, 0)), seed_rng(1, 2))
+    for o, labels, every in zip(history, result.labels, full, strict=True):
+        assert labels == (every if o.modality == "implicit" else {})
+    human_sets = [o for o in history if o.modality == "implicit"]
+    assert human_sets and all(o.direct for o in human_sets)  # the premise above
+    assert any(lab != {k: False for k in lab} for o, lab in zip(history, result.labels,
+                                                                 strict=True)
+               if o.modality == "implicit")
