@@ -113,11 +113,14 @@ def table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _schema(result: dict[str, Any]) -> dict[str, Any]:
-    """Only the keys the issue's JSON schema names."""
+def _schema(result: dict[str, Any], cohort: Any) -> dict[str, Any]:
+    """The issue's JSON schema, plus what produced it (seed, episodes, human model, learner)."""
     keep = ("f1", "l2", "conflict", "f1_curve")
     methods = {m: {k: v[k] for k in keep} for m, v in result["methods"].items()}
-    return {**{k: result[k] for k in ("domain", "participants", "eval_step")}, "methods": methods}
+    provenance = {"seed": cohort.seed, "episodes": len(cohort.participants[0].episodes),
+                  "human_model": cohort.human_model, "learner": cohort.config}
+    return {**{k: result[k] for k in ("domain", "participants", "eval_step")}, "methods": methods,
+            **provenance}
 
 
 def llm_client(methods: Sequence[str]) -> Any:
@@ -172,7 +175,8 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"implied simulate: error: {exc}", file=sys.stderr)
         return 2
-    result = _schema(replay(cohort, args.methods, seed=args.seed, n_jobs=args.n_jobs, llm=llm))
+    result = _schema(replay(cohort, args.methods, seed=args.seed, n_jobs=args.n_jobs, llm=llm),
+                     cohort)
     print(_inconsistency(domain, cohort))
     print(table(result))
     if args.out:

@@ -20,7 +20,9 @@ def test_writes_the_schema_and_reruns_byte_identically(tmp_path: Path, capsys) -
     assert main([*ARGS, "--out", str(second)]) == 0
     assert first.read_bytes() == second.read_bytes()
     data = json.loads(first.read_text())
-    assert set(data) == {"domain", "participants", "eval_step", "methods"}
+    assert set(data) == {"domain", "participants", "eval_step", "methods",
+                         "seed", "episodes", "human_model", "learner"}  # + what produced it
+    assert data["human_model"]["beta"] == 0.5 and data["learner"]["implication"] == "human"
     assert data["domain"] == "block_sorting" and data["participants"] == 2
     assert list(data["methods"]) == ["human", "fixed"]
     for stats in data["methods"].values():
