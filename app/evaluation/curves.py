@@ -87,7 +87,7 @@ def replay(
     histories = [trace.upto(t) for t in range(last + 1)]
     updates = replay_updates(config, histories, belief, trace.seed, ctx)
     for t, (history, result) in enumerate(zip(histories, updates, strict=True)):
-        if result is not None:  # None: a step without feedback in this variant, belief unchanged
+        if result is not None:  # None: nothing recorded up to t, belief unchanged
             belief, labels = result.belief, result.labels
             fallbacks += result.info.get("fallbacks", [])
             f1[t] = metrics.f1_score(labels, metrics.human_labels(history))

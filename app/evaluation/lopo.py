@@ -145,6 +145,9 @@ def grid_scores(
     Same model as the learner's implication functions (its GP, KNN, z-scoring and Eq. 4
     mixture); `tests/evaluation` checks it equals `validation_f1` entry by entry.
     """
+    if config.gp_scope != "pooled":
+        # one classifier per collaborator (GP or KNN): no batched form, score entry by entry
+        return tuple(validation_f1(replace(config, **g), train, validation, seed) for g in grid)
     Z, y, held, rows, Q, p_fixed = _validation_sets(config, train, validation)
     human = human_labels(held)
     if y.size == 0 or y.all() or not y.any() or Q.shape[0] == 0:
@@ -171,7 +174,10 @@ def grid_scores(
             cfg = replace(config, **g)
             gp = LinearGPClassifier(cfg.signal_variance, cfg.bias_variance, cfg.mc_samples,
                                     random_state=np.random.default_rng([seed, 8])).fit(Z, y)
-            moments.append(gp.probability_moments(Q))
+            mu, v = gp.probability_moments(Q)
+            if cfg.gp_variance == "bernoulli":  # as the learner's `gp_variance` option
+                v = mu * (1.0 - mu)
+            moments.append((mu, v))
     scores = []
     for mu, v in moments:
         p = mu if method == "no_prior" else mixture(p_fixed, mu, v)

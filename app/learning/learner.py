@@ -172,6 +172,9 @@ def update(
     every, info = get_implication(config.implication)(history, config, rng, llm=llm)
     labels = [dict(lab) if learns_from(config, o) else {}
               for o, lab in zip(history, every, strict=True)]
+    if "fallbacks" in info:  # LLM answers left to the fixed rule: only for labels kept
+        kept = {"Robot": config.use_explicit, "Human": config.use_implicit}
+        info = {**info, "fallbacks": [f for f in info["fallbacks"] if kept.get(f["agent"], True)]}
     used = [i for i, o in enumerate(history) if learns_from(config, o)]
     subset = [history[i] for i in used]
     sub_labels = [labels[i] for i in used]

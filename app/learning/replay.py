@@ -66,9 +66,9 @@ def replay_updates(
 ) -> Iterator[UpdateResult | None]:
     """PIE re-run step by step, as the server runs it: one update per history prefix.
 
-    Step s updates with `seed_rng(seed, 2, s)`; an empty prefix (a step without feedback in a
-    modality-only variant) leaves the belief as it was and yields None. An LLM context sees the
-    belief *before* the step's update (LLM-B, LLM-HB).
+    Step s updates with `seed_rng(seed, 2, s)`; an empty prefix (nothing recorded yet) leaves
+    the belief as it was and yields None. An LLM context sees the belief *before* the step's
+    update (LLM-B, LLM-HB).
     """
     for s, history in enumerate(histories):
         if not history:

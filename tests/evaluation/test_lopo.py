@@ -63,15 +63,21 @@ def test_selection_prefers_the_best_validation_score():
     assert sel.scores[lopo.GP_GRID.index(sel.chosen)] == best
 
 
+@pytest.mark.parametrize("option", [{}, {"gp_variance": "bernoulli"},
+                                    {"gp_scope": "collaborator"}])
 @pytest.mark.parametrize("variant", ["both", "explicit", "implicit"])
 @pytest.mark.parametrize("method", ["implied", "no_prior", "implied_knn"])
-def test_batched_grid_scores_equal_the_learners_implication_functions(method, variant):
+def test_batched_grid_scores_equal_the_learners_implication_functions(method, variant, option):
     traces = cohort(5)
     train, val = traces[:3], traces[3:]
     use = {"both": (True, True), "explicit": (True, False), "implicit": (False, True)}[variant]
-    base = LearnerConfig(implication=method, use_explicit=use[0], use_implicit=use[1])
+    base = LearnerConfig(implication=method, use_explicit=use[0], use_implicit=use[1], **option)
     grid = lopo.TUNED[method][::3]
     fast = lopo.grid_scores(base, grid, train, val, seed=0)
     slow = [lopo.validation_f1(replace(base, **g), train, val, seed=0) for g in grid]
     assert np.allclose(fast, slow, equal_nan=True)
-    assert len(set(np.round(fast, 9))) > 1 or method == "implied_knn" or variant != "both"
+    assert len(set(np.round(fast, 9))) > 1 or method == "implied_knn" or option or (
+        variant == "implicit")
+    if variant == "implicit" and not option:  # all direct evidence trains it, not D_human alone
+        fixed = lopo.validation_f1(replace(base, implication="fixed"), train, val, seed=0)
+        assert not np.allclose(fast, fixed)

@@ -64,3 +64,20 @@ def test_report_files_are_written_and_not_empty(result, tmp_path):
     for p in paths["plots"].iterdir():
         assert p.stat().st_size > 1000
     assert paths["plots"].joinpath("f1_block_sorting_both.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_implicit_only_implied_is_relabelled_from_all_direct_evidence():
+    """Implicit-only IMPLIED is not the fixed rule: the robot's evidence trains its classifier.
+
+    (Were the traces filtered to the human's sets, every direct label would be "accepted",
+    P_learned undefined and IMPLIED identical to Fixed-Rule.)
+    """
+    traces = cohort(4, episodes=("1",), max_steps=6)
+    run = evaluate(traces, methods=("fixed", "implied"), base=FAST, variants=("implicit",),
+                   taus=(0.5,), progress=False)
+    implied = run.curves_for("block_sorting", "implicit", "implied")
+    fixed = run.curves_for("block_sorting", "implicit", "fixed")
+    assert all(c.labels for c in implied)
+    for c in implied + fixed:  # scored on the human's sets only
+        assert all(lab == {} for lab in c.labels[0::2])  # robot sets come first at each step
+    assert any(a.labels != b.labels for a, b in zip(implied, fixed, strict=True))

@@ -174,3 +174,17 @@ def test_a_disabled_modality_still_trains_the_classifier() -> None:
     assert any(lab != {k: False for k in lab} for o, lab in zip(history, result.labels,
                                                                  strict=True)
                if o.modality == "implicit")
+
+
+def test_fallbacks_are_reported_only_for_the_labels_kept() -> None:
+    """An LLM model's fallbacks on a disabled modality's sets are not counted."""
+    from app.learning.implication import fixed_labels, register
+
+    def fake(history, config, rng, llm=None):  # noqa: ANN001, ARG001
+        return fixed_labels(history), {"fallbacks": [{"agent": "Robot"}, {"agent": "Human"}]}
+
+    register("fake_fallbacks", fake)
+    history = random_history(np.random.default_rng(4), steps=3)
+    explicit_only = LearnerConfig(implication="fake_fallbacks", use_implicit=False)
+    result = update(explicit_only, history, initial_belief(4, seed_rng(1, 0)), seed_rng(1, 2))
+    assert result.info["fallbacks"] == [{"agent": "Robot"}]
