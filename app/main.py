@@ -36,8 +36,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
     engine = make_engine(settings.database_url)
     factory = make_sessionmaker(engine)
-    llm = _llm_client(settings)
-    factory.configure(info={"update_wait_seconds": settings.update_wait_seconds, "llm": llm,
+    factory.configure(info={"update_wait_seconds": settings.update_wait_seconds,
                             "options_cache": OptionsCache(),
                             DONE_SIGNAL: threading.Condition()})
 
@@ -48,7 +47,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             app.state.studies = load_studies(db, settings.studies)
         _warm_imports()
         app.state.render_pool = _start_render_pool(settings)
-        worker = UpdateWorker(factory, settings.update_workers, llm_factory=lambda: llm,
+        worker = UpdateWorker(factory, settings.update_workers,
                               processes=settings.update_processes)
         worker.start()
         app.state.update_worker = worker
@@ -173,10 +172,3 @@ async def _close(pool) -> None:
         await result
 
 
-def _llm_client(settings: Settings):
-    if not settings.llm_base_url:
-        return None
-    from app.learning.llm import LLMClient
-
-    return LLMClient(settings.llm_base_url, settings.llm_model, settings.llm_api_key,
-                     settings.llm_timeout)

@@ -699,5 +699,5 @@ def _await_previous_update(db: Session, token: str) -> None:
     except BaseException:
         db.rollback()
         raise
-    updates.wait_or_run(db, sess_id, block, wait, llm=db.info.get("llm"))
+    updates.wait_or_run(db, sess_id, block, wait)
 

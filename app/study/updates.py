@@ -13,7 +13,6 @@ import logging
 import multiprocessing
 import threading
 import time
-from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import Any
 
@@ -43,12 +42,16 @@ def announce(db: Session, update_id: int) -> None:
     db.info.setdefault(_ANNOUNCED, []).append(update_id)
 
 
-def compute(config: Any, options: list, before: Any, seed: int, n: int, llm: Any = None):
-    """The learner update itself (module level, so a process pool can run it)."""
+def compute(config: Any, options: list, before: Any, seed: int, n: int):
+    """The learner update itself (module level, so a process pool can run it).
+
+    Live conditions never use an LLM model (`app.study.config.check_learning` refuses them),
+    so no LLM context travels here.
+    """
     from app.learning.learner import update as pie_update
     from app.learning.policy import seed_rng
 
-    return pie_update(config, options, before, seed_rng(seed, 2, n), llm=llm)
+    return pie_update(config, options, before, seed_rng(seed, 2, n))
 
 
 def _claim(db: Session, update_id: int, from_status: tuple[str, ...]) -> bool:
@@ -66,8 +69,8 @@ def _claim(db: Session, update_id: int, from_status: tuple[str, ...]) -> bool:
     return claimed == 1
 
 
-def run_update(db: Session, update_id: int, llm: Any = None,
-               executor: Executor | None = None, claimed: bool = False) -> bool:
+def run_update(db: Session, update_id: int, executor: Executor | None = None,
+               claimed: bool = False) -> bool:
     """Compute and store one update; True when this call stored it (False: already done).
 
     With `executor` (a process pool) the computation runs there, off this process's GIL.
@@ -85,7 +88,7 @@ def run_update(db: Session, update_id: int, llm: Any = None,
     except BaseException:
         db.rollback()
         raise
-    _run_predecessors(db, upd, step, llm, executor)
+    _run_predecessors(db, upd, step, executor)
     if not claimed and not _claim(db, update_id, from_status=("pending", "running", "failed")):
         return False
     try:
@@ -101,10 +104,10 @@ def run_update(db: Session, update_id: int, llm: Any = None,
         raise
     started = time.perf_counter()
     try:
-        if executor is not None and llm is None:
+        if executor is not None:
             result = executor.submit(compute, config, options, before, seed, step.n).result()
         else:
-            result = compute(config, options, before, seed, step.n, llm)
+            result = compute(config, options, before, seed, step.n)
     except Exception as exc:  # a learner bug must not lose the step: record it, retry later
         log.exception("learner update %s failed", update_id)
         _record_failure(db, update_id, exc)
@@ -113,7 +116,7 @@ def run_update(db: Session, update_id: int, llm: Any = None,
     return _store(db, upd, refs, result, before, seed, duration_ms)
 
 
-def _run_predecessors(db: Session, upd: LearnerUpdate, step: Step, llm: Any,
+def _run_predecessors(db: Session, upd: LearnerUpdate, step: Step,
                       executor: Executor | None = None) -> None:
     """Earlier updates of the same block first, so each starts from its predecessor's belief."""
     try:
@@ -130,7 +133,7 @@ def _run_predecessors(db: Session, upd: LearnerUpdate, step: Step, llm: Any,
         db.rollback()
         raise
     for update_id in earlier:
-        run_update(db, update_id, llm, executor)
+        run_update(db, update_id, executor)
 
 
 def _store(db: Session, upd: LearnerUpdate, refs: list, result: Any, before: Any, seed: int,
@@ -201,8 +204,7 @@ def open_updates(db: Session, session_id: int, block: int) -> list[int]:
         .order_by(LearnerUpdate.id)).all())
 
 
-def wait_or_run(db: Session, session_id: int, block: int, wait_seconds: float,
-                llm: Any = None) -> None:
+def wait_or_run(db: Session, session_id: int, block: int, wait_seconds: float) -> None:
     """Wait (bounded) for the block's open updates, then run whatever is still open here."""
     deadline = time.monotonic() + wait_seconds
     finished = db.info.get(DONE_SIGNAL)
@@ -224,20 +226,18 @@ def wait_or_run(db: Session, session_id: int, block: int, wait_seconds: float,
         else:
             time.sleep(min(remaining, 0.05))
     for update_id in pending:
-        run_update(db, update_id, llm)
+        run_update(db, update_id)
 
 
 class UpdateWorker:
     """A small thread pool that runs pending updates; woken after each commit that adds one."""
 
     def __init__(self, factory: sessionmaker[Session], workers: int = 1,
-                 llm_factory: Callable[[], Any] | None = None, poll_seconds: float = 1.0,
-                 processes: int = 0):
+                 poll_seconds: float = 1.0, processes: int = 0):
         self.factory = factory
         self.workers = max(1, workers)
         self.processes = processes
         self._executor: Executor | None = None
-        self.llm = llm_factory() if llm_factory else None
         self.poll_seconds = poll_seconds
         self._wake = threading.Event()
         self._stop = threading.Event()
@@ -301,6 +301,6 @@ class UpdateWorker:
             db.commit()
             for update_id in candidates:
                 if _claim(db, update_id, from_status=("pending",)):
-                    run_update(db, update_id, self.llm, self._executor, claimed=True)
+                    run_update(db, update_id, self._executor, claimed=True)
                     return True
         return False
