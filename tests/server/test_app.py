@@ -139,6 +139,8 @@ def test_every_learner_parameter_is_a_study_config_value():
 
     learner = {f.name for f in dataclasses.fields(LearnerConfig)} - {"implication"}
     assert learner == set(LearningSpec.model_fields)
+    defaults = {f.name: f.default for f in dataclasses.fields(LearnerConfig)}
+    assert LearningSpec().model_dump() == {k: defaults[k] for k in learner}  # one appendix table
 
 
 @pytest.mark.parametrize(("section", "line", "named"), [
