@@ -8,12 +8,13 @@ is derived evidence (e = derived) whose label an implication model decides.
 from __future__ import annotations
 
 import functools
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from app.domains.recipe import kind_of
 
 __all__ = ["Options", "options_for", "modality_of"]
 
@@ -124,11 +125,6 @@ class Options:
         )
 
 
-def _kind(item: str) -> str:
-    """The interchangeable kind of an instance name: ``cheese3`` -> ``cheese``."""
-    return re.sub(r"\d+$", "", item)
-
-
 def match_key(keys: tuple[str, ...], chosen_key: str) -> int:
     """Index of `chosen_key` in `keys`, accepting an instance key for its collapsed kind key.
 
@@ -139,7 +135,7 @@ def match_key(keys: tuple[str, ...], chosen_key: str) -> int:
         return keys.index(chosen_key)
     parts = chosen_key.split()
     if len(parts) == 3:
-        collapsed = " ".join([parts[0], _kind(parts[1]), parts[2]])
+        collapsed = " ".join([parts[0], kind_of(parts[1]), parts[2]])
         if collapsed in keys:
             return keys.index(collapsed)
     raise ValueError(f"illegal action {chosen_key!r}; legal: {list(keys)}")

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,6 +22,7 @@ from typing import Any
 import httpx
 import numpy as np
 
+from app.domains.recipe import kind_of
 from app.learning.evidence import Options
 from app.learning.implication import fixed_labels, register
 from app.learning.prompts import (
@@ -164,7 +164,7 @@ def _executed(o: Options | None, after: tuple[str, ...]) -> str:
     parts = o.chosen_key.split()
     hand = f"{o.collaborator}_hand: "
     held = [line.removeprefix(hand) for line in after if line.startswith(hand)]
-    if parts[0] == "PICK" and len(parts) == 3 and held and re.sub(r"\d+$", "", held[0]) == parts[1]:
+    if parts[0] == "PICK" and len(parts) == 3 and held and kind_of(held[0]) == parts[1]:
         return " ".join([parts[0], held[0], parts[2]])
     return o.chosen_key
 
