@@ -14,7 +14,7 @@ import numpy as np
 from app.evaluation.traces import Trace
 from app.learning import metrics
 from app.learning.learner import LearnerConfig, initial_belief
-from app.learning.policy import seed_rng
+from app.learning.policy import PURPOSE_INITIAL_BELIEF, seed_rng
 from app.learning.replay import replay_updates
 
 
@@ -77,7 +77,8 @@ def replay(
     """Re-run PIE on `trace` with `config.implication`, recording F1 and L2 after each step."""
     last = trace.n_steps - 1 if max_step is None else min(max_step, trace.n_steps - 1)
     dim = int(trace.w_true.shape[0])
-    belief = initial_belief(dim, seed_rng(trace.seed, 0), k=config.weight_samples)
+    belief = initial_belief(dim, seed_rng(trace.seed, PURPOSE_INITIAL_BELIEF),
+                            k=config.weight_samples)
     f1 = np.full(last + 1, np.nan)
     l2 = np.full(last + 1, np.nan)
     estimates = np.zeros((last + 1, dim))

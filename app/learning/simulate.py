@@ -35,6 +35,7 @@ from app.learning.learner import Belief, LearnerConfig, initial_belief, update
 from app.learning.policy import (
     PURPOSE_INITIAL_BELIEF,
     PURPOSE_ROBOT_ACTION,
+    PURPOSE_SIMULATED_HUMAN,
     PURPOSE_UPDATE,
     combined_reward,
     robot_policy,
@@ -241,13 +242,6 @@ def participant_history(domain: Any, participant: Participant) -> list[Options]:
     return [o for e in participant.episodes for o in episode_history(domain, e)]
 
 
-def _advance(domain: Any, state: Any, robot: str, human: str) -> tuple[Any, bool]:
-    """Next state and whether the robot's action was blocked by a collision."""
-    if hasattr(domain, "step_outcome"):
-        return domain.step_outcome(state, robot, human)
-    return domain.step(state, robot, human), False
-
-
 def run_episode(
     domain: Any,
     initial_state: Any,
@@ -278,7 +272,7 @@ def run_episode(
         robot = actions[sample_action(probs, seed_rng(seed, PURPOSE_ROBOT_ACTION, t))].key
         human_key = human.choose(state)
         feedback, robot_labels, human_labels = human.respond(state, robot, human_key)
-        after, blocked = _advance(domain, state, robot, human_key)
+        after, blocked = domain.step_outcome(state, robot, human_key)
         step = Step(t, domain.state_to_dict(state), robot, human_key, feedback, robot_labels,
                     human_labels, bool(blocked))
         hist += _step_options(domain, state, step)
@@ -294,7 +288,7 @@ def _participant(
     human_model: Mapping[str, float | None], max_steps: int,
 ) -> Participant:
     """One participant: initial states drawn without replacement, belief kept across episodes."""
-    rng = np.random.default_rng([seed, index, 3])  # purpose 3 = simulated human
+    rng = np.random.default_rng([seed, index, PURPOSE_SIMULATED_HUMAN])
     ids = list(domain.initial_state_ids)
     if episodes > len(ids):
         raise ValueError(f"{episodes} episodes but only {len(ids)} initial states")

@@ -55,9 +55,9 @@ def snapshot_row(belief: Any, session_id: int, block: int, phase: str, seed: int
 def store_initial(db: Session, session_id: int, block: int, dim: int, seed: int, k: int) -> None:
     """The block's starting belief: `k` N(0, I) draws on the unit sphere from the block seed."""
     from app.learning.learner import initial_belief
-    from app.learning.policy import seed_rng
+    from app.learning.policy import PURPOSE_INITIAL_BELIEF, seed_rng
 
-    belief = initial_belief(dim, seed_rng(seed, 0), k=k)
+    belief = initial_belief(dim, seed_rng(seed, PURPOSE_INITIAL_BELIEF), k=k)
     db.add(snapshot_row(belief, session_id, block, "initial", seed))
 
 
@@ -104,11 +104,11 @@ def feasible_arrays(dom: Any, state: Any, agent: str) -> tuple[list[str], np.nda
 
 def robot_choice(dom: Any, state: Any, lcfg: Any, belief: Any, seed: int, n: int) -> dict:
     """Sample the robot's action from π_R ∝ exp(β_R (R_goal + γ ŵ·φ_R)) (spec-notes)."""
-    from app.learning.policy import robot_policy, sample_action, seed_rng
+    from app.learning.policy import PURPOSE_ROBOT_ACTION, robot_policy, sample_action, seed_rng
 
     keys, r_goal, phi = feasible_arrays(dom, state, "robot")
     probs = robot_policy(lcfg, r_goal, phi, np.asarray(belief.estimate))
-    index = sample_action(probs, seed_rng(seed, 1, n))
+    index = sample_action(probs, seed_rng(seed, PURPOSE_ROBOT_ACTION, n))
     return {"key": keys[index], "keys": keys, "probs": [float(p) for p in probs]}
 
 

@@ -481,7 +481,7 @@ def _submit_action(db, sess, cfg, payload):
     n = _block_step(db, ep)
     robot = beliefs.robot_choice(dom, state, beliefs.learner_config(cfg, sess, block), belief,
                                  ep.seed, n)
-    new_state, blocked = _step_outcome(dom, state, robot["key"], key)
+    new_state, blocked = dom.step_outcome(state, robot["key"], key)
     sess.pending = {
         "episode_id": ep.id, "t": ep.steps_done, "n": n,
         "human_action": key, "human_feasible": human_keys,
@@ -677,12 +677,6 @@ def _block_step(db, ep: Episode) -> int:
         Episode.session_id == ep.session_id, Episode.block_index == ep.block_index,
         Episode.episode_index < ep.episode_index))
     return int(done) + ep.steps_done
-
-
-def _step_outcome(dom, state, robot_key: str, human_key: str):
-    if hasattr(dom, "step_outcome"):
-        return dom.step_outcome(state, robot_key, human_key)
-    return dom.step(state, robot_key, human_key), False
 
 
 # --- waiting for the learner ------------------------------------------------------------------

@@ -49,9 +49,9 @@ def compute(config: Any, options: list, before: Any, seed: int, n: int):
     so no LLM context travels here.
     """
     from app.learning.learner import update as pie_update
-    from app.learning.policy import seed_rng
+    from app.learning.policy import PURPOSE_UPDATE, seed_rng
 
-    return pie_update(config, options, before, seed_rng(seed, 2, n))
+    return pie_update(config, options, before, seed_rng(seed, PURPOSE_UPDATE, n))
 
 
 def _claim(db: Session, update_id: int, from_status: tuple[str, ...]) -> bool:
