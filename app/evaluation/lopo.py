@@ -16,10 +16,11 @@ import numpy as np
 
 from app.evaluation.traces import Trace
 from app.learning.evidence import Options
-from app.learning.gp import LinearGPClassifier, zscore_fit
+from app.learning.gp import zscore_fit
 from app.learning.implication import (
     direct_evidence,
     get_implication,
+    gp_moments,
     mixture,
     observation_features,
 )
@@ -169,15 +170,8 @@ def grid_scores(
             mu = y[order[:, :k]].mean(axis=1)
             moments.append((mu, mu * (1.0 - mu)))
     else:
-        moments = []
-        for g in grid:
-            cfg = replace(config, **g)
-            gp = LinearGPClassifier(cfg.signal_variance, cfg.bias_variance, cfg.mc_samples,
-                                    random_state=np.random.default_rng([seed, 8])).fit(Z, y)
-            mu, v = gp.probability_moments(Q)
-            if cfg.gp_variance == "bernoulli":  # as the learner's `gp_variance` option
-                v = mu * (1.0 - mu)
-            moments.append((mu, v))
+        moments = [gp_moments(Z, y, replace(config, **g), np.random.default_rng([seed, 8]))(Q)
+                   for g in grid]  # the learner's own P_learned (GP, gp_variance rule)
     scores = []
     for mu, v in moments:
         p = mu if method == "no_prior" else mixture(p_fixed, mu, v)

@@ -26,6 +26,7 @@ __all__ = [
     "fixed_labels",
     "direct_evidence",
     "mixture",
+    "gp_moments",
 ]
 
 Labels = list[dict[str, bool]]
@@ -172,7 +173,7 @@ def _learned_on(history, config, rng, moments_for, model: str, use_prior: bool):
     return labels, {**info, "fitted": True}
 
 
-def _gp_moments(Z, y, config, rng) -> Moments:  # noqa: ANN001
+def gp_moments(Z, y, config, rng) -> Moments:  # noqa: ANN001
     """μ, v of σ(f) from the linear GP fitted on D (v per `config.gp_variance`)."""
     gp = LinearGPClassifier(
         config.signal_variance, config.bias_variance, config.mc_samples, random_state=rng
@@ -206,12 +207,12 @@ def _knn_moments(Z, y, config, rng) -> Moments:  # noqa: ANN001, ARG001
 
 def implied(history, config, rng, llm=None):  # noqa: ANN001, ARG001 - shared signature
     """`implied`: Eq. 4, GP P_learned mixed with the fixed prior, whole history relabelled."""
-    return _learned(history, config, rng, _gp_moments, "implied", use_prior=True)
+    return _learned(history, config, rng, gp_moments, "implied", use_prior=True)
 
 
 def no_prior(history, config, rng, llm=None):  # noqa: ANN001, ARG001 - shared signature
     """`no_prior`: the GP alone (λ = 1), the paper's ablation."""
-    return _learned(history, config, rng, _gp_moments, "no_prior", use_prior=False)
+    return _learned(history, config, rng, gp_moments, "no_prior", use_prior=False)
 
 
 def implied_knn(history, config, rng, llm=None):  # noqa: ANN001, ARG001 - shared signature
