@@ -16,7 +16,7 @@ import numpy as np
 
 from app.domains.recipe import kind_of
 
-__all__ = ["Options", "options_for", "modality_of"]
+__all__ = ["Options", "action_arrays", "options_for", "modality_of"]
 
 _MODALITY = {"robot": "explicit", "human": "implicit"}
 
@@ -141,6 +141,14 @@ def match_key(keys: tuple[str, ...], chosen_key: str) -> int:
     raise ValueError(f"illegal action {chosen_key!r}; legal: {list(keys)}")
 
 
+def action_arrays(domain: Any, state: Any, agent: str) -> tuple[list, np.ndarray, np.ndarray]:
+    """Feasible actions of `agent` in `state`, their goal rewards (n,) and features (n, d)."""
+    actions = domain.feasible_actions(state, agent)
+    r_goal = np.array([domain.goal_reward(state, agent, a) for a in actions], dtype=float)
+    phi = np.array([np.asarray(domain.features(state, agent, a), float) for a in actions])
+    return actions, r_goal, phi.reshape(len(actions), -1)
+
+
 def options_for(
     domain: Any,
     state: Any,
@@ -152,10 +160,8 @@ def options_for(
 ) -> Options:
     """The `Options` of `agent` in `state`: features and goal rewards of every feasible action."""
     modality = modality_of(agent)
-    actions = domain.feasible_actions(state, agent)
+    actions, r_goal, phi = action_arrays(domain, state, agent)
     keys = tuple(a.key for a in actions)
-    r_goal = np.array([domain.goal_reward(state, agent, a) for a in actions], dtype=float)
-    phi = np.array([np.asarray(domain.features(state, agent, a), float) for a in actions])
     if modality == "implicit" and direct is None:
         direct = True  # the human chose it: implicit direct evidence is always accepted
     return Options(
@@ -164,7 +170,7 @@ def options_for(
         modality=modality,
         keys=keys,
         r_goal=r_goal,
-        phi=phi.reshape(len(keys), -1),
+        phi=phi,
         chosen=match_key(keys, chosen_key),
         direct=direct,
         human_labels=None if human_labels is None else dict(human_labels),

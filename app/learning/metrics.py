@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from app.learning.evidence import Options
+from app.learning.evidence import Options, action_arrays
 from app.learning.implication import fixed_labels
 from app.learning.policy import combined_reward
 
@@ -150,22 +150,14 @@ def conflict_proportion(
         for _ in range(max_steps):
             if domain.is_complete(state):
                 break
-            robot, r_goal, phi = _option_arrays(domain, state, "robot")
+            robot, r_goal, phi = action_arrays(domain, state, "robot")
             choice = int(np.argmax(combined_reward(r_goal, phi, estimate, gamma)))
             conflicts += not _is_argmax(combined_reward(r_goal, phi, w_true, gamma), choice)
             total += 1
-            human, h_goal, h_phi = _option_arrays(domain, state, "human")
+            human, h_goal, h_phi = action_arrays(domain, state, "human")
             h_choice = int(np.argmax(combined_reward(h_goal, h_phi, w_true, gamma)))
             state = domain.step(state, robot[choice], human[h_choice])
     return conflicts / total if total else math.nan
-
-
-def _option_arrays(domain: Any, state: Any, agent: str) -> tuple[list, np.ndarray, np.ndarray]:
-    """Feasible actions of `agent` with their goal rewards and features."""
-    actions = domain.feasible_actions(state, agent)
-    r_goal = np.array([domain.goal_reward(state, agent, a) for a in actions], dtype=float)
-    phi = np.array([np.asarray(domain.features(state, agent, a), float) for a in actions])
-    return actions, r_goal, phi.reshape(len(actions), -1)
 
 
 def earliest_completion_step(step_counts: Sequence[int]) -> int:

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from app.learning.evidence import Options, match_key, options_for
+from app.learning.evidence import Options, action_arrays, match_key, options_for
 from app.learning.learner import Belief, LearnerConfig, initial_belief, update
 from app.learning.policy import (
     PURPOSE_INITIAL_BELIEF,
@@ -66,14 +66,6 @@ HUMAN_DEFAULTS: dict[str, float | None] = {
     "beta": BETA, "noise": NOISE, "tolerance": TOLERANCE, "threshold": None,
 }
 MAX_STEPS = 150  # an episode that has not completed by then is cut (recorded as not completed)
-
-
-def _arrays(domain: Any, state: Any, agent: str) -> tuple[list, np.ndarray, np.ndarray]:
-    """Feasible actions of `agent` with goal rewards (n,) and features (n, d)."""
-    actions = domain.feasible_actions(state, agent)
-    r_goal = np.array([domain.goal_reward(state, agent, a) for a in actions], dtype=float)
-    phi = np.array([np.asarray(domain.features(state, agent, a), float) for a in actions])
-    return actions, r_goal, phi.reshape(len(actions), -1)
 
 
 class SimulatedHuman:
@@ -118,7 +110,7 @@ class SimulatedHuman:
 
     def rewards(self, state: Any, agent: str) -> tuple[list[str], np.ndarray]:
         """Feasible keys of `agent` and their combined reward under the true w."""
-        actions, r_goal, phi = _arrays(self.domain, state, agent)
+        actions, r_goal, phi = action_arrays(self.domain, state, agent)
         return [a.key for a in actions], combined_reward(r_goal, phi, self.w, self.gamma)
 
     def choose(self, state: Any) -> str:
@@ -267,7 +259,7 @@ def run_episode(
     for t in range(max_steps):
         if domain.is_complete(state):
             break
-        actions, r_goal, phi = _arrays(domain, state, "robot")
+        actions, r_goal, phi = action_arrays(domain, state, "robot")
         probs = robot_policy(config, r_goal, phi, belief.estimate)
         robot = actions[sample_action(probs, seed_rng(seed, PURPOSE_ROBOT_ACTION, t))].key
         human_key = human.choose(state)

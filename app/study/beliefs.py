@@ -94,19 +94,13 @@ def current(db: Session, session_id: int, block: int):
     return to_belief(latest_snapshot(db, session_id, block))
 
 
-def feasible_arrays(dom: Any, state: Any, agent: str) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """(keys, R_goal (n,), φ (n, d)) of an agent's feasible actions."""
-    actions = dom.feasible_actions(state, agent)
-    r_goal = np.array([dom.goal_reward(state, agent, a) for a in actions], dtype=float)
-    phi = np.stack([np.asarray(dom.features(state, agent, a), dtype=float) for a in actions])
-    return [a.key for a in actions], r_goal, phi
-
-
 def robot_choice(dom: Any, state: Any, lcfg: Any, belief: Any, seed: int, n: int) -> dict:
     """Sample the robot's action from π_R ∝ exp(β_R (R_goal + γ ŵ·φ_R)) (spec-notes)."""
+    from app.learning.evidence import action_arrays
     from app.learning.policy import PURPOSE_ROBOT_ACTION, robot_policy, sample_action, seed_rng
 
-    keys, r_goal, phi = feasible_arrays(dom, state, "robot")
+    actions, r_goal, phi = action_arrays(dom, state, "robot")
+    keys = [a.key for a in actions]
     probs = robot_policy(lcfg, r_goal, phi, np.asarray(belief.estimate))
     index = sample_action(probs, seed_rng(seed, PURPOSE_ROBOT_ACTION, n))
     return {"key": keys[index], "keys": keys, "probs": [float(p) for p in probs]}
