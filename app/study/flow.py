@@ -8,6 +8,7 @@ Everything one submission writes is committed in one transaction, with the sessi
 
 from __future__ import annotations
 
+import functools
 import secrets
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -129,6 +130,12 @@ def current_page(db: Session, token: str) -> Page:
 
 def submit(db: Session, token: str, position: int, kind: str, payload: dict) -> Page:
     """Apply one submission in one transaction and return the next page."""
+    apply(db, token, position, kind, payload)
+    return current_page(db, token)  # built after the commit: the write lock is held briefly
+
+
+def apply(db: Session, token: str, position: int, kind: str, payload: dict) -> None:
+    """Apply one submission in one transaction (a caller that redirects needs no next page)."""
     if not isinstance(payload, dict):
         raise FlowError(422, "payload must be an object")
     if kind == "action":
@@ -149,7 +156,6 @@ def submit(db: Session, token: str, position: int, kind: str, payload: dict) -> 
     except BaseException:
         db.rollback()
         raise
-    return current_page(db, token)  # built after the commit: the write lock is held briefly
 
 
 # --- configs and lookups ----------------------------------------------------------------------
@@ -214,21 +220,38 @@ def _domain(name: str):
 # --- page contexts ----------------------------------------------------------------------------
 
 
+@dataclass(eq=False)
+class _View:
+    """What one page view reads: the plan and the current episode are each loaded at most once."""
+
+    db: Session
+    sess: StudySession
+    cfg: StudyConfig
+
+    @functools.cached_property
+    def plan(self) -> list[dict[str, Any]]:
+        return _plan(self.db, self.sess)
+
+    @functools.cached_property
+    def episode(self) -> Episode:
+        return _episode(self.db, self.sess)
+
+
 def _page(db: Session, sess: StudySession) -> Page:
-    cfg = _cfg(db, sess)
-    context = {"study_title": cfg.title, "progress": _progress(db, sess)}
-    context.update(_CONTEXTS[sess.page_kind](db, sess, cfg))
+    view = _View(db, sess, _cfg(db, sess))
+    context = {"study_title": view.cfg.title, "progress": _progress(view)}
+    context.update(_CONTEXTS[sess.page_kind](view))
     return Page(sess.page_kind, sess.position, context)
 
 
-def _progress(db: Session, sess: StudySession) -> dict[str, int]:
-    plan = _plan(db, sess)
+def _progress(view: _View) -> dict[str, int]:
+    plan, sess = view.plan, view.sess
     tasks = [b for b in plan if not b["practice"]]
     block = plan[min(sess.block_index, len(plan) - 1)]
     task_no = sum(1 for b in plan[: block["index"] + 1] if not b["practice"])
     step = 0
     if sess.page_kind in ("action", "feedback"):
-        step = _episode(db, sess).steps_done
+        step = view.episode.steps_done
     return {"task": task_no, "tasks": len(tasks), "episode": sess.episode_index + 1,
             "episodes": len(block["initial_states"]), "step": step}
 
@@ -237,25 +260,25 @@ def _fields(specs: list[FieldSpec]) -> list[dict[str, Any]]:
     return [s.model_dump() for s in specs]
 
 
-def _ctx_consent(db, sess, cfg):
-    return {"consent_text": cfg.consent_text, "consent_version": cfg.consent_version}
+def _ctx_consent(view: _View) -> dict[str, Any]:
+    return {"consent_text": view.cfg.consent_text, "consent_version": view.cfg.consent_version}
 
 
-def _ctx_demographics(db, sess, cfg):
-    return {"fields": _fields(cfg.demographics)}
+def _ctx_demographics(view: _View) -> dict[str, Any]:
+    return {"fields": _fields(view.cfg.demographics)}
 
 
-def _ctx_instructions(db, sess, cfg):
-    return {"title": cfg.instructions_title, "text": cfg.instructions_text}
+def _ctx_instructions(view: _View) -> dict[str, Any]:
+    return {"title": view.cfg.instructions_title, "text": view.cfg.instructions_text}
 
 
-def _ctx_practice_intro(db, sess, cfg):
-    return {"title": cfg.practice.title, "text": cfg.practice.text}
+def _ctx_practice_intro(view: _View) -> dict[str, Any]:
+    return {"title": view.cfg.practice.title, "text": view.cfg.practice.text}
 
 
-def _ctx_condition_intro(db, sess, cfg):
-    block = _plan(db, sess)[sess.block_index]
-    spec = cfg.condition(block["condition"])
+def _ctx_condition_intro(view: _View) -> dict[str, Any]:
+    block = view.plan[view.sess.block_index]
+    spec = view.cfg.condition(block["condition"])
     n = block["condition_number"]
     title = spec.intro_title or f"Part {n}: robot learning method {n}"
     text = spec.intro_text or (
@@ -265,32 +288,32 @@ def _ctx_condition_intro(db, sess, cfg):
     return {"title": title.format(n=n), "text": text.format(n=n)}
 
 
-def _ctx_preference(db, sess, cfg):
-    block = _plan(db, sess)[sess.block_index]
+def _ctx_preference(view: _View) -> dict[str, Any]:
+    block = view.plan[view.sess.block_index]
     dom = _domain(block["domain"])
-    task = next(t for t in cfg.tasks if t.domain == block["domain"])
+    task = next(t for t in view.cfg.tasks if t.domain == block["domain"])
     options = [{"key": k, "description": dom.preference_descriptions[k]}
                for k in dom.preference_options]
     return {"domain": block["domain"], "domain_title": task.title, "options": options}
 
 
-def _ctx_action(db, sess, cfg):
-    ep = _episode(db, sess)
+def _ctx_action(view: _View) -> dict[str, Any]:
+    ep = view.episode
     dom = _domain(ep.domain)
     state = dom.state_from_dict(ep.current_state)
     return {
         "domain": ep.domain, "state_text": dom.describe(state), "state": ep.current_state,
-        "image_url": image_url(sess.token, ep.id, ep.steps_done),
+        "image_url": image_url(view.sess.token, ep.id, ep.steps_done),
         "human_actions": [action_entry(a.key) for a in dom.feasible_actions(state, "human")],
     }
 
 
-def _ctx_feedback(db, sess, cfg):
-    p = sess.pending
+def _ctx_feedback(view: _View) -> dict[str, Any]:
+    p, cfg = view.sess.pending, view.cfg
     return {
-        "domain": _episode(db, sess).domain, "state_after": p["state_after"],
-        "before_image_url": image_url(sess.token, p["episode_id"], p["t"]),
-        "after_image_url": image_url(sess.token, p["episode_id"], p["t"] + 1),
+        "domain": view.episode.domain, "state_after": p["state_after"],
+        "before_image_url": image_url(view.sess.token, p["episode_id"], p["t"]),
+        "after_image_url": image_url(view.sess.token, p["episode_id"], p["t"] + 1),
         "human_action": action_entry(p["human_action"]),
         "robot_action": action_entry(p["robot_action"]),
         "robot_blocked": p["robot_blocked"],
@@ -303,15 +326,15 @@ def _ctx_feedback(db, sess, cfg):
 
 
 def _ctx_survey(name: str):
-    def build(db, sess, cfg):
-        return {"fields": _fields(getattr(cfg, name))}
+    def build(view: _View) -> dict[str, Any]:
+        return {"fields": _fields(getattr(view.cfg, name))}
 
     return build
 
 
-def _ctx_complete(db, sess, cfg):
-    return {"completion_code": sess.completion_code,
-            "redirect_url": completion.redirect_url(cfg, sess.completion_code)}
+def _ctx_complete(view: _View) -> dict[str, Any]:
+    code = view.sess.completion_code
+    return {"completion_code": code, "redirect_url": completion.redirect_url(view.cfg, code)}
 
 
 _CONTEXTS = {

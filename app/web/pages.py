@@ -194,7 +194,7 @@ async def answer(request: Request, token: str, db: SessionDep) -> Response:
             request, token, page, error=str(exc), detail=detail, submitted=fields, status=422
         )
     try:
-        await _in_thread(flow.submit, db, token, position, kind, payload)
+        await _in_thread(flow.apply, db, token, position, kind, payload)  # then redirect
     except flow.StaleSubmission:
         return _redirect_to_session(request, token)
     except flow.FlowError as exc:

@@ -97,6 +97,9 @@ class FakeFlow:
         self.index = min(self.index + 1, len(self.pages) - 1)
         return self.pages[self.index]
 
+    def apply(self, db: Any, token: str, position: int, kind: str, payload: dict) -> None:
+        self.submit(db, token, position, kind, payload)
+
 
 def one_page_each(study_b: bool = False) -> list[Page]:
     """Every page kind once, positions 0..n-1, in flow order."""
