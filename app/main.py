@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import logging
 import threading
 from collections.abc import AsyncIterator
@@ -56,7 +55,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             worker.stop()
             if app.state.render_pool is not None:
-                await _close(app.state.render_pool)
+                app.state.render_pool.close()
             engine.dispose()
 
     app = FastAPI(title="implied-study", version="0.1.0", lifespan=lifespan,
@@ -96,10 +95,8 @@ async def _healthz(request: Request) -> JSONResponse:
 
 
 def _render_status() -> str:
-    try:
-        from app.render.probe import render_status
-    except ImportError:
-        return "error: app.render.probe missing"
+    from app.render.probe import render_status
+
     return render_status()
 
 
@@ -128,15 +125,12 @@ def _describe(error: dict) -> str:
 
 
 def _include_pages(app: FastAPI) -> None:
-    """The participant pages, the admin area and /static, when those parts exist."""
-    for module_name in ("app.web.pages", "app.admin.routes"):
-        try:
-            module = importlib.import_module(module_name)
-        except ImportError as exc:
-            if exc.name != module_name:
-                raise
-        else:
-            app.include_router(module.router)
+    """The participant pages, the admin area and /static."""
+    from app.admin import routes as admin_routes
+    from app.web import pages
+
+    app.include_router(pages.router)
+    app.include_router(admin_routes.router)
     static = REPO_ROOT / "static"
     if static.is_dir():
         from fastapi.staticfiles import StaticFiles
@@ -156,19 +150,12 @@ def _start_render_pool(settings: Settings):
     """A started render pool of the configured size, or None (images render in threads)."""
     if settings.render_pool_size <= 0:
         return None
-    try:
-        from app.render.pool import RenderPool
-    except ImportError:
-        log.warning("app.render.pool missing: rendering in request threads")
-        return None
+    from app.render.pool import RenderPool
+
     pool = RenderPool(settings.render_pool_size)
     pool.start()
     return pool
 
 
-async def _close(pool) -> None:
-    result = pool.close()
-    if hasattr(result, "__await__"):
-        await result
 
 
