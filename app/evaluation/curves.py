@@ -85,13 +85,14 @@ def replay(
     labels: list[dict[str, bool]] = []
     ctx = _llm_context(trace, config, llm)
     fallbacks: list[dict] = []
-    histories = [trace.upto(t) for t in range(last + 1)]
+    histories = [trace.upto(t) for t in range(last + 1)]  # prefixes of trace.history
+    reference = metrics.human_labels(trace.history)
     updates = replay_updates(config, histories, belief, trace.seed, ctx)
     for t, (history, result) in enumerate(zip(histories, updates, strict=True)):
         if result is not None:  # None: nothing recorded up to t, belief unchanged
             belief, labels = result.belief, result.labels
             fallbacks += result.info.get("fallbacks", [])
-            f1[t] = metrics.f1_score(labels, metrics.human_labels(history))
+            f1[t] = metrics.f1_score(labels, reference[:len(history)])
         estimates[t] = belief.estimate
         l2[t] = metrics.l2_error(belief.estimate, trace.w_true)
     conflict = float("nan")
