@@ -72,7 +72,7 @@ def traces_from_tables(
     the (step_id, agent) of every Options.
     """
     from app.domains import get_domain
-    from app.learning.evidence import options_for
+    from app.learning.evidence import options_for, step_evidence
 
     sessions = {s["session_id"]: s for s in tables["sessions"]}
     feedback = {f["step_id"]: f["accepted"] for f in tables["explicit_feedback"]}
@@ -100,9 +100,8 @@ def traces_from_tables(
         history, steps, step_ids = [], [], []
         for _ep, step in rows:
             state = dom.state_from_dict(step["state_before"])
-            for agent, chosen, direct in (
-                ("robot", step["robot_action"], feedback.get(step["step_id"])),
-                ("human", step["human_action"], True),
+            for agent, chosen, direct in step_evidence(
+                step["robot_action"], feedback.get(step["step_id"]), step["human_action"]
             ):
                 history.append(options_for(dom, state, agent, step["t"], chosen, direct,
                                            labels.get((step["step_id"], agent))))

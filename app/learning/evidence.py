@@ -16,7 +16,7 @@ import numpy as np
 
 from app.domains.recipe import kind_of
 
-__all__ = ["Options", "action_arrays", "options_for", "modality_of"]
+__all__ = ["Options", "action_arrays", "modality_of", "options_for", "step_evidence"]
 
 _MODALITY = {"robot": "explicit", "human": "implicit"}
 
@@ -139,6 +139,17 @@ def match_key(keys: tuple[str, ...], chosen_key: str) -> int:
         if collapsed in keys:
             return keys.index(collapsed)
     raise ValueError(f"illegal action {chosen_key!r}; legal: {list(keys)}")
+
+
+def step_evidence(
+    robot_action: str, feedback: bool | None, human_action: str
+) -> tuple[tuple[str, str, bool | None], tuple[str, str, bool | None]]:
+    """The two feedback sets of one joint step as (agent, chosen key, direct label), Eq. 2.
+
+    The robot's action carries the button press (explicit; None = no press); the human's own
+    action is accepted implicit evidence.
+    """
+    return ("robot", robot_action, feedback), ("human", human_action, True)
 
 
 def action_arrays(domain: Any, state: Any, agent: str) -> tuple[list, np.ndarray, np.ndarray]:

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from app.learning.evidence import Options, action_arrays, match_key, options_for
+from app.learning.evidence import Options, action_arrays, match_key, options_for, step_evidence
 from app.learning.learner import Belief, LearnerConfig, initial_belief, update
 from app.learning.policy import (
     PURPOSE_INITIAL_BELIEF,
@@ -215,10 +215,9 @@ def episode_seed(seed: int, participant: int, episode: int) -> int:
 
 def _step_options(domain: Any, state: Any, step: Step) -> list[Options]:
     """The robot (explicit) and human (implicit) feedback sets of one recorded step."""
-    return [
-        options_for(domain, state, "robot", step.t, step.robot, step.feedback, step.robot_labels),
-        options_for(domain, state, "human", step.t, step.human, True, step.human_labels),
-    ]
+    labels = {"robot": step.robot_labels, "human": step.human_labels}
+    return [options_for(domain, state, agent, step.t, chosen, direct, labels[agent])
+            for agent, chosen, direct in step_evidence(step.robot, step.feedback, step.human)]
 
 
 def episode_history(domain: Any, episode: Episode) -> list[Options]:

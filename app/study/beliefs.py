@@ -128,7 +128,7 @@ def block_steps(db: Session, session_id: int, block: int, upto_n: int | None = N
 def history(db: Session, session_id: int, block: int, upto_n: int | None = None):
     """The block's feedback history (list[Options]) and, per Options, (step id, agent)."""
     from app.domains import get_domain
-    from app.learning.evidence import options_for
+    from app.learning.evidence import options_for, step_evidence
 
     rows = block_steps(db, session_id, block, upto_n)
     step_ids = [s.id for _, s in rows]
@@ -143,8 +143,8 @@ def history(db: Session, session_id: int, block: int, upto_n: int | None = None)
     options, refs = [], []
     for ep, step in rows:
         dom, state = get_domain(ep.domain), None
-        for agent, chosen, direct in (("robot", step.robot_action, feedback.get(step.id)),
-                                      ("human", step.human_action, True)):
+        for agent, chosen, direct in step_evidence(step.robot_action, feedback.get(step.id),
+                                                   step.human_action):
             given = labels.get((step.id, agent))
             key = (step.id, agent, direct, tuple(sorted(given.items())) if given else None)
             found = cache.get(key) if cache is not None else None
