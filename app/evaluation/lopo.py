@@ -24,7 +24,7 @@ from app.learning.implication import (
     mixture,
     observation_features,
 )
-from app.learning.learner import LearnerConfig, learns_from
+from app.learning.learner import LearnerConfig, kept_labels, learns_from
 from app.learning.metrics import f1_score, human_labels
 
 # Appendix "GP Hyperparameter Search": σ_l² × σ_b² grid (25 settings) and KNN k (app. KNN).
@@ -99,13 +99,7 @@ def validation_f1(
     labels, _ = get_implication(config.implication)(
         pooled + held, config, np.random.default_rng([seed, 8])
     )
-    return f1_score(_scored(config, held, labels[len(pooled):]), human_labels(held))
-
-
-def _scored(config: LearnerConfig, held: list[Options], labels: list) -> list:
-    """The labels a modality-only variant is scored on: {} for the other modality's sets."""
-    return [dict(lab) if learns_from(config, o) else {}
-            for o, lab in zip(held, labels, strict=True)]
+    return f1_score(kept_labels(config, held, labels[len(pooled):]), human_labels(held))
 
 
 def _validation_sets(config: LearnerConfig, train: list[Trace], validation: list[Trace]):
@@ -152,7 +146,7 @@ def grid_scores(
     Z, y, held, rows, Q, p_fixed = _validation_sets(config, train, validation)
     human = human_labels(held)
     if y.size == 0 or y.all() or not y.any() or Q.shape[0] == 0:
-        labels = _scored(config, held, get_implication("fixed")(held, config, None)[0])
+        labels = kept_labels(config, held, get_implication("fixed")(held, config, None)[0])
         return tuple(f1_score(labels, human) for _ in grid)
     method = config.implication
     if method == "implied_knn":

@@ -16,7 +16,7 @@ from app.learning.implication import get_implication
 
 __all__ = [
     "GP_SCOPES", "GP_VARIANCES", "LearnerConfig", "Belief", "UpdateResult", "initial_belief",
-    "learns_from", "update",
+    "kept_labels", "learns_from", "update",
 ]
 
 # v(o) in λ = 1 − 4v (sec. 4, appendix): "latent" = Var[σ(f)] under the latent posterior
@@ -155,6 +155,12 @@ def learns_from(config: LearnerConfig, o: Options) -> bool:
     return config.use_explicit if o.modality == "explicit" else config.use_implicit
 
 
+def kept_labels(config: LearnerConfig, history: Sequence[Options], labels: Sequence) -> list:
+    """The labels a modality-only setting reports and learns from: {} for the other modality."""
+    return [dict(lab) if learns_from(config, o) else {}
+            for o, lab in zip(history, labels, strict=True)]
+
+
 def update(
     config: LearnerConfig,
     history: Sequence[Options],
@@ -170,8 +176,7 @@ def update(
     implicit-only IMPLIED differs from it in both tasks.)
     """
     every, info = get_implication(config.implication)(history, config, rng, llm=llm)
-    labels = [dict(lab) if learns_from(config, o) else {}
-              for o, lab in zip(history, every, strict=True)]
+    labels = kept_labels(config, history, every)
     if "fallbacks" in info:  # LLM answers left to the fixed rule: only for labels kept
         kept = {"Robot": config.use_explicit, "Human": config.use_implicit}
         info = {**info, "fallbacks": [f for f in info["fallbacks"] if kept.get(f["agent"], True)]}
