@@ -7,19 +7,9 @@ import sys
 from pathlib import Path
 
 from app.commands.simulate import llm_client as _llm
+from app.commands.simulate import method_list
 
 HELP = "offline evaluation of implication models on recorded sessions (LOPO, tables, plots)"
-METHODS = ("fixed", "implied", "no_prior", "implied_knn", "human",
-           "llm", "llm_h", "llm_b", "llm_hb")
-
-
-def _methods(text: str) -> tuple[str, ...]:
-    names = tuple(m.strip() for m in text.split(",") if m.strip())
-    unknown = [m for m in names if m not in METHODS]
-    if not names or unknown or len(set(names)) != len(names):
-        raise argparse.ArgumentTypeError(
-            f"bad method list {text!r}; valid (each once): {', '.join(METHODS)}")
-    return names
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,7 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--study", help="study id in the database")
     source.add_argument("--export", type=Path, help="an export directory (implied export)")
-    parser.add_argument("--methods", type=_methods,
+    parser.add_argument("--methods", type=method_list,
                         default=("fixed", "implied", "no_prior", "implied_knn", "human"))
     parser.add_argument("--out", type=Path, default=Path("report"))
     parser.add_argument("--variants", default="both,explicit,implicit",

@@ -52,7 +52,7 @@ def _threshold(text: str) -> float | str:
         raise argparse.ArgumentTypeError(f"expected a number or 'none', got {text!r}") from None
 
 
-def _methods(text: str) -> list[str]:
+def method_list(text: str) -> list[str]:
     """argparse type: comma-separated implication names, each known, none repeated."""
     names = [m.strip() for m in text.split(",") if m.strip()]
     unknown = [m for m in names if m not in NAMES]
@@ -71,7 +71,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--participants", type=_positive, default=18)
     parser.add_argument("--episodes", type=_positive, default=3, help="episodes per participant")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--methods", type=_methods, default=_methods(DEFAULT_METHODS),
+    parser.add_argument("--methods", type=method_list, default=method_list(DEFAULT_METHODS),
                         help=f"comma-separated, from: {', '.join(NAMES)}")
     parser.add_argument("--out", type=Path, help="write the JSON results here")
     parser.add_argument("--condition", choices=("human", "fixed"), default="human",
