@@ -43,11 +43,11 @@ def _state_at(db: Session, sess: Any, ep: Episode, t: int):
         return pending["state_after"], _highlight(ep.current_state, pending)
     if t > ep.steps_done:
         return None
-    if t == ep.steps_done and t == 0:
-        return ep.current_state, ()
+    if t == 0:  # no step before it to read
+        return (ep.current_state if ep.steps_done == 0 else ep.initial_state), ()
     step = db.scalars(select(Step).where(Step.episode_id == ep.id, Step.t == t - 1)).first()
     if step is None:
-        return (ep.initial_state, ()) if t == 0 else None
+        return None
     after = {"robot_action": step.robot_action, "human_action": step.human_action,
              "robot_blocked": step.robot_blocked, "state_after": step.state_after}
     return step.state_after, _highlight(step.state_before, after)
