@@ -226,7 +226,6 @@ def render_page(
         "post_url": _url(request, f"/s/{token}"),
         "error": error,
         "missing": missing_texts(page.context, missing),
-        "missing_keys": set(missing),
         "missing_names": set(missing),
         "submitted": dict(submitted or {}),
     }
