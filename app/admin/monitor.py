@@ -48,17 +48,24 @@ def latest_version(db: Session, study_id: str) -> m.StudyVersion | None:
 
 def studies(db: Session) -> list[dict[str, Any]]:
     """Every study with its latest config and session counts by status."""
-    out = []
-    for study in db.scalars(select(m.Study).order_by(m.Study.id)):
-        version = latest_version(db, study.id)
-        rows = session_rows(db, study.id)
-        counts: dict[str, int] = defaultdict(int)
-        for r in rows:
-            counts[r.status] += 1
-        out.append({"study": study, "version": version, "counts": dict(counts),
-                    "versions": db.scalar(select(func.count()).select_from(m.StudyVersion)
-                                          .where(m.StudyVersion.study_id == study.id))})
-    return out
+    now = utcnow()
+    counts: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    for study_id, stored, last in db.execute(  # one pass over every study's sessions
+            select(m.StudyVersion.study_id, m.StudySession.status, m.StudySession.last_activity)
+            .join(m.StudyVersion, m.StudyVersion.id == m.StudySession.study_version_id)):
+        counts[study_id][_status(stored, (now - as_utc(last)).total_seconds())] += 1
+    versions = dict(db.execute(select(m.StudyVersion.study_id, func.count())
+                               .group_by(m.StudyVersion.study_id)).all())
+    return [{"study": study, "version": latest_version(db, study.id),
+             "counts": dict(counts[study.id]), "versions": versions.get(study.id, 0)}
+            for study in db.scalars(select(m.Study).order_by(m.Study.id))]
+
+
+def _status(stored: str, idle_seconds: float) -> str:
+    """active | completed | abandoned: an active session idle past the reservation is abandoned."""
+    if stored == "active" and idle_seconds > ABANDONED_AFTER.total_seconds():
+        return "abandoned"
+    return stored
 
 
 def session_rows(db: Session, study_id: str, now: datetime | None = None) -> list[SessionRow]:
@@ -81,9 +88,7 @@ def session_rows(db: Session, study_id: str, now: datetime | None = None) -> lis
     rows = []
     for s, p, a, x in db.execute(query):
         idle = (now - as_utc(s.last_activity)).total_seconds()
-        status = s.status
-        if status == "active" and idle > ABANDONED_AFTER.total_seconds():
-            status = "abandoned"
+        status = _status(s.status, idle)
         rows.append(SessionRow(
             id=s.id, participant=p.id, label=p.label, cell=a.cell if a else "–",
             conditions=", ".join(a.conditions) if a else "–",
