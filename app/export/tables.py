@@ -30,10 +30,6 @@ class Col:
     kind: str | None = None  # type when not taken from `source` (int, float, bool, str, json)
 
 
-def _iso(value: datetime | None) -> str | None:
-    return None if value is None else value.isoformat()
-
-
 def _plain(value: Any) -> Any:
     """A column value as exported: datetimes as ISO 8601, everything else as stored."""
     return value.isoformat() if isinstance(value, datetime) else value
@@ -98,9 +94,9 @@ def sessions_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
             "cell": a.cell if a else None, "conditions": a.conditions if a else None,
             "task_order": a.task_order if a else None,
             "consent_version": c.version if c else None,
-            "consented_at": _iso(c.consented_at) if c else None,
-            "started_at": _iso(s.started_at), "last_activity": _iso(s.last_activity),
-            "completed_at": _iso(s.completed_at), "excluded": x is not None,
+            "consented_at": _plain(c.consented_at) if c else None,
+            "started_at": _plain(s.started_at), "last_activity": _plain(s.last_activity),
+            "completed_at": _plain(s.completed_at), "excluded": x is not None,
             "exclusion_reason": x.reason if x else None, "exclusion_note": x.note if x else None,
         }
 
@@ -324,8 +320,8 @@ def timings_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
         yield {"step_id": s.id, "session_id": s.session_id,
                "client_time_action": s.client_time_action,
                "client_time_feedback": s.client_time_feedback,
-               "server_time_action": _iso(s.server_time_action),
-               "server_time_feedback": _iso(s.server_time_feedback), "feedback_seconds": gap}
+               "server_time_action": _plain(s.server_time_action),
+               "server_time_feedback": _plain(s.server_time_feedback), "feedback_seconds": gap}
 
 
 EVENTS = [
