@@ -22,7 +22,8 @@ from app.learning.implication import (
     get_implication,
     gp_moments,
     mixture,
-    observation_features,
+    split_labels,
+    unchosen_queries,
 )
 from app.learning.learner import LearnerConfig, kept_labels, learns_from
 from app.learning.metrics import f1_score, human_labels
@@ -103,32 +104,14 @@ def validation_f1(
 
 
 def _validation_sets(config: LearnerConfig, train: list[Trace], validation: list[Trace]):
-    """D (pooled direct evidence, every modality) and the validation sets to relabel, as arrays.
+    """D (pooled direct evidence, every modality) and the validation sets' queries.
 
     A set of a modality the variant does not learn from is not relabelled (no query rows).
     """
     pooled = [direct_only(o) for t in train for o in t.history if o.direct is not None]
     held = [o for t in validation for o in t.history]
     Z, y = direct_evidence(pooled + held)
-    rows = [(o, [i for i in range(len(o.keys)) if i != o.chosen and learns_from(config, o)])
-            for o in held]
-    query = [observation_features(o)[idx] for o, idx in rows if o.direct is not None and idx]
-    Q = np.vstack(query) if query else np.zeros((0, Z.shape[1] if Z.size else 0))
-    p_fixed = np.concatenate([np.full(len(idx), 0.0 if o.direct else 1.0)
-                              for o, idx in rows if o.direct is not None and idx] or [[]])
-    return Z, y, held, rows, Q, p_fixed
-
-
-def _labels_from(rows, p: np.ndarray, tau: float) -> list[dict[str, bool]]:
-    """Per validation set, label dicts from the flat probabilities (same order as `Q`)."""
-    out, j = [], 0
-    for o, idx in rows:
-        if o.direct is None or not idx:
-            out.append({})
-            continue
-        out.append({o.keys[i]: bool(p[j + n] > tau) for n, i in enumerate(idx)})
-        j += len(idx)
-    return out
+    return Z, y, held, unchosen_queries(held, keep=lambda o: learns_from(config, o))
 
 
 def grid_scores(
@@ -143,7 +126,8 @@ def grid_scores(
     if config.gp_scope != "pooled":
         # one classifier per collaborator (GP or KNN): no batched form, score entry by entry
         return tuple(validation_f1(replace(config, **g), train, validation, seed) for g in grid)
-    Z, y, held, rows, Q, p_fixed = _validation_sets(config, train, validation)
+    Z, y, held, queries = _validation_sets(config, train, validation)
+    Q = queries.Z
     human = human_labels(held)
     if y.size == 0 or y.all() or not y.any() or Q.shape[0] == 0:
         labels = kept_labels(config, held, get_implication("fixed")(held, config, None)[0])
@@ -168,8 +152,8 @@ def grid_scores(
                    for g in grid]  # the learner's own P_learned (GP, gp_variance rule)
     scores = []
     for mu, v in moments:
-        p = mu if method == "no_prior" else mixture(p_fixed, mu, v)
-        scores.append(f1_score(_labels_from(rows, p, config.tau), human))
+        p = mu if method == "no_prior" else mixture(queries.p_fixed, mu, v)
+        scores.append(f1_score(split_labels(queries, p > config.tau), human))
     return tuple(scores)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -27,6 +28,9 @@ __all__ = [
     "direct_evidence",
     "mixture",
     "gp_moments",
+    "Queries",
+    "unchosen_queries",
+    "split_labels",
 ]
 
 Labels = list[dict[str, bool]]
@@ -111,6 +115,41 @@ def mixture(p_fixed: np.ndarray, mu: np.ndarray, v: np.ndarray) -> np.ndarray:
 Moments = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
+@dataclass(frozen=True)
+class Queries:
+    """Every unchosen observation of a history, flattened for one batched prediction."""
+
+    rows: list[tuple[Options, list[int]]]  # per set: the indices of its unchosen actions
+    Z: np.ndarray  # (m, d + 1) z of every query row, set by set
+    p_fixed: np.ndarray  # (m,) P_Fixed = I(y' ≠ +) for a ≠ a' (sec. 4)
+
+
+def unchosen_queries(
+    history: Sequence[Options], keep: Callable[[Options], bool] = lambda o: True
+) -> Queries:
+    """The observations to label: unchosen actions of each set with direct evidence (and `keep`)."""
+    rows = [(o, [i for i in range(len(o.keys)) if i != o.chosen]
+             if o.direct is not None and keep(o) else []) for o in history]
+    sizes = [len(others) for _, others in rows]
+    width = observation_features(history[0]).shape[1] if history else 0
+    Z = np.vstack([observation_features(o)[others] for o, others in rows if others]
+                  or [np.zeros((0, width))])
+    p_fixed = np.repeat([0.0 if o.direct else 1.0 for o, _ in rows], sizes)
+    return Queries(rows, Z, p_fixed)
+
+
+def split_labels(queries: Queries, accepted: np.ndarray) -> Labels:
+    """Per set, {unchosen key: accepted?} from the flat decisions (in `queries.Z`'s order)."""
+    flat = np.asarray(accepted, dtype=bool).tolist()
+    labels: Labels = []
+    start = 0
+    for o, others in queries.rows:
+        labels.append({o.keys[i]: a for i, a in zip(others, flat[start:start + len(others)],
+                                                     strict=True)})
+        start += len(others)
+    return labels
+
+
 def _relabel(
     history: Sequence[Options], moments: Moments, tau: float, use_prior: bool
 ) -> Labels:
@@ -118,24 +157,12 @@ def _relabel(
 
     All unchosen observations are scored in one call of `moments`, then split per set.
     """
-    rows = [(o, [i for i in range(len(o.keys)) if i != o.chosen]) for o in history]
-    rows = [(o, others if o.direct is not None else []) for o, others in rows]
-    sizes = [len(others) for _, others in rows]
-    if sum(sizes) == 0:
+    queries = unchosen_queries(history)
+    if queries.Z.shape[0] == 0:
         return [{} for _ in history]
-    Z = np.vstack([observation_features(o)[others] for o, others in rows if others])
-    # P_Fixed = I(y' ≠ +) for a ≠ a' (sec. 4)
-    p_fixed = np.repeat([0.0 if o.direct else 1.0 for o, _ in rows], sizes)
-    mu, v = moments(Z)
-    p = mixture(p_fixed, mu, v) if use_prior else mu
-    accepted = (p > tau).tolist()
-    labels: Labels = []
-    start = 0
-    for (o, others), n in zip(rows, sizes, strict=True):
-        chunk = accepted[start : start + n]
-        labels.append({o.keys[i]: a for i, a in zip(others, chunk, strict=True)})
-        start += n
-    return labels
+    mu, v = moments(queries.Z)
+    p = mixture(queries.p_fixed, mu, v) if use_prior else mu
+    return split_labels(queries, p > tau)
 
 
 def _learned(history, config, rng, moments_for, model: str, use_prior: bool):  # noqa: ANN001
