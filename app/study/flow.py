@@ -174,7 +174,13 @@ def study_config(version: StudyVersion) -> StudyConfig:
 
 
 def _cfg(db: Session, sess: StudySession) -> StudyConfig:
-    return study_config(db.get(StudyVersion, sess.study_version_id))
+    """The session's config; the stored version row (source, JSON) is read only on a cache miss."""
+    key = db.execute(select(StudyVersion.study_id, StudyVersion.content_hash)
+                     .where(StudyVersion.id == sess.study_version_id)).one()
+    config = _CONFIGS.get(tuple(key))
+    if config is None:
+        config = study_config(db.get(StudyVersion, sess.study_version_id))
+    return config
 
 
 def _session(db: Session, token: str, lock: bool = False) -> StudySession:
