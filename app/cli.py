@@ -15,8 +15,12 @@ COMMANDS = {
     "migrate": "app.commands.migrate",
     "simulate": "app.commands.simulate",
     "create-admin": "app.commands.create_admin",
+    "users": "app.commands.users",
+    "bots": "app.commands.bots",
     "export": "app.commands.export",
     "evaluate": "app.commands.evaluate",
+    "render-clip": "app.commands.render_clip",
+    "power": "app.commands.power",
 }
 
 

@@ -29,8 +29,8 @@ class Settings(BaseSettings):
     default_study: str | None = None
     secret_key: str | None = None
     render_pool_size: int = 2
-    render_width: int = 640
-    render_height: int = 480
+    render_width: int = 1280  # the whole frame; the pages show its table rows (1280x701)
+    render_height: int = 960
     max_body_bytes: int = 64 * 1024
     update_workers: int = 4  # threads claiming pending updates (they mostly wait on I/O)
     update_processes: int = 2  # spawned processes computing them (0 = in the worker thread)

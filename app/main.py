@@ -14,7 +14,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy import text
 
 from app.config import REPO_ROOT, Settings
-from app.db.engine import make_engine, make_sessionmaker
+from app.db.engine import READ_ONLY, make_engine, make_sessionmaker
 from app.study.beliefs import OptionsCache
 from app.study.flow import FlowError
 from app.study.loading import load_studies
@@ -78,20 +78,39 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
 
 async def _healthz(request: Request) -> JSONResponse:
-    """``{"status", "db", "render"}``: 200 when all are ok, 503 otherwise."""
+    """``{"status", "db", "render", "gl"}``: 200 when db and render are ok, 503 otherwise;
+    ``gl`` names the GL backend and GL_RENDERER the render workers use (a GPU or llvmpipe)."""
     from starlette.concurrency import run_in_threadpool
 
     def db_status() -> str:
         try:
-            with request.app.state.engine.connect() as conn:
-                conn.execute(text("SELECT 1"))
+            with request.app.state.engine.connect() as conn:  # a reader: never the write lock
+                conn.execution_options(**{READ_ONLY: True}).execute(text("SELECT 1"))
             return "ok"
         except Exception as exc:  # the probe reports, never raises
             return f"error: {type(exc).__name__}"
 
     body = {"db": await run_in_threadpool(db_status), "render": _render_status()}
-    body = {"status": "ok" if all(v == "ok" for v in body.values()) else "error", **body}
+    body = {"status": "ok" if all(v == "ok" for v in body.values()) else "error", **body,
+            "gl": _gl_info(request.app)}
     return JSONResponse(body, status_code=200 if body["status"] == "ok" else 503)
+
+
+def _gl_info(app: FastAPI) -> dict[str, object]:
+    """GL backend / renderer / version of the pool's workers, else of this process once it has
+    rendered ({} before: /healthz never makes a GL context); ``gpu`` unless Mesa's software
+    rasterisers (llvmpipe, softpipe, swrast) render."""
+    import sys
+
+    pool = getattr(app.state, "render_pool", None)
+    info: dict[str, object] = dict(getattr(pool, "info", None) or {})
+    if not info and "app.render.renderer" in sys.modules:
+        info = dict(sys.modules["app.render.renderer"].gl_info())
+    if info.get("renderer"):
+        from app.render.probe import is_gpu
+
+        info["gpu"] = is_gpu(str(info["renderer"]))
+    return info
 
 
 def _render_status() -> str:

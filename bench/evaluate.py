@@ -7,6 +7,12 @@ run with joblib over all cores, then with n_jobs=1 in the same process for the r
     .venv/bin/python bench/evaluate.py [--participants 18] [--full] [--skip-serial]
 
 `--full` adds the explicit-only / implicit-only variants (Tables 2-3) and τ ∈ {0.25, 0.75}.
+
+With `--db`, times ``implied evaluate --study study_a`` (full horizon, the CLI's defaults) on
+each Study A database built through the flow by `bench/study_db.py`, in its own process: wall
+time and peak RSS of the process tree (joblib workers included), N per task from the report.
+
+    .venv/bin/python bench/evaluate.py --db var/bench/study_a-18.sqlite var/bench/study_a.sqlite
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ def cohort(participants: int, seed: int) -> list:
         dom = get_domain(task)
         for label, n, implication in (("f", half, "fixed"), ("h", participants - half, "human")):
             sim = simulate_cohort(dom, n, episodes=3, seed=seed + (label == "h"),
-                                  config=LearnerConfig(implication=implication))
+                                  config=LearnerConfig(), condition=implication)
             traces += [replace(t, participant=f"{label}{t.participant}") for t in from_cohort(sim)]
     return traces
 
@@ -57,8 +63,32 @@ def timed(traces: list, n_jobs: int, full: bool, horizon: str) -> tuple[float, o
     return time.perf_counter() - start, result
 
 
+def from_databases(paths: list[Path], n_jobs: int, horizon: str) -> None:
+    """``implied evaluate --study`` on each database: seconds, peak RSS, participants."""
+    import json
+    import tempfile
+
+    from bench.rss import measure
+
+    root = Path(__file__).resolve().parent.parent
+    for db in paths:
+        with tempfile.TemporaryDirectory() as out:
+            wall, peak, code, cpu = measure(
+                [sys.executable, "-m", "app.cli", "evaluate", "--study", "study_a", "--url",
+                 f"sqlite:///{db}", "--out", out, "--n-jobs", str(n_jobs), "--quiet",
+                 "--horizon", horizon], cwd=root)
+            report = json.loads((Path(out) / "report.json").read_text()) if code == 0 else {}
+        cohort = report.get("cohort", {})
+        print(f"implied evaluate --study ({db.name}, horizon {horizon}, n_jobs {n_jobs}): "
+              f"{wall:.1f} s wall, {cpu:.1f} s CPU, peak RSS {peak:.0f} MB, "
+              f"N per task {cohort.get('participants')}, "
+              f"left out {len(cohort.get('left_out', []))}, eval steps "
+              f"{report.get('eval_steps')} (exit {code}; {load()})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--db", type=Path, nargs="+", help="Study A databases (bench/study_db.py)")
     parser.add_argument("--participants", type=int, default=18)
     parser.add_argument("--n-jobs", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--full", action="store_true")
@@ -67,6 +97,10 @@ def main() -> None:
     parser.add_argument("--horizon", choices=("full", "eval"), default="eval",
                         help="eval (default): replay to the evaluation step, where tables are read")
     args = parser.parse_args()
+    if args.db:
+        horizon = args.horizon if "--horizon" in sys.argv else "full"  # the issue: full
+        from_databases(args.db, args.n_jobs, horizon)
+        return
 
     start = time.perf_counter()
     traces = cohort(args.participants, args.seed)

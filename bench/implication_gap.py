@@ -60,8 +60,8 @@ def run_one(domain_name: str, participants: int, seed: int, criterion: str,
     domain = get_domain(domain_name)
     config = replace(LearnerConfig(), criterion=criterion)
     human = {} if human_beta is None else {"beta": human_beta}
-    cohort = simulate_cohort(domain, participants, 3, seed,
-                             config=replace(config, implication="human"), human_model=human)
+    cohort = simulate_cohort(domain, participants, 3, seed, config=config, human_model=human,
+                             condition="human")
     result = replay(cohort, METHODS, config=config, seed=seed, n_jobs=2)["methods"]
     row = {m: (result[m]["l2"]["mean"], result[m]["f1"]["mean"]) for m in METHODS}
     return {"methods": row, "diag": gp_diagnostics(domain, cohort, config)}
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", default="0,1,2,3,4,5,6,7")
     parser.add_argument("--criteria", default="step", help="comma-separated: step,loglik,grad")
     parser.add_argument("--human-beta", type=float, default=None,
-                        help="the simulated human's β (default: simulate.HUMAN_DEFAULTS)")
+                        help="the simulated human's β (default: the domain's preset)")
     parser.add_argument("--domains", default="sandwich,block_sorting")
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]

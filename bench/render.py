@@ -1,8 +1,17 @@
 """Rendering benchmark: ms per 640x480 frame per domain (first, uncached p50/p90 split into GL
-render / overlay / JPEG / PNG encode, cache hit), then frames/s of a 2-process pool vs in-process.
+render / overlay / JPEG / PNG encode, cache hit), the step pages' picture (1280x960 table view)
+against 640x480, then frames/s of a 2-process pool vs in-process.
+
+``--clips``: motion clips (issue 15): frames/s of one process and the H.264 encoder's share of a
+clip, then a live server (uvicorn, render pool) with simulated participants walking Study A over
+the JSON API: how long after the action submission commits the step's clip has arrived (the
+server prefetches it; the participant asks for it right away, as the feedback page does), and
+the p95 of every other request, for each ``--participants`` level (1 is the baseline).
 
 Usage: .venv/bin/python bench/render.py [--frames 20] [--pool 2] [--rounds 3]
-Targets (issue 3): <= 60 ms p50 uncached incl. JPEG encode, <= 1 ms cache hit.
+       .venv/bin/python bench/render.py --clips [--participants 1 30] [--steps 8]
+Targets: <= 60 ms p50 uncached incl. JPEG encode, <= 1 ms cache hit (issue 3); clip ready
+<= 1.0 s p95 with one participant, <= 3 s p95 with 30 and other requests' p95 <= 300 ms (15).
 """
 
 from __future__ import annotations
@@ -89,6 +98,27 @@ def per_domain(domain: str, frames: int) -> None:
           f"{1e6 * statistics.median(hits):5.1f} µs")
 
 
+def page_picture_cost(frames: int, rounds: int) -> None:
+    """ms per uncached JPEG of the pages' picture (1280x960 frame, table view) vs 640x480 full."""
+    from app.web.images import VIEW
+
+    states = [(d, s) for d in DOMAINS for s in distinct_states(d, frames, seed=2)]
+    small, large = [], []
+    for _ in range(rounds):  # interleaved, so other load on the machine hits both alike
+        t = time.perf_counter()
+        for d, s in states:
+            encode_frame(d, s, W, H, (), "jpeg")
+        small.append((time.perf_counter() - t) / len(states))
+        t = time.perf_counter()
+        for d, s in states:
+            encode_frame(d, s, 1280, 960, (), "jpeg", VIEW)
+        large.append((time.perf_counter() - t) / len(states))
+    ratios = [b / a for a, b in zip(small, large, strict=True)]
+    print(f"page picture, {len(states)} states x {rounds} rounds (median): 640x480 full "
+          f"{1000 * statistics.median(small):5.1f} ms, 1280x960 {VIEW} view (1280x701) "
+          f"{1000 * statistics.median(large):5.1f} ms, ratio {statistics.median(ratios):.2f}x")
+
+
 async def pool_throughput(size: int, jobs: list[tuple[str, dict]]) -> float:
     from app.render.pool import RenderPool
 
@@ -104,12 +134,210 @@ async def pool_throughput(size: int, jobs: list[tuple[str, dict]]) -> float:
         pool.close()
 
 
+def clip_steps(count: int, seed: int = 3) -> list[tuple[str, object]]:
+    """`count` (domain, ClipStep) pairs from seeded random play, domains taking turns."""
+    from app.render.clip import ClipStep
+
+    rng = np.random.default_rng(seed)
+    steps = []
+    for k in range(count):
+        domain = DOMAINS[k % len(DOMAINS)]
+        dom = get_domain(domain)
+        state = dom.initial_state(dom.initial_state_ids[k % len(dom.initial_state_ids)])
+        for _ in range(int(rng.integers(0, 6)) + 1):
+            robots, humans = (dom.feasible_actions(state, a) for a in ("robot", "human"))
+            robot, human = robots[rng.integers(len(robots))], humans[rng.integers(len(humans))]
+            after, blocked = dom.step_outcome(state, robot, human)
+            step = ClipStep(dom.state_to_dict(state), dom.state_to_dict(after), robot.key,
+                            human.key, blocked)
+            state = after
+        steps.append((domain, step))
+    return steps
+
+
+def clip_process(count: int) -> None:
+    """Frames/s of clip rendering in one process, and the encoder's share of a clip."""
+    from app.render.clip import clip_format, clip_frames, encode_mp4, encode_webp
+
+    fmt = clip_format()
+    encode = encode_mp4 if fmt == "mp4" else encode_webp
+    steps = clip_steps(count)
+    for domain in DOMAINS:  # compile every scene first
+        render_jpeg(domain, get_domain(domain).initial_state(get_domain(domain)
+                                                             .initial_state_ids[0]), W, H)
+    frames = rendered = 0
+    render_s, encode_s, sizes, totals = 0.0, 0.0, [], []
+    for domain, step in steps:
+        t0 = time.perf_counter()
+        images = clip_frames(domain, step, W, H)
+        t1 = time.perf_counter()
+        data = encode(images, 12)
+        t2 = time.perf_counter()
+        frames += len(images)
+        rendered += len({id(i) for i in images})
+        render_s, encode_s = render_s + t1 - t0, encode_s + t2 - t1
+        sizes.append(len(data))
+        totals.append(t2 - t0)
+    print(f"clips in one process, {W}x{H}, {count} random steps, {fmt}: {frames / count:.1f} "
+          f"frames per clip ({rendered / count:.1f} rendered, the rest repeat a still), "
+          f"{rendered / render_s:.1f} rendered frames/s (GL + overlay + IK), "
+          f"{frames / (render_s + encode_s):.1f} clip frames/s incl. encoding; clip p50 "
+          f"{ms(totals):.0f} ms p95 {ms(totals, 95):.0f} ms; the encoder's share "
+          f"{100 * encode_s / (render_s + encode_s):.0f} % ({1000 * encode_s / count:.0f} ms per "
+          f"clip); {statistics.median(sizes) / 1024:.0f} KiB median")
+
+
+async def clip_participant(client, index: int, steps: int, think: tuple[float, float],
+                           timings: dict[str, list[float]]) -> None:
+    """One participant through `steps` joint steps; times every request and clip readiness."""
+    from tests.bots import Bot
+
+    rng = np.random.default_rng(index)
+    bot = Bot(rng, simulated=True)
+
+    async def timed(name: str, method: str, url: str, **kw):
+        t0 = time.perf_counter()
+        response = await client.request(method, url, **kw)
+        timings[name].append(time.perf_counter() - t0)
+        response.raise_for_status()
+        return response
+
+    async def pause(mean: float) -> None:
+        await asyncio.sleep(mean * (0.5 + rng.random()))
+
+    data = (await timed("POST sessions", "POST", "/api/v1/studies/study_a/sessions",
+                        json={"recruitment": {}, "label": f"bench-{index}"})).json()
+    token, page = data["token"], data["page"]
+    done, committed = 0, 0.0
+    fetches: list[asyncio.Future] = []
+
+    async def fetch_clip(url: str, since: float) -> None:
+        response = await client.get(f"{url}.{CLIP_FORMAT}")
+        if response.status_code == 503:  # overloaded: the page shows the stills
+            timings["clips refused (stills shown)"].append(time.perf_counter() - since)
+            return
+        response.raise_for_status()
+        timings["clip ready after the commit"].append(time.perf_counter() - since)
+
+    while page["kind"] != "complete" and done < steps:
+        ctx = page["context"]
+        for key in ("image_url", "before_image_url", "after_image_url"):
+            if key in ctx:
+                await timed("GET image", "GET", ctx[key])
+        if page["kind"] == "feedback" and ctx.get("clip_url"):  # loads while they read
+            fetches.append(asyncio.ensure_future(fetch_clip(ctx["clip_url"], committed)))
+        await pause(think[1] if page["kind"] == "feedback" else think[0]
+                    if page["kind"] == "action" else 0.3)
+        body = {"position": page["position"], "kind": page["kind"], "payload": bot.answer(page)}
+        done += page["kind"] == "feedback"
+        page = (await timed(f"submit {page['kind']}", "POST", f"/api/v1/sessions/{token}/submit",
+                            json=body)).json()
+        committed = time.perf_counter()  # the response came: the submission has committed
+    await asyncio.gather(*fetches)
+
+
+CLIP_FORMAT = "mp4"
+READY = ("clip ready after the commit", "clips refused (stills shown)")
+
+
+async def clip_level(n: int, steps: int, think: tuple[float, float], pool: int,
+                     motion: bool = True) -> dict:
+    """A live server with a render pool of `pool` and `n` participants at once (`motion` False:
+    Study A with ``motion = false``, the control without clips)."""
+    import tempfile
+    from collections import defaultdict
+    from pathlib import Path
+
+    import httpx
+    from serve import free_port, fresh_database, start_server
+
+    with tempfile.TemporaryDirectory() as tmp:
+        port = free_port()
+        study = None
+        if not motion:
+            source = Path(__file__).resolve().parents[1] / "studies" / "study_a.toml"
+            study = Path(tmp) / "study_a.toml"
+            text = source.read_text()
+            study.write_text(text.replace("feedback_optional = false",
+                                          "feedback_optional = false\nmotion = false"))
+        proc = start_server(Path(tmp), port, pool, 4, fresh_database(Path(tmp), None), study)
+        try:
+            health = httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=10).json()
+            timings: dict[str, list[float]] = defaultdict(list)
+            limits = httpx.Limits(max_connections=n + 10)
+            async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}", timeout=120,
+                                         limits=limits) as client:
+                t0 = time.perf_counter()
+                await asyncio.gather(*(clip_participant(client, i, steps, think, timings)
+                                       for i in range(n)))
+                wall = time.perf_counter() - t0
+        finally:
+            proc.terminate()
+            proc.wait(30)
+    others = [v for k, vs in timings.items() if k not in READY for v in vs]
+    renderer = health.get("gl", {}).get("renderer")
+    print(f"\nN={n} participants x {steps} steps, think {think[0]}/{think[1]} s (action/"
+          f"feedback, +-50 %), render pool {pool}, motion {motion}, GL_RENDERER {renderer}, "
+          f"wall {wall:.0f} s")
+    for name in sorted(timings):
+        values = timings[name]
+        print(f"  {name:30s} n={len(values):4d} p50 {ms(values):7.0f} ms  p95 "
+              f"{ms(values, 95):7.0f} ms  max {1000 * max(values):7.0f} ms")
+    print(f"  {'every other request':30s} n={len(others):4d} p50 {ms(others):7.0f} ms  p95 "
+          f"{ms(others, 95):7.0f} ms")
+    refused = len(timings[READY[1]])
+    print(f"  clips refused under overload: {refused} of {refused + len(timings[READY[0]])}")
+    return {"ready": timings[READY[0]] or [float("nan")], "others": others}
+
+
+def clip_bench(args: argparse.Namespace) -> None:
+    global CLIP_FORMAT
+    import sys
+    from pathlib import Path
+
+    from app.render.clip import clip_format
+
+    CLIP_FORMAT = clip_format()
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench/serve.py
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.bots
+    clip_process(args.clip_count)
+    from app.render.renderer import gl_info
+
+    print(f"GL_RENDERER (this process): {gl_info().get('renderer')}, {os.cpu_count()} CPUs, "
+          f"load average {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    think = (args.think_action, args.think_feedback)
+    results = {n: asyncio.run(clip_level(n, args.steps, think, args.pool))
+               for n in args.participants}
+    if args.control:  # the same load without clips: what the clips cost the request path
+        control = asyncio.run(clip_level(args.participants[-1], args.steps, think, args.pool,
+                                         motion=False))
+        print(f"control, N={args.participants[-1]} with motion = false: other requests p95 "
+              f"{ms(control['others'], 95):.0f} ms")
+    base = results[args.participants[0]]
+    for n, r in results.items():
+        ready, others = ms(r["ready"], 95), ms(r["others"], 95)
+        print(f"N={n}: clip ready p95 {ready:.0f} ms ({ready / ms(base['ready'], 95):.2f}x the "
+              f"N={args.participants[0]} baseline); other requests p95 {others:.0f} ms "
+              f"({others / ms(base['others'], 95):.2f}x)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--pool", type=int, default=2)
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--clips", action="store_true", help="the motion-clip benchmark")
+    parser.add_argument("--clip-count", type=int, default=12)
+    parser.add_argument("--participants", type=int, nargs="+", default=[1, 30])
+    parser.add_argument("--steps", type=int, default=8)
+    parser.add_argument("--think-action", type=float, default=5.0)
+    parser.add_argument("--think-feedback", type=float, default=10.0)
+    parser.add_argument("--control", action="store_true",
+                        help="also run the largest level with motion = false")
     args = parser.parse_args()
+    if args.clips:
+        clip_bench(args)
+        return
     print(f"{W}x{H}, {args.frames} distinct uncached states per domain, MUJOCO_GL="
           f"{os.environ['MUJOCO_GL']}, {os.cpu_count()} CPUs")
     for domain in DOMAINS:
@@ -117,6 +345,7 @@ def main() -> None:
     from app.render.renderer import gl_info
 
     print(f"GL_RENDERER: {gl_info().get('renderer')}")
+    page_picture_cost(max(2, args.frames // 4), args.rounds)
     jobs = [(d, get_domain(d).state_to_dict(s)) for d in DOMAINS
             for s in distinct_states(d, 12, seed=1)]
     inline, pooled = [], []

@@ -7,6 +7,8 @@ the turnaround per endpoint and the learner-update time the server stored; the N
 baseline the N=50 run is compared with (ratio of p95s, same process).
 
     .venv/bin/python bench/serve.py --participants 1 50 --steps 12 --think 1.0
+    .venv/bin/python bench/serve.py --participants 200 --steps 6 --think 10 \
+        --postgres postgresql+psycopg://postgres@127.0.0.1:5432/test
 """
 
 from __future__ import annotations
@@ -40,12 +42,40 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(workdir: Path, port: int, pool: int,
-                 update_workers: int) -> tuple[subprocess.Popen, str]:
-    """Migrate a fresh SQLite DB and start uvicorn on it; returns (process, db url)."""
-    url = f"sqlite:///{workdir / 'bench.sqlite'}"
+def fresh_database(workdir: Path, postgres: str | None) -> str:
+    """A new SQLite file in `workdir`, or a new database on the PostgreSQL server `postgres`."""
+    if not postgres:
+        return f"sqlite:///{workdir / 'bench.sqlite'}"
+    from sqlalchemy import create_engine, text
+    from sqlalchemy.engine import make_url
+
+    name = f"implied_bench_{os.getpid()}_{int(time.time())}"
+    engine = create_engine(postgres, isolation_level="AUTOCOMMIT")
+    with engine.connect() as conn:
+        conn.execute(text(f'CREATE DATABASE "{name}"'))
+    engine.dispose()
+    return make_url(postgres).set(database=name).render_as_string(hide_password=False)
+
+
+def drop_database(url: str, postgres: str | None) -> None:
+    """Drop the PostgreSQL database `fresh_database` made (SQLite files go with the temp dir)."""
+    if not postgres:
+        return
+    from sqlalchemy import create_engine, text
+    from sqlalchemy.engine import make_url
+
+    engine = create_engine(postgres, isolation_level="AUTOCOMMIT")
+    with engine.connect() as conn:
+        conn.execute(text(f'DROP DATABASE IF EXISTS "{make_url(url).database}" WITH (FORCE)'))
+    engine.dispose()
+
+
+def start_server(workdir: Path, port: int, pool: int, update_workers: int,
+                 url: str, study: Path | None = None) -> subprocess.Popen:
+    """Migrate the fresh database `url` and start uvicorn on it (Study A unless `study`)."""
+    study = study or ROOT / "studies" / "study_a.toml"
     env = {**os.environ, "IMPLIED_DATABASE_URL": url, "IMPLIED_VAR_DIR": str(workdir),
-           "IMPLIED_STUDIES": json.dumps([str(ROOT / "studies" / "study_a.toml")]),
+           "IMPLIED_STUDIES": json.dumps([str(study)]),
            "IMPLIED_RENDER_POOL_SIZE": str(pool), "IMPLIED_UPDATE_WORKERS": str(update_workers),
            "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     py = sys.executable
@@ -56,14 +86,20 @@ def start_server(workdir: Path, port: int, pool: int,
          "--port", str(port), "--log-level", "warning", "--no-access-log",
          "--timeout-keep-alive", "120"],
         env=env, cwd=ROOT)
-    deadline = time.monotonic() + 90
+    return wait_healthy(proc, port, seconds=90, poll=0.3)
+
+
+def wait_healthy(proc: subprocess.Popen, port: int, seconds: float, poll: float
+                 ) -> subprocess.Popen:
+    """`proc` once its /healthz answers 200; killed (and an error) after `seconds`."""
+    deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         try:
             if httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=2).status_code == 200:
-                return proc, url
+                return proc
         except httpx.HTTPError:
             pass
-        time.sleep(0.3)
+        time.sleep(poll)
     proc.kill()
     raise RuntimeError("server did not become healthy")
 
@@ -119,11 +155,12 @@ def pct(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else float("nan")
 
 
-async def run(n: int, steps: int, think: float, pool: int,
-              update_workers: int) -> dict[str, list[float]]:
+async def run(n: int, steps: int, think: float, pool: int, update_workers: int,
+              postgres: str | None = None) -> dict[str, list[float]]:
     with tempfile.TemporaryDirectory() as tmp:
         port = free_port()
-        proc, url = start_server(Path(tmp), port, pool, update_workers)
+        url = fresh_database(Path(tmp), postgres)
+        proc = start_server(Path(tmp), port, pool, update_workers, url)
         try:
             timings: dict[str, list[float]] = defaultdict(list)
             limits = httpx.Limits(max_connections=n + 10)
@@ -141,8 +178,10 @@ async def run(n: int, steps: int, think: float, pool: int,
                 proc.wait(20)
             except subprocess.TimeoutExpired:
                 proc.kill()
-    print(f"\nN={n} participants, {steps} steps each, think {think}s, render pool {pool}, "
-          f"update threads {update_workers}, wall {wall:.1f}s")
+            drop_database(url, postgres)
+    print(f"\n{'PostgreSQL' if postgres else 'SQLite'}: N={n} participants, {steps} steps each, "
+          f"think {think}s, render pool {pool}, update threads {update_workers}, "
+          f"wall {wall:.1f}s")
     print(f"{'endpoint':28s} {'count':>6s} {'p50 ms':>8s} {'p95 ms':>8s} {'max ms':>8s}")
     for name in sorted(timings):
         values = timings[name]
@@ -158,8 +197,11 @@ def main() -> None:
     parser.add_argument("--think", type=float, default=1.0)
     parser.add_argument("--pool", type=int, default=2)
     parser.add_argument("--update-workers", type=int, default=4)
+    parser.add_argument("--postgres", metavar="URL",
+                        help="run on a fresh database of this PostgreSQL server (default: SQLite)")
     args = parser.parse_args()
-    results = {n: asyncio.run(run(n, args.steps, args.think, args.pool, args.update_workers))
+    results = {n: asyncio.run(run(n, args.steps, args.think, args.pool, args.update_workers,
+                                  args.postgres))
                for n in args.participants}
     if len(results) > 1:
         base, *rest = args.participants

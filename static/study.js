@@ -2,6 +2,8 @@
 (function () {
   "use strict";
 
+  var FORM = "form#step-form";
+
   /* Stamp the browser time of the answer into a hidden client_time field, if the form has one. */
   function stampTime(form) {
     var field = form.querySelector('input[name="client_time"]');
@@ -16,6 +18,7 @@
       event.stopPropagation();
       return;
     }
+    hideSendError();
     stampTime(form);
     form.dataset.submitting = "1";
     window.setTimeout(function () {
@@ -35,7 +38,118 @@
     if (form) { release(form); }
   });
 
-  /* "Mark the rest as ..." buttons for a list of accept/reject pairs; they fill unanswered rows only. */
+  /* --- a failed submission: say so, keep the answers, offer to send again ------------------ */
+
+  var REASONS = {
+    "htmx:sendError": "The connection to the study server failed.",
+    "htmx:timeout": "The study server did not answer in time.",
+    "htmx:responseError": "The study server could not take it just now."
+  };
+
+  function showSendError(event) {
+    var box = document.getElementById("send-error");
+    var form = document.querySelector(FORM);
+    if (!box || !form) { return; }
+    if (form) { release(form); }
+    var reason = box.querySelector("[data-send-error-reason]");
+    if (reason) { reason.textContent = REASONS[event.type] || REASONS["htmx:sendError"]; }
+    box.hidden = false;
+    box.setAttribute("role", "alert");  /* announced now, not while it was hidden */
+    box.scrollIntoView({block: "center"});
+    var retry = box.querySelector("[data-retry]");
+    if (retry) { retry.focus(); }
+  }
+
+  function hideSendError() {
+    var box = document.getElementById("send-error");
+    if (box) { box.hidden = true; }
+  }
+
+  Object.keys(REASONS).forEach(function (name) {
+    document.addEventListener(name, showSendError);
+  });
+
+  /* A response that is not one of our pages (a proxy's error page, say) is never swapped in:
+     it would blank the page. It counts as a failed send. */
+  document.addEventListener("htmx:beforeSwap", function (event) {
+    var xhr = event.detail.xhr;
+    if (event.detail.shouldSwap && xhr && xhr.responseText.indexOf('id="page"') === -1) {
+      event.detail.shouldSwap = false;
+      showSendError({type: "htmx:responseError"});
+    }
+  });
+
+  document.addEventListener("click", function (event) {
+    var retry = event.target.closest && event.target.closest("[data-retry]");
+    if (!retry) { return; }
+    var form = document.querySelector(FORM);
+    hideSendError();
+    if (form) { release(form); form.requestSubmit(); }
+  });
+
+  /* --- answers kept in this tab until the page is answered (reload, failed send) ------------ */
+
+  function draftKey(form) {
+    var position = form.querySelector("input[name=position]");
+    var kind = form.querySelector("input[name=kind]");
+    if (!position || !kind) { return null; }
+    return "implied-draft:" + window.location.pathname + ":" + position.value + ":" + kind.value;
+  }
+
+  function storage() {
+    try { return window.sessionStorage; } catch (e) { return null; }
+  }
+
+  function saveDraft(form) {
+    var key = draftKey(form), store = storage();
+    if (!key || !store) { return; }
+    var values = {};
+    form.querySelectorAll("input, textarea, select").forEach(function (el) {
+      if (!el.name || el.type === "hidden" || el.type === "submit") { return; }
+      if (el.type === "radio" || el.type === "checkbox") {
+        if (el.checked) { values[el.name] = el.value; }
+      } else if (el.value) {
+        values[el.name] = el.value;
+      }
+    });
+    try { store.setItem(key, JSON.stringify(values)); } catch (e) { /* full or disabled */ }
+  }
+
+  /* Put back what this tab had entered on this very page; drafts of other pages are dropped. */
+  function restoreDraft(form) {
+    var key = draftKey(form), store = storage();
+    if (!key || !store) { return; }
+    var prefix = "implied-draft:" + window.location.pathname + ":";
+    for (var i = store.length - 1; i >= 0; i--) {
+      var other = store.key(i);
+      if (other && other.indexOf(prefix) === 0 && other !== key) { store.removeItem(other); }
+    }
+    var values;
+    try { values = JSON.parse(store.getItem(key) || "{}"); } catch (e) { values = {}; }
+    Object.keys(values).forEach(function (name) {
+      var fields = Array.prototype.filter.call(form.elements, function (el) {
+        return el.name === name;
+      });
+      if (!fields.length) { return; }
+      var first = fields[0];
+      if (first.type === "radio" || first.type === "checkbox") {  /* the draft beats a default */
+        fields.forEach(function (el) { el.checked = el.value === values[name]; });
+      } else if (!first.value) {
+        first.value = values[name];
+      }
+    });
+  }
+
+  document.addEventListener("change", function (event) {
+    var form = event.target.closest && event.target.closest(FORM);
+    if (form) { saveDraft(form); }
+  });
+  document.addEventListener("input", function (event) {
+    var form = event.target.closest && event.target.closest(FORM);
+    if (form && event.target.type !== "radio") { saveDraft(form); }
+  });
+
+  /* --- "Mark the rest as ..." (only when the study enables label shortcuts) ------------------- */
   function addBulkButtons(root) {
     root.querySelectorAll("[data-label-list][data-shortcuts]").forEach(function (list) {
       if (list.dataset.bulkReady) { return; }
@@ -61,6 +175,71 @@
       var input = row.querySelector('input[value="' + value + '"]');
       if (input) { input.checked = true; }
     });
+    var form = list.closest(FORM);
+    if (form) { saveDraft(form); }
+  }
+
+  /* --- pictures: enlarge inside the page (a dialog), never in a new tab ---------------------- */
+  function zoomDialog() {
+    var dialog = document.getElementById("zoom");
+    if (dialog) { return dialog; }
+    dialog = document.createElement("dialog");
+    dialog.id = "zoom";
+    dialog.className = "zoom";
+    dialog.setAttribute("aria-labelledby", "zoom-title");
+    dialog.innerHTML = '<div class="zoom-bar"><h2 id="zoom-title"></h2>' +
+      '<button type="button" class="secondary" data-zoom-close>Close</button></div>' +
+      '<div class="zoom-frame"><img alt=""></div>';
+    dialog.querySelector("[data-zoom-close]").addEventListener("click", function () {
+      dialog.close();
+    });
+    dialog.addEventListener("click", function (event) {  /* a click beside the picture */
+      if (event.target === dialog) { dialog.close(); }
+    });
+    document.body.appendChild(dialog);
+    return dialog;
+  }
+
+  document.addEventListener("click", function (event) {
+    var link = event.target.closest && event.target.closest("a[data-zoom]");
+    if (!link || typeof HTMLDialogElement === "undefined") { return; }
+    event.preventDefault();
+    var source = link.querySelector("img");
+    var dialog = zoomDialog();
+    var img = dialog.querySelector("img");
+    img.src = link.getAttribute("href");
+    img.alt = source ? source.alt : "";
+    dialog.querySelector("#zoom-title").textContent = link.dataset.zoom;
+    dialog.returnFocusTo = link;
+    dialog.showModal();
+    dialog.querySelector("[data-zoom-close]").focus();
+  });
+  document.addEventListener("close", function (event) {
+    if (event.target.id === "zoom" && event.target.returnFocusTo) {
+      event.target.returnFocusTo.focus();
+    }
+  }, true);
+
+  /* --- after a swap: focus the new page's heading and announce it ---------------------------- */
+  function announce(root) {
+    var main = document.getElementById("main");
+    if (!main) { return; }
+    var target = main.querySelector("#error") || main.querySelector("#notice") ||
+      main.querySelector("h1");
+    if (target) {
+      if (!target.hasAttribute("tabindex")) { target.setAttribute("tabindex", "-1"); }
+      /* no scroll: the swap showed the page from its top (panel and pictures first on a phone) */
+      target.focus({preventScroll: true});
+    }
+    var live = document.getElementById("announcer");
+    var heading = main.querySelector("h1");
+    if (live && heading) {
+      var where = document.querySelector(".progress-text");
+      var text = heading.textContent.replace(/\s+/g, " ").trim();
+      if (where) { text += ". " + where.textContent.replace(/\s+/g, " ").trim(); }
+      live.textContent = "";
+      window.setTimeout(function () { live.textContent = text; }, 50);
+    }
   }
 
   /* Follow the completion redirect also when the page arrived by an htmx swap (no <head> refresh). */
@@ -76,8 +255,15 @@
   function enhance(root) {
     addBulkButtons(root);
     scheduleRedirect(root);
+    var form = document.querySelector(FORM);
+    if (form && (root === document || root.contains(form))) { restoreDraft(form); }
   }
 
   document.addEventListener("DOMContentLoaded", function () { enhance(document); });
-  document.addEventListener("htmx:load", function (event) { enhance(event.detail.elt); });
+  document.addEventListener("htmx:load", function (event) {
+    if (event.detail.elt !== document.body) { enhance(event.detail.elt); }
+  });
+  document.addEventListener("htmx:afterSettle", function (event) {
+    if (event.detail.elt && event.detail.elt.id === "page") { announce(event.detail.elt); }
+  });
 })();

@@ -10,9 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
+from app.bots import Bot
 
 API = "/api/v1"
+__all__ = ["API", "Bot", "SessionRecord", "Submitted", "continue_session", "run_session",
+           "start", "submit"]
 
 
 @dataclass
@@ -36,82 +38,6 @@ class SessionRecord:
     def of_kind(self, kind: str) -> list[Submitted]:
         """The submissions answering pages of `kind`."""
         return [s for s in self.submissions if s.kind == kind]
-
-
-class Bot:
-    """Answers every page kind; `feedback_skip` is the chance to give no optional feedback."""
-
-    def __init__(self, rng: np.random.Generator, simulated: bool = False,
-                 feedback_skip: float = 0.3) -> None:
-        self.rng = rng
-        self.simulated = simulated
-        self.feedback_skip = feedback_skip
-        self.option: str | None = None
-        self._human: Any = None
-        self._state: Any = None
-
-    def answer(self, page: dict[str, Any]) -> dict[str, Any]:
-        """The payload for `page` (kinds of the server contract)."""
-        kind, ctx = page["kind"], page["context"]
-        if kind == "consent":
-            return {"consent": True}
-        if kind in ("demographics", "post_study", "comparison"):
-            return {f["name"]: self._field(f) for f in ctx["fields"]}
-        if kind == "preference":
-            self.option = str(self.rng.choice([o["key"] for o in ctx["options"]]))
-            self._human = None
-            return {"option": self.option}
-        if kind == "action":
-            return {"action": self._action(ctx), "client_time": "2026-01-01T00:00:00+00:00"}
-        if kind == "feedback":
-            return self._feedback(ctx)
-        return {}
-
-    def _field(self, spec: dict[str, Any]) -> Any:
-        if spec["type"] == "select":
-            return str(self.rng.choice(spec["choices"]))
-        if spec["type"] == "number":
-            low, high = spec.get("min") or 0, spec.get("max") or 100
-            return int(self.rng.integers(int(low), int(high) + 1))
-        return "bot answer <b>&</b>" if spec["required"] or self.rng.random() < 0.5 else ""
-
-    def human(self, domain: str) -> Any:
-        """The SimulatedHuman for the current task (simulated bots only)."""
-        from app.domains import get_domain
-        from app.learning.simulate import SimulatedHuman
-
-        if self._human is None or domain != self._human.domain.NAME:
-            dom = get_domain(domain)
-            option = self.option if self.option in dom.preference_options else "A"
-            # β = 2: a brisk participant (server tests need sessions, not a calibrated human)
-            self._human = SimulatedHuman(dom, option, self.rng, beta=2.0)
-        return self._human
-
-    def _action(self, ctx: dict[str, Any]) -> str:
-        if self.simulated:
-            human = self.human(ctx["domain"])
-            self._state = human.domain.state_from_dict(ctx["state"])
-            return human.choose(self._state)
-        return str(self.rng.choice([a["key"] for a in ctx["human_actions"]]))
-
-    def _feedback(self, ctx: dict[str, Any]) -> dict[str, Any]:
-        robot_keys = [a["key"] for a in ctx["robot_unchosen"]]
-        human_keys = [a["key"] for a in ctx["human_unchosen"]]
-        if self.simulated:
-            human = self.human(ctx["domain"])  # judges in the state both agents chose in
-            accepted, robot, own = human.respond(self._state, ctx["robot_action"]["key"],
-                                                 ctx["human_action"]["key"])
-        else:
-            accepted = bool(self.rng.random() < 0.5)
-            robot = {k: bool(self.rng.random() < 0.5) for k in robot_keys}
-            own = {k: bool(self.rng.random() < 0.5) for k in human_keys}
-        feedback: str | None = "accept" if accepted else "reject"
-        if ctx["feedback_optional"] and self.rng.random() < self.feedback_skip:
-            feedback = None
-        if not ctx["label_unchosen"]:
-            robot, own = {}, {}
-        return {"feedback": feedback, "robot_labels": robot, "human_labels": own,
-                "client_time": "2026-01-01T00:00:01+00:00"}
 
 
 def start(client: Any, study_id: str, recruitment: dict[str, str] | None = None,

@@ -11,7 +11,9 @@ from app.db.admin_models import AuditEntry
 
 ACTIONS = (
     "login", "login_failed", "logout", "export", "exclude", "include", "withdraw",
-    "config_upload", "audit_export", "create_admin",
+    "config_upload", "audit_export", "create_admin", "user_disable", "user_enable",
+    "user_delete", "password_reset", "study_grant", "study_revoke", "access_denied",
+    "view_session", "view_image", "evaluate", "payments",
 )
 
 

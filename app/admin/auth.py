@@ -61,7 +61,7 @@ def verify_password(password_hash: str, password: str) -> bool:
 
 
 def create_user(db: Session, username: str, password: str, role: str = "admin") -> AdminUser:
-    """Add (or reset the password and role of) an account; the caller commits."""
+    """Add (or reset the password and role of) an account; a reset ends its old logins."""
     if role not in ROLES:
         raise ValueError(f"unknown role {role!r}; valid: {', '.join(ROLES)}")
     if len(password) < 8:
@@ -70,6 +70,10 @@ def create_user(db: Session, username: str, password: str, role: str = "admin") 
     if user is None:
         user = AdminUser(username=username, password_hash="", role=role)
         db.add(user)
+    else:
+        from app.admin.accounts import revoke_logins
+
+        revoke_logins(db, user.id)
     user.password_hash, user.role, user.active = hash_password(password), role, True
     db.flush()
     return user

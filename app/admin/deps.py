@@ -9,9 +9,10 @@ from fastapi import Depends, HTTPException, Request
 from sqlalchemy.orm import Session
 
 from app.admin import auth, csrf
-from app.web.deps import get_db
+from app.web.deps import get_db, get_read_db
 
 DB = Annotated[Session, Depends(get_db)]
+ReadDB = Annotated[Session, Depends(get_read_db)]  # views and charts: never the write lock
 LOGIN_PATH = "/admin/login"
 
 
@@ -40,7 +41,7 @@ def _refuse(request: Request) -> HTTPException:
     return HTTPException(401, "log in first", headers={"WWW-Authenticate": "Cookie"})
 
 
-def current_admin(request: Request, db: DB) -> auth.Admin:
+def current_admin(request: Request, db: ReadDB) -> auth.Admin:
     """The account of the admin cookie; participants' tokens never authenticate here."""
     hours = admin_settings(request).session_hours
     admin = auth.load_admin(db, secret(request), request.cookies.get(auth.COOKIE), hours * 3600)

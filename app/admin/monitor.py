@@ -36,8 +36,16 @@ class SessionRow:
     seconds_idle: float
     last_activity: datetime | None
     stalled: bool
-    status: str  # active | completed | abandoned
+    status: str  # active | completed | abandoned | screened_out
     excluded: str | None
+    pid: str | None = None  # PROLIFIC_PID
+    completion_code: str | None = None
+
+    def matches(self, query: str) -> bool:
+        """Whether a search (PROLIFIC_PID, completion code, participant, label, session id) hits."""
+        q = query.strip().lower()
+        return not q or any(q in str(v).lower() for v in (
+            self.pid, self.completion_code, self.participant, self.label, self.id) if v)
 
 
 def latest_version(db: Session, study_id: str) -> m.StudyVersion | None:
@@ -53,7 +61,7 @@ def studies(db: Session) -> list[dict[str, Any]]:
     for study_id, stored, last in db.execute(  # one pass over every study's sessions
             select(m.StudyVersion.study_id, m.StudySession.status, m.StudySession.last_activity)
             .join(m.StudyVersion, m.StudyVersion.id == m.StudySession.study_version_id)):
-        counts[study_id][_status(stored, (now - as_utc(last)).total_seconds())] += 1
+        counts[study_id][session_status(stored, (now - as_utc(last)).total_seconds())] += 1
     versions = dict(db.execute(select(m.StudyVersion.study_id, func.count())
                                .group_by(m.StudyVersion.study_id)).all())
     return [{"study": study, "version": latest_version(db, study.id),
@@ -61,7 +69,7 @@ def studies(db: Session) -> list[dict[str, Any]]:
             for study in db.scalars(select(m.Study).order_by(m.Study.id))]
 
 
-def _status(stored: str, idle_seconds: float) -> str:
+def session_status(stored: str, idle_seconds: float) -> str:
     """active | completed | abandoned: an active session idle past the reservation is abandoned."""
     if stored == "active" and idle_seconds > ABANDONED_AFTER.total_seconds():
         return "abandoned"
@@ -85,10 +93,16 @@ def session_rows(db: Session, study_id: str, now: datetime | None = None) -> lis
         .join(m.StudyVersion, m.StudyVersion.id == m.StudySession.study_version_id)
         .where(m.Episode.status == "active", m.StudyVersion.study_id == study_id)
         .group_by(m.Episode.session_id)).all())
+    pids = dict(db.execute(  # PROLIFIC_PID per participant of this study
+        select(m.RecruitmentId.participant_id, m.RecruitmentId.value)
+        .join(m.StudySession, m.StudySession.participant_id == m.RecruitmentId.participant_id)
+        .join(m.StudyVersion, m.StudyVersion.id == m.StudySession.study_version_id)
+        .where(m.RecruitmentId.name == "PROLIFIC_PID", m.StudyVersion.study_id == study_id)
+    ).all())
     rows = []
     for s, p, a, x in db.execute(query):
         idle = (now - as_utc(s.last_activity)).total_seconds()
-        status = _status(s.status, idle)
+        status = session_status(s.status, idle)
         rows.append(SessionRow(
             id=s.id, participant=p.id, label=p.label, cell=a.cell if a else "–",
             conditions=", ".join(a.conditions) if a else "–",
@@ -96,7 +110,8 @@ def session_rows(db: Session, study_id: str, now: datetime | None = None) -> lis
             block=s.block_index, episode=s.episode_index, step=int(steps.get(s.id, 0) or 0),
             seconds_idle=idle, last_activity=as_utc(s.last_activity),
             stalled=status == "active" and idle > STALLED_AFTER.total_seconds(),
-            status=status, excluded=x.reason if x else None,
+            status=status, excluded=x.reason if x else None, pid=pids.get(p.id),
+            completion_code=s.completion_code,
         ))
     return rows
 
@@ -195,3 +210,35 @@ def events(db: Session, session_id: int, limit: int = 500) -> list[m.Event]:
     """The session's event log, oldest first (capped)."""
     return list(db.scalars(select(m.Event).where(m.Event.session_id == session_id)
                            .order_by(m.Event.id).limit(limit)))
+
+
+def live_stamp(db: Session, sess: m.StudySession) -> str:
+    """Changes whenever the live session page would show something new (a submission or a
+    finished learner update): the page's poll gets 204 while it stays the same."""
+    done = db.scalar(select(func.count()).select_from(m.LearnerUpdate).where(
+        m.LearnerUpdate.session_id == sess.id, m.LearnerUpdate.status == "done"))
+    return f"{sess.position}.{done or 0}"
+
+
+def pending_step(db: Session, sess: m.StudySession) -> dict[str, Any] | None:
+    """The step awaiting feedback: its episode, the render after it and both chosen actions."""
+    from app.study.flow import render_ref
+
+    p = sess.pending
+    if not p:
+        return None
+    ep = db.get(m.Episode, p["episode_id"])
+    return {"episode": ep, "t": p["t"], "human_action": p["human_action"],
+            "robot_action": p["robot_action"], "robot_blocked": p["robot_blocked"],
+            "before_ref": render_ref(p["episode_id"], p["t"]),
+            "after_ref": render_ref(p["episode_id"], p["t"] + 1)}
+
+
+def current_render(db: Session, sess: m.StudySession) -> str | None:
+    """The reference of the state the participant sees now (the active episode's state)."""
+    from app.study.flow import render_ref
+
+    ep = db.scalars(select(m.Episode).where(
+        m.Episode.session_id == sess.id, m.Episode.block_index == sess.block_index,
+        m.Episode.episode_index == sess.episode_index)).first()
+    return render_ref(ep.id, ep.steps_done) if ep is not None else None

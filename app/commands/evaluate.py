@@ -24,8 +24,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="both (Table 1), explicit (Table 2), implicit (Table 3)")
     parser.add_argument("--taus", default="0.25,0.5,0.75", help="τ values of Table 4")
     parser.add_argument("--n-jobs", type=int, default=-1, help="joblib workers (-1: all cores)")
+    parser.add_argument("--dask-scheduler", metavar="tcp://HOST:PORT",
+                        help="run LOPO folds and replays on this Dask distributed scheduler "
+                             "(default: $IMPLIED_DASK_SCHEDULER; needs the [cluster] extra)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the LOPO splits")
     parser.add_argument("--include-excluded", action="store_true")
+    parser.add_argument("--include-incomplete", action="store_true",
+                        help="also evaluate sessions not completed (default: completed only)")
     parser.add_argument("--url", help="SQLAlchemy URL for --study")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.add_argument("--horizon", choices=("full", "eval"), default="full",
@@ -51,19 +56,50 @@ def _base_config(traces, overrides: list[str]):
     return LearnerConfig.from_dict(values)
 
 
-def _traces(args: argparse.Namespace):
+def _loaded(args: argparse.Namespace):
     from app.evaluation import sources
 
     if args.export:
-        return sources.from_export(args.export, args.include_excluded)
+        return sources.export(args.export, args.include_excluded, args.include_incomplete)
     from app.config import Settings
-    from app.db.engine import make_engine, make_sessionmaker
+    from app.db.engine import make_engine, make_sessionmaker, snapshot
 
     engine = make_engine(args.url or Settings().database_url)
-    with make_sessionmaker(engine)() as db:
-        traces = sources.from_database(db, args.study, args.include_excluded)
-    engine.dispose()
-    return traces
+    try:
+        with make_sessionmaker(engine)() as db:
+            snapshot(db)  # one consistent read; never the write lock (issue 12)
+            loaded = sources.database(db, args.study, args.include_excluded,
+                                      args.include_incomplete)
+            db.rollback()
+    finally:
+        engine.dispose()
+    return loaded
+
+
+def _cohort(loaded, traces, include_incomplete: bool) -> dict:
+    """N per task, and every session or trace left out with why (the report states them)."""
+    from app.evaluation.traces import by_task
+
+    kept = {id(t) for t in traces}
+    unlabelled = [{"session_id": t.live.get("session_id"), "participant": t.participant,
+                   "reason": f"no participant labels of unchosen actions ({t.task})"}
+                  for t in loaded.traces if id(t) not in kept]
+    return {"participants": {task: len(ts) for task, ts in by_task(traces).items()},
+            "include_incomplete": include_incomplete,
+            "left_out": loaded.left_out + unlabelled}
+
+
+def _skipped(methods) -> dict[str, str]:  # noqa: ANN001
+    """Why each LLM baseline not asked for was not run (the report names them)."""
+    from app.config import Settings
+    from app.evaluation.methods import NAMES
+
+    if Settings().llm_base_url:
+        why = "not requested (--methods); an LLM endpoint is configured"
+    else:
+        why = ("not run: the LLM baselines need an OpenAI-compatible endpoint "
+               "(IMPLIED_LLM_BASE_URL is not set; the paper used Gemini 3.0 Flash)")
+    return {m: why for m in NAMES if m.startswith("llm") and m not in methods}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -76,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"evaluate: variants must be among {', '.join(VARIANTS)}", file=sys.stderr)
         return 2
     try:
-        traces = [t for t in _traces(args) if any(o.human_labels for o in t.history)]
+        loaded = _loaded(args)
+        traces = [t for t in loaded.traces if any(o.human_labels for o in t.history)]
         llm = _llm(args.methods)
         base = _base_config(traces, args.set)
     except (ValueError, TypeError, FileNotFoundError) as exc:
@@ -86,10 +123,39 @@ def run(args: argparse.Namespace) -> int:
         print("evaluate: need traces with implication labels from >= 3 participants",
               file=sys.stderr)
         return 2
-    result = evaluate(traces, args.methods, base=base, variants=variants,
-                      taus=tuple(float(x) for x in args.taus.split(",") if x),
-                      n_jobs=args.n_jobs, seed=args.seed, progress=not args.quiet, llm=llm,
-                      horizon=args.horizon)
+    from app.evaluation.parallel import cluster, scheduler_address
+
+    try:
+        with cluster(scheduler_address(args.dask_scheduler)):
+            result = evaluate(traces, args.methods, base=base, variants=variants,
+                              taus=tuple(float(x) for x in args.taus.split(",") if x),
+                              n_jobs=args.n_jobs, seed=args.seed, progress=not args.quiet,
+                              llm=llm, horizon=args.horizon, skipped=_skipped(args.methods))
+    except ValueError as exc:  # an unreachable or malformed scheduler address
+        print(f"evaluate: {exc}", file=sys.stderr)
+        return 2
+    result.cohort = _cohort(loaded, traces, args.include_incomplete)
+    for r in result.cohort["left_out"]:
+        print(f"evaluate: left out {r['participant']} (session {r['session_id']}): {r['reason']}",
+              file=sys.stderr)
     paths = write_report(result, args.out)
+    if args.study:
+        _audit(args, traces)
     print(f"wrote {paths['html']} and {paths['json']}")
     return 0
+
+
+def _audit(args: argparse.Namespace, traces) -> None:
+    """An evaluation of a study in the database is an audited read of its records."""
+    from app.admin import audit
+    from app.config import Settings
+    from app.db.engine import make_engine, make_sessionmaker
+
+    engine = make_engine(args.url or Settings().database_url)
+    with make_sessionmaker(engine)() as db:
+        audit.record(db, "cli", "admin", "evaluate", f"study:{args.study}",
+                     methods=list(args.methods), out=str(args.out),
+                     participants=len({t.participant for t in traces}),
+                     include_excluded=bool(args.include_excluded))
+        db.commit()
+    engine.dispose()

@@ -1,4 +1,5 @@
-"""``implied export --study ID --format csv|parquet|jsonl --out DIR [--exclude-excluded]``."""
+"""``implied export --study ID --format csv|parquet|jsonl --out DIR [--derived final|all]
+[--identified]``: de-identified by default; --identified adds recruitment ids and payments."""
 
 from __future__ import annotations
 
@@ -10,35 +11,47 @@ HELP = "export a study's data as long-format tables with a data dictionary"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """--study, --format, --out, --exclude-excluded, --url."""
+    """--study, --format, --out, --exclude-excluded, --derived, --url."""
     parser.add_argument("--study", required=True, help="study id")
     parser.add_argument("--format", choices=("csv", "parquet", "jsonl"), default="csv")
     parser.add_argument("--out", required=True, type=Path, help="directory to write")
     parser.add_argument("--exclude-excluded", action="store_true",
                         help="leave out sessions marked excluded (default: flag them)")
+    parser.add_argument("--derived", choices=("final", "all"), default="final",
+                        help="derived labels: each step's as of its own update and all as of "
+                             "the block's last update (final), or every update's (all)")
+    parser.add_argument("--identified", action="store_true",
+                        help="add recruitment.* (PROLIFIC_PID ... per session) and payments.* "
+                             "(default: de-identified, participants by opaque id only)")
     parser.add_argument("--url", help="SQLAlchemy URL (default: IMPLIED_DATABASE_URL / SQLite)")
 
 
 def run(args: argparse.Namespace) -> int:
-    """Build the tables, write them, audit the export."""
+    """Write the tables from one snapshot, then audit the export."""
     from app.admin import audit
     from app.config import Settings
     from app.db import models
-    from app.db.engine import make_engine, make_sessionmaker
-    from app.export import tables, writers
+    from app.db.engine import make_engine, make_sessionmaker, read_only
+    from app.export.study import export_study
 
     engine = make_engine(args.url or Settings().database_url)
-    with make_sessionmaker(engine)() as db:
-        if db.get(models.Study, args.study) is None:
-            print(f"export: unknown study {args.study!r}", file=sys.stderr)
-            return 2
-        data = tables.build(db, args.study, args.exclude_excluded)
-        writers.write_export(data, args.out, args.format, args.study, args.exclude_excluded)
-        audit.record(db, "cli", "admin", "export", f"study:{args.study}", format=args.format,
-                     exclude_excluded=args.exclude_excluded, out=str(args.out),
-                     rows={k: len(v) for k, v in data.items()})
-        db.commit()
-    engine.dispose()
-    counts = ", ".join(f"{k} {len(v)}" for k, v in data.items())
-    print(f"wrote {args.out} ({args.format}): {counts}")
+    try:
+        with make_sessionmaker(engine)() as db:
+            read_only(db)
+            known = db.get(models.Study, args.study) is not None
+            db.rollback()
+            if not known:
+                print(f"export: unknown study {args.study!r}", file=sys.stderr)
+                return 2
+            counts = export_study(db, args.study, args.out, args.format, args.exclude_excluded,
+                                  args.derived, identified=args.identified)
+            audit.record(db, "cli", "admin", "export", f"study:{args.study}",
+                         format=args.format, exclude_excluded=args.exclude_excluded,
+                         derived=args.derived, identified=args.identified, out=str(args.out),
+                         rows=counts)
+            db.commit()
+    finally:
+        engine.dispose()
+    print(f"wrote {args.out} ({args.format}): "
+          + ", ".join(f"{k} {v}" for k, v in counts.items()))
     return 0

@@ -3,7 +3,8 @@
 The robot learns online from the simulated participants' own labels (the Human-Implication
 condition), then the cohort is replayed with each method; a Table-1-like table is printed and the
 JSON written is ``{"domain", "participants", "eval_step", "methods": {name: {"f1": {"mean", "se"},
-"l2": {...}, "conflict": {...}, "f1_curve": [...]}}}``. Same arguments, same bytes.
+"f1_macro", "f1_weighted", "accuracy", "l2": {...}, "conflict": {...}, "f1_curve": [...],
+"f1_macro_curve", "f1_weighted_curve", "accuracy_curve"}}}``. Same arguments, same bytes.
 """
 
 from __future__ import annotations
@@ -71,24 +72,62 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--participants", type=_positive, default=18)
     parser.add_argument("--episodes", type=_positive, default=3, help="episodes per participant")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-steps", type=_positive, default=150,
+                        help="cut an episode after this many joint steps (not completed)")
     parser.add_argument("--methods", type=method_list, default=method_list(DEFAULT_METHODS),
                         help=f"comma-separated, from: {', '.join(NAMES)}")
     parser.add_argument("--out", type=Path, help="write the JSON results here")
-    parser.add_argument("--condition", choices=("human", "fixed"), default="human",
-                        help="implication the robot learns with online (Study A condition)")
+    parser.add_argument("--condition", choices=("mixed", "human", "fixed"), default="mixed",
+                        help="implication the robot learns with online: Study A's half "
+                             "Fixed-Rule, half Human (mixed), or everyone in one condition")
     parser.add_argument("--criterion", choices=("step", "loglik", "grad"), default="step",
                         help="PIE convergence criterion (learner default: step length)")
-    parser.add_argument("--gp-variance", choices=("latent", "bernoulli"), default="latent",
-                        help="v of IMPLIED's λ = 1 − 4v: Var[σ(f)] (spec-notes) or μ(1 − μ)")
+    parser.add_argument("--gp-variance", choices=("bernoulli", "latent"), default="bernoulli",
+                        help="v of IMPLIED's λ = 1 − 4v: μ(1 − μ) (appendix) or Var[σ(f)]")
     parser.add_argument("--gp-scope", choices=("pooled", "collaborator"), default="pooled",
                         help="IMPLIED's GP: one on all direct evidence, or one per collaborator")
+    add_parallel_arguments(parser)
+    add_human_arguments(parser)
+
+
+def add_parallel_arguments(parser: argparse.ArgumentParser) -> None:
+    """--n-jobs, --dask-scheduler, --quiet (shared by simulate and power)."""
     parser.add_argument("--n-jobs", type=_jobs, default=1,
-                        help="joblib workers over participants (-1 = every core)")
-    for name in ("beta", "noise", "tolerance"):
-        parser.add_argument(f"--human-{name}", type=float,
-                            help=f"simulated human's {name} (default: simulate.HUMAN_DEFAULTS)")
+                        help="joblib workers over independent units (-1 = every core)")
+    parser.add_argument("--dask-scheduler", metavar="tcp://HOST:PORT",
+                        help="run the units on this Dask distributed scheduler (default: "
+                             "$IMPLIED_DASK_SCHEDULER; needs the [cluster] extra)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+# --human-* flags of each participant model (humans.HUMAN_PRESETS / BOLTZMANN_DEFAULTS)
+RANDOM_UTILITY_FLAGS = ("judge_noise", "own_margin", "perception_noise", "button_margin",
+                        "alt_margin", "lapse")
+BOLTZMANN_FLAGS = ("noise", "tolerance", "threshold")
+
+
+def add_human_arguments(parser: argparse.ArgumentParser) -> None:
+    """--human-model and its parameters (unset: the domain's preset)."""
+    parser.add_argument("--human-model", choices=("random_utility", "boltzmann"),
+                        default="random_utility",
+                        help="simulated participant: shared random utility (calibrated preset "
+                             "per domain) or the former Boltzmann actor with a separate judge")
+    parser.add_argument("--human-beta", type=float, help="β of the human's own action choice")
+    for name in RANDOM_UTILITY_FLAGS + BOLTZMANN_FLAGS[:2]:
+        parser.add_argument(f"--human-{name.replace('_', '-')}", type=float,
+                            help=f"simulated human's {name} (default: the model's preset)")
     parser.add_argument("--human-threshold", type=_threshold,
-                        help="simulated human's absolute acceptance bar ('none' = off, default)")
+                        help="Boltzmann human's absolute acceptance bar ('none' = off, default)")
+
+
+def human_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """{"model": ..., parameter: value} for every --human-* flag given."""
+    names = ("beta", *RANDOM_UTILITY_FLAGS, *BOLTZMANN_FLAGS)
+    given = {k: getattr(args, f"human_{k}") for k in names}
+    given = {k: v for k, v in given.items() if v is not None}
+    if given.get("threshold") == "none":
+        given["threshold"] = None
+    return {"model": args.human_model, **given}
 
 
 def _cell(stat: dict[str, Any]) -> str:
@@ -98,9 +137,14 @@ def _cell(stat: dict[str, Any]) -> str:
     return f"{stat['mean']:.2f} ± {stat['se'] or 0.0:.2f}"
 
 
+# (JSON key, column head) of the printed table: Table 1's columns and the four F1 readings
+COLUMNS = (("f1", "F1 ↑"), ("f1_macro", "F1 macro ↑"), ("f1_weighted", "F1 weighted ↑"),
+           ("accuracy", "Accuracy ↑"), ("l2", "L2 Error ↓"), ("conflict", "Conflict Prop. ↓"))
+
+
 def table(result: dict[str, Any]) -> str:
-    """The results laid out like the paper's Table 1 (one domain), with F1 added."""
-    head = f"{'Implication':<13}{'F1 ↑':>14}{'L2 Error ↓':>16}{'Conflict Prop. ↓':>20}"
+    """The results laid out like the paper's Table 1 (one domain), with the F1 variants added."""
+    head = f"{'Implication':<13}" + "".join(f"{title:>18}" for _, title in COLUMNS)
     lines = [
         f"{result['domain']}: {result['participants']} participants, "
         f"evaluated at step {result['eval_step']} (earliest task completion)",
@@ -108,19 +152,24 @@ def table(result: dict[str, Any]) -> str:
         "-" * len(head),
     ]
     for name, stats in result["methods"].items():
-        lines.append(f"{NAMES[name]:<13}{_cell(stats['f1']):>14}{_cell(stats['l2']):>16}"
-                     f"{_cell(stats['conflict']):>20}")
+        lines.append(f"{NAMES[name]:<13}" + "".join(f"{_cell(stats[key]):>18}"
+                                                    for key, _ in COLUMNS))
     return "\n".join(lines)
 
 
-def _schema(result: dict[str, Any], cohort: Any) -> dict[str, Any]:
-    """The issue's JSON schema, plus what produced it (seed, episodes, human model, learner)."""
-    keep = ("f1", "l2", "conflict", "f1_curve")
+def _schema(result: dict[str, Any], cohort: Any, stats: dict[str, Any]) -> dict[str, Any]:
+    """The issue's JSON schema, plus what produced it (seed, episodes, human model, learner),
+    the simulated humans' behaviour statistics and the online conditions' counts."""
+    from app.learning.metrics import F1_NAMES
+    from app.learning.replay import SUMMARY_METRICS
+
+    keep = (*SUMMARY_METRICS, *(f"{name}_curve" for name in F1_NAMES))
     methods = {m: {k: v[k] for k in keep} for m, v in result["methods"].items()}
+    learner = {**cohort.config, "implication": cohort.condition}  # per participant: conditions
     provenance = {"seed": cohort.seed, "episodes": len(cohort.participants[0].episodes),
-                  "human_model": cohort.human_model, "learner": cohort.config}
+                  "human_model": cohort.human_model, "learner": learner}
     return {**{k: result[k] for k in ("domain", "participants", "eval_step")}, "methods": methods,
-            **provenance}
+            **provenance, "human_stats": stats, "conditions": cohort.conditions()}
 
 
 def llm_client(methods: Sequence[str]) -> Any:
@@ -137,47 +186,57 @@ def llm_client(methods: Sequence[str]) -> Any:
                      settings.llm_timeout)
 
 
-def _inconsistency(domain: Any, cohort: Any) -> str:
-    """Timestep and label inconsistency of the simulated labels vs the fixed rule (sec. 3)."""
-    from app.learning import metrics
-    from app.learning.simulate import participant_history
+def _behaviour(stats: dict[str, Any]) -> str:
+    """The simulated humans' statistics next to what the presets were fitted to (sec. 3)."""
+    def cell(stat: dict[str, Any]) -> str:
+        return "n/a" if stat["mean"] is None else f"{stat['mean']:.2f} ± {stat['se'] or 0.0:.2f}"
 
-    hists = [participant_history(domain, p) for p in cohort.participants]
-    ts = metrics.mean_se([metrics.timestep_inconsistency(h) for h in hists])
-    ls = metrics.mean_se([metrics.label_inconsistency(h) for h in hists])
-    return (f"simulated labels vs fixed rule: timestep inconsistency {ts[0]:.2f} ± {ts[1]:.2f}, "
-            f"label inconsistency {ls[0]:.2f} ± {ls[1]:.2f}")
+    ts, ls = stats["timestep_inconsistency"], stats["label_inconsistency"]
+    imp = stats["implicit"]
+    return (f"simulated labels vs fixed rule: timestep inconsistency {cell(ts)}, label "
+            f"inconsistency {cell(ls)} (implicit {cell(imp['timestep_inconsistency'])} / "
+            f"{cell(imp['label_inconsistency'])}); robot rejection rate "
+            f"{cell(stats['robot_rejection_rate'])}")
+
+
+def too_many_episodes(command: str, domain: Any, episodes: int) -> bool:
+    """Whether `episodes` exceeds the domain's initial states (then says so on stderr)."""
+    if episodes <= len(domain.initial_state_ids):
+        return False
+    print(f"implied {command}: error: --episodes {episodes} exceeds the "
+          f"{len(domain.initial_state_ids)} initial states of {domain.NAME}", file=sys.stderr)
+    return True
 
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, replay, print the table, write the JSON; 2 on arguments the domain rejects."""
     from app.domains import get_domain
+    from app.evaluation.parallel import cluster, runner, scheduler_address
     from app.learning.learner import LearnerConfig
     from app.learning.replay import replay
-    from app.learning.simulate import simulate_cohort
+    from app.learning.simulate import human_stats, simulate_cohort
 
     domain = get_domain(args.domain)
-    if args.episodes > len(domain.initial_state_ids):
-        print(f"implied simulate: error: --episodes {args.episodes} exceeds the "
-              f"{len(domain.initial_state_ids)} initial states of {args.domain}", file=sys.stderr)
+    if too_many_episodes("simulate", domain, args.episodes):
         return 2
-    human_model = {k: getattr(args, f"human_{k}") for k in ("beta", "noise", "tolerance",
-                                                              "threshold")}
-    human_model = {k: v for k, v in human_model.items() if v is not None}
-    if human_model.get("threshold") == "none":
-        human_model["threshold"] = None
+    progress = not args.quiet
     try:
         llm = llm_client(args.methods)
-        config = LearnerConfig(implication=args.condition, criterion=args.criterion,
-                               gp_variance=args.gp_variance, gp_scope=args.gp_scope)
-        cohort = simulate_cohort(domain, args.participants, args.episodes, args.seed, config,
-                                 human_model)
+        config = LearnerConfig(criterion=args.criterion, gp_variance=args.gp_variance,
+                               gp_scope=args.gp_scope)
+        with cluster(scheduler_address(args.dask_scheduler)):
+            cohort = simulate_cohort(
+                domain, args.participants, args.episodes, args.seed, config,
+                human_overrides(args), max_steps=args.max_steps, condition=args.condition,
+                runner=runner(args.n_jobs, "participants", progress))
+            result = replay(cohort, args.methods, seed=args.seed, n_jobs=args.n_jobs, llm=llm,
+                            runner=runner(args.n_jobs, "replays", progress))
     except ValueError as exc:
         print(f"implied simulate: error: {exc}", file=sys.stderr)
         return 2
-    result = _schema(replay(cohort, args.methods, seed=args.seed, n_jobs=args.n_jobs, llm=llm),
-                     cohort)
-    print(_inconsistency(domain, cohort))
+    result = _schema(result, cohort, human_stats(domain, cohort))
+    print(_behaviour(result["human_stats"]))
+    print(f"online conditions: {result['conditions']}")
     print(table(result))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,7 @@
 """Accounts, admin sessions, login attempts, the append-only audit log and session exclusions.
 
-Same `Base` as the study models; migration ``0002_admin``. No IP address is stored: a login
+Same `Base` as the study models; migrations ``0002_admin`` and ``0005_accounts_prolific``
+(per-study rights). No IP address is stored: a login
 attempt keeps only an HMAC of (username, client) so rate limiting works across workers.
 """
 
@@ -9,7 +10,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, ForeignKey, Integer, String, Text, event
+from sqlalchemy import JSON, Boolean, ForeignKey, Integer, String, Text, UniqueConstraint, event
 from sqlalchemy.orm import Mapped, Session, mapped_column
 
 from app.db.base import Base, utcnow
@@ -74,6 +75,18 @@ class SessionExclusion(Base):
     reason: Mapped[str] = mapped_column(String(16), comment="test | bot | inattentive | other")
     note: Mapped[str] = mapped_column(Text, default="", comment="free text")
     excluded_by: Mapped[str] = mapped_column(String(64), comment="username")
+    at: Mapped[datetime] = mapped_column(default=utcnow, comment="UTC")
+
+
+class StudyExperimenter(Base):
+    """An experimenter named on a study: a study with any such row is open to those named only."""
+
+    __tablename__ = "study_experimenters"
+    __table_args__ = (UniqueConstraint("study_id", "user_id"),)
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    study_id: Mapped[str] = mapped_column(ForeignKey("studies.id"), index=True)
+    user_id: Mapped[int] = mapped_column(ForeignKey("admin_users.id"), index=True)
+    granted_by: Mapped[str] = mapped_column(String(64), comment="username or cli")
     at: Mapped[datetime] = mapped_column(default=utcnow, comment="UTC")
 
 

@@ -23,8 +23,9 @@ def utcnow() -> datetime:
 
 
 def as_utc(ts: datetime) -> datetime:
-    """`ts` as an aware UTC time: SQLite returns naive datetimes for timezone columns."""
-    return ts if ts.tzinfo else ts.replace(tzinfo=UTC)
+    """`ts` as an aware UTC time: SQLite returns naive datetimes for timezone columns, and
+    PostgreSQL aware ones in the connection's time zone."""
+    return ts.astimezone(UTC) if ts.tzinfo else ts.replace(tzinfo=UTC)
 
 
 class Base(DeclarativeBase):

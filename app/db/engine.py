@@ -1,13 +1,24 @@
 """Engines per URL: SQLite with WAL + ``BEGIN IMMEDIATE``, PostgreSQL with row locks.
 
+Writers and readers begin differently (issue 12): a writer's transaction takes SQLite's write lock
+up front; a reader (`read_only`, `snapshot`) begins deferred, which in WAL mode reads one snapshot
+and never waits for or blocks a writer. On PostgreSQL readers are plain reads; `snapshot` makes
+a long reader (an export, an evaluation) see one consistent REPEATABLE READ snapshot.
+
 With SQLite, pysqlite's own deferred ``BEGIN`` lets two writers both read and then fail to upgrade
 ("database is locked", 380 of 600 transactions in the issue's measurement despite a busy timeout).
 SQLAlchemy's documented pysqlite recipe disables the driver's transaction handling and emits BEGIN
 itself; we emit ``BEGIN IMMEDIATE`` so a writer takes the lock up front and waits in busy_timeout.
+
+Within one process, writers first queue on a Python lock (`_WriteQueue`): SQLite's busy handler
+polls with sleeps of up to 100 ms, so forty threads contending for the write lock each lost
+most of their time asleep while it was free (200 session starts at once: p95 360 ms in threads
+for 2 ms of work each). Other processes still meet in busy_timeout.
 """
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 from sqlalchemy import Engine, create_engine, event
@@ -37,8 +48,37 @@ def make_engine(url: str, **kwargs: Any) -> Engine:
     return engine
 
 
+class _WriteQueue:
+    """One process's SQLite writers, in turn: taken at BEGIN IMMEDIATE, given back at the end of
+    the transaction (commit, rollback, or the connection's return to the pool)."""
+
+    FLAG = "implied_write_queue"
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()  # not an RLock: a transaction may end in another thread
+
+    def enter(self, info: dict) -> None:
+        """Wait for the writers before us (bounded: past the busy timeout, SQLite decides)."""
+        if not info.get(self.FLAG) and self._lock.acquire(timeout=SQLITE_BUSY_TIMEOUT_MS / 1000):
+            info[self.FLAG] = True
+
+    def leave(self, info: dict) -> None:
+        """Let the next writer in (no-op for a connection that did not enter)."""
+        if info.pop(self.FLAG, False):
+            self._lock.release()
+
+    def leave_connection(self, dbapi_connection: Any) -> None:
+        """`leave` for a pooled connection (a bare one, at first connect, never entered)."""
+        try:
+            info = dbapi_connection.info
+        except (AttributeError, NotImplementedError):
+            return
+        self.leave(info)
+
+
 def _install_sqlite_recipe(engine: Engine) -> None:
     """WAL, busy timeout, foreign keys, and SQLAlchemy's pysqlite BEGIN recipe (as IMMEDIATE)."""
+    queue = _WriteQueue()
 
     @event.listens_for(engine, "connect")
     def _on_connect(dbapi_connection: Any, _record: Any) -> None:
@@ -53,7 +93,36 @@ def _install_sqlite_recipe(engine: Engine) -> None:
     @event.listens_for(engine, "begin")
     def _on_begin(conn: Any) -> None:
         read_only = conn.get_execution_options().get(READ_ONLY, False)
-        conn.exec_driver_sql("BEGIN" if read_only else "BEGIN IMMEDIATE")
+        if read_only:
+            conn.exec_driver_sql("BEGIN")
+            return
+        queue.enter(conn.info)
+        try:
+            conn.exec_driver_sql("BEGIN IMMEDIATE")
+        except BaseException:
+            queue.leave(conn.info)
+            raise
+
+    dialect = engine.dialect  # its own instance: leave the queue once COMMIT/ROLLBACK ran
+    base_commit, base_rollback = dialect.do_commit, dialect.do_rollback
+
+    def do_commit(dbapi_connection: Any) -> None:
+        try:
+            base_commit(dbapi_connection)
+        finally:
+            queue.leave_connection(dbapi_connection)
+
+    def do_rollback(dbapi_connection: Any) -> None:
+        try:
+            base_rollback(dbapi_connection)
+        finally:
+            queue.leave_connection(dbapi_connection)
+
+    dialect.do_commit, dialect.do_rollback = do_commit, do_rollback
+
+    @event.listens_for(engine, "checkin")
+    def _on_checkin(_dbapi_connection: Any, record: Any) -> None:
+        queue.leave(record.info)
 
 
 def read_only(db: Session) -> None:
@@ -61,6 +130,21 @@ def read_only(db: Session) -> None:
     never waits for or blocks the writer (call before the transaction's first statement)."""
     if not db.in_transaction():  # inside a transaction it keeps the mode it began with
         db.connection(execution_options={READ_ONLY: True})
+
+
+def snapshot(db: Session) -> None:
+    """Make `db`'s next transaction one consistent read-only snapshot (exports, evaluation).
+
+    SQLite: a deferred BEGIN; WAL gives it the database as of its first read until it ends.
+    PostgreSQL: REPEATABLE READ, READ ONLY (one snapshot for every statement of the transaction).
+    Call before the transaction's first statement; end it with commit or rollback.
+    """
+    if db.in_transaction():
+        raise RuntimeError("snapshot() must start the transaction (call it before any query)")
+    options: dict[str, Any] = {READ_ONLY: True}
+    if db.get_bind().dialect.name == "postgresql":
+        options |= {"isolation_level": "REPEATABLE READ", "postgresql_readonly": True}
+    db.connection(execution_options=options)
 
 
 def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:

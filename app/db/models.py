@@ -15,6 +15,7 @@ from sqlalchemy import (
     Boolean,
     Float,
     ForeignKey,
+    Index,
     Integer,
     String,
     Text,
@@ -60,7 +61,8 @@ class RecruitmentId(Base):
     """A recruitment id (``PROLIFIC_PID``, ``STUDY_ID``, ``SESSION_ID``) of a participant."""
 
     __tablename__ = "recruitment_ids"
-    __table_args__ = (UniqueConstraint("participant_id", "name"),)
+    __table_args__ = (UniqueConstraint("participant_id", "name"),
+                      Index("ix_recruitment_ids_name_value", "name", "value"))  # resume by PID
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     participant_id: Mapped[str] = mapped_column(ForeignKey("participants.id"), index=True)
     name: Mapped[str] = mapped_column(String(64))
@@ -218,7 +220,13 @@ class LearnerUpdate(Base):
 
 
 class DerivedLabel(Base):
-    """A label the condition's implication model derived for an unchosen action, per update."""
+    """A change of the label the condition's implication model derived for an unchosen action.
+
+    An update's row says: from this update on (in the block's step order) the action is labelled
+    `accepted`, or no longer labelled (None). Only labels that differ from the block's previous
+    stored update get a row (O(steps) per block); `app.study.derived` folds them back into the
+    labels as of any update, exactly as that update derived them.
+    """
 
     __tablename__ = "derived_labels"
     __table_args__ = (UniqueConstraint("update_id", "step_id", "agent", "action_key"),)
@@ -228,7 +236,7 @@ class DerivedLabel(Base):
     model: Mapped[str] = mapped_column(String(32))
     agent: Mapped[str] = mapped_column(String(8))
     action_key: Mapped[str] = mapped_column(String(120))
-    accepted: Mapped[bool] = mapped_column(Boolean)
+    accepted: Mapped[bool | None] = mapped_column(Boolean)  # None: no longer labelled
 
 
 class BeliefSnapshot(Base):
@@ -270,3 +278,28 @@ class Event(Base):
     position: Mapped[int | None] = mapped_column(Integer)
     data: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class ExportJob(Base):
+    """A web export running in the background (issue 12): one active at a time, files in var/.
+
+    `slot` is 1 while the job is queued or running and NULL once it ended; its unique constraint
+    lets only one active export exist on either backend (NULLs never collide).
+    """
+
+    __tablename__ = "export_jobs"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    study_id: Mapped[str] = mapped_column(ForeignKey("studies.id"), index=True)
+    format: Mapped[str] = mapped_column(String(16))
+    options: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    status: Mapped[str] = mapped_column(String(16), default="queued")  # queued|running|done|failed
+    slot: Mapped[int | None] = mapped_column(Integer, unique=True)
+    progress: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)  # tables and rows written
+    requested_by: Mapped[str] = mapped_column(String(64))
+    path: Mapped[str | None] = mapped_column(String(500))  # the zip, relative to var_dir
+    size_bytes: Mapped[int | None] = mapped_column(BigInteger)
+    error: Mapped[str | None] = mapped_column(Text)
+    pid: Mapped[int | None] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    heartbeat_at: Mapped[datetime | None] = mapped_column()
+    finished_at: Mapped[datetime | None] = mapped_column()

@@ -10,17 +10,19 @@ from pathlib import Path
 
 from app.domains.base import State
 from app.domains.common_scene import Look, Position, all_items, anchors, grid, held, on_slots
+from app.domains.names import item_name, place_name
 
 XML = Path(__file__).with_name("block_sorting.xml")
+TABLE_ROWS = (0.13, 0.86)  # rows of the frame the table and its labels take (view "table")
 REGIONS = ("left", "red", "mid", "green", "right")
 STACKS: tuple[str, ...] = ()
 ITEM_LABELS = False  # colour and shape say it; the legend names the shapes
 PLACE_LABELS = {
-    "left": "Left",
-    "red": "Red bin",
-    "mid": "Middle",
-    "green": "Green bin",
-    "right": "Right",
+    "left": place_name("block_sorting", "left").short,
+    "red": place_name("block_sorting", "red").short,
+    "mid": place_name("block_sorting", "mid").short,
+    "green": place_name("block_sorting", "green").short,
+    "right": place_name("block_sorting", "right").short,
     "robot": "Robot",
     "human": "You",
 }
@@ -49,7 +51,7 @@ def look(item: str) -> Look:
     colour, _, shape = item.partition("_")
     geom, mesh, size = _SHAPES.get(shape, _SHAPES["square"])
     rgba = _COLOURS.get(colour, (0.6, 0.6, 0.6, 1.0))
-    return Look(geom, size, rgba, item.replace("_", " "), mesh)
+    return Look(geom, size, rgba, item_name("block_sorting", item), mesh)
 
 
 def layout(state: State) -> dict[str, Position]:

@@ -20,7 +20,7 @@ Position = tuple[float, float, float]
 HIDDEN: Position = (0.0, -40.0, -5.0)  # behind the camera: items absent from a state
 KindLook = tuple[str, tuple[float, float, float], tuple[float, float, float, float], str]
 Spread = Callable[[Sequence[str], Position, dict[str, "Look"]], dict[str, Position]]
-HAND_DROP = 0.06  # a held item hangs this far below the hand body's origin
+HAND_DROP = 0.08  # a held item hangs this far below the hand's hold point
 
 
 @dataclass(frozen=True)
@@ -48,14 +48,17 @@ def item_sort_key(item: str) -> tuple[str, int]:
 UNKNOWN_KIND: KindLook = ("box", (0.03, 0.03, 0.01), (0.6, 0.6, 0.6, 1.0), "")
 
 
-def kind_look(item: str, kinds: dict[str, KindLook]) -> Look:
-    """`item`'s look by kind (``cheese3`` -> "cheese 3"); unknown kinds are grey, named cubes."""
+def kind_look(item: str, kinds: dict[str, KindLook], label: str | None = None) -> Look:
+    """`item`'s look by kind (``cheese3`` -> "cheese 3", or `label`: the participant's words
+    from app.domains.names); unknown kinds are grey, named cubes."""
     kind, number = item_sort_key(item)
     if kind not in kinds:
         shape, size, rgba, _ = UNKNOWN_KIND
-        return Look(shape, size, rgba, item)
-    shape, size, rgba, label = kinds[kind]
-    return Look(shape, size, rgba, f"{label} {number}" if number else label)
+        return Look(shape, size, rgba, label or item)
+    shape, size, rgba, kind_label = kinds[kind]
+    if label is not None:
+        return Look(shape, size, rgba, label)
+    return Look(shape, size, rgba, f"{kind_label} {number}" if number else kind_label)
 
 
 def all_items(locations: Iterable[tuple[str, Sequence[str]]]) -> tuple[str, ...]:

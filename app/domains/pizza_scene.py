@@ -20,13 +20,15 @@ from app.domains.common_scene import (
     ringed,
     station_layout,
 )
+from app.domains.names import item_name, place_name
 
 XML = Path(__file__).with_name("pizza.xml")
+TABLE_ROWS = (0.13, 0.90)  # rows of the frame the table and its labels take (view "table")
 STACKS = ("pizza",)  # listed in placement order under the pizza's name
 PLACE_LABELS = {
-    "storage": "Storage (robot side)",
-    "workspace": "Workspace (4 slots)",
-    "pizza": "Pizza",
+    "storage": place_name("pizza", "storage").short,
+    "workspace": place_name("pizza", "workspace").short + " (4 places)",
+    "pizza": place_name("pizza", "pizza").short,
     "robot": "Robot",
     "human": "You",
 }
@@ -47,8 +49,9 @@ _KINDS: dict[str, KindLook] = {
 
 
 def look(item: str) -> Look:
-    """The look of `item` by its kind (``sauce2``), numbered like the action keys."""
-    return kind_look(item, _KINDS)
+    """The look of `item` by its kind (``sauce2``), in the action labels' words (no number:
+    no action names an instance, app.domains.names)."""
+    return kind_look(item, _KINDS, label=item_name("pizza", item))
 
 
 def _spread(items: Sequence[str], centre: Position, looks: dict[str, Look]) -> dict[str, Position]:

@@ -15,13 +15,15 @@ from app.domains.common_scene import (
     stacked,
     station_layout,
 )
+from app.domains.names import item_name, place_name
 
 XML = Path(__file__).with_name("sandwich.xml")
+TABLE_ROWS = (0.13, 0.90)  # rows of the frame the table and its labels take (view "table")
 STACKS = ("sandwich",)  # locations listed bottom-to-top beside the pile instead of per-item labels
 PLACE_LABELS = {  # label site suffix -> text
-    "storage": "Storage (robot side)",
-    "workspace": "Workspace (4 slots)",
-    "sandwich": "Sandwich",
+    "storage": place_name("sandwich", "storage").short,
+    "workspace": place_name("sandwich", "workspace").short + " (4 places)",
+    "sandwich": place_name("sandwich", "sandwich").short,
     "robot": "Robot",
     "human": "You",
 }
@@ -40,8 +42,9 @@ _KINDS: dict[str, KindLook] = {
 
 
 def look(item: str) -> Look:
-    """The look of `item` by its kind (``cheese3``), numbered like the action keys."""
-    return kind_look(item, _KINDS)
+    """The look of `item` by its kind (``cheese3``), in the action labels' words (no number:
+    no action names an instance, app.domains.names)."""
+    return kind_look(item, _KINDS, label=item_name("sandwich", item))
 
 
 def layout(state: State) -> dict[str, Position]:

@@ -33,6 +33,10 @@ class Curve:
     labels: list[dict[str, bool]] = field(default_factory=list)  # derived labels at the end
     config: dict = field(default_factory=dict)
     fallbacks: list[dict] = field(default_factory=list)  # LLM answers left to the fixed rule
+    # (n_steps,) each: the other F1 readings of the same labels (metrics.F1_NAMES)
+    f1_macro: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    f1_weighted: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    accuracy: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def to_dict(self) -> dict:
         """JSON-able record (nan -> None)."""
@@ -41,7 +45,7 @@ class Curve:
             "task": self.task,
             "method": self.method,
             "variant": self.variant,
-            "f1": _jsonable(self.f1),
+            **{name: _jsonable(getattr(self, name)) for name in metrics.F1_NAMES},
             "l2": _jsonable(self.l2),
             "conflict": None if np.isnan(self.conflict) else float(self.conflict),
             "config": self.config,
@@ -79,7 +83,7 @@ def replay(
     dim = int(trace.w_true.shape[0])
     belief = initial_belief(dim, seed_rng(trace.seed, PURPOSE_INITIAL_BELIEF),
                             k=config.weight_samples)
-    f1 = np.full(last + 1, np.nan)
+    scores = {name: np.full(last + 1, np.nan) for name in metrics.F1_NAMES}
     l2 = np.full(last + 1, np.nan)
     estimates = np.zeros((last + 1, dim))
     labels: list[dict[str, bool]] = []
@@ -92,7 +96,8 @@ def replay(
         if result is not None:  # None: nothing recorded up to t, belief unchanged
             belief, labels = result.belief, result.labels
             fallbacks += result.info.get("fallbacks", [])
-            f1[t] = metrics.f1_score(labels, reference[:len(history)])
+            for name, score in metrics.f1_scores(labels, reference[:len(history)]).items():
+                scores[name][t] = score
         estimates[t] = belief.estimate
         l2[t] = metrics.l2_error(belief.estimate, trace.w_true)
     conflict = float("nan")
@@ -105,6 +110,7 @@ def replay(
             )
         )
     return Curve(
-        trace.participant, trace.task, config.implication, variant, f1, l2, estimates,
-        conflict, labels, config.to_dict(), fallbacks,
+        trace.participant, trace.task, config.implication, variant, scores["f1"], l2, estimates,
+        conflict, labels, config.to_dict(), fallbacks, scores["f1_macro"],
+        scores["f1_weighted"], scores["accuracy"],
     )

@@ -20,8 +20,8 @@ from app.learning.gp import zscore_fit
 from app.learning.implication import (
     direct_evidence,
     get_implication,
-    gp_moments,
     mixture,
+    shared_gp_moments,
     split_labels,
     unchosen_queries,
 )
@@ -148,8 +148,8 @@ def grid_scores(
             mu = y[order[:, :k]].mean(axis=1)
             moments.append((mu, mu * (1.0 - mu)))
     else:
-        moments = [gp_moments(Z, y, replace(config, **g), np.random.default_rng([seed, 8]))(Q)
-                   for g in grid]  # the learner's own P_learned (GP, gp_variance rule)
+        moments = [shared_gp_moments(Z, y, replace(config, **g), np.random.default_rng([seed, 8]),
+                                     Q) for g in grid]  # the learner's own P_learned (GP rule)
     scores = []
     for mu, v in moments:
         p = mu if method == "no_prior" else mixture(queries.p_fixed, mu, v)

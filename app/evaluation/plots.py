@@ -43,8 +43,14 @@ def metric_over_time(
     title: str,
     ylabel: str,
     out_stem: Path,
+    steps: list[int] | None = None,
+    names: dict[str, str] | None = None,
 ) -> list[Path]:
-    """Plot `series[method]` (one array per participant) to `out_stem`.png and .svg."""
+    """Plot `series[method]` (one array per participant) to `out_stem`.png and .svg.
+
+    `steps` are the 0-based timesteps of the array entries (default 0, 1, ...); `names`
+    overrides the legend's method names.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -53,12 +59,14 @@ def metric_over_time(
 
     n = max((len(r) for rows in series.values() for r in rows), default=0)
     fig, ax = plt.subplots(figsize=(4.2, 3.2), dpi=120)
-    steps = np.arange(1, n + 1)
+    x = np.arange(1, n + 1) if steps is None else np.asarray(steps[:n]) + 1
     for method, rows in series.items():
         mean, se = _mean_se(rows, n)
         colour = COLOURS.get(method)
-        ax.plot(steps, mean, label=NAMES.get(method, method), color=colour, lw=1.6)
-        ax.fill_between(steps, mean - se, mean + se, color=colour, alpha=0.2, lw=0)
+        label = (names or {}).get(method) or NAMES.get(method, method)
+        ax.plot(x, mean, label=label, color=colour, lw=1.6, marker="o" if steps else None,
+                ms=3)
+        ax.fill_between(x, mean - se, mean + se, color=colour, alpha=0.2, lw=0)
     ax.axvline(eval_step + 1, ls="--", color="k", lw=1, label="earliest completion")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("timestep")

@@ -1,4 +1,4 @@
-"""Write an Evaluation as report/: report.json, report.html and F1/L2 plots (PNG + SVG)."""
+"""Write an Evaluation as report/: report.json, report.html and F1, weighted-F1, L2 plots."""
 
 from __future__ import annotations
 
@@ -19,6 +19,17 @@ TABLE_TITLES = {
     "explicit": "Table 2: explicit feedback only",
     "implicit": "Table 3: implicit feedback only",
 }
+# Metric columns in table order; the F1 variants appear when the evaluation computed them.
+METRICS = {
+    "f1": ("F1 ↑", "binary F1, accepted = positive"),
+    "f1_macro": ("F1 macro ↑", "mean of the accepted and rejected F1"),
+    "f1_weighted": ("F1 weighted ↑", "F1 per class weighted by its support"),
+    "accuracy": ("Accuracy ↑", "share of unchosen-action labels matched"),
+    "l2": ("L2 error ↓", "‖ŵ − w_true‖"),
+    "conflict": ("Conflict ↓", "rollout conflict proportion"),
+}
+PARAM_NAMES = {"signal_variance": "σ_l²", "bias_variance": "σ_b²", "knn_k": "k"}
+LIVE_NAMES = {"fixed": "Fixed-Rule", "human": "Human-Implication"}
 
 
 def _clean(obj):
@@ -40,11 +51,13 @@ def write_plots(result: Evaluation, out: Path) -> list[Path]:
     variants = sorted({c.variant for c in result.curves if not c.variant.startswith("tau")})
     for task, step in result.eval_steps.items():
         for variant in variants:
-            for metric, label in (("f1", "F1 (unchosen actions)"), ("l2", "L2 error")):
+            for metric, label in (("f1", "F1 (unchosen actions)"),
+                                  ("f1_weighted", "weighted F1 (unchosen actions)"),
+                                  ("l2", "L2 error")):
                 series = {
                     m: [getattr(c, metric) for c in result.curves_for(task, variant, m)]
                     for m in result.methods
-                    if not (metric == "f1" and m == "human")
+                    if not (metric.startswith("f1") and m == "human")
                 }
                 series = {m: rows for m, rows in series.items() if rows}
                 if not series:
@@ -68,7 +81,81 @@ def _fmt(cell: dict | None) -> str:
 def _fmt_p(test: dict | None) -> str:
     if not test or test.get("p") is None:
         return "–"
-    return f"{test['p']:.3g}"
+    return f"{test['p']:.3g}" + (" ⚠" if test.get("flags") else "")
+
+
+def _num(x: float | None, digits: int = 3) -> str:
+    return "–" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"
+
+
+def theta(chosen: dict) -> str:
+    """A chosen hyperparameter setting, short: ``σ_l²=1, σ_b²=0.2`` or ``k=5``."""
+    return ", ".join(f"{PARAM_NAMES.get(k, k)}={v:g}" for k, v in sorted(chosen.items()))
+
+
+def metrics_of(table: dict) -> list[str]:
+    """The metric columns a table has, in `METRICS` order."""
+    present = {m for t in table.values() for row in t["rows"].values() for m in row}
+    return [m for m in METRICS if m in present]
+
+
+def hyper_counts(selections: list[dict]) -> list[dict]:
+    """Per task, feedback variant and method: each θ chosen and in how many folds."""
+    counts: dict[tuple, dict[str, int]] = {}
+    for s in selections:
+        key = (s["task"], s["variant"], s["method"])
+        label = theta(s["chosen"])
+        counts.setdefault(key, {})
+        counts[key][label] = counts[key].get(label, 0) + 1
+    return [{"task": k[0], "variant": k[1], "method": k[2], "folds": sum(v.values()),
+             "chosen": sorted(v.items(), key=lambda kv: (-kv[1], kv[0]))}
+            for k, v in sorted(counts.items())]
+
+
+def hyper_folds(selections: list[dict]) -> dict[str, dict]:
+    """Per task: columns (variant, method), one row per held-out participant, θ per cell."""
+    out: dict[str, dict] = {}
+    for s in selections:
+        task = out.setdefault(s["task"], {"columns": [], "rows": {}})
+        col = (s["variant"], s["method"])
+        if col not in task["columns"]:
+            task["columns"].append(col)
+        task["rows"].setdefault(s["held_out"], {})[col] = theta(s["chosen"])
+    return out
+
+
+def fits(data: dict) -> list[dict]:
+    """Every mixed-model contrast of Tables 1-4 as one row: coefficient, SE, p, diagnostics."""
+    rows = []
+    tables = list(data["tables"].items()) + ([("tau", data["tau"])] if data.get("tau") else [])
+    for variant, table in tables:
+        for task, t in table.items():
+            for metric, tests in t["tests"].items():
+                for method, test in tests.items():
+                    rows.append({"table": variant, "task": task, "metric": metric,
+                                 "method": method, **test})
+    return rows
+
+
+def write_live_plots(result: Evaluation, out: Path) -> list[Path]:
+    """Section 3: live L2 and conflict per condition over the block steps, per task."""
+    paths = []
+    for task, t in (result.live.get("tasks") or {}).items():
+        rows = [r for r in result.live_curves if r["task"] == task]
+        for metric, label, steps in (("l2", "L2 error (live belief)", None),
+                                     ("conflict", "conflict proportion (live belief)",
+                                      t["conflict_steps"])):
+            series: dict[str, list[np.ndarray]] = {}
+            names = {}
+            for r in rows:
+                key = r["implication"] or r["condition"]
+                names[key] = LIVE_NAMES.get(r["implication"], r["condition"])
+                values = r[metric] if steps else r[metric][: t["step"] + 1]
+                series.setdefault(key, []).append(np.asarray(values, float))
+            paths += metric_over_time(series, t["step"], f"{task}: study conditions", label,
+                                      out / "plots" / f"live_{metric}_{task}", steps=steps,
+                                      names=names)
+    return paths
 
 
 def write_report(result: Evaluation, out: Path) -> dict[str, Path]:
@@ -78,16 +165,25 @@ def write_report(result: Evaluation, out: Path) -> dict[str, Path]:
     json_path = out / "report.json"
     json_path.write_text(json.dumps(data, indent=1))
     plots = write_plots(result, out)
+    live_plots = write_live_plots(result, out)
     env = Environment(
         loader=FileSystemLoader(TEMPLATES), autoescape=select_autoescape(default=True)
     )
     env.filters["fmt"] = _fmt
     env.filters["fmt_p"] = _fmt_p
+    env.filters["num"] = _num
     html = env.get_template("report.html").render(
         data=data,
         names=NAMES,
         titles=TABLE_TITLES,
+        metrics=METRICS,
+        metrics_of=metrics_of,
+        live_names=LIVE_NAMES,
+        hyper_counts=hyper_counts(data["selections"]),
+        hyper_folds=hyper_folds(data["selections"]),
+        fits=fits(data),
         plots=[p.relative_to(out).as_posix() for p in plots if p.suffix == ".svg"],
+        live_plots=[p.relative_to(out).as_posix() for p in live_plots if p.suffix == ".svg"],
     )
     html_path = out / "report.html"
     html_path.write_text(html)

@@ -1,7 +1,9 @@
 """The offline evaluation of section 5.1: LOPO hyperparameters, replays, tables, tests.
 
-Work is split into independent jobs (one LOPO choice, one replay) and run with joblib over
-`n_jobs` processes; any joblib backend (e.g. Dask or Ray via ``joblib.parallel_config``) works.
+Work is split into independent jobs (the LOPO choices of one task and variant, the replays of one
+participant and task) and run with joblib over `n_jobs` processes, or on a Dask cluster inside
+`parallel.cluster(address)` (``--dask-scheduler``). Inside a job, identical GP fits and PIE
+updates are computed once (`app.learning.sharing`), so results equal separate runs.
 """
 
 from __future__ import annotations
@@ -12,17 +14,20 @@ import numpy as np
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
-from app.evaluation import lopo
+from app.evaluation import live, lopo
 from app.evaluation.curves import Curve, replay
+from app.evaluation.methods import NAMES
+from app.evaluation.parallel import in_cluster
 from app.evaluation.stats import mean_se, mixedlm_vs_reference
 from app.evaluation.traces import Trace, by_task, earliest_completion_step, only_modality
-from app.learning import metrics
+from app.learning import metrics, sharing
 from app.learning.learner import LearnerConfig
 
 DEFAULT_METHODS = ("fixed", "implied", "no_prior", "implied_knn", "human")
 VARIANTS = ("both", "explicit", "implicit")  # Table 1, Table 2, Table 3
 TAUS = (0.25, 0.5, 0.75)  # Table 4
 REFERENCE = "implied"
+TABLE_METRICS = (*metrics.F1_NAMES, "l2", "conflict")  # every F1 reading, then Table 1's
 
 
 @dataclass
@@ -37,6 +42,11 @@ class Evaluation:
     tables: dict = field(default_factory=dict)
     tau: dict = field(default_factory=dict)
     base_config: dict = field(default_factory=dict)
+    cohort: dict = field(default_factory=dict)  # N per task, who was left out and why
+    skipped: dict[str, str] = field(default_factory=dict)  # method -> why it was not run
+    notes: list[str] = field(default_factory=list)  # what else a reader must know
+    live: dict = field(default_factory=dict)  # section 3 on the stored beliefs (`live`)
+    live_curves: list[dict] = field(default_factory=list)  # per trace, `live.trace_curves`
 
     def curves_for(self, task: str, variant: str, method: str) -> list[Curve]:
         """The replays of one table cell, participants in order."""
@@ -51,9 +61,13 @@ class Evaluation:
             "methods": list(self.methods),
             "eval_steps": self.eval_steps,
             "base_config": self.base_config,
+            "cohort": self.cohort,
             "tables": self.tables,
             "tau": self.tau,
             "inconsistency": self.inconsistency,
+            "live": self.live,
+            "skipped": self.skipped,
+            "notes": self.notes,
             "selections": [s.to_dict() for s in self.selections],
             "most_selected": most_selected(self.selections),
             "curves": [c.to_dict() for c in self.curves],
@@ -79,6 +93,7 @@ def _run(jobs: list, n_jobs: int, desc: str, progress: bool) -> list:
     """Run delayed jobs in parallel with a tqdm bar, results in job order."""
     if not jobs:
         return []
+    n_jobs = -1 if in_cluster() else n_jobs  # on a Dask cluster: every worker
     results = Parallel(n_jobs=n_jobs, return_as="generator")(jobs)
     return list(tqdm(results, total=len(jobs), desc=desc, disable=not progress, leave=False))
 
@@ -101,11 +116,13 @@ def evaluate(
     progress: bool = True,
     llm=None,
     horizon: str = "full",
+    skipped: dict[str, str] | None = None,
 ) -> Evaluation:
     """Run the whole offline evaluation on `traces` (one per participant and task).
 
     `horizon` "full" replays every recorded step (curves to the end); "eval" stops at the
     earliest completion step, where every table is read (same tables, shorter curves).
+    `skipped` gives the reason of a method left out (default: not requested).
     """
     if horizon not in ("full", "eval"):
         raise ValueError(f"horizon must be 'full' or 'eval', got {horizon!r}")
@@ -113,67 +130,93 @@ def evaluate(
     tasks = by_task(traces)
     eval_steps = {task: earliest_completion_step(ts) for task, ts in tasks.items()}
     result = Evaluation(tuple(methods), eval_steps, base_config=base.to_dict())
+    result.skipped = {m: (skipped or {}).get(m, "not requested (--methods)")
+                      for m in NAMES if m not in methods}
 
     # 1. LOPO choices (held-out participant never used for its own fold); one job per
-    #    (task, variant, method) so each task's traces are sent to a worker once.
-    sel_keys, sel_jobs = [], []
+    #    (task, variant) so each task's traces are sent to a worker once and the tuned methods
+    #    share their GP fits (IMPLIED and No-Prior fit the same GP per fold and setting).
     #    Variants keep the whole traces: the config's use_explicit / use_implicit restrict what
     #    is learned from and scored, while P_learned trains on all direct evidence (Eq. 3).
+    sel_keys, sel_jobs = [], []
     for task, ts in tasks.items():
         for variant in variants:
-            for method in methods:
-                if method not in lopo.TUNED or len(ts) < 3:
-                    continue
-                sel_keys.append((task, variant, method))
-                sel_jobs.append(delayed(lopo.select_all)(
-                    method, ts, _config(base, variant, method), seed))
+            tuned = [m for m in methods if m in lopo.TUNED and len(ts) >= 3]
+            result.notes += [f"{task}/{variant}/{m}: hyperparameters not chosen by LOPO (fewer "
+                             "than 3 participants); the base settings were used"
+                             for m in methods if m in lopo.TUNED and len(ts) < 3]
+            if not tuned:
+                continue
+            sel_keys.append((task, variant, tuned))
+            sel_jobs.append(delayed(_select_methods)(
+                tuned, ts, [_config(base, variant, m) for m in tuned], seed))
     chosen = {}
-    for key, batch in zip(sel_keys, _run(sel_jobs, n_jobs, "LOPO selection", progress),
-                          strict=True):
-        result.selections += [replace(s, variant=key[1]) for s in batch]
-        chosen.update({(*key, s.held_out): s.chosen for s in batch})
+    for (task, variant, tuned), batches in zip(
+            sel_keys, _run(sel_jobs, n_jobs, "LOPO selection", progress), strict=True):
+        for method, batch in zip(tuned, batches, strict=True):
+            result.selections += [replace(s, variant=variant) for s in batch]
+            chosen.update({(task, variant, method, s.held_out): s.chosen for s in batch})
 
-    # 2. Replays: every method × variant × participant, plus τ sensitivity for IMPLIED.
+    # 2. Replays: every method × variant × participant, plus τ sensitivity for IMPLIED; one job
+    #    per participant and task, so its replays share GP fits and identical PIE updates.
     last = {task: (None if horizon == "full" else step) for task, step in eval_steps.items()}
     rep_jobs = []
     for task, ts in tasks.items():
-        for variant in variants:
-            for t in ts:
+        for t in ts:
+            runs = []
+            for variant in variants:
                 for method in methods:
                     over = chosen.get((task, variant, method, t.participant), {})
-                    cfg = _config(base, variant, method, **over)
-                    rep_jobs.append(delayed(replay)(
-                        t, cfg, variant, max_step=last[task], eval_step=eval_steps[task],
-                        llm=llm))
-        if "implied" in methods and "both" in variants:
-            for t in ts:
+                    runs.append((_config(base, variant, method, **over), variant))
+            if "implied" in methods and "both" in variants:
                 for tau in taus:
                     if np.isclose(tau, base.tau):
                         continue
                     over = chosen.get((task, "both", "implied", t.participant), {})
-                    cfg = _config(base, "both", "implied", tau=tau, **over)
-                    rep_jobs.append(delayed(replay)(
-                        t, cfg, f"tau={tau:g}", max_step=last[task],
-                        eval_step=eval_steps[task], llm=llm))
-    result.curves = _run(rep_jobs, n_jobs, "replays", progress)
+                    runs.append((_config(base, "both", "implied", tau=tau, **over),
+                                 f"tau={tau:g}"))
+            rep_jobs.append(delayed(_replay_all)(t, runs, last[task], eval_steps[task], llm))
+    result.curves = [c for curves in _run(rep_jobs, n_jobs, "replays", progress) for c in curves]
 
     result.tables = {v: _table(result, v) for v in variants}
     if "implied" in methods and "both" in variants:
         result.tau = _tau_table(result, taus, base.tau)
     result.inconsistency = {task: inconsistency(ts, base) for task, ts in tasks.items()}
+    live_steps = live.eval_steps(traces)
+    live_jobs = [delayed(live.trace_curves)(t, live_steps[t.task], base.gamma)
+                 for t in traces if live.has_live(t)]
+    if live_jobs:
+        result.live_curves = _run(live_jobs, n_jobs, "live beliefs", progress)
+        result.live = live.summarise(result.live_curves)
     return result
+
+
+def _select_methods(methods: list[str], traces: list[Trace], configs: list[LearnerConfig],
+                    seed: int) -> list[list[lopo.Selection]]:
+    """`lopo.select_all` for each method of one task and variant, GP fits shared."""
+    with sharing.shared():
+        return [lopo.select_all(m, traces, c, seed) for m, c in zip(methods, configs,
+                                                                      strict=True)]
+
+
+def _replay_all(trace: Trace, runs: list[tuple[LearnerConfig, str]], max_step: int | None,
+                eval_step: int, llm) -> list[Curve]:  # noqa: ANN001
+    """Every (config, variant label) replay of one trace; identical GP and PIE work done once."""
+    with sharing.shared():
+        return [replay(trace, cfg, label, max_step=max_step, eval_step=eval_step, llm=llm)
+                for cfg, label in runs]
 
 
 def _at(curve: Curve, step: int, metric: str) -> float:
     if metric == "conflict":
         return curve.conflict
-    values = curve.f1 if metric == "f1" else curve.l2
+    values = getattr(curve, metric)  # f1, f1_macro, f1_weighted, accuracy or l2
     return float(values[step]) if step < len(values) else float("nan")
 
 
 def _cell(curves: list[Curve], step: int) -> dict:
     out = {}
-    for metric in ("f1", "l2", "conflict"):
+    for metric in TABLE_METRICS:
         m, se = mean_se([_at(c, step, metric) for c in curves])
         out[metric] = {"mean": m, "se": se}
     return out
@@ -188,7 +231,7 @@ def _table(result: Evaluation, variant: str, methods=None, label=None) -> dict:
     table = {}
     for task, step in result.eval_steps.items():
         rows = {}
-        per_metric: dict[str, dict[str, dict[str, float]]] = {"f1": {}, "l2": {}, "conflict": {}}
+        per_metric: dict[str, dict[str, dict[str, float]]] = {m: {} for m in TABLE_METRICS}
         for method in methods or result.methods:
             curves = result.curves_for(task, label or variant, method)
             if not curves:
@@ -197,7 +240,7 @@ def _table(result: Evaluation, variant: str, methods=None, label=None) -> dict:
             if method.startswith("llm"):  # actions the fixed rule labelled instead of the LLM
                 rows[method]["llm_fallbacks"] = sum(len(c.fallbacks) for c in curves)
             for metric in per_metric:
-                if metric == "f1" and method == "human":
+                if metric in metrics.F1_NAMES and method == "human":
                     continue  # human labels are the ground truth of F1
                 per_metric[metric][method] = _values(curves, step, metric)
         tests = {
@@ -205,7 +248,10 @@ def _table(result: Evaluation, variant: str, methods=None, label=None) -> dict:
             for metric, vals in per_metric.items()
             if REFERENCE in vals
         }
-        table[task] = {"step": step, "rows": rows, "tests": tests}
+        participants = sorted({c.participant for m in rows
+                               for c in result.curves_for(task, label or variant, m)})
+        table[task] = {"step": step, "rows": rows, "tests": tests, "n": len(participants),
+                       "participants": participants}
     return table
 
 
@@ -213,7 +259,7 @@ def _tau_table(result: Evaluation, taus, default_tau: float) -> dict:
     """Table 4: IMPLIED at each τ; τ = default reuses the main replay; tests vs default τ."""
     out = {}
     for task, step in result.eval_steps.items():
-        rows, per_metric = {}, {"f1": {}, "l2": {}, "conflict": {}}
+        rows, per_metric = {}, {m: {} for m in TABLE_METRICS}
         for tau in taus:
             name = f"{tau:g}"
             variant = "both" if np.isclose(tau, default_tau) else f"tau={tau:g}"
@@ -223,7 +269,8 @@ def _tau_table(result: Evaluation, taus, default_tau: float) -> dict:
                 per_metric[metric][name] = _values(curves, step, metric)
         ref = f"{default_tau:g}"
         tests = {m: mixedlm_vs_reference(v, ref) for m, v in per_metric.items()}
-        out[task] = {"step": step, "rows": rows, "tests": tests}
+        n = len({p for v in per_metric["l2"].values() for p in v})
+        out[task] = {"step": step, "rows": rows, "tests": tests, "n": n}
     return out
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -36,21 +37,55 @@ def from_cohort(cohort: Any) -> list[Trace]:
     return traces
 
 
-def from_export(directory: Path, include_excluded: bool = False) -> list[Trace]:
-    """Traces of an export directory written by `implied export`."""
-    from app.export.reader import read_export, traces_from_tables
+@dataclass(frozen=True)
+class Loaded:
+    """Recorded traces and the sessions left out of them, with why."""
 
-    data = read_export(directory)
-    return with_goals(traces_from_tables(data, include_excluded=include_excluded), data)
+    traces: list[Trace]
+    left_out: list[dict[str, Any]] = field(default_factory=list)
 
 
-def from_database(db: Any, study_id: str, include_excluded: bool = False) -> list[Trace]:
-    """Traces of a study straight from the database (the same tables an export writes)."""
+# what the evaluation reads of an export (not the derived labels, offered actions or events)
+EVALUATED_TABLES = ("sessions", "episodes", "steps", "explicit_feedback", "labels", "updates",
+                    "belief_snapshots")
+
+
+def _loaded(data: dict[str, list[dict[str, Any]]], include_excluded: bool,
+            include_incomplete: bool) -> Loaded:
+    from app.export.reader import left_out, traces_from_tables
+
+    traces = traces_from_tables(data, include_excluded=include_excluded,
+                                include_incomplete=include_incomplete)
+    return Loaded(with_goals(traces, data), left_out(data, include_excluded, include_incomplete))
+
+
+def export(directory: Path, include_excluded: bool = False,
+           include_incomplete: bool = False) -> Loaded:
+    """Traces of an export directory written by `implied export`, and who was left out."""
+    from app.export.reader import read_export
+
+    return _loaded(read_export(directory), include_excluded, include_incomplete)
+
+
+def database(db: Any, study_id: str, include_excluded: bool = False,
+             include_incomplete: bool = False) -> Loaded:
+    """Traces of a study straight from the database (the tables an export writes)."""
     from app.export import tables
-    from app.export.reader import traces_from_tables
 
-    data = tables.build(db, study_id, exclude_excluded=not include_excluded)
-    return with_goals(traces_from_tables(data, include_excluded=include_excluded), data)
+    data = tables.build(db, study_id, names=EVALUATED_TABLES)
+    return _loaded(data, include_excluded, include_incomplete)
+
+
+def from_export(directory: Path, include_excluded: bool = False,
+                include_incomplete: bool = False) -> list[Trace]:
+    """`export`'s traces."""
+    return export(directory, include_excluded, include_incomplete).traces
+
+
+def from_database(db: Any, study_id: str, include_excluded: bool = False,
+                  include_incomplete: bool = False) -> list[Trace]:
+    """`database`'s traces."""
+    return database(db, study_id, include_excluded, include_incomplete).traces
 
 
 def with_goals(traces: list[Trace], tables: dict[str, list[dict[str, Any]]]) -> list[Trace]:

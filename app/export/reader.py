@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 from collections import defaultdict
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -26,13 +27,19 @@ def _cast(value: str, kind: str) -> Any:
         return int(value)
     if kind == "float":
         return float(value)
+    if kind == "datetime":
+        return datetime.fromisoformat(value)
     return value
 
 
 def _read_table(path: Path, fmt: str, json_cols: list[str], kinds: dict[str, str]
                 ) -> list[dict[str, Any]]:
+    times = [c for c, kind in kinds.items() if kind == "datetime"]
     if fmt == "jsonl":
-        return [json.loads(line) for line in path.read_text().splitlines() if line]
+        rows = [json.loads(line) for line in path.read_text().splitlines() if line]
+        for row in rows:
+            row.update({c: datetime.fromisoformat(row[c]) for c in times if row.get(c)})
+        return rows
     if fmt == "parquet":
         import pyarrow.parquet as pq
 
@@ -60,11 +67,31 @@ def read_export(directory: Path) -> dict[str, list[dict[str, Any]]]:
     }
 
 
+def left_out(tables: dict[str, list[dict[str, Any]]], include_excluded: bool = False,
+             include_incomplete: bool = False) -> list[dict[str, Any]]:
+    """The sessions `traces_from_tables` leaves out, each with why (the report lists them)."""
+    out = []
+    for s in tables["sessions"]:
+        if s["excluded"] and not include_excluded:
+            reason = f"excluded ({s.get('exclusion_reason') or 'no reason given'})"
+        elif s["status"] != "completed" and not include_incomplete:
+            reason = (f"not completed (status {s['status']}, on the {s['page_kind']} page, "
+                      f"last active {s['last_activity']})")
+        else:
+            continue
+        out.append({"session_id": s["session_id"], "participant": str(s["participant_id"]),
+                    "reason": reason})
+    return out
+
+
 def traces_from_tables(
     tables: dict[str, list[dict[str, Any]]], include_excluded: bool = False,
-    include_practice: bool = False,
+    include_practice: bool = False, include_incomplete: bool = False,
 ) -> list[Trace]:
     """One Trace per (session, block): the recorded steps rebuilt as feedback sets.
+
+    Only completed sessions count unless `include_incomplete` (an abandoned session would pin
+    the earliest completion step); excluded ones only with `include_excluded` (`left_out`).
 
     The robot's set carries the explicit feedback (None when none was given), the human's set is
     always accepted (implicit), and both carry the participant's labels of unchosen actions.
@@ -94,6 +121,8 @@ def traces_from_tables(
     for (sid, block), rows in sorted(blocks.items()):
         sess = sessions[sid]
         if sess["excluded"] and not include_excluded:
+            continue
+        if sess["status"] != "completed" and not include_incomplete:
             continue
         ep0 = rows[0][0]
         dom = get_domain(ep0["domain"])

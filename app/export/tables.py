@@ -2,40 +2,44 @@
 
 Each table is a list of `Col` specs (name, source column, unit, meaning) plus a query that yields
 its rows; the data dictionary is generated from the same specs and the models' column types.
-Recruitment ids and completion codes are not exported (they identify or pay people).
+Times are timezone-aware UTC datetimes in the rows (the writers give ISO 8601 with offset in
+CSV/JSON Lines and native timestamps in Parquet). Recruitment ids are not in these tables (they
+identify people); an identified export adds them and the payments as two more tables
+(``app.export.identified``). The completion code is (a study-wide code, or the session's own).
+
+Rows are generated lazily and queries stream in batches (`yield_per`), so a writer holds one
+batch at a time, never a whole table (issue 12); `stream` yields the tables one by one.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Iterator
 from datetime import datetime
+from functools import partial
 from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from app.admin.monitor import session_status
 from app.db import models as m
 from app.db.admin_models import SessionExclusion
+from app.db.base import as_utc, utcnow
+from app.export import answers, wide
+from app.export.columns import UTC, Col, Described
+from app.study import derived as derived_store
 
-
-@dataclass(frozen=True)
-class Col:
-    """One exported column: where it comes from (``table.column`` for its SQL type), its unit."""
-
-    name: str
-    meaning: str
-    source: str | None = None
-    unit: str = ""
-    kind: str | None = None  # type when not taken from `source` (int, float, bool, str, json)
+BATCH = 500  # rows per database round trip (belief snapshots are ~7 kB each in Python)
+DERIVED_MODES = ("final", "all")
 
 
 def _plain(value: Any) -> Any:
-    """A column value as exported: datetimes as ISO 8601, everything else as stored."""
-    return value.isoformat() if isinstance(value, datetime) else value
+    """A column value as exported: datetimes aware in UTC (SQLite hands back naive ones)."""
+    return as_utc(value) if isinstance(value, datetime) else value
 
 
-def _session_ids(db: Session, study_id: str, exclude_excluded: bool) -> list[int]:
+def session_ids(db: Session, study_id: str, exclude_excluded: bool = False) -> list[int]:
+    """The study's sessions in id order (without the excluded ones on request)."""
     query = (
         select(m.StudySession.id)
         .join(m.StudyVersion, m.StudyVersion.id == m.StudySession.study_version_id)
@@ -47,8 +51,15 @@ def _session_ids(db: Session, study_id: str, exclude_excluded: bool) -> list[int
     return list(db.scalars(query.order_by(m.StudySession.id)))
 
 
-def _steps(db: Session, ids: list[int]) -> list[m.Step]:
-    return list(db.scalars(select(m.Step).where(m.Step.session_id.in_(ids)).order_by(m.Step.id)))
+def _batched(db: Session, query: Any) -> Any:
+    """The query's result, fetched `BATCH` rows at a time (a server-side cursor on PostgreSQL)."""
+    return db.execute(query.execution_options(yield_per=BATCH))
+
+
+def _steps(db: Session, ids: list[int], *columns: Any) -> Iterator[Any]:
+    """The steps' id, session_id and `columns` (attribute access by column name), streamed."""
+    query = select(m.Step.id, m.Step.session_id, *columns).where(m.Step.session_id.in_(ids))
+    return iter(_batched(db, query.order_by(m.Step.id)))
 
 
 SESSIONS = [
@@ -58,18 +69,24 @@ SESSIONS = [
     Col("study_version_id", "config version the session ran", "sessions.study_version_id"),
     Col("config_hash", "content hash of that config", "study_versions.content_hash"),
     Col("seed", "session seed; block b uses seed + b", "sessions.seed"),
-    Col("status", "active | completed", "sessions.status"),
+    Col("participant_label", "label given at session start (e.g. a bot or pilot marker)",
+        "participants.label"),
+    Col("status", "active | completed | abandoned: active and idle longer than the 90-minute "
+        "reservation window when exported (the dashboard's rule)", kind="str"),
+    Col("stored_status", "status as stored: active | completed", "sessions.status"),
+    Col("completion_code", "code shown at completion (the study's fixed code or a random one)",
+        "sessions.completion_code"),
     Col("page_kind", "page the participant is on (or last was on)", "sessions.page_kind"),
     Col("position", "server-owned page counter", "sessions.position"),
     Col("cell", "balanced assignment cell", "assignments.cell"),
     Col("conditions", "condition per block, in order", "assignments.conditions"),
     Col("task_order", "task (domain) order", "assignments.task_order"),
     Col("consent_version", "consent text version agreed to", "consents.version"),
-    Col("consented_at", "when consent was given", "consents.consented_at", "ISO 8601 UTC"),
-    Col("started_at", "session start", "sessions.started_at", "ISO 8601 UTC"),
+    Col("consented_at", "when consent was given", "consents.consented_at", UTC),
+    Col("started_at", "session start", "sessions.started_at", UTC),
     Col("last_activity", "last request of the participant", "sessions.last_activity",
-        "ISO 8601 UTC"),
-    Col("completed_at", "completion time", "sessions.completed_at", "ISO 8601 UTC"),
+        UTC),
+    Col("completed_at", "completion time", "sessions.completed_at", UTC),
     Col("excluded", "marked excluded by an experimenter", kind="bool"),
     Col("exclusion_reason", "test | bot | inattentive | other", "session_exclusions.reason"),
     Col("exclusion_note", "free-text reason", "session_exclusions.note"),
@@ -78,27 +95,33 @@ SESSIONS = [
 
 def sessions_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     """One row per session with its assignment, consent and exclusion."""
+    now = utcnow()
     query = (
-        select(m.StudySession, m.StudyVersion, m.Assignment, m.Consent, SessionExclusion)
+        select(m.StudySession, m.StudyVersion, m.Assignment, m.Consent, SessionExclusion,
+               m.Participant.label)
         .join(m.StudyVersion, m.StudyVersion.id == m.StudySession.study_version_id)
+        .join(m.Participant, m.Participant.id == m.StudySession.participant_id)
         .outerjoin(m.Assignment, m.Assignment.session_id == m.StudySession.id)
         .outerjoin(m.Consent, m.Consent.session_id == m.StudySession.id)
         .outerjoin(SessionExclusion, SessionExclusion.session_id == m.StudySession.id)
         .where(m.StudySession.id.in_(ids)).order_by(m.StudySession.id)
     )
-    for s, v, a, c, x in db.execute(query):
-        yield {
-            "session_id": s.id, "participant_id": s.participant_id, "study_id": v.study_id,
-            "study_version_id": v.id, "config_hash": v.content_hash, "seed": s.seed,
-            "status": s.status, "page_kind": s.page_kind, "position": s.position,
-            "cell": a.cell if a else None, "conditions": a.conditions if a else None,
-            "task_order": a.task_order if a else None,
+    for s, v, a, c, x, label in db.execute(query):
+        idle = (now - as_utc(s.last_activity)).total_seconds()
+        row = {
+            "session_id": s.id, "participant_id": s.participant_id, "participant_label": label,
+            "study_id": v.study_id, "study_version_id": v.id, "config_hash": v.content_hash,
+            "seed": s.seed, "status": session_status(s.status, idle), "stored_status": s.status,
+            "completion_code": s.completion_code, "page_kind": s.page_kind,
+            "position": s.position, "cell": a.cell if a else None,
+            "conditions": a.conditions if a else None, "task_order": a.task_order if a else None,
             "consent_version": c.version if c else None,
             "consented_at": _plain(c.consented_at) if c else None,
             "started_at": _plain(s.started_at), "last_activity": _plain(s.last_activity),
             "completed_at": _plain(s.completed_at), "excluded": x is not None,
             "exclusion_reason": x.reason if x else None, "exclusion_note": x.note if x else None,
         }
+        yield {col.name: row[col.name] for col in SESSIONS}
 
 
 EPISODES = [
@@ -120,8 +143,8 @@ EPISODES = [
     Col("seed", "block seed of seed_rng", "episodes.seed"),
     Col("status", "active | complete | cutoff", "episodes.status"),
     Col("steps_done", "steps taken", "episodes.steps_done", "steps"),
-    Col("started_at", "episode start", "episodes.started_at", "ISO 8601 UTC"),
-    Col("completed_at", "episode end", "episodes.completed_at", "ISO 8601 UTC"),
+    Col("started_at", "episode start", "episodes.started_at", UTC),
+    Col("completed_at", "episode end", "episodes.completed_at", UTC),
 ]
 
 
@@ -155,7 +178,8 @@ ACTIONS = [
 
 def actions_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     """Every feasible action offered to either agent at every step."""
-    for s in _steps(db, ids):
+    for s in _steps(db, ids, m.Step.robot_feasible, m.Step.human_feasible, m.Step.robot_action,
+                    m.Step.human_action, m.Step.robot_probs):
         for agent, keys, chosen in (("robot", s.robot_feasible, s.robot_action),
                                     ("human", s.human_feasible, s.human_action)):
             for i, key in enumerate(keys):
@@ -178,7 +202,7 @@ CHOICES = [
 
 def choices_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     """The two chosen actions of every step."""
-    for s in _steps(db, ids):
+    for s in _steps(db, ids, m.Step.robot_action, m.Step.robot_blocked, m.Step.human_action):
         yield {"step_id": s.id, "session_id": s.session_id, "agent": "robot",
                "action_key": s.robot_action, "blocked": s.robot_blocked}
         yield {"step_id": s.id, "session_id": s.session_id, "agent": "human",
@@ -198,7 +222,7 @@ def feedback_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     query = (select(m.ExplicitFeedback, m.Step.session_id)
              .join(m.Step, m.Step.id == m.ExplicitFeedback.step_id)
              .where(m.Step.session_id.in_(ids)).order_by(m.ExplicitFeedback.step_id))
-    for f, sid in db.execute(query):
+    for f, sid in _batched(db, query):
         yield {"step_id": f.step_id, "session_id": sid, "accepted": f.accepted}
 
 
@@ -216,32 +240,37 @@ def labels_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     query = (select(m.UnchosenLabel, m.Step.session_id)
              .join(m.Step, m.Step.id == m.UnchosenLabel.step_id)
              .where(m.Step.session_id.in_(ids)).order_by(m.UnchosenLabel.id))
-    for lab, sid in db.execute(query):
+    for lab, sid in _batched(db, query):
         yield {"step_id": lab.step_id, "session_id": sid, "agent": lab.agent,
                "action_key": lab.action_key, "accepted": lab.accepted}
 
 
 DERIVED = [
-    Col("update_id", "the update that derived it", "derived_labels.update_id"),
+    Col("update_id", "the update as of which the label holds", "learner_updates.id"),
     Col("update_step_id", "step after which that update ran", "learner_updates.step_id"),
     Col("step_id", "step of the labelled action", "derived_labels.step_id"),
     Col("session_id", "session", "learner_updates.session_id"),
-    Col("model", "implication model", "derived_labels.model"),
+    Col("model", "implication model", "learner_updates.implication"),
     Col("agent", "robot | human", "derived_labels.agent"),
     Col("action_key", "the unchosen action", "derived_labels.action_key"),
-    Col("accepted", "derived label", "derived_labels.accepted"),
+    Col("accepted", "derived label", kind="bool"),
 ]
 
 
-def derived_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
-    """Derived labels per model, per update (labels of past steps are revised each update)."""
-    query = (select(m.DerivedLabel, m.LearnerUpdate)
-             .join(m.LearnerUpdate, m.LearnerUpdate.id == m.DerivedLabel.update_id)
-             .where(m.LearnerUpdate.session_id.in_(ids)).order_by(m.DerivedLabel.id))
-    for d, u in db.execute(query):
-        yield {"update_id": d.update_id, "update_step_id": u.step_id, "step_id": d.step_id,
-               "session_id": u.session_id, "model": d.model, "agent": d.agent,
-               "action_key": d.action_key, "accepted": d.accepted}
+def derived_rows(db: Session, ids: list[int], which: str = "final") -> Iterator[dict[str, Any]]:
+    """Derived labels as of updates (IMPLIED revises labels of past steps at every update).
+
+    ``final``: each step's labels as of its own update, and every label as of the block's last
+    update; ``all``: every update's labels of the whole history (O(steps²) rows per block).
+    """
+    if which not in DERIVED_MODES:
+        raise ValueError(f"unknown derived mode {which!r}; valid: {', '.join(DERIVED_MODES)}")
+    for u, labels, last in derived_store.stream(db, ids, BATCH):
+        for key in sorted(labels):
+            if which == "all" or last or key[0] == u["step_id"]:
+                yield {"update_id": u["update_id"], "update_step_id": u["step_id"],
+                       "step_id": key[0], "session_id": u["session_id"], "model": u["model"],
+                       "agent": key[1], "action_key": key[2], "accepted": labels[key]}
 
 
 UPDATES = [
@@ -271,7 +300,7 @@ BELIEFS = [
     Col("iterations", "gradient iterations per sample", "belief_snapshots.iterations",
         "iterations"),
     Col("seed", "block seed", "belief_snapshots.seed"),
-    Col("created_at", "when stored", "belief_snapshots.created_at", "ISO 8601 UTC"),
+    Col("created_at", "when stored", "belief_snapshots.created_at", UTC),
 ]
 
 
@@ -299,13 +328,13 @@ TIMINGS = [
     Col("step_id", "step", "steps.id"),
     Col("session_id", "session", "steps.session_id"),
     Col("client_time_action", "browser clock at the action choice", "steps.client_time_action",
-        "ISO 8601 (client clock)"),
+        "ISO 8601 text as the browser sent it (client clock)"),
     Col("client_time_feedback", "browser clock at the feedback submit",
-        "steps.client_time_feedback", "ISO 8601 (client clock)"),
+        "steps.client_time_feedback", "ISO 8601 text as the browser sent it (client clock)"),
     Col("server_time_action", "server time of the action submission",
-        "steps.server_time_action", "ISO 8601 UTC"),
+        "steps.server_time_action", UTC),
     Col("server_time_feedback", "server time of the feedback submission",
-        "steps.server_time_feedback", "ISO 8601 UTC"),
+        "steps.server_time_feedback", UTC),
     Col("feedback_seconds", "server time from action to feedback submission", kind="float",
         unit="s"),
 ]
@@ -313,7 +342,8 @@ TIMINGS = [
 
 def timings_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     """Client and server timestamps per decision."""
-    for s in _steps(db, ids):
+    for s in _steps(db, ids, m.Step.client_time_action, m.Step.client_time_feedback,
+                    m.Step.server_time_action, m.Step.server_time_feedback):
         gap = None
         if s.server_time_action and s.server_time_feedback:
             gap = (s.server_time_feedback - s.server_time_action).total_seconds()
@@ -330,8 +360,33 @@ EVENTS = [
     Col("kind", "event kind", "events.kind"),
     Col("position", "page position at the time", "events.position"),
     Col("data", "event detail", "events.data"),
-    Col("created_at", "when", "events.created_at", "ISO 8601 UTC"),
+    Col("created_at", "when", "events.created_at", UTC),
 ]
+
+
+QUIZ = [
+    Col("event_id", "stable id of the attempt (its event)", "events.id"),
+    Col("session_id", "session", "events.session_id"),
+    Col("position", "page position of the attempt", "events.position"),
+    Col("item", "quiz item index in the study file (0-based)", kind="int"),
+    Col("question", "the question as shown", kind="str"),
+    Col("answer", "the choice the participant gave", kind="str"),
+    Col("correct", "the answer was the right one (a wrong one is followed by another try)",
+        kind="bool"),
+    Col("created_at", "when", "events.created_at", UTC),
+]
+
+
+def quiz_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
+    """Every comprehension-check attempt (events of kind "quiz"), oldest first."""
+    query = (select(m.Event.id, m.Event.session_id, m.Event.position, m.Event.data,
+                    m.Event.created_at)
+             .where(m.Event.session_id.in_(ids), m.Event.kind == "quiz").order_by(m.Event.id))
+    for e in _batched(db, query):
+        yield {"event_id": e.id, "session_id": e.session_id, "position": e.position,
+               "item": e.data.get("item"), "question": e.data.get("question"),
+               "answer": e.data.get("answer"), "correct": e.data.get("correct"),
+               "created_at": _plain(e.created_at)}
 
 
 Rows = Callable[[Session, list[int]], Iterator[dict[str, Any]]]
@@ -339,13 +394,14 @@ Rows = Callable[[Session, list[int]], Iterator[dict[str, Any]]]
 
 def _column_rows(model: type, cols: list[Col]) -> Rows:
     """Rows of one model's own columns, named as in `cols` (datetimes as ISO 8601)."""
-    attrs = [(c.name, c.source.split(".", 1)[1]) for c in cols]
+    names = [c.name for c in cols]
+    columns = [getattr(model, c.source.split(".", 1)[1]) for c in cols]
     assert all(c.source.startswith(f"{model.__tablename__}.") for c in cols), model
 
     def rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
-        query = select(model).where(model.session_id.in_(ids)).order_by(model.id)
-        for row in db.scalars(query):
-            yield {name: _plain(getattr(row, attr)) for name, attr in attrs}
+        query = select(*columns).where(model.session_id.in_(ids)).order_by(model.id)
+        for row in _batched(db, query):
+            yield {name: _plain(value) for name, value in zip(names, row, strict=True)}
 
     return rows
 
@@ -355,6 +411,28 @@ steps_rows = _column_rows(m.Step, STEPS)  # one row per joint step
 updates_rows = _column_rows(m.LearnerUpdate, UPDATES)  # one row per learner update
 beliefs_rows = _column_rows(m.BeliefSnapshot, BELIEFS)  # every belief snapshot
 events_rows = _column_rows(m.Event, EVENTS)  # the sessions' event log
+
+STUDY_VERSIONS = [
+    Col("study_version_id", "config version", "study_versions.id"),
+    Col("study_id", "study id", "study_versions.study_id"),
+    Col("content_hash", "sha256 of the study file's text", "study_versions.content_hash"),
+    Col("created_at", "when this version was loaded", "study_versions.created_at", UTC),
+    Col("source", "the study file (TOML) exactly as loaded", "study_versions.source"),
+]
+
+QUESTIONS = [
+    Col("study_version_id", "config version that asks it", "study_versions.id"),
+    Col("survey", "demographics | post_study | comparison | quiz", kind="str"),
+    Col("position", "order on its page (from 1)", kind="int"),
+    Col("question", "question / field name (quiz: q1, q2, ... for items 0, 1, ...)", kind="str"),
+    Col("wording", "the text shown to the participant", kind="str"),
+    Col("type", "select | number | text", kind="str"),
+    Col("choices", "the choices of a select question, in order", kind="json"),
+    Col("required", "an answer is required", kind="bool"),
+    Col("min", "smallest number accepted (number questions)", kind="float"),
+    Col("max", "largest number accepted (number questions)", kind="float"),
+    Col("correct", "the right answer (quiz items)", kind="str"),
+]
 
 TABLES: dict[str, tuple[list[Col], Rows, str]] = {
     "sessions": (SESSIONS, sessions_rows, "one row per session"),
@@ -369,11 +447,69 @@ TABLES: dict[str, tuple[list[Col], Rows, str]] = {
     "belief_snapshots": (BELIEFS, beliefs_rows, "PIE beliefs before/after each update"),
     "surveys": (SURVEYS, surveys_rows, "demographic, post-study and comparison answers"),
     "timings": (TIMINGS, timings_rows, "client and server time per decision"),
+    "quiz_attempts": (QUIZ, quiz_rows, "comprehension-check answers after the instructions"),
     "events": (EVENTS, events_rows, "append-only session event log"),
+    "study_versions": (STUDY_VERSIONS, answers.versions_rows,
+                       "the study files (config versions) the sessions ran"),
+    "questions": (QUESTIONS, answers.questions_rows,
+                  "every question's wording and choices per config version"),
+    # participants_wide's full column list depends on the study: see `columns`
+    "participants_wide": (wide.FIXED, wide.rows, "one row per session (participant), wide: "
+                          "session fields, per-block summaries and every survey answer"),
 }
 
 
-def build(db: Session, study_id: str, exclude_excluded: bool = False) -> dict[str, list[dict]]:
-    """Every table of one study; excluded sessions are flagged, or left out on request."""
-    ids = _session_ids(db, study_id, exclude_excluded)
-    return {name: list(rows(db, ids)) for name, (_, rows, _) in TABLES.items()}
+def columns(name: str, data: dict[str, list[dict]] | None = None, db: Session | None = None,
+            ids: list[int] | None = None) -> list[Col]:
+    """The columns of table `name`: the wide table's depend on the study, so they come from
+    the export's `questions` and `episodes` tables (`data`) or from the database (`db`, `ids`)."""
+    if name != "participants_wide":
+        return TABLES[name][0] if name in TABLES else _identified()[name][0]
+    if db is not None:
+        return wide.columns_for(db, ids or [])
+    return wide.columns((data or {}).get("questions", []), (data or {}).get("episodes", []))
+
+
+def stream(db: Session, study_id: str, exclude_excluded: bool = False, derived: str = "final",
+           names: Iterable[str] | None = None, identified: bool = False,
+           ) -> Iterator[tuple[str, Iterator[dict[str, Any]]]]:
+    """(name, rows) of every table of one study, in order; consume each rows before the next.
+
+    Excluded sessions are flagged, or left out on request; `derived` is "final" or "all" (see
+    `derived_rows`). Read inside one snapshot transaction (`app.db.engine.snapshot`).
+    """
+    if derived not in DERIVED_MODES:
+        raise ValueError(f"unknown derived mode {derived!r}; valid: {', '.join(DERIVED_MODES)}")
+    ids = session_ids(db, study_id, exclude_excluded)
+    wanted = set(TABLES if names is None else names)
+    for name, (_, rows, _) in TABLES.items():
+        if name not in wanted:
+            continue
+        if name == "participants_wide":  # its columns are known before its rows
+            yield name, Described(wide.columns_for(db, ids), rows(db, ids))
+            continue
+        yield name, (partial(rows, which=derived) if rows is derived_rows else rows)(db, ids)
+    if identified:  # recruitment ids and payments (app.export.identified)
+        from app.export.identified import IDENTIFIED_TABLES
+
+        for name, (_, rows, _) in IDENTIFIED_TABLES.items():
+            yield name, rows(db, ids)
+
+
+def build(db: Session, study_id: str, exclude_excluded: bool = False,
+          derived: str = "final", names: Iterable[str] | None = None,
+          identified: bool = False) -> dict[str, list[dict]]:
+    """The tables (default: every one) of one study in memory; see `stream`."""
+    return {name: list(rows) for name, rows in
+            stream(db, study_id, exclude_excluded, derived, names, identified)}
+
+
+def describe(name: str) -> str:
+    """What table `name` holds, in a few words (de-identified or identified table)."""
+    return (TABLES.get(name) or _identified()[name])[2]
+
+
+def _identified() -> dict[str, tuple[list[Col], Rows, str]]:
+    from app.export.identified import IDENTIFIED_TABLES
+
+    return IDENTIFIED_TABLES

@@ -1,20 +1,30 @@
-"""Write export tables as CSV, Parquet (pyarrow) or JSON Lines, with a manifest and dictionary."""
+"""Write export tables as CSV, Parquet (pyarrow) or JSON Lines, with a manifest and dictionary.
+
+Writers consume rows as they come (Parquet: in row groups of `BATCH`), so memory is bounded by
+a batch of rows, not a table.
+"""
 
 from __future__ import annotations
 
 import csv
-import io
 import json
 import zipfile
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from datetime import UTC, datetime
+from itertools import islice
 from pathlib import Path
 from typing import Any
 
 from app.export import dictionary
-from app.export.tables import TABLES
+from app.export.tables import columns, describe
 
 FORMATS = ("csv", "parquet", "jsonl")
 MANIFEST = "manifest.json"
+
+
+def _text(value: Any) -> Any:
+    """A value for a text format: aware datetimes as ISO 8601 with their offset."""
+    return value.isoformat() if isinstance(value, datetime) else value
 
 
 def _flat(row: dict[str, Any], json_cols: list[str]) -> dict[str, Any]:
@@ -22,70 +32,126 @@ def _flat(row: dict[str, Any], json_cols: list[str]) -> dict[str, Any]:
     return {k: (json.dumps(v) if k in json_cols and v is not None else v) for k, v in row.items()}
 
 
-def write_csv(path: Path, columns: list[str], rows: list[dict], json_cols: list[str]) -> None:
-    """CSV with a header; booleans as true/false, missing as empty."""
+Progress = Callable[[str, int], None]  # (table, rows written so far)
+BATCH = 500  # rows per Parquet row group and per progress report
+
+
+def _batches(rows: Iterable[dict]) -> Iterator[list[dict]]:
+    it = iter(rows)
+    while batch := list(islice(it, BATCH)):
+        yield batch
+
+
+def _counted(rows: Iterable[dict], table: str, progress: Progress | None) -> Iterator[dict]:
+    """`rows`, reporting the count to `progress` every `BATCH` rows."""
+    count = 0
+    for count, row in enumerate(rows, 1):  # noqa: B007 (count is read after the loop)
+        yield row
+        if progress and count % BATCH == 0:
+            progress(table, count)
+    if progress:
+        progress(table, count)
+
+
+def write_csv(path: Path, columns: list[str], rows: Iterable[dict], json_cols: list[str],
+              kinds: dict[str, str] | None = None, progress: Progress | None = None) -> int:
+    """CSV with a header; booleans as true/false, missing as empty. Returns the row count."""
+    count = 0
     with path.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=columns)
         writer.writeheader()
-        for row in rows:
-            flat = _flat(row, json_cols)
-            writer.writerow({k: ("true" if v is True else "false" if v is False else v)
-                             for k, v in flat.items()})
+        for row in _counted(rows, path.stem, progress):
+            writer.writerow({k: ("true" if v is True else "false" if v is False else _text(v))
+                             for k, v in _flat(row, json_cols).items()})
+            count += 1
+    return count
 
 
-def write_parquet(path: Path, columns: list[str], rows: list[dict], json_cols: list[str]) -> None:
-    """Parquet via pyarrow; JSON columns as strings, an all-empty column typed as string."""
+def _arrow_type(kind: str):  # noqa: ANN202
+    """The Parquet column type of a column kind (JSON as text, times as UTC timestamps)."""
+    import pyarrow as pa
+
+    if kind == "datetime":
+        return pa.timestamp("us", tz="UTC")
+    return {"int": pa.int64, "float": pa.float64, "bool": pa.bool_}.get(kind, pa.string)()
+
+
+def write_parquet(path: Path, columns: list[str], rows: Iterable[dict], json_cols: list[str],
+                  kinds: dict[str, str] | None = None, progress: Progress | None = None) -> int:
+    """Parquet via pyarrow, one row group per batch; types from the column kinds (JSON as text)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    flat = [_flat(r, json_cols) for r in rows]  # once per row, not once per row and column
-    arrays = {}
-    for c in columns:
-        values = [f[c] for f in flat]
-        if all(v is None for v in values):
-            arrays[c] = pa.array(values, type=pa.string())
-        elif any(isinstance(v, float) for v in values):
-            arrays[c] = pa.array([None if v is None else float(v) for v in values])
-        else:
-            arrays[c] = pa.array(values)
-    pq.write_table(pa.table(arrays) if columns else pa.table({}), path)
+    kinds = kinds or {}
+    schema = pa.schema([(c, _arrow_type(kinds.get(c, "str"))) for c in columns])
+    count = 0
+    with pq.ParquetWriter(path, schema) as writer:
+        for batch in _batches(rows):
+            flat = [_flat(r, json_cols) for r in batch]  # once per row, not per row and column
+            writer.write_table(pa.table(
+                {c: pa.array([f[c] for f in flat], type=schema.field(c).type) for c in columns},
+                schema=schema))
+            count += len(batch)
+            if progress:
+                progress(path.stem, count)
+    return count
 
 
-def write_jsonl(path: Path, columns: list[str], rows: list[dict], json_cols: list[str]) -> None:
+def write_jsonl(path: Path, columns: list[str], rows: Iterable[dict], json_cols: list[str],
+                kinds: dict[str, str] | None = None, progress: Progress | None = None) -> int:
     """One JSON object per line, JSON columns kept as nested values."""
+    count = 0
     with path.open("w") as fh:
-        for row in rows:
-            fh.write(json.dumps({c: row.get(c) for c in columns}) + "\n")
+        for row in _counted(rows, path.stem, progress):
+            fh.write(json.dumps({c: _text(row.get(c)) for c in columns}) + "\n")
+            count += 1
+    return count
 
 
 _WRITERS = {"csv": write_csv, "parquet": write_parquet, "jsonl": write_jsonl}
 
 
-def write_export(tables: dict[str, list[dict]], out: Path, fmt: str, study_id: str,
-                 exclude_excluded: bool) -> Path:
-    """Write every table plus data-dictionary.md and manifest.json into `out`."""
+def write_export(tables: Mapping[str, Iterable[dict]] | Iterable[tuple[str, Iterable[dict]]],
+                 out: Path, fmt: str, study_id: str, exclude_excluded: bool,
+                 progress: Progress | None = None, **options: Any) -> dict[str, int]:
+    """Write every table (streamed, one batch in memory) plus the dictionary and manifest.
+
+    `tables` is a mapping or the (name, rows) pairs of `tables.stream`; returns rows per table.
+    `options` (e.g. derived="final") are recorded in the manifest.
+    """
     if fmt not in FORMATS:
         raise ValueError(f"unknown format {fmt!r}; valid: {', '.join(FORMATS)}")
     out.mkdir(parents=True, exist_ok=True)
-    json_cols = dictionary.json_columns()
-    for name, rows in tables.items():
-        columns = [c.name for c in TABLES[name][0]]
-        _WRITERS[fmt](out / f"{name}.{fmt}", columns, rows, json_cols[name])
-    (out / "data-dictionary.md").write_text(dictionary.markdown())
+    pairs = tables.items() if isinstance(tables, Mapping) else tables
+    counts: dict[str, int] = {}
+    cols: dict[str, list] = {}
+    for name, rows in pairs:
+        cols[name] = getattr(rows, "columns", None) or (
+            columns(name, tables) if isinstance(tables, Mapping) else columns(name))
+        spec = {name: cols[name]}
+        counts[name] = _WRITERS[fmt](out / f"{name}.{fmt}", [c.name for c in cols[name]], rows,
+                                     dictionary.json_columns(spec)[name],
+                                     dictionary.column_kinds(spec)[name], progress)
+    json_cols, kinds = dictionary.json_columns(cols), dictionary.column_kinds(cols)
+    what = {name: describe(name) for name in cols}
+    (out / "data-dictionary.md").write_text(dictionary.markdown(cols, what))
+    (out / "data-dictionary.csv").write_text(dictionary.csv_text(cols))
     manifest = {
-        "study_id": study_id, "format": fmt, "exclude_excluded": exclude_excluded,
+        "study_id": study_id, "format": fmt, "exclude_excluded": exclude_excluded, **options,
         "created_at": datetime.now(UTC).isoformat(), "json_columns": json_cols,
-        "column_kinds": dictionary.column_kinds(),
-        "tables": {name: len(rows) for name, rows in tables.items()},
+        "column_kinds": kinds, "tables": counts,
     }
     (out / MANIFEST).write_text(json.dumps(manifest, indent=1))
-    return out
+    return counts
 
 
-def zip_directory(directory: Path) -> bytes:
-    """The export directory as a zip archive (dashboard download)."""
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as zf:
+def zip_to(directory: Path, target: Path, on_file: Callable[[str], None] | None = None) -> Path:
+    """Zip the export directory into `target` file by file (constant memory; web download)."""
+    partial = target.with_suffix(".part")
+    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
         for path in sorted(directory.iterdir()):
+            if on_file:
+                on_file(path.name)
             zf.write(path, path.name)
-    return buffer.getvalue()
+    partial.replace(target)
+    return target

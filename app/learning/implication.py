@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from app.learning import sharing
 from app.learning.evidence import Options
 from app.learning.gp import LinearGPClassifier, zscore_fit
 
@@ -196,7 +197,12 @@ def _learned_on(history, config, rng, moments_for, model: str, use_prior: bool):
     info: dict[str, Any] = {"model": model, "n_direct": int(y.size), "n_accepted": int(y.sum())}
     if y.size == 0 or y.all() or not y.any():
         return fixed_labels(history), {**info, "fitted": False}
-    labels = _relabel(history, moments_for(Z, y, config, rng), config.tau, use_prior)
+    if moments_for is gp_moments:
+        def moments(query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return shared_gp_moments(Z, y, config, rng, query)
+    else:
+        moments = moments_for(Z, y, config, rng)
+    labels = _relabel(history, moments, config.tau, use_prior)
     return labels, {**info, "fitted": True}
 
 
@@ -205,7 +211,7 @@ def gp_moments(Z, y, config, rng) -> Moments:  # noqa: ANN001
     gp = LinearGPClassifier(
         config.signal_variance, config.bias_variance, config.mc_samples, random_state=rng
     ).fit(Z, y)
-    if getattr(config, "gp_variance", "latent") == "latent":
+    if getattr(config, "gp_variance", "bernoulli") == "latent":
         return gp.probability_moments
 
     def bernoulli(query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -214,6 +220,21 @@ def gp_moments(Z, y, config, rng) -> Moments:  # noqa: ANN001
         return mu, mu * (1.0 - mu)
 
     return bernoulli
+
+
+def shared_gp_moments(Z, y, config, rng, query):  # noqa: ANN001, ANN201
+    """`gp_moments(Z, y, config, rng)(query)`, fitted once per data inside `sharing.shared()`.
+
+    With quadrature (mc_samples None) the moments do not depend on `rng`, so replays of the
+    same evidence under other methods, variants or τ reuse the fit (issue 12).
+    """
+    def compute() -> tuple[np.ndarray, np.ndarray]:
+        return gp_moments(Z, y, config, rng)(query)
+
+    if config.mc_samples is not None:
+        return compute()
+    return sharing.memo("gp", lambda: sharing.digest(
+        Z, y, query, config.signal_variance, config.bias_variance, config.gp_variance), compute)
 
 
 def _knn_moments(Z, y, config, rng) -> Moments:  # noqa: ANN001, ARG001

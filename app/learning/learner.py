@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from app.learning import pie
+from app.learning import pie, sharing
 from app.learning.evidence import Options
 from app.learning.implication import get_implication
 
@@ -19,10 +19,10 @@ __all__ = [
     "kept_labels", "learns_from", "update",
 ]
 
-# v(o) in λ = 1 − 4v (sec. 4, appendix): "latent" = Var[σ(f)] under the latent posterior
-# (spec-notes); "bernoulli" = μ(1 − μ), the appendix's derivation (λ = 4(μ − ½)²) and what
-# GPflow's Bernoulli predict_y returns as the variance.
-GP_VARIANCES = ("latent", "bernoulli")
+# v(o) in λ = 1 − 4v (sec. 4, appendix): "bernoulli" = μ(1 − μ), the appendix's "Derivation of
+# λ" (λ = 4(μ − ½)², "small when μ is near 0.5"; spec-notes revised 2026-12-18) and what GPflow's
+# Bernoulli predict_y returns as the variance; "latent" = Var[σ(f)] under the latent posterior.
+GP_VARIANCES = ("bernoulli", "latent")
 # Training set of P_learned: "pooled" = all of D, both collaborators (Eq. 3, spec-notes);
 # "collaborator" = one classifier per collaborator on its own direct evidence.
 GP_SCOPES = ("pooled", "collaborator")
@@ -50,7 +50,7 @@ class LearnerConfig:
     mc_samples: int | None = None  # None = Gauss–Hermite quadrature
     use_explicit: bool = True
     use_implicit: bool = True
-    gp_variance: str = "latent"  # v of λ = 1 − 4v: "latent" Var[σ(f)] | "bernoulli" μ(1 − μ)
+    gp_variance: str = "bernoulli"  # v of λ = 1 − 4v: "bernoulli" μ(1 − μ) | "latent" Var[σ(f)]
     gp_scope: str = "pooled"  # P_learned: "pooled" one GP on D | "collaborator" one per c
 
     def __post_init__(self) -> None:
@@ -189,14 +189,17 @@ def update(
         start = belief.samples
     else:
         start = _sphere_draws(belief.samples.shape[0], dim, rng)
-    samples, iterations, loglik = pie.refine(
-        arrays,
-        start,
-        config.learning_rate,
-        config.max_iteration,
-        config.convergence_threshold,
-        config.criterion,
-    )
+    def refine() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return pie.refine(arrays, start, config.learning_rate, config.max_iteration,
+                          config.convergence_threshold, config.criterion)
+
+    if config.warm_start:  # deterministic: replays of the same sets from the same belief share it
+        samples, iterations, loglik = sharing.memo("pie", lambda: sharing.digest(
+            arrays.r_goal, arrays.phi, arrays.accepted, arrays.valid, arrays.beta,
+            arrays.gamma, start, config.learning_rate, config.max_iteration,
+            config.convergence_threshold, config.criterion), refine)
+    else:
+        samples, iterations, loglik = refine()
     info = {
         **info,
         "n_sets": arrays.n_sets,

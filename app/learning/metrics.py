@@ -20,7 +20,9 @@ __all__ = [
     "step_index",
     "step_count",
     "human_labels",
+    "F1_NAMES",
     "f1_score",
+    "f1_scores",
     "f1_curve",
     "l2_error",
     "timestep_inconsistency",
@@ -80,6 +82,45 @@ def f1_score(derived: Labels, human: Labels) -> float:
     fp = sum(d and not h for d, h in pairs)
     fn = sum(h and not d for d, h in pairs)
     return 1.0 if tp + fp + fn == 0 else 2 * tp / (2 * tp + fp + fn)
+
+
+# The label-agreement scores every results file carries (spec-notes "Metrics"): `f1` is the
+# accepted-positive binary F1 (this code's historic metric), `f1_macro` the unweighted mean of
+# both classes' F1, `f1_weighted` their mean weighted by the participant's label counts (the one
+# compared with the paper, docs/learning_sim.md), `accuracy` the share of agreeing labels.
+F1_NAMES = ("f1", "f1_macro", "f1_weighted", "accuracy")
+
+
+def _class_f1(tp: int, fp: int, fn: int) -> float:
+    """F1 of one class from its counts (the class is present on some side, so no 0/0)."""
+    return 2 * tp / (2 * tp + fp + fn)
+
+
+def f1_scores(derived: Labels, human: Labels) -> dict[str, float]:
+    """`f1`, `f1_macro`, `f1_weighted`, `accuracy` of derived labels against human labels.
+
+    Macro and weighted average the F1 of the classes present on either side, weighted F1 by
+    their support among the human labels (scikit-learn's `f1_score(average=...)`); all nan
+    without labels.
+    """
+    pairs = _pairs(derived, human)
+    if not pairs:
+        return dict.fromkeys(F1_NAMES, math.nan)
+    tp = sum(d and h for d, h in pairs)
+    fp = sum(d and not h for d, h in pairs)
+    fn = sum(h and not d for d, h in pairs)
+    tn = len(pairs) - tp - fp - fn
+    classes = []  # (F1, support among the human labels) of accepted, then rejected
+    if tp + fp + fn:
+        classes.append((_class_f1(tp, fp, fn), tp + fn))
+    if tn + fn + fp:
+        classes.append((_class_f1(tn, fn, fp), tn + fp))
+    return {
+        "f1": f1_score(derived, human),
+        "f1_macro": float(np.mean([f for f, _ in classes])),
+        "f1_weighted": sum(f * n for f, n in classes) / len(pairs),
+        "accuracy": (tp + tn) / len(pairs),
+    }
 
 
 def f1_curve(history: Sequence[Options], derived: Labels, cumulative: bool = True) -> list[float]:

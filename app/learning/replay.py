@@ -4,7 +4,8 @@ The recorded states, actions and direct evidence stay fixed; each method rebuild
 sets of the derived evidence, and PIE re-runs step by step from the same initial belief. At the
 earliest task-completion step across participants (the number of joint steps every participant
 has, `metrics.earliest_completion_step`) we report, mean ± SE over participants: F1 of all derived
-labels so far against the participant's labels, the L2 error of the estimate, and the rollout
+labels so far against the participant's labels (`f1`, `f1_macro`, `f1_weighted`, `accuracy`,
+`metrics.F1_NAMES`), the L2 error of the estimate, and the rollout
 conflict proportion; plus the F1 curve over steps (mean over participants, labels as the method
 held them at that step, revisions included).
 
@@ -16,8 +17,9 @@ method alike; joblib only spreads participants over processes.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -40,6 +42,7 @@ __all__ = [
 ]
 
 DEFAULT_METHODS = ("human", "implied", "fixed", "no_prior", "implied_knn")
+Runner = Callable[[list[Callable[[], Any]]], list[Any]]
 LLM_METHODS = ("llm", "llm_h", "llm_b", "llm_hb")
 
 
@@ -91,8 +94,13 @@ def replay_participant(
     eval_step: int,
     llm: Any = None,
     initial_states: Sequence[str] = (),
+    conflict: bool = True,
 ) -> dict[str, Any]:
-    """One participant under one method: F1 curve to `eval_step` and the metrics at it."""
+    """One participant under one method: F1 curve to `eval_step` and the metrics at it.
+
+    `conflict` False skips the rollouts of the conflict proportion (nan), e.g. for a power
+    analysis of another metric.
+    """
     domain = get_domain(domain_name)
     config = replace(config, implication=method)
     ends = _step_ends(history)[:eval_step]
@@ -100,20 +108,22 @@ def replay_participant(
                             config.weight_samples)
     ctx = _llm_context(domain, llm, initial_states) if method in LLM_METHODS else None
     reference = metrics.human_labels(history)
-    curve: list[float] = []
+    curves: dict[str, list[float]] = {name: [] for name in metrics.F1_NAMES}
     fallbacks = 0
     updates = replay_updates(config, (history[:end] for end in ends), belief, seed, ctx)
     for end, result in zip(ends, updates, strict=True):
         assert result is not None  # every prefix here holds at least one step
         belief = result.belief
-        curve.append(metrics.f1_score(result.labels, reference[:end]))
+        for name, score in metrics.f1_scores(result.labels, reference[:end]).items():
+            curves[name].append(score)
         fallbacks += len(result.info.get("fallbacks", ()))
     estimate = belief.estimate
     return {
-        "f1_curve": curve,
-        "f1": curve[-1] if curve else math.nan,
+        **{f"{name}_curve": curve for name, curve in curves.items()},
+        **{name: curve[-1] if curve else math.nan for name, curve in curves.items()},
         "l2": metrics.l2_error(estimate, w_true),
-        "conflict": metrics.conflict_proportion(domain, estimate, w_true, config.gamma),
+        "conflict": (metrics.conflict_proportion(domain, estimate, w_true, config.gamma)
+                     if conflict else math.nan),
         "estimate": estimate.tolist(),
         "llm_fallbacks": fallbacks,
     }
@@ -124,18 +134,21 @@ def _clean(value: float) -> float | None:
     return None if value is None or math.isnan(value) else float(value)
 
 
+SUMMARY_METRICS = (*metrics.F1_NAMES, "l2", "conflict")
+
+
 def _summary(rows: list[dict[str, Any]], eval_step: int) -> dict[str, Any]:
-    """Mean ± SE of each metric over participants, and the mean F1 curve."""
+    """Mean ± SE of each metric over participants, and the mean curve of every F1 variant."""
     out: dict[str, Any] = {}
-    for name in ("f1", "l2", "conflict"):
+    for name in SUMMARY_METRICS:
         mean, se = metrics.mean_se([r[name] for r in rows])
         out[name] = {"mean": _clean(mean), "se": _clean(se)}
-    curve = []
-    for s in range(eval_step):
-        mean, _ = metrics.mean_se([r["f1_curve"][s] for r in rows])
-        curve.append(_clean(mean))
-    out["f1_curve"] = curve
-    out["per_participant"] = {n: [_clean(r[n]) for r in rows] for n in ("f1", "l2", "conflict")}
+    for name in metrics.F1_NAMES:
+        out[f"{name}_curve"] = [
+            _clean(metrics.mean_se([r[f"{name}_curve"][s] for r in rows])[0])
+            for s in range(eval_step)
+        ]
+    out["per_participant"] = {n: [_clean(r[n]) for r in rows] for n in SUMMARY_METRICS}
     if any(r["llm_fallbacks"] for r in rows):
         out["llm_fallbacks"] = sum(r["llm_fallbacks"] for r in rows)
     return out
@@ -161,8 +174,14 @@ def replay_recorded(
     eval_step: int | None = None,
     method_configs: Mapping[str, LearnerConfig] | None = None,
     llm: Any = None,
+    runner: Runner | None = None,
+    conflict: bool = True,
 ) -> dict[str, Any]:
-    """Every method on every recorded session (e.g. re-imported study data); see `replay`."""
+    """Every method on every recorded session (e.g. re-imported study data); see `replay`.
+
+    `runner` runs the independent (method, participant) jobs, zero-argument callables, and
+    returns their results in order (default: joblib over `n_jobs` processes).
+    """
     base = config or LearnerConfig()
     overrides = dict(method_configs or {})
     if not sessions:
@@ -174,14 +193,16 @@ def replay_recorded(
     if not 1 <= step <= min(counts):
         raise ValueError(f"eval_step {step} outside 1..{min(counts)} (the shortest participant)")
     jobs = [
-        delayed(replay_participant)(
-            domain_name, r.history, np.asarray(r.w_true, float), m, overrides.get(m, base),
-            episode_seed(seed, r.participant, 0), step, llm, r.initial_states,
-        )
+        partial(replay_participant,
+                domain_name, r.history, np.asarray(r.w_true, float), m, overrides.get(m, base),
+                episode_seed(seed, r.participant, 0), step, llm, r.initial_states, conflict)
         for m in methods
         for r in sessions
     ]
-    rows = Parallel(n_jobs=n_jobs)(jobs)
+    if runner is None:
+        rows = Parallel(n_jobs=n_jobs)(delayed(job)() for job in jobs)
+    else:
+        rows = runner(jobs)
     n = len(sessions)
     return {
         "domain": domain_name,
@@ -200,6 +221,8 @@ def replay(
     eval_step: int | None = None,
     method_configs: Mapping[str, LearnerConfig] | None = None,
     llm: Any = None,
+    runner: Runner | None = None,
+    conflict: bool = True,
 ) -> dict[str, Any]:
     """Every method on every participant of `cohort`; JSON-able summary per method.
 
@@ -215,4 +238,4 @@ def replay(
     ]
     base = config or LearnerConfig.from_dict(cohort.config)
     return replay_recorded(cohort.domain, sessions, methods, base, seed, n_jobs, eval_step,
-                           method_configs, llm)
+                           method_configs, llm, runner, conflict)

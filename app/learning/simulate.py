@@ -1,144 +1,66 @@
-"""Simulated participants for piloting a study, load tests and the replay evaluation (sec. 3, 5.1).
+"""Simulated Study A cohorts: study pilots, load tests and the replay evaluation (sec. 3, 5.1).
 
-The human model. A participant holds a true preference option (unit w of the domain) and the
-combined reward of sec. 2, R_c(s, a) = R_goal_c(s, a) + γ w·φ_c(s, a), for either collaborator c.
-
-* Acting (implicit feedback): Boltzmann-rational on R_H, P(a) ∝ exp(β R_H(s, a)), by default
-  with β = 0.5, half the rationality PIE's β_imp = 1 assumes (a modelling assumption, see
-  `HUMAN_DEFAULTS`).
-* Judging (explicit feedback and every label): an action of c is *accepted* iff its noisy reward
-  comes within `tolerance` of the best action c had, R_c(s, a) + ε_a ≥ max_a' R_c(s, a') −
-  tolerance, ε_a ~ N(0, noise²) drawn once per judgement. With `threshold` set, an action that
-  clears that absolute bar passes too (bar = min(threshold, max R_c − tolerance)). The robot's
-  executed action gets its button press from this rule; every unchosen robot action and every
-  unchosen own action is labelled by it as well.
-
-The fixed rule (sec. 2) instead labels every alternative with the opposite of the chosen action's
-label, so it disagrees with this human whenever several actions are (nearly) equally good or
-equally bad, which is how the paper's participants disagreed with it (sec. 3). `docs/
-learning_sim.md` reports the timestep / label inconsistency the defaults give next to the paper's.
+The participant models are in `app.learning.humans` (the random-utility `SimulatedHuman`, the
+default, and the former `BoltzmannHuman`). A cohort runs as Study A did (`condition="mixed"`,
+the default): the first half of the participants teach a robot that learns online under the
+Fixed-Rule condition, the rest under Human Implication; "human" or "fixed" puts everyone in one.
 
 Every random draw comes from an explicit generator: the human's own, and for the robot
-`seed_rng(episode_seed, purpose, t)` (learning_contract.md), so a cohort replays from its seed.
+`seed_rng(episode_seed, purpose, t)` (learning_contract.md), so a cohort replays from its seed,
+participant by participant (each one is an independent unit a caller may run anywhere).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
 
-from app.learning.evidence import Options, action_arrays, match_key, options_for, step_evidence
+from app.learning.evidence import Options, action_arrays, options_for, step_evidence
+from app.learning.humans import (
+    BOLTZMANN_DEFAULTS,
+    BoltzmannHuman,
+    SimulatedHuman,
+    human_model,
+    make_human,
+)
+from app.learning.implication import implication_names
 from app.learning.learner import Belief, LearnerConfig, initial_belief, update
 from app.learning.policy import (
     PURPOSE_INITIAL_BELIEF,
     PURPOSE_ROBOT_ACTION,
     PURPOSE_SIMULATED_HUMAN,
     PURPOSE_UPDATE,
-    combined_reward,
     robot_policy,
     sample_action,
     seed_rng,
 )
 
 __all__ = [
+    "CONDITIONS",
     "HUMAN_DEFAULTS",
+    "BoltzmannHuman",
     "Cohort",
     "SimulatedHuman",
+    "complete_human_model",
+    "condition_of",
     "episode_history",
     "episode_seed",
+    "human_stats",
     "participant_history",
+    "participant_stats",
     "run_episode",
     "simulate_cohort",
+    "simulate_participant",
 ]
 
-# Defaults of the human model (docs/learning_sim.md, "Calibration of β"). Acting at half the
-# rationality PIE assumes (β_imp = 1) is a modelling assumption: with it the participant's own
-# labels beat the fixed rule on L2 by about the paper's margin (block sorting Human vs Fixed-Rule
-# 0.40 vs 0.60, paper 0.39 vs 0.60); at β ≥ β_imp the fixed rule's implicit sets are close to the
-# human's own choice model and the gap vanishes. The price: in sandwich the human then disagrees
-# with the fixed rule on its own actions far more than the paper's participants did.
-# threshold None = off: the judge is purely relative ("within `tolerance` of the best").
-BETA, NOISE, TOLERANCE = 0.5, 0.25, 0.5
-HUMAN_DEFAULTS: dict[str, float | None] = {
-    "beta": BETA, "noise": NOISE, "tolerance": TOLERANCE, "threshold": None,
-}
+HUMAN_DEFAULTS = BOLTZMANN_DEFAULTS  # the former model's defaults, kept for old callers
+CONDITIONS = ("mixed", "human", "fixed")
 MAX_STEPS = 150  # an episode that has not completed by then is cut (recorded as not completed)
-
-
-class SimulatedHuman:
-    """A participant with true preference `option`: acts on R_H, judges actions of both agents.
-
-    beta: rationality of its own action choice; noise: SD of the reward noise of each judgement;
-    threshold: the combined reward an action must reach to be accepted on its own merit
-    (None: no such bar, only nearness to the best counts);
-    tolerance: how far below the best available reward an action may fall and still be accepted.
-    """
-
-    def __init__(
-        self,
-        domain: Any,
-        option: str,
-        rng: np.random.Generator,
-        beta: float = BETA,
-        noise: float = NOISE,
-        tolerance: float = TOLERANCE,
-        threshold: float | None = None,
-        gamma: float = 5.0,
-    ) -> None:
-        if option not in domain.preference_options:
-            valid = ", ".join(domain.preference_options)
-            raise ValueError(f"unknown preference option {option!r}; valid: {valid}")
-        if beta < 0 or noise < 0 or tolerance < 0:
-            raise ValueError("beta, noise and tolerance must be >= 0")
-        self.domain = domain
-        self.option = option
-        self.rng = rng
-        self.beta = beta
-        self.noise = noise
-        self.tolerance = tolerance
-        self.threshold = threshold
-        self.gamma = gamma
-        self.w = np.asarray(domain.preference_options[option], dtype=float)
-
-    def params(self) -> dict[str, float | None]:
-        """The model's parameters, for the record."""
-        return {"beta": self.beta, "noise": self.noise, "tolerance": self.tolerance,
-                "threshold": self.threshold, "gamma": self.gamma}
-
-    def rewards(self, state: Any, agent: str) -> tuple[list[str], np.ndarray]:
-        """Feasible keys of `agent` and their combined reward under the true w."""
-        actions, r_goal, phi = action_arrays(self.domain, state, agent)
-        return [a.key for a in actions], combined_reward(r_goal, phi, self.w, self.gamma)
-
-    def choose(self, state: Any) -> str:
-        """The human's own action: a Boltzmann draw on R_H (implicit feedback)."""
-        keys, reward = self.rewards(state, "human")
-        logits = self.beta * (reward - reward.max())
-        probs = np.exp(logits) / np.exp(logits).sum()
-        return keys[sample_action(probs, self.rng)]
-
-    def judge(self, state: Any, agent: str) -> dict[str, bool]:
-        """Accepted? per feasible action of `agent`: good enough or near the best, noisily."""
-        keys, reward = self.rewards(state, agent)
-        noisy = reward + self.noise * self.rng.standard_normal(len(keys))
-        bar = reward.max() - self.tolerance
-        if self.threshold is not None:
-            bar = min(self.threshold, bar)
-        return {k: bool(v >= bar) for k, v in zip(keys, noisy, strict=True)}
-
-    def respond(self, state: Any, robot_key: str, human_key: str) -> tuple[bool, dict, dict]:
-        """Button press on the robot's action and labels of both agents' unchosen actions.
-
-        Keys may name an instance of a collapsed action (``PICK cucumber2 storage``).
-        """
-        robot = self.judge(state, "robot")
-        human = self.judge(state, "human")
-        feedback = robot.pop(tuple(robot)[match_key(tuple(robot), robot_key)])
-        human.pop(tuple(human)[match_key(tuple(human), human_key)])
-        return feedback, robot, human
 
 
 @dataclass(frozen=True)
@@ -163,6 +85,7 @@ class Episode:
     seed: int
     steps: tuple[Step, ...]
     completed: bool
+    estimate: tuple[float, ...] = ()  # ŵ the robot held at the episode's end (online learning)
 
 
 @dataclass(frozen=True)
@@ -173,6 +96,7 @@ class Participant:
     option: str
     w_true: tuple[float, ...]
     episodes: tuple[Episode, ...]
+    condition: str = "human"  # implication the robot learned with online (Study A condition)
 
 
 @dataclass(frozen=True)
@@ -183,8 +107,14 @@ class Cohort:
     domain_version: str
     seed: int
     config: dict[str, Any]
-    human_model: dict[str, float | None]
+    human_model: dict[str, Any]
     participants: tuple[Participant, ...] = field(default=())
+    condition: str = "human"  # "mixed" | "human" | "fixed" (per participant: `condition`)
+
+    def conditions(self) -> dict[str, int]:
+        """How many participants learned online under each condition."""
+        names = dict.fromkeys(["fixed", "human", *(p.condition for p in self.participants)])
+        return {c: sum(p.condition == c for p in self.participants) for c in names}
 
     def to_dict(self) -> dict[str, Any]:
         """Plain lists and dicts only."""
@@ -198,14 +128,17 @@ class Cohort:
                 int(p["participant"]), p["option"], tuple(p["w_true"]),
                 tuple(
                     Episode(e["initial_state"], int(e["seed"]),
-                            tuple(Step(**s) for s in e["steps"]), bool(e["completed"]))
+                            tuple(Step(**s) for s in e["steps"]), bool(e["completed"]),
+                            tuple(e.get("estimate", ())))
                     for e in p["episodes"]
                 ),
+                p.get("condition", data["config"].get("implication", "human")),
             )
             for p in data["participants"]
         )
         return cls(data["domain"], data["domain_version"], int(data["seed"]),
-                   dict(data["config"]), dict(data["human_model"]), people)
+                   dict(data["config"]), dict(data["human_model"]), people,
+                   data.get("condition", data["config"].get("implication", "human")))
 
 
 def episode_seed(seed: int, participant: int, episode: int) -> int:
@@ -236,7 +169,7 @@ def participant_history(domain: Any, participant: Participant) -> list[Options]:
 def run_episode(
     domain: Any,
     initial_state: Any,
-    human: SimulatedHuman,
+    human: SimulatedHuman | BoltzmannHuman,
     config: LearnerConfig,
     belief: Belief,
     seed: int,
@@ -270,21 +203,39 @@ def run_episode(
         belief = update(config, hist, belief, seed_rng(seed, PURPOSE_UPDATE, t), llm=llm).belief
         steps.append(step)
         state = after
-    episode = Episode(which, seed, tuple(steps), bool(domain.is_complete(state)))
+    episode = Episode(which, seed, tuple(steps), bool(domain.is_complete(state)),
+                      tuple(float(x) for x in belief.estimate))
     return episode, belief, hist
 
 
-def _participant(
-    domain: Any, index: int, option: str, episodes: int, seed: int, config: LearnerConfig,
-    human_model: Mapping[str, float | None], max_steps: int,
+def condition_of(index: int, participants: int, condition: str) -> str:
+    """Participant `index`'s online condition: "mixed" puts the first half under Fixed-Rule,
+    an implication name (Study A's "human", "fixed", or e.g. "implied" for Study B) everyone."""
+    if condition != "mixed":
+        if condition not in implication_names():
+            raise ValueError(f"unknown condition {condition!r}; valid: mixed or an implication "
+                             f"({', '.join(implication_names())})")
+        return condition
+    return "fixed" if index < participants // 2 else "human"
+
+
+def simulate_participant(
+    domain_name: str, index: int, option: str, episodes: int, seed: int, config: LearnerConfig,
+    model: Mapping[str, Any], max_steps: int = MAX_STEPS,
 ) -> Participant:
-    """One participant: initial states drawn without replacement, belief kept across episodes."""
+    """One participant: initial states drawn without replacement, belief kept across episodes.
+
+    The robot learns online with `config` (its `implication` is the participant's condition).
+    """
+    from app.domains import get_domain
+
+    domain = get_domain(domain_name)
     rng = np.random.default_rng([seed, index, PURPOSE_SIMULATED_HUMAN])
     ids = list(domain.initial_state_ids)
     if episodes > len(ids):
         raise ValueError(f"{episodes} episodes but only {len(ids)} initial states")
     order = [ids[i] for i in rng.permutation(len(ids))[:episodes]]
-    human = SimulatedHuman(domain, option, rng, gamma=config.gamma, **human_model)
+    human = make_human(domain, option, rng, dict(model), config.gamma)
     dim = len(domain.feature_names)
     belief = initial_belief(dim, seed_rng(episode_seed(seed, index, 0), PURPOSE_INITIAL_BELIEF),
                             config.weight_samples)
@@ -294,7 +245,8 @@ def _participant(
         ep, belief, hist = run_episode(domain, which, human, config, belief,
                                        episode_seed(seed, index, e), hist, max_steps)
         played.append(ep)
-    return Participant(index, option, tuple(float(x) for x in human.w), tuple(played))
+    return Participant(index, option, tuple(float(x) for x in human.w), tuple(played),
+                       config.implication)
 
 
 def simulate_cohort(
@@ -303,26 +255,82 @@ def simulate_cohort(
     episodes: int = 3,
     seed: int = 0,
     config: LearnerConfig | None = None,
-    human_model: Mapping[str, float | None] | None = None,
+    human_model: Mapping[str, Any] | None = None,
     options: Sequence[str] | None = None,
     max_steps: int = MAX_STEPS,
+    condition: str = "mixed",
+    runner: Callable[[list[Callable[[], Participant]]], list[Participant]] | None = None,
 ) -> Cohort:
     """A Study A cohort: participant i holds option `options[i % len]` (A–F cycled by default).
 
-    The robot learns online with `config` (implication "human" unless the config says otherwise
-    explicitly: pass `LearnerConfig(implication="fixed")` for the Fixed-Rule condition).
+    `condition` "mixed" (Study A: half Fixed-Rule, half Human, `condition_of`), "human" or
+    "fixed" sets the implication each participant's robot learns with online; `config` gives
+    every other learner setting. `human_model` is the participant model (`humans.human_model`;
+    default: the domain's random-utility preset). `runner` runs the independent per-participant
+    jobs (zero-argument callables) and returns their results in order (default: one by one).
     """
     if participants < 1 or episodes < 1:
         raise ValueError("participants and episodes must be >= 1")
-    config = config or replace(LearnerConfig(), implication="human")
-    model = {**HUMAN_DEFAULTS, **(human_model or {})}
-    unknown = set(model) - set(HUMAN_DEFAULTS)
-    if unknown:
-        raise ValueError(f"unknown human-model parameter(s) {sorted(unknown)}; "
-                         f"valid: {', '.join(HUMAN_DEFAULTS)}")
+    config = config or LearnerConfig()
+    model = complete_human_model(domain.NAME, human_model)
+    condition_of(0, participants, condition)  # validates the name
     names = list(options or domain.preference_options)
-    people = tuple(
-        _participant(domain, i, names[i % len(names)], episodes, seed, config, model, max_steps)
+    jobs = [
+        partial(simulate_participant, domain.NAME, i, names[i % len(names)], episodes, seed,
+                replace(config, implication=condition_of(i, participants, condition)), model,
+                max_steps)
         for i in range(participants)
-    )
-    return Cohort(domain.NAME, domain.VERSION, seed, config.to_dict(), model, people)
+    ]
+    people = tuple(runner(jobs) if runner is not None else [job() for job in jobs])
+    return Cohort(domain.NAME, domain.VERSION, seed, config.to_dict(), model, people, condition)
+
+
+def complete_human_model(domain_name: str, given: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The complete human model: its kind's ("model", default random_utility) preset + `given`."""
+    given = dict(given or {})
+    return human_model(given.pop("model", "random_utility"), domain_name, given)
+
+
+def _modality(history: Sequence[Options], collaborator: str | None) -> list[Options]:
+    """The feedback sets of one collaborator (all for None); steps keep their `t`."""
+    return [o for o in history if collaborator is None or o.collaborator == collaborator]
+
+
+def _stat(values: Sequence[float]) -> dict[str, float | None]:
+    """{"mean", "se"} over participants (nan -> None, so the JSON stays strict)."""
+    from app.learning.metrics import mean_se
+
+    mean, se = mean_se(values)
+    return {"mean": None if math.isnan(mean) else mean, "se": None if math.isnan(se) else se}
+
+
+def participant_stats(domain: Any, participant: Participant) -> dict[str, float]:
+    """One participant's behaviour statistics: sec. 3 inconsistencies per modality, rejections."""
+    from app.learning import metrics
+
+    hist = participant_history(domain, participant)
+    out: dict[str, float] = {}
+    for name, who in (("", None), ("implicit_", "human"), ("explicit_", "robot")):
+        part = _modality(hist, who)
+        out[f"{name}timestep_inconsistency"] = metrics.timestep_inconsistency(part)
+        out[f"{name}label_inconsistency"] = metrics.label_inconsistency(part)
+    presses = [s.feedback for e in participant.episodes for s in e.steps
+               if s.feedback is not None]
+    out["robot_rejection_rate"] = (float(np.mean([not f for f in presses])) if presses
+                                   else math.nan)
+    return out
+
+
+def human_stats(domain: Any, cohort: Cohort) -> dict[str, Any]:
+    """The cohort's behaviour statistics, mean ± SE over participants (issue 14's schema)."""
+    rows = [participant_stats(domain, p) for p in cohort.participants]
+
+    def stat(key: str) -> dict[str, float | None]:
+        return _stat([r[key] for r in rows])
+
+    def pair(prefix: str) -> dict[str, Any]:
+        return {k: stat(f"{prefix}{k}") for k in ("timestep_inconsistency",
+                                                  "label_inconsistency")}
+
+    return {**pair(""), "implicit": pair("implicit_"), "explicit": pair("explicit_"),
+            "robot_rejection_rate": stat("robot_rejection_rate")}

@@ -2,6 +2,8 @@
 
 ``state`` is a domain State or its ``state_to_dict`` form. ``highlight`` names the items each agent
 just moved: ``("robot:ham", "human:cheese3")`` (plain names are drawn in a neutral colour).
+``view="table"`` keeps only the rows of the frame the table takes (the scene's ``TABLE_ROWS``), so
+the web pages show the items larger; ``"full"`` is the whole frame.
 Frames are cached per process; MuJoCo is imported on the first render, not on import.
 """
 
@@ -10,6 +12,8 @@ from __future__ import annotations
 import io
 from collections.abc import Mapping, Sequence
 from functools import partial
+from importlib import import_module
+from types import ModuleType
 from typing import Any
 
 from app.domains import get_domain
@@ -20,6 +24,7 @@ __all__ = [
     "CACHE",
     "FORMATS",
     "VERSION",
+    "VIEWS",
     "encode_frame",
     "frame_cache_key",
     "render_image",
@@ -27,11 +32,20 @@ __all__ = [
     "render_png",
 ]
 
-VERSION = "1"  # bump when scenes or the overlay change: it is part of every cache key
+VERSION = "2"  # bump when scenes or the overlay change: it is part of every cache key
 FORMATS = ("png", "jpeg")
+VIEWS = ("full", "table")
 JPEG_QUALITY = 85
 PNG_COMPRESS_LEVEL = 3  # zlib level: 6 (Pillow's default) costs ~3x the time for ~10% smaller files
 CACHE = RenderCache()
+
+
+def scene_module(domain: str) -> ModuleType:
+    """The scene module kept beside the domain module (``app.domains.<domain>_scene``)."""
+    try:
+        return import_module(f"app.domains.{domain}_scene")
+    except ModuleNotFoundError as error:
+        raise ValueError(f"no scene for domain {domain!r}") from error
 
 
 def as_state(domain_name: str, state: State | Mapping[str, Any]) -> State:
@@ -54,52 +68,67 @@ def _encode(image: Any, fmt: str) -> bytes:
 
 
 def frame_cache_key(domain_name: str, state: State, width: int, height: int,
-                    highlight: Sequence[str], fmt: str) -> tuple[Any, ...]:
+                    highlight: Sequence[str], fmt: str, view: str = "full") -> tuple[Any, ...]:
     """The cache key of a frame: the domain's and the renderer's VERSION are part of it."""
     if fmt not in FORMATS:
         raise ValueError(f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
-    version = f"{get_domain(domain_name).VERSION}/{VERSION}"
+    if view not in VIEWS:
+        raise ValueError(f"view {view!r}: expected one of {', '.join(VIEWS)}")
+    version = f"{get_domain(domain_name).VERSION}/{VERSION}/{view}"
     return frame_key(domain_name, version, state, width, height, highlight, fmt)
 
 
+def view_rows(domain_name: str, height: int, view: str) -> tuple[int, int]:
+    """(top, bottom) pixel rows of a `height` frame that `view` keeps."""
+    if view == "full":
+        return 0, height
+    top, bottom = scene_module(domain_name).TABLE_ROWS
+    top, bottom = round(top * height), round(bottom * height)
+    return top, bottom - (bottom - top) % 2  # an even height: the clips' H.264 (yuv420p) needs it
+
+
 def encode_frame(domain_name: str, state: State, width: int, height: int,
-                 highlight: Sequence[str], fmt: str) -> bytes:
+                 highlight: Sequence[str], fmt: str, view: str = "full") -> bytes:
     """Render and encode one frame in this thread's GL context, bypassing the cache."""
     from app.render.overlay import draw_overlay
-    from app.render.renderer import render_frame, scene_module
+    from app.render.renderer import render_frame
 
     frame = render_frame(domain_name, state, width, height)
-    image = draw_overlay(frame, scene_module(domain_name), state, highlight)
+    top, bottom = view_rows(domain_name, height, view)
+    image = draw_overlay(frame, scene_module(domain_name), state, highlight, bottom)
+    if view != "full":
+        image = image.crop((0, top, width, bottom))
     return _encode(image, fmt)
 
 
 def render_image(domain_name: str, state: State | Mapping[str, Any], width: int = 640,
-                 height: int = 480, highlight: Sequence[str] = (), fmt: str = "png") -> bytes:
+                 height: int = 480, highlight: Sequence[str] = (), fmt: str = "png",
+                 view: str = "full") -> bytes:
     """Encoded picture of `state` (`fmt` png or jpeg), from the cache when rendered before.
 
     Callable from any thread: misses are rendered in the process's one render thread.
     """
     state = as_state(domain_name, state)
     highlight = as_highlight(highlight)
-    key = frame_cache_key(domain_name, state, width, height, highlight, fmt)
+    key = frame_cache_key(domain_name, state, width, height, highlight, fmt, view)
     cached = CACHE.get(key)
     if cached is not None:
         return cached
     from app.render.renderer import in_render_thread
 
     encoded = in_render_thread(partial(encode_frame, domain_name, state, width, height, highlight,
-                                       fmt))
+                                       fmt, view))
     CACHE.put(key, encoded)
     return encoded
 
 
 def render_png(domain_name: str, state: State | Mapping[str, Any], width: int = 640,
-               height: int = 480, highlight: Sequence[str] = ()) -> bytes:
+               height: int = 480, highlight: Sequence[str] = (), view: str = "full") -> bytes:
     """PNG picture of `state` in `domain_name` (lossless: docs, tests, downloads)."""
-    return render_image(domain_name, state, width, height, highlight, "png")
+    return render_image(domain_name, state, width, height, highlight, "png", view)
 
 
 def render_jpeg(domain_name: str, state: State | Mapping[str, Any], width: int = 640,
-                height: int = 480, highlight: Sequence[str] = ()) -> bytes:
+                height: int = 480, highlight: Sequence[str] = (), view: str = "full") -> bytes:
     """JPEG (quality 85) picture of `state`: what the web pages show, ~40x faster to encode."""
-    return render_image(domain_name, state, width, height, highlight, "jpeg")
+    return render_image(domain_name, state, width, height, highlight, "jpeg", view)

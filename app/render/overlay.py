@@ -1,9 +1,11 @@
 """Text and highlights drawn over a rendered frame with Pillow, so a layperson can read the scene.
 
-Every item gets its label under it (in frames at least 360 px high), except on a pile (the
-sandwich, the pizza), which is listed bottom to top under the place's name. Highlighted items get
+Every kind of item gets its label under it (in frames at least 360 px high; alike items at one
+place share one label, "bread slice ×3"), except on a pile (the sandwich, the pizza), which is
+listed bottom to top under the place's name. Highlighted items get
 a coloured frame and a tag naming the agent who moved them: ``"robot:ham"`` (orange),
-``"human:cheese3"`` (blue) or plain ``"ham"``.
+``"human:cheese3"`` (blue) or plain ``"ham"``; ``"blocked:ham"`` marks the item the robot reached
+for and gave way on (a double orange frame, "robot gave way").
 """
 
 from __future__ import annotations
@@ -20,10 +22,15 @@ from app.domains.base import State
 from app.render.renderer import Frame
 
 FONT_DIR = "/usr/share/fonts/truetype/dejavu/"
-AGENT_COLOURS = {"robot": (255, 128, 0), "human": (0, 150, 255), "": (230, 0, 200)}
+AGENT_COLOURS = {"robot": (255, 128, 0), "human": (0, 150, 255), "blocked": (200, 70, 0),
+                 "": (230, 0, 200)}
 PLATE_COLOUR = (20, 24, 30, 165)
 ITEM_LABEL_MIN_HEIGHT = 360  # smaller frames would be all labels: keep places, piles, highlights
-AGENT_TAGS = {"robot": "robot moved", "human": "you moved", "": "moved"}
+# Item labels are 1/44 of the frame's height: 11.4 px when a 1280x960 table view is shown 640 px
+# wide, the smallest picture of the step pages at 1280x900 (docs/participant_flow.md).
+ITEM_LABEL_FRACTION = 44
+AGENT_TAGS = {"robot": "robot moved", "human": "you moved", "blocked": "robot gave way",
+              "": "moved"}
 Font = ImageFont.FreeTypeFont | ImageFont.ImageFont
 Box = tuple[float, float, float, float]  # left, top, right, bottom in pixels
 Point = tuple[float, float]
@@ -85,31 +92,40 @@ def text_box(image: Image.Image, xy: tuple[float, float], text: str, size: int,
     image.paste(plate, (x, y), plate)
 
 
+def label_sizes(height: int) -> tuple[int, int]:
+    """(item label, place name) font sizes in px for a frame `height` px high."""
+    return max(8, round(height / ITEM_LABEL_FRACTION)), max(9, round(height / 34))
+
+
 def draw_overlay(frame: Frame, scene: ModuleType, state: State,
-                 highlight: Sequence[str] = ()) -> Image.Image:
-    """The frame as an image with item labels, place names, pile lists and highlights."""
+                 highlight: Sequence[str] = (), bottom: int | None = None) -> Image.Image:
+    """The frame as an image with item labels, place names, pile lists and highlights.
+
+    `bottom` is the last pixel row that will be shown (the legend sits above it).
+    """
     image = Image.fromarray(frame.rgb)
     draw = ImageDraw.Draw(image, "RGBA")
     height = frame.rgb.shape[0]
-    small, large = max(8, round(height / 50)), max(9, round(height / 36))
+    small, large = label_sizes(height)
     taken: list[Box] = []
     piled = {i for loc, items in state.locations if loc in scene.STACKS for i in items}
     labelled = getattr(scene, "ITEM_LABELS", True) and height >= ITEM_LABEL_MIN_HEIGHT
-    for item in frame.positions if labelled else ():
-        if item not in piled:
-            left, _, right, bottom = item_box(frame, item)
-            label = frame.looks[item].label
-            text_box(image, ((left + right) / 2, bottom + 1), label, small, taken)
-    for place, text in scene.PLACE_LABELS.items():
+    for place, text in scene.PLACE_LABELS.items():  # first: item labels make way for them
         if place not in frame.anchors:
             continue
         u, v = frame.project(frame.anchors[place])[0]
         text_box(image, (u, v), text, large, taken, bold=True)
         if place in scene.STACKS:
-            listed = [frame.looks[i].label for i in state.items(place)] or ["(empty)"]
-            for k, line in enumerate(_wrap(", ".join(listed), 26)):
-                text_box(image, (u, v + (k + 1.4) * large * 1.25), line, small, taken)
-    _legend(draw, getattr(scene, "LEGEND", ()), frame.rgb.shape[:2], large)
+            listed = _runs([frame.looks[i].label for i in state.items(place)]) or ["(empty)"]
+            for k, line in enumerate(_wrap(listed, 30)):
+                text_box(image, (u, v + large * 1.35 + k * small * 1.4), line, small, taken)
+    for label, boxes in (_label_groups(frame, state, piled) if labelled else []):
+        left, right = min(b[0] for b in boxes), max(b[2] for b in boxes)
+        low = max(b[3] for b in boxes)
+        text = label if len(boxes) == 1 else f"{label} ×{len(boxes)}"
+        text_box(image, ((left + right) / 2, low + 1), text, small, taken)
+    shown = (height if bottom is None else bottom, frame.rgb.shape[1])
+    _legend(draw, getattr(scene, "LEGEND", ()), shown, large)
     for entry in highlight:
         agent, item = parse_highlight(entry)
         if item in frame.positions:
@@ -118,14 +134,34 @@ def draw_overlay(frame: Frame, scene: ModuleType, state: State,
     return image
 
 
+def _label_groups(frame: Frame, state: State, piled: set[str]) -> list[tuple[str, list[Box]]]:
+    """One label per kind and place: items that look alike side by side (three bread slices on
+    the shelf) share one "bread slice ×3" under them instead of three crowded labels."""
+    groups: dict[tuple[str, str], list[Box]] = {}
+    for loc, items in state.locations:
+        for item in items:
+            if item in frame.positions and item not in piled:
+                key = (loc, frame.looks[item].label)
+                groups.setdefault(key, []).append(item_box(frame, item))
+    return [(label, boxes) for (_, label), boxes in groups.items()]
+
+
 def _highlight(draw: ImageDraw.ImageDraw, box: Box, agent: str, tag: str, size: int,
                taken: list[Box]) -> None:
     """A thick frame around `box` in the agent's colour, tagged above (past other tags)."""
     pad = max(3, size // 2)
+    if agent == "blocked":  # two frames outside the mover's: the shape, not only the colour
+        pad += max(3, size // 3)
     left, top, right, bottom = box[0] - pad, box[1] - pad, box[2] + pad, box[3] + pad
     colour = AGENT_COLOURS[agent]
+    width = max(2, size // 4)
     draw.rounded_rectangle((left, top, right, bottom), radius=pad, outline=colour + (255,),
-                           width=max(2, size // 4))
+                           width=width)
+    if agent == "blocked":
+        gap = 2 * width
+        left, top, right, bottom = left - gap, top - gap, right + gap, bottom + gap
+        draw.rounded_rectangle((left, top, right, bottom), radius=pad + gap,
+                               outline=colour + (255,), width=width)
     f = font(size, True)
     x, y = (left + right) / 2, top - 2
     for _ in range(4):
@@ -159,10 +195,23 @@ def _legend(draw: ImageDraw.ImageDraw, entries: Sequence[tuple[str, Sequence[Poi
         x += draw.textlength(name, font=f) + icon * 2.2
 
 
-def _wrap(text: str, width: int) -> list[str]:
-    """Greedy word wrap at `width` characters, splitting after commas."""
+def _runs(labels: Sequence[str]) -> list[str]:
+    """Consecutive equal labels as one, counted: ["sauce", "sauce", "ham"] -> ["sauce ×2", "ham"]
+    (the order stays: a pile is read bottom to top)."""
+    out: list[tuple[str, int]] = []
+    for label in labels:
+        if out and out[-1][0] == label:
+            out[-1] = (label, out[-1][1] + 1)
+        else:
+            out.append((label, 1))
+    return [label if n == 1 else f"{label} ×{n}" for label, n in out]
+
+
+def _wrap(entries: Sequence[str], width: int) -> list[str]:
+    """Comma-separated lines of about `width` characters, never breaking inside an entry."""
     lines: list[str] = []
-    for word in text.split(" "):
+    for k, entry in enumerate(entries):
+        word = entry + ("," if k < len(entries) - 1 else "")
         if lines and len(lines[-1]) + 1 + len(word) <= width:
             lines[-1] += " " + word
         else:

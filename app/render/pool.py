@@ -18,10 +18,12 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from functools import partial
 from typing import Any, TypeVar
+from weakref import WeakKeyDictionary
 
 from app.domains import DOMAINS
 from app.render import CACHE, as_highlight, as_state, encode_frame, frame_cache_key
 from app.render.cache import RenderCache
+from app.render.clip import ClipStep, clip_cache_key
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -38,9 +40,19 @@ def _init_worker(domains: Sequence[str], gl_threads: int) -> None:
 
 
 def _render_job(domain: str, state: Mapping[str, Any], width: int, height: int,
-                highlight: tuple[str, ...], fmt: str) -> bytes:
+                highlight: tuple[str, ...], fmt: str, view: str = "full") -> bytes:
     """One frame, in a worker: the state crosses the process boundary as its dict form."""
-    return encode_frame(domain, as_state(domain, state), width, height, highlight, fmt)
+    return encode_frame(domain, as_state(domain, state), width, height, highlight, fmt, view)
+
+
+def _clip_job(domain: str, step: Mapping[str, Any], width: int, height: int, fps: int,
+              highlight_before: tuple[str, ...], highlight_after: tuple[str, ...],
+              fmt: str, view: str = "full", part: tuple[int, int] = (0, 1)) -> bytes:
+    """One motion clip (or one part of it), in a worker: rendered and encoded there."""
+    from app.render.clip import ClipStep, encode_clip
+
+    return encode_clip(domain, ClipStep.of(step), width, height, fps, highlight_before,
+                       highlight_after, fmt, part, view)
 
 
 def _worker_info(hold: float = 0.0) -> dict[str, str]:
@@ -59,12 +71,17 @@ async def _in_process(job: Callable[[], T]) -> T:
     return await asyncio.wrap_future(submit_to_render_thread(job))
 
 
+class ClipBusy(RuntimeError):
+    """More clips wait than the pool can render soon: the page shows its stills instead."""
+
+
 class RenderPool:
     """`size` spawned render processes behind an async API; started and stopped explicitly."""
 
     def __init__(self, size: int = 2, cache: RenderCache | None = None,
                  timeout: float = 30.0, warm: Sequence[str] = DOMAINS,
-                 gl_threads: int = 1) -> None:
+                 gl_threads: int = 1, clip_parts: int | None = None,
+                 clip_backlog: int | None = None) -> None:
         if size < 0:
             raise ValueError(f"pool size {size}: expected 0 (in-process) or more workers")
         self.size = size
@@ -72,6 +89,17 @@ class RenderPool:
         self.timeout = timeout
         self.warm = tuple(warm)
         self.gl_threads = gl_threads  # llvmpipe threads per worker; 0 keeps Mesa's default
+        # an MP4 clip is split over this many workers (its parts are remuxed into one file), so
+        # one participant's clip is ready sooner; clips take turns for the workers
+        self.clip_parts = min(max(size, 1), 2) if clip_parts is None else max(1, clip_parts)
+        # clips waiting or rendering beyond this are refused (ClipBusy) rather than queued for
+        # ever: under overload participants get the stills and the request path stays fast
+        self.clip_backlog = 2 * max(1, size) if clip_backlog is None else clip_backlog
+        self.clips_refused = 0
+        self._clip_gates: WeakKeyDictionary[asyncio.AbstractEventLoop, asyncio.Semaphore] = (
+            WeakKeyDictionary())
+        self._clips: dict[tuple[Any, ...], asyncio.Future[bytes]] = {}
+        self.info: dict[str, str] = {}
         self._executor: ProcessPoolExecutor | None = None
 
     @property
@@ -91,8 +119,12 @@ class RenderPool:
             ready.update((i["pid"], i) for i in (job.result(timeout=max(self.timeout, 60.0))
                                                   for job in jobs))
         info = next(iter(ready.values()))
-        log.info("render pool: %d spawned workers, MUJOCO_GL=%s GL_RENDERER=%s", len(ready),
-                 info.get("backend"), info.get("renderer"))
+        self.info = {k: v for k, v in info.items() if k != "pid"}
+        from app.render.probe import is_gpu
+
+        log.info("render pool: %d spawned workers, MUJOCO_GL=%s GL_RENDERER=%s (%s)", len(ready),
+                 info.get("backend"), info.get("renderer"),
+                 "GPU" if is_gpu(info.get("renderer", "")) else "software rendering, no GPU")
 
     def _spawn(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(max_workers=self.size,
@@ -107,14 +139,16 @@ class RenderPool:
             executor.shutdown(wait=True, cancel_futures=True)
 
     async def render(self, domain: str, state: Mapping[str, Any], width: int = 640,
-                     height: int = 480, highlight: Sequence[str] = (), fmt: str = "jpeg") -> bytes:
+                     height: int = 480, highlight: Sequence[str] = (), fmt: str = "jpeg",
+                     view: str = "full") -> bytes:
         """The encoded frame of `state` (a ``state_to_dict`` dict), rendered off the loop."""
         highlight = as_highlight(highlight)
-        key = frame_cache_key(domain, as_state(domain, state), width, height, highlight, fmt)
+        key = frame_cache_key(domain, as_state(domain, state), width, height, highlight, fmt,
+                              view)
         cached = self.cache.get(key)
         if cached is not None:
             return cached
-        args = (domain, dict(state), width, height, highlight, fmt)
+        args = (domain, dict(state), width, height, highlight, fmt, view)
         if self.size == 0:
             frame = await _in_process(partial(_render_job, *args))
         else:
@@ -122,14 +156,71 @@ class RenderPool:
         self.cache.put(key, frame)
         return frame
 
-    async def _submit(self, args: tuple[Any, ...]) -> bytes:
+    async def clip(self, domain: str, step: ClipStep, width: int = 640, height: int = 480,
+                   highlight_before: Sequence[str] = (), highlight_after: Sequence[str] = (),
+                   fmt: str = "mp4", fps: int | None = None, view: str = "full") -> bytes:
+        """The encoded motion clip of `step`: cached, or joined while another request renders it,
+        or rendered now: an MP4 in `clip_parts` workers at once, its parts remuxed."""
+        from app.render.motion import FPS
+
+        fps = fps or FPS
+        highlight_before, highlight_after = as_highlight(highlight_before), as_highlight(
+            highlight_after)
+        key = clip_cache_key(domain, step, width, height, fps, highlight_before,
+                             highlight_after, fmt, view)
+        cached = self.cache.get(key)
+        if cached is not None:
+            return cached
+        loop = asyncio.get_running_loop()
+        running = self._clips.get(key)
+        if running is None or running.get_loop() is not loop:
+            if len(self._clips) >= self.clip_backlog:
+                self.clips_refused += 1
+                raise ClipBusy(f"{len(self._clips)} clips are already waiting or rendering")
+            args = (domain, step.as_dict(), width, height, fps, highlight_before,
+                    highlight_after, fmt, view)
+            running = asyncio.ensure_future(self._render_clip(key, args))
+            self._clips[key] = running
+            running.add_done_callback(lambda done: self._forget(key, done))
+        return await asyncio.shield(running)
+
+    def _forget(self, key: tuple[Any, ...], done: asyncio.Future[bytes]) -> None:
+        if self._clips.get(key) is done:
+            del self._clips[key]
+
+    async def _render_clip(self, key: tuple[Any, ...], args: tuple[Any, ...]) -> bytes:
+        loop = asyncio.get_running_loop()
+        gate = self._clip_gates.get(loop)
+        if gate is None:  # a semaphore belongs to one event loop (tests run several)
+            gate = self._clip_gates[loop] = asyncio.Semaphore(max(1, self.size
+                                                                  // self.clip_parts))
+        async with gate:
+            cached = self.cache.get(key)
+            if cached is not None:
+                return cached
+            if self.size == 0:
+                clip = await _in_process(partial(_clip_job, *args))
+            elif self.clip_parts == 1 or args[7] != "mp4":
+                clip = await self._submit(args, _clip_job)
+            else:
+                from app.render.clip import join_mp4
+
+                n = self.clip_parts
+                parts = await asyncio.gather(*(self._submit((*args, (k, n)), _clip_job)
+                                               for k in range(n)))
+                clip = await asyncio.to_thread(join_mp4, parts)
+        self.cache.put(key, clip)
+        return clip
+
+    async def _submit(self, args: tuple[Any, ...], job: Callable[..., bytes] = _render_job
+                      ) -> bytes:
         """Run one job in a worker; a crashed pool is respawned once and the job retried."""
         if self._executor is None:
             raise RuntimeError("RenderPool.render before start() (or after close())")
         for attempt in (1, 2):
             executor = self._executor
             try:
-                future = asyncio.wrap_future(executor.submit(_render_job, *args))
+                future = asyncio.wrap_future(executor.submit(job, *args))
                 return await asyncio.wait_for(future, self.timeout)
             except BrokenProcessPool:
                 if attempt == 2:

@@ -47,7 +47,8 @@ def _check_egl() -> None:
     egl.eglTerminate.argtypes = [ctypes.c_void_p]
     if not display or not egl.eglInitialize(display, None, None):
         raise OSError("egl: eglInitialize failed on the first EGL device")
-    egl.eglTerminate(display)
+    # No eglTerminate: the device's display is one per process, shared with mujoco.egl, and
+    # terminating it here (every /healthz) made every later GL context creation fail.
 
 
 def check(backend: str) -> None:
@@ -82,6 +83,14 @@ def select_backend() -> str:
     if backend in ("egl", "osmesa"):
         os.environ.setdefault("PYOPENGL_PLATFORM", backend)
     return backend
+
+
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software")
+
+
+def is_gpu(gl_renderer: str) -> bool:
+    """Whether a GL_RENDERER string names a GPU driver rather than Mesa's CPU rasterisers."""
+    return not any(name in gl_renderer.lower() for name in SOFTWARE_RENDERERS)
 
 
 def render_status() -> str:

@@ -17,8 +17,6 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
 from functools import cache
-from importlib import import_module
-from types import ModuleType
 from typing import TypeVar
 
 import numpy as np
@@ -26,7 +24,10 @@ import numpy as np
 from app.domains import get_domain
 from app.domains.base import State
 from app.domains.common_scene import HIDDEN, Look, Position, all_items, scene_xml
+from app.render import scene_module
 from app.render.probe import select_backend
+
+__all__ = ["Frame", "SceneRenderer", "render_frame", "scene_module"]
 
 select_backend()  # MUJOCO_GL must be set before the first `import mujoco`
 
@@ -40,14 +41,6 @@ CAMERA = "front"
 _local = threading.local()
 _logged = threading.Lock()
 _gl_info: dict[str, str] = {}
-
-
-def scene_module(domain: str) -> ModuleType:
-    """The scene module kept beside the domain module (``app.domains.<domain>_scene``)."""
-    try:
-        return import_module(f"app.domains.{domain}_scene")
-    except ModuleNotFoundError as error:
-        raise ValueError(f"no scene for domain {domain!r}") from error
 
 
 @cache
@@ -103,24 +96,59 @@ class SceneRenderer:
         self.label_sites = {self.model.site(k).name.removeprefix("label_"): k
                             for k in range(self.model.nsite)
                             if self.model.site(k).name.startswith("label_")}
+        self._ik = None
 
-    def pose(self, state: State) -> dict[str, Position]:
-        """Move every item body to where `state` puts it (absent items out of view)."""
-        positions = self.scene.layout(state)
+    @property
+    def ik(self):
+        """The arms' inverse kinematics on this scene's model (app/render/motion.py)."""
+        if self._ik is None:
+            from app.render.motion import ArmIK
+
+            self._ik = ArmIK(self.model)
+        return self._ik
+
+    def rest_qpos(self, state: State) -> np.ndarray:
+        """Both arms at rest, the robot's fingers closed on what it holds in `state`."""
+        from app.render.motion import rest_slide
+
+        return self.ik.rest_qpos(rest_slide(state, self.looks))
+
+    def place(self, positions: dict[str, Position], qpos: np.ndarray) -> None:
+        """Put every item body at its position (absent items out of view) and the arms at qpos."""
         unknown = set(positions) - set(self.mocap)
         if unknown:
             raise ValueError(f"{self.scene.__name__}: no body for items {sorted(unknown)}")
         for item, k in self.mocap.items():
             self.data.mocap_pos[k] = positions.get(item, HIDDEN)
+        self.data.qpos[:] = qpos
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
+
+    def pose(self, state: State) -> dict[str, Position]:
+        """Move every item body to where `state` puts it, the arms to rest; returns positions."""
+        positions = self.scene.layout(state)
+        self.place(positions, self.rest_qpos(state))
         return positions
 
     def render(self, state: State, width: int, height: int) -> Frame:
         """Pixels of `state` seen from the scene's front camera, with what the overlay needs."""
+        self._check_size(width, height)
+        return self.draw(self.pose(state), width, height)
+
+    def render_posed(self, positions: dict[str, Position], qpos: np.ndarray, width: int,
+                     height: int) -> Frame:
+        """Pixels of items at `positions` and arms at `qpos` (one frame of a motion clip)."""
+        self._check_size(width, height)
+        self.place(positions, qpos)
+        return self.draw(positions, width, height)
+
+    @staticmethod
+    def _check_size(width: int, height: int) -> None:
         if not (0 < width <= MAX_WIDTH and 0 < height <= MAX_HEIGHT):
             raise ValueError(f"size {width}x{height}: allowed up to {MAX_WIDTH}x{MAX_HEIGHT}")
-        positions = self.pose(state)
+
+    def draw(self, positions: dict[str, Position], width: int, height: int) -> Frame:
+        """Render the posed scene from the front camera."""
         mujoco.mjv_updateScene(self.model, self.data, self.option, self.perturb, self.camera,
                                mujoco.mjtCatBit.mjCAT_ALL.value, self.vscene)
         self.vscene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0  # 2x faster on llvmpipe

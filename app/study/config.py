@@ -32,6 +32,24 @@ class FieldSpec(_Strict):
         return self
 
 
+class QuizItem(_Strict):
+    """One comprehension-check question after the instructions (issue 11): wrong answers explain."""
+
+    question: str = Field(min_length=1)
+    choices: list[str] = Field(min_length=2)
+    correct: str
+    explanation: str = Field(min_length=1)  # shown with the question again after a wrong answer
+
+    @model_validator(mode="after")
+    def _correct_is_a_choice(self) -> QuizItem:
+        if len(set(self.choices)) != len(self.choices):
+            raise ValueError(f"quiz {self.question!r}: choices must be different")
+        if self.correct not in self.choices:
+            raise ValueError(f"quiz {self.question!r}: correct {self.correct!r} is not one of "
+                             f"its choices {self.choices}")
+        return self
+
+
 class ConditionSpec(_Strict):
     """An experimental condition: which implication model derives the labels of unchosen actions."""
 
@@ -59,6 +77,7 @@ class PracticeSpec(_Strict):
     title: str
     text: str
     weights: dict[str, float]  # the practice preference by feature name, normalised to unit norm
+    preference_text: str = ""  # the practice preference in words, for the task panel
     fit_beta: bool = True
 
 
@@ -82,8 +101,34 @@ class LearningSpec(_Strict):
     mc_samples: int | None = None
     use_explicit: bool = True
     use_implicit: bool = True
-    gp_variance: Literal["latent", "bernoulli"] = "latent"  # v in λ = 1 − 4v
+    gp_variance: Literal["bernoulli", "latent"] = "bernoulli"  # v in λ = 1 − 4v (appendix)
     gp_scope: Literal["pooled", "collaborator"] = "pooled"  # GP on all of D or per c
+
+
+PROLIFIC_COMPLETE_URL = "https://app.prolific.com/submissions/complete?cc={code}"
+_CODE = r"^[A-Za-z0-9_\-]{1,32}$"
+
+
+class BonusRule(_Strict):
+    """A bonus per completed session: `fixed`, plus `per_minute` beyond `after_minutes`, capped
+    at `max` (e.g. to pay for time beyond the advertised duration)."""
+
+    fixed: float = Field(default=0.0, ge=0)
+    per_minute: float = Field(default=0.0, ge=0)
+    after_minutes: float = Field(default=0.0, ge=0)
+    max: float | None = Field(default=None, ge=0)
+    currency: str = Field(default="GBP", pattern=r"^[A-Z]{3}$")
+
+
+class ProlificSpec(_Strict):
+    """Recruitment through Prolific: the codes participants return, the expected STUDY_ID."""
+
+    completion_code: str | None = Field(default=None, pattern=_CODE)
+    # where a finished participant goes ({code} filled in); default Prolific's completion URL
+    completion_redirect: str | None = Field(default=None, pattern=r"^https?://")
+    screen_out_code: str | None = Field(default=None, pattern=_CODE)  # consent refused
+    study_id: str | None = Field(default=None, max_length=200)  # the expected STUDY_ID
+    bonus: BonusRule | None = None
 
 
 class StudyConfig(_Strict):
@@ -97,6 +142,7 @@ class StudyConfig(_Strict):
     instructions_title: str
     instructions_text: str
     demographics: list[FieldSpec]
+    quiz: list[QuizItem] = []  # comprehension check after the instructions (none: no check)
     post_study: list[FieldSpec] = []
     comparison: list[FieldSpec] = []
     conditions: list[ConditionSpec] = Field(min_length=1)
@@ -106,10 +152,12 @@ class StudyConfig(_Strict):
     # "mark the rest …" buttons on label lists: off by default, a bulk answer may bias labels
     label_shortcuts: bool = False
     feedback_optional: bool = False
+    motion: bool = True  # feedback pages play the step as a short clip (issue 15); false: stills
     max_steps: int = Field(default=60, ge=1)  # safety cut-off of one episode
     reservation_minutes: float = 90.0  # an active session counts for balance this long
     completion_code: str | None = None  # a fixed code (Prolific); None = one per session
     completion_redirect: str | None = None  # may contain {code}
+    prolific: ProlificSpec | None = None  # takes precedence over the two fields above
     practice: PracticeSpec | None = None
     learning: LearningSpec = LearningSpec()
 

@@ -9,6 +9,7 @@ Everything one submission writes is committed in one transaction, with the sessi
 from __future__ import annotations
 
 import functools
+import hashlib
 import secrets
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -16,7 +17,7 @@ from typing import Any
 from uuid import uuid4
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import bindparam, insert, select, text
 from sqlalchemy.orm import Session
 
 from app.db.base import utcnow
@@ -32,17 +33,21 @@ from app.db.models import (
     Participant,
     RecruitmentId,
     Step,
+    Study,
     StudySession,
     StudyVersion,
     SurveyAnswer,
     UnchosenLabel,
 )
-from app.study import assignment, beliefs, completion, updates
+from app.study import assignment, beliefs, completion, panel, updates
 from app.study.config import FieldSpec, StudyConfig
-from app.study.wording import action_entry
+from app.study.wording import action_entry, state_text
 
 RECRUITMENT_KEYS = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")
+BOT_LABEL = "bot:"  # a session label starting so is a pilot bot's: excluded from analysis
+BEFORE_ASSIGNMENT = ("consent", "screened_out")
 MAX_TEXT = 2000
+GENERIC_REFUSAL = "This answer could not be used. Please check the page and try again."
 
 
 @dataclass(frozen=True)
@@ -57,11 +62,18 @@ class Page:
 class FlowError(Exception):
     """A submission the server refuses (4xx): nothing was stored."""
 
-    def __init__(self, status: int, message: str, detail: dict | None = None) -> None:
+    def __init__(self, status: int, message: str, detail: dict | None = None,
+                 say: str | None = None) -> None:
         super().__init__(message)
         self.status = status
-        self.message = message
+        self.message = message  # technical: the JSON API and the log
         self.detail = detail or {}
+        self.say = say  # a plain sentence for the participant's page (None: the generic one)
+
+    @property
+    def participant_text(self) -> str:
+        """What the HTML page shows: a plain sentence, never action keys or field names."""
+        return self.say or GENERIC_REFUSAL
 
 
 class StaleSubmission(Exception):
@@ -73,46 +85,120 @@ class StaleSubmission(Exception):
 
 def start_session(db: Session, study_id: str, recruitment: dict[str, str],
                   label: str | None) -> str:
-    """Create participant, session and balanced assignment; returns the session token."""
+    """Create participant and session; returns the session token."""
+    return start(db, study_id, recruitment, label)[0]
+
+
+def start(db: Session, study_id: str, recruitment: dict[str, str],
+          label: str | None) -> tuple[str, Page]:
+    """Create participant and session; (token, first page) from one short transaction.
+
+    A study's launch sends hundreds of starts within seconds, so a start writes only what the
+    consent page needs: the balanced assignment is made when consent is given (`_assign`), which
+    also keeps those who never consent from holding a cell. No study-wide lock is taken; on
+    PostgreSQL an advisory lock per (study, PROLIFIC_PID) keeps a double click from starting
+    two sessions (SQLite's write lock does that already).
+    """
     _check_recruitment(recruitment, label)
     try:
-        version = db.scalars(
-            select(StudyVersion).where(StudyVersion.study_id == study_id)
-            .order_by(StudyVersion.id.desc()).limit(1).with_for_update()
-        ).first()
-        if version is None:
-            raise FlowError(404, f"unknown study {study_id!r}")
+        version_id, cfg = _latest_config(db, study_id)
+        wrong_study = completion.check_study_id(cfg, recruitment)
+        if wrong_study:
+            raise FlowError(422, wrong_study, {"invalid": ["STUDY_ID"]})
+        _lock_recruit(db, study_id, recruitment)
         resumed = _resume_token(db, study_id, recruitment)
         if resumed is not None:
             db.commit()
-            return resumed
-        cfg = study_config(version)
-        participant = Participant(id=uuid4().hex, label=label)
-        db.add(participant)
-        db.add_all(RecruitmentId(participant_id=participant.id, name=k, value=v)
-                   for k, v in sorted(recruitment.items()))
+            return resumed, current_page(db, resumed)
         now = utcnow()
+        participant = uuid4().hex
         sess = StudySession(
-            token=secrets.token_urlsafe(32), participant_id=participant.id,
-            study_version_id=version.id, seed=secrets.randbits(62), position=0,
-            page_kind="consent", started_at=now, last_activity=now,
+            token=secrets.token_urlsafe(32), participant_id=participant,
+            study_version_id=version_id, seed=secrets.randbits(62), position=0,
+            page_kind="consent", block_index=0, episode_index=0, started_at=now,
+            last_activity=now,
         )
-        db.add(sess)
-        db.flush()
-        reservation = _minutes(cfg.reservation_minutes)
-        counts = assignment.cell_counts(db, study_id, reservation, now)
-        cell = assignment.choose_cell(cfg, counts)
-        plan = assignment.build_plan(cfg, cell, np.random.default_rng([sess.seed, 9]))
-        db.add(Assignment(session_id=sess.id, cell=assignment.cell_key(cell),
-                          conditions=list(cell[0]), task_order=list(cell[1]), plan=plan))
-        db.add(Event(session_id=sess.id, kind="start", position=0,
-                     data={"cell": assignment.cell_key(cell), "study_version": version.id}))
-        token = sess.token
+        conn = db.connection()  # Core statements built once: a start costs a few inserts
+        conn.execute(_INSERT_PARTICIPANT, {"id": participant, "label": label, "created_at": now})
+        if recruitment:
+            conn.execute(_INSERT_RECRUITMENT, [
+                {"participant_id": participant, "name": k, "value": v}
+                for k, v in sorted(recruitment.items())])
+        sess.id = conn.execute(_INSERT_SESSION, {
+            "token": sess.token, "participant_id": participant,
+            "study_version_id": version_id, "seed": sess.seed, "status": "active",
+            "position": 0, "page_kind": "consent", "block_index": 0, "episode_index": 0,
+            "started_at": now, "last_activity": now}).scalar_one()
+        conn.execute(_INSERT_EVENT, {"session_id": sess.id, "kind": "start", "position": 0,
+                                     "data": {"study_version": version_id}, "created_at": now})
+        if label and label.startswith(BOT_LABEL):
+            _exclude_bot(db, sess.id, label)
+        page = _page_of(_View(db, sess, cfg))
         db.commit()
     except BaseException:
         db.rollback()
         raise
-    return token
+    return sess.token, page
+
+
+_INSERT_PARTICIPANT = Participant.__table__.insert()
+_INSERT_RECRUITMENT = RecruitmentId.__table__.insert()
+_INSERT_SESSION = StudySession.__table__.insert().returning(StudySession.__table__.c.id)
+_INSERT_EVENT = Event.__table__.insert()
+_LATEST = (select(StudyVersion.id, StudyVersion.content_hash)
+           .where(StudyVersion.study_id == bindparam("study"))
+           .order_by(StudyVersion.id.desc()).limit(1))
+
+
+def _latest_config(db: Session, study_id: str) -> tuple[int, StudyConfig]:
+    """The id and config of the version new sessions start with (config from the cache)."""
+    row = db.connection().execute(_LATEST, {"study": study_id}).first()
+    if row is None:
+        raise FlowError(404, f"unknown study {study_id!r}")
+    config = _CONFIGS.get((study_id, row.content_hash))
+    if config is None:
+        config = study_config(db.get(StudyVersion, row.id))
+    return row.id, config
+
+
+def _lock_recruit(db: Session, study_id: str, recruitment: dict[str, str]) -> None:
+    """PostgreSQL: serialise only the starts of the same recruit (same study and PID)."""
+    pid = recruitment.get("PROLIFIC_PID")
+    if not pid or db.get_bind().dialect.name != "postgresql":
+        return
+    digest = hashlib.sha256(f"{study_id}\0{pid}".encode()).digest()
+    key = int.from_bytes(digest[:8], "big", signed=True)
+    db.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": key})
+
+
+def _exclude_bot(db: Session, session_id: int, label: str) -> None:
+    """A session started by `implied bots` is marked excluded (reason bot) from the start."""
+    from app.db.admin_models import SessionExclusion
+
+    db.execute(insert(SessionExclusion).values(
+        session_id=session_id, reason="bot", note=f"started by implied bots ({label})",
+        excluded_by="implied bots", at=utcnow()))
+
+
+def _assign(db: Session, sess: StudySession, cfg: StudyConfig) -> None:
+    """The balanced cell and plan of a session that has just consented (once).
+
+    Runs under a lock of the study row (PostgreSQL; SQLite's write lock serialises anyway) so
+    that concurrent consents see each other's cells."""
+    if db.scalar(select(Assignment.id).where(Assignment.session_id == sess.id)) is not None:
+        return  # assigned at start by an earlier version of the server
+    study_id = db.scalar(select(StudyVersion.study_id)
+                         .where(StudyVersion.id == sess.study_version_id))
+    db.execute(select(Study.id).where(Study.id == study_id).with_for_update())
+    now = utcnow()
+    counts = assignment.cell_counts(db, study_id, _minutes(cfg.reservation_minutes), now)
+    cell = assignment.choose_cell(cfg, counts)
+    plan = assignment.build_plan(cfg, cell, np.random.default_rng([sess.seed, 9]))
+    db.add(Assignment(session_id=sess.id, cell=assignment.cell_key(cell),
+                      conditions=list(cell[0]), task_order=list(cell[1]), plan=plan,
+                      assigned_at=now))
+    db.add(Event(session_id=sess.id, kind="assign", position=sess.position,
+                 data={"cell": assignment.cell_key(cell), "study_version": sess.study_version_id}))
 
 
 def current_page(db: Session, token: str) -> Page:
@@ -201,6 +287,34 @@ def session_by_token(db: Session, token: str) -> StudySession:
     return _session(db, token)
 
 
+def session_config(db: Session, sess: StudySession) -> StudyConfig:
+    """The validated config of the session's study version (the clip route reads `motion`)."""
+    return _cfg(db, sess)
+
+
+def unfinished(db: Session, study_id: str, token: str, recruitment: dict[str, str]) -> bool:
+    """Whether `token` (this browser's resume cookie) names an unfinished session of the study
+    that belongs to the same recruit (a different PROLIFIC_PID is a different person)."""
+    if not isinstance(token, str) or not 20 <= len(token) <= 64:
+        return False
+    try:
+        read_only(db)
+        row = db.execute(
+            select(StudySession.id, StudySession.participant_id).join(
+                StudyVersion, StudyVersion.id == StudySession.study_version_id)
+            .where(StudySession.token == token, StudyVersion.study_id == study_id,
+                   StudySession.status == "active")).first()
+        pid = None if row is None else db.scalar(select(RecruitmentId.value).where(
+            RecruitmentId.participant_id == row.participant_id,
+            RecruitmentId.name == "PROLIFIC_PID"))
+        db.commit()
+    except BaseException:
+        db.rollback()
+        raise
+    wanted = recruitment.get("PROLIFIC_PID")
+    return row is not None and (wanted is None or wanted == pid)
+
+
 def _plan(db: Session, sess: StudySession) -> list[dict[str, Any]]:
     return db.scalars(select(Assignment.plan).where(Assignment.session_id == sess.id)).one()
 
@@ -244,13 +358,22 @@ class _View:
 
 
 def _page(db: Session, sess: StudySession) -> Page:
-    view = _View(db, sess, _cfg(db, sess))
+    return _page_of(_View(db, sess, _cfg(db, sess)))
+
+
+def _page_of(view: _View) -> Page:
+    sess = view.sess
     context = {"study_title": view.cfg.title, "progress": _progress(view)}
     context.update(_CONTEXTS[sess.page_kind](view))
     return Page(sess.page_kind, sess.position, context)
 
 
 def _progress(view: _View) -> dict[str, int]:
+    if view.sess.page_kind in BEFORE_ASSIGNMENT:  # no plan yet: every cell has as many tasks
+        cfg = view.cfg
+        tasks = (1 if cfg.design == "between" else len(cfg.conditions)) * len(cfg.tasks)
+        return {"task": 0, "tasks": tasks, "episode": 0, "episodes": 0, "step": 0,
+                "max_steps": cfg.max_steps, "percent": 0}
     plan, sess = view.plan, view.sess
     tasks = [b for b in plan if not b["practice"]]
     block = plan[min(sess.block_index, len(plan) - 1)]
@@ -259,7 +382,10 @@ def _progress(view: _View) -> dict[str, int]:
     if sess.page_kind in ("action", "feedback"):
         step = view.episode.steps_done
     return {"task": task_no, "tasks": len(tasks), "episode": sess.episode_index + 1,
-            "episodes": len(block["initial_states"]), "step": step}
+            "episodes": len(block["initial_states"]), "step": step,
+            "max_steps": view.cfg.max_steps,
+            "percent": panel.session_percent(plan, sess.page_kind, sess.block_index,
+                                             sess.episode_index, step, view.cfg.max_steps)}
 
 
 def _fields(specs: list[FieldSpec]) -> list[dict[str, Any]]:
@@ -267,7 +393,8 @@ def _fields(specs: list[FieldSpec]) -> list[dict[str, Any]]:
 
 
 def _ctx_consent(view: _View) -> dict[str, Any]:
-    return {"consent_text": view.cfg.consent_text, "consent_version": view.cfg.consent_version}
+    return {"consent_text": view.cfg.consent_text, "consent_version": view.cfg.consent_version,
+            "can_decline": completion.can_screen_out(view.cfg)}
 
 
 def _ctx_demographics(view: _View) -> dict[str, Any]:
@@ -291,7 +418,14 @@ def _ctx_condition_intro(view: _View) -> dict[str, Any]:
         f"You now work with the robot using learning method {n}. The robot starts again "
         "without knowing your preference: it has forgotten everything from before."
     )
-    return {"title": title.format(n=n), "text": text.format(n=n)}
+    context = {"title": title.format(n=n), "text": text.format(n=n), "reused_preference": None}
+    if block["preference_from"] is not None:  # Study B's second condition: the same preference
+        option = view.db.scalars(select(Episode.true_option).where(
+            Episode.session_id == view.sess.id,
+            Episode.block_index == block["preference_from"]).limit(1)).one()
+        context["reused_preference"] = {
+            "key": option, "text": _domain(block["domain"]).preference_descriptions[option]}
+    return context
 
 
 def _ctx_preference(view: _View) -> dict[str, Any]:
@@ -307,24 +441,48 @@ def _ctx_action(view: _View) -> dict[str, Any]:
     ep = view.episode
     dom = _domain(ep.domain)
     state = dom.state_from_dict(ep.current_state)
+    actions = [action_entry(ep.domain, a.key) for a in dom.feasible_actions(state, "human")]
     return {
-        "domain": ep.domain, "state_text": dom.describe(state), "state": ep.current_state,
+        "domain": ep.domain, "state_text": state_text(ep.domain, ep.current_state),
+        "state": ep.current_state,
         "image_url": image_url(view.sess.token, ep.id, ep.steps_done),
-        "human_actions": [action_entry(a.key) for a in dom.feasible_actions(state, "human")],
+        "human_actions": actions,
+        "forced_wait": [a["key"] for a in actions] == ["WAIT"],  # the only choice is Wait
+        "panel": _panel(view, ep.current_state),
     }
+
+
+def _panel(view: _View, state: dict[str, Any]) -> dict[str, Any]:
+    """The task panel's content for the current episode in `state` (app.study.panel)."""
+    ep, block = view.episode, view.plan[view.sess.block_index]
+    title = next((t.title for t in view.cfg.tasks if t.domain == ep.domain), ep.domain)
+    practice_text = view.cfg.practice.preference_text if view.cfg.practice else ""
+    content = panel.task_panel(
+        _domain(ep.domain), state, title=view.cfg.practice.title if ep.practice else title,
+        option=ep.true_option, practice_text=practice_text,
+        reused=block["preference_from"] is not None)
+    content["instructions"] = {"title": view.cfg.instructions_title,
+                               "text": view.cfg.instructions_text}
+    return content
 
 
 def _ctx_feedback(view: _View) -> dict[str, Any]:
     p, cfg = view.sess.pending, view.cfg
+    domain = view.episode.domain
     return {
-        "domain": view.episode.domain, "state_after": p["state_after"],
+        "domain": domain, "state_after": p["state_after"],
         "before_image_url": image_url(view.sess.token, p["episode_id"], p["t"]),
-        "after_image_url": image_url(view.sess.token, p["episode_id"], p["t"] + 1),
-        "human_action": action_entry(p["human_action"]),
-        "robot_action": action_entry(p["robot_action"]),
+        "after_image_url": moves_image_url(view.sess.token, p["episode_id"], p["t"]),
+        "clip_url": (clip_url(view.sess.token, p["episode_id"], p["t"] + 1) if cfg.motion
+                     else None),
+        "state_text_before": state_text(domain, view.episode.current_state),
+        "state_text_after": state_text(domain, p["state_after"]),
+        "human_action": action_entry(domain, p["human_action"]),
+        "robot_action": action_entry(domain, p["robot_action"]),
         "robot_blocked": p["robot_blocked"],
-        "robot_unchosen": [action_entry(k) for k in _unchosen(p, "robot")],
-        "human_unchosen": [action_entry(k) for k in _unchosen(p, "human")],
+        "robot_unchosen": [action_entry(domain, k) for k in _unchosen(p, "robot")],
+        "human_unchosen": [action_entry(domain, k) for k in _unchosen(p, "human")],
+        "panel": _panel(view, p["state_after"]),
         "label_unchosen": cfg.label_unchosen,
         "label_shortcuts": cfg.label_shortcuts,
         "feedback_optional": cfg.feedback_optional,
@@ -338,9 +496,57 @@ def _ctx_survey(name: str):
     return build
 
 
+def _ctx_round_done(view: _View) -> dict[str, Any]:
+    ep = view.episode
+    return {"domain": ep.domain, "round": _round_summary(view, ep),
+            "panel": _panel(view, ep.current_state)}
+
+
+def _ctx_task_done(view: _View) -> dict[str, Any]:
+    episodes = view.db.scalars(select(Episode).where(
+        Episode.session_id == view.sess.id, Episode.block_index == view.sess.block_index)
+        .order_by(Episode.episode_index)).all()
+    ctx = _ctx_round_done(view)
+    ctx["rounds"] = [_round_summary(view, ep) for ep in episodes]
+    ctx["last_task"] = view.sess.block_index + 1 >= len(view.plan)
+    return ctx
+
+
+def _round_summary(view: _View, ep: Episode) -> dict[str, Any]:
+    return panel.round_summary(_domain(ep.domain), ep.current_state, number=ep.episode_index + 1,
+                               steps=ep.steps_done, cut_off=ep.status == "cutoff",
+                               max_steps=view.cfg.max_steps)
+
+
+def _ctx_quiz(view: _View) -> dict[str, Any]:
+    attempts = _quiz_attempts(view.db, view.sess)
+    index = sum(1 for a in attempts if a["correct"])
+    item = view.cfg.quiz[index]
+    last = attempts[-1] if attempts else None
+    wrong = last is not None and not last["correct"] and last["item"] == index
+    return {
+        "number": index + 1, "count": len(view.cfg.quiz), "question": item.question,
+        "choices": list(item.choices), "wrong_answer": last["answer"] if wrong else None,
+        "explanation": item.explanation if wrong else None,
+        "instructions_title": view.cfg.instructions_title,
+        "instructions_text": view.cfg.instructions_text,
+    }
+
+
+def _quiz_attempts(db: Session, sess: StudySession) -> list[dict[str, Any]]:
+    """The session's comprehension-check answers so far, oldest first (stored as events)."""
+    return [dict(d) for d in db.scalars(select(Event.data).where(
+        Event.session_id == sess.id, Event.kind == "quiz").order_by(Event.id))]
+
+
 def _ctx_complete(view: _View) -> dict[str, Any]:
     code = view.sess.completion_code
     return {"completion_code": code, "redirect_url": completion.redirect_url(view.cfg, code)}
+
+
+def _ctx_screened_out(view: _View) -> dict[str, Any]:
+    code = view.sess.completion_code
+    return {"screen_out_code": code, "redirect_url": completion.redirect_url(view.cfg, code)}
 
 
 _CONTEXTS = {
@@ -349,12 +555,24 @@ _CONTEXTS = {
     "condition_intro": _ctx_condition_intro, "preference": _ctx_preference,
     "action": _ctx_action, "feedback": _ctx_feedback, "post_study": _ctx_survey("post_study"),
     "comparison": _ctx_survey("comparison"), "complete": _ctx_complete,
+    "quiz": _ctx_quiz, "round_done": _ctx_round_done, "task_done": _ctx_task_done,
+    "screened_out": _ctx_screened_out,
 }
 
 
 def image_url(token: str, episode_id: int, t: int) -> str:
     """URL of the state before step `t` of an episode (t = steps done + 1: the pending after)."""
     return f"/s/{token}/img/{render_ref(episode_id, t)}.jpg"
+
+
+def clip_url(token: str, episode_id: int, t: int) -> str:
+    """URL of the clip of the step that led to state `t` (the web layer adds .mp4 or .webp)."""
+    return f"/s/{token}/clip/{render_ref(episode_id, t)}"
+
+
+def moves_image_url(token: str, episode_id: int, t: int) -> str:
+    """URL of the state after step `t` with that step's moves marked (app.study.images)."""
+    return f"/s/{token}/img/e{episode_id}m{t}.jpg"
 
 
 def render_ref(episode_id: int, t: int) -> str:
@@ -375,14 +593,17 @@ def _resume_token(db: Session, study_id: str, recruitment: dict[str, str]) -> st
     pid = recruitment.get("PROLIFIC_PID")
     if not pid:
         return None  # a generic label is not an identity; only the recruiter's id resumes
-    return db.scalars(
-        select(StudySession.token)
-        .join(StudyVersion, StudyVersion.id == StudySession.study_version_id)
-        .join(RecruitmentId, RecruitmentId.participant_id == StudySession.participant_id)
-        .where(StudyVersion.study_id == study_id, RecruitmentId.name == "PROLIFIC_PID",
-               RecruitmentId.value == pid)
-        .order_by(StudySession.id).limit(1)
-    ).first()
+    return db.connection().execute(_RESUME, {"study": study_id, "pid": pid}).scalar()
+
+
+_RESUME = (  # built once (a launch runs it hundreds of times a second)
+    select(StudySession.token)
+    .join(StudyVersion, StudyVersion.id == StudySession.study_version_id)
+    .join(RecruitmentId, RecruitmentId.participant_id == StudySession.participant_id)
+    .where(StudyVersion.study_id == bindparam("study"), RecruitmentId.name == "PROLIFIC_PID",
+           RecruitmentId.value == bindparam("pid"))
+    .order_by(StudySession.id).limit(1)
+)
 
 
 def _check_recruitment(recruitment: dict[str, str], label: str | None) -> None:
@@ -412,7 +633,8 @@ def _answers(specs: list[FieldSpec], payload: dict) -> dict[str, str]:
     _only_keys(payload, set(by_name))
     missing = [s.name for s in specs if s.required and payload.get(s.name) in (None, "")]
     if missing:
-        raise FlowError(422, f"please answer: {', '.join(missing)}", {"missing": missing})
+        raise FlowError(422, f"please answer: {', '.join(missing)}", {"missing": missing},
+                        say="Please answer every question that is not marked optional.")
     answers = {}
     for name, value in payload.items():
         if value in (None, ""):
@@ -425,23 +647,29 @@ def _answer(spec: FieldSpec, value: Any) -> str:
     if spec.type == "select":
         if str(value) not in spec.choices:
             raise FlowError(422, f"{spec.name}: {value!r} is not one of {spec.choices}",
-                            {"invalid": [spec.name]})
+                            {"invalid": [spec.name]},
+                            say=f"{spec.label}: please pick one of the listed answers.")
         return str(value)
     if spec.type == "number":
         try:
             number = float(value)
         except (TypeError, ValueError):
             raise FlowError(422, f"{spec.name}: a number is required",
-                            {"invalid": [spec.name]}) from None
+                            {"invalid": [spec.name]},
+                            say=f"{spec.label}: please enter a number.") from None
         if isinstance(value, bool) or not np.isfinite(number) or \
                 (spec.min is not None and number < spec.min) or \
                 (spec.max is not None and number > spec.max):
             raise FlowError(422, f"{spec.name}: must be between {spec.min} and {spec.max}",
-                            {"invalid": [spec.name]})
+                            {"invalid": [spec.name]},
+                            say=f"{spec.label}: please enter a number from {spec.min:g} to "
+                                f"{spec.max:g}." if spec.min is not None and spec.max is not None
+                            else f"{spec.label}: this number is outside the allowed range.")
         return f"{number:g}"
     if not isinstance(value, str) or len(value) > MAX_TEXT:
         raise FlowError(422, f"{spec.name}: text of at most {MAX_TEXT} characters",
-                        {"invalid": [spec.name]})
+                        {"invalid": [spec.name]},
+                        say=f"{spec.label}: please write at most {MAX_TEXT} characters.")
     return value
 
 
@@ -452,7 +680,8 @@ def _client_time(payload: dict) -> str | None:
     try:
         datetime.fromisoformat(str(value).replace("Z", "+00:00"))
     except ValueError:
-        raise FlowError(422, "client_time must be an ISO 8601 time") from None
+        raise FlowError(422, "client_time must be an ISO 8601 time",
+                        say="The page sent an unreadable time; please reload the page.") from None
     return str(value)[:64]
 
 
@@ -461,9 +690,14 @@ def _client_time(payload: dict) -> str | None:
 
 def _submit_consent(db, sess, cfg, payload):
     _only_keys(payload, {"consent"})
+    if payload.get("consent") is False and completion.can_screen_out(cfg):
+        completion.screen_out(db, sess, cfg)  # declined: the screen-out code, nothing else
+        return
     if payload.get("consent") is not True:
-        raise FlowError(422, "consent is required to take part", {"missing": ["consent"]})
+        raise FlowError(422, "consent is required to take part", {"missing": ["consent"]},
+                        say="To take part, please tick the box to say that you agree.")
     db.add(Consent(session_id=sess.id, version=cfg.consent_version))
+    _assign(db, sess, cfg)
     sess.page_kind = "demographics"
 
 
@@ -477,7 +711,16 @@ def _submit_empty(db, sess, cfg, payload):
     _only_keys(payload, set())
     kind = sess.page_kind
     if kind == "instructions":
-        _enter_block(db, sess, cfg, 0)
+        if cfg.quiz:
+            sess.page_kind = "quiz"
+        else:
+            _enter_block(db, sess, cfg, 0)
+    elif kind == "round_done":
+        option = _episode(db, sess).true_option
+        sess.episode_index += 1
+        _start_episode(db, sess, cfg, option=option)
+    elif kind == "task_done":
+        _enter_block(db, sess, cfg, sess.block_index + 1)
     elif kind == "condition_intro":
         _after_intro(db, sess, cfg)
     else:  # practice_intro
@@ -491,7 +734,8 @@ def _submit_preference(db, sess, cfg, payload):
     option = payload.get("option")
     if option not in options:
         raise FlowError(422, f"unknown option {option!r}; choose one of {options}",
-                        {"missing": ["option"]} if option is None else {"unknown": [str(option)]})
+                        {"missing": ["option"]} if option is None else {"unknown": [str(option)]},
+                        say="Please choose one of the ways listed on this page.")
     _start_episode(db, sess, cfg, option=option)
 
 
@@ -504,7 +748,9 @@ def _submit_action(db, sess, cfg, payload):
     key = payload.get("action")
     if key not in human_keys:
         raise FlowError(422, f"illegal action {key!r}; legal: {human_keys}",
-                        {"unknown": [str(key)], "allowed": human_keys})
+                        {"unknown": [str(key)], "allowed": human_keys},
+                        say="That action is not possible right now. Please choose one of the "
+                            "actions listed on this page.")
     block = _plan(db, sess)[sess.block_index]
     belief = beliefs.current(db, sess.id, sess.block_index)
     n = _block_step(db, ep)
@@ -564,7 +810,7 @@ def _submit_feedback(db, sess, cfg, payload):
     if finished or ep.steps_done >= cfg.max_steps:
         ep.status = "complete" if finished else "cutoff"
         ep.completed_at = utcnow()
-        _next_episode(db, sess, cfg, ep)
+        _end_round(db, sess, cfg, ep)
     else:
         sess.page_kind = "action"
 
@@ -575,7 +821,8 @@ def _explicit(value: Any, optional: bool) -> bool | None:
     if value not in ("accept", "reject"):
         allowed = ["accept", "reject"] + (["null"] if optional else [])
         raise FlowError(422, f"feedback on the robot's action must be one of {allowed}",
-                        {"missing": ["feedback"]} if value is None else {"invalid": ["feedback"]})
+                        {"missing": ["feedback"]} if value is None else {"invalid": ["feedback"]},
+                        say="Please say whether the robot's action was acceptable.")
     return value == "accept"
 
 
@@ -583,7 +830,8 @@ def _labels(given: Any, unchosen: list[str], required: bool, agent: str) -> dict
     """Validated labels of unchosen actions: all of them when required, none otherwise."""
     given = {} if given is None else given
     if not isinstance(given, dict):
-        raise FlowError(422, f"{agent}_labels must be an object of action key → true/false")
+        raise FlowError(422, f"{agent}_labels must be an object of action key → true/false",
+                        say=_LABELS_SAY)
     unknown = sorted(str(k) for k in given if k not in unchosen)
     if not required and given:
         unknown = sorted(str(k) for k in given)
@@ -591,12 +839,36 @@ def _labels(given: Any, unchosen: list[str], required: bool, agent: str) -> dict
     if unknown or missing:
         what = "missing labels" if missing else "labels for actions that were not offered"
         raise FlowError(422, f"{agent} actions: {what}: {missing or unknown}",
-                        {"missing": missing, "unknown": unknown, "agent": agent})
+                        {"missing": missing, "unknown": unknown, "agent": agent},
+                        say=_LABELS_SAY if missing else "Some answers were about actions this "
+                            "page did not offer. Please answer the questions shown.")
     bad = sorted(k for k, v in given.items() if not isinstance(v, bool))
     if bad:
         raise FlowError(422, f"{agent} labels must be true (accept) or false (reject): {bad}",
-                        {"invalid": bad, "agent": agent})
+                        {"invalid": bad, "agent": agent},
+                        say="Each answer must be Acceptable or Not acceptable.")
     return dict(given)
+
+
+def _submit_quiz(db, sess, cfg, payload):
+    """One comprehension-check answer: stored; a right one moves on, a wrong one explains."""
+    _only_keys(payload, {"answer"})
+    index = sum(1 for a in _quiz_attempts(db, sess) if a["correct"])
+    item = cfg.quiz[index]
+    answer = payload.get("answer")
+    if answer not in item.choices:
+        raise FlowError(422, f"unknown answer {answer!r}; choose one of {list(item.choices)}",
+                        {"missing": ["answer"]} if answer is None else {"invalid": ["answer"]},
+                        say="Please choose one of the answers shown.")
+    correct = answer == item.correct
+    db.add(Event(session_id=sess.id, kind="quiz", position=sess.position,
+                 data={"item": index, "question": item.question, "answer": answer,
+                       "correct": correct}))
+    if correct and index + 1 >= len(cfg.quiz):
+        _enter_block(db, sess, cfg, 0)
+
+
+_LABELS_SAY = "Please answer every question about the other actions."
 
 
 def _submit_survey(db, sess, cfg, payload):
@@ -616,6 +888,7 @@ _HANDLERS = {
     "condition_intro": _submit_empty, "preference": _submit_preference,
     "action": _submit_action, "feedback": _submit_feedback,
     "comparison": _submit_survey, "post_study": _submit_survey,
+    "quiz": _submit_quiz, "round_done": _submit_empty, "task_done": _submit_empty,
 }
 
 
@@ -675,18 +948,19 @@ def _start_episode(db, sess, cfg, option: str | None) -> None:
     sess.page_kind = "action"
 
 
-def _next_episode(db, sess, cfg, ep: Episode) -> None:
-    plan = _plan(db, sess)
-    block = plan[sess.block_index]
-    if sess.episode_index + 1 < len(block["initial_states"]):
-        sess.episode_index += 1
-        _start_episode(db, sess, cfg, option=ep.true_option)
-        return
-    if block["practice"] and cfg.practice.fit_beta:
+def _end_round(db, sess, cfg, ep: Episode) -> None:
+    """A finished episode: its summary page ("Round j done", or "Task done" after the last)."""
+    block = _plan(db, sess)[sess.block_index]
+    last = sess.episode_index + 1 >= len(block["initial_states"])
+    if last and block["practice"] and cfg.practice.fit_beta:
         sess.fitted_beta = beliefs.fit_practice_beta(db, sess, cfg, ep)
         db.add(Event(session_id=sess.id, kind="beta_fit", position=sess.position,
                      data=dict(sess.fitted_beta)))
-    _enter_block(db, sess, cfg, sess.block_index + 1)
+    sess.page_kind = "task_done" if last else "round_done"
+    db.add(Event(session_id=sess.id, kind=sess.page_kind, position=sess.position + 1,
+                 data={"episode_id": ep.id, "block_index": ep.block_index,
+                       "episode_index": ep.episode_index, "steps": ep.steps_done,
+                       "status": ep.status}))
 
 
 def _final_surveys(db, sess, cfg) -> None:

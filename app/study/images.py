@@ -1,4 +1,10 @@
-"""Which stored state an image reference names (``e<episode>t<t>``: the state before step t)."""
+"""Which stored state an image reference names, and which moves its picture marks.
+
+``e<episode>t<t>``: the state before step t, untagged (the action page and the feedback page's
+"Before" show it, so both are the same bytes). ``e<episode>m<t>``: the state after step t with
+that step's moves marked ("After"): each agent's moved items, and the item the robot reached
+for when it gave way (``blocked:<item>``).
+"""
 
 from __future__ import annotations
 
@@ -9,70 +15,181 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.db.engine import read_only
-from app.db.models import Episode, Step
+from app.db.models import Episode, Step, StudySession
+from app.domains import get_domain
 from app.study.flow import FlowError, session_by_token
 
-_REF = re.compile(r"^e(\d{1,12})t(\d{1,6})$")
+_REF = re.compile(r"^e(\d{1,12})([tm])(\d{1,6})$")
+_CLIP_REF = re.compile(r"^e(\d{1,12})t(\d{1,6})$")  # the clip of the step that led to state t
 
 
 def image_state(db: Session, token: str, ref: str) -> tuple[str, dict[str, Any], tuple]:
     """(domain, state dict, highlight) of image `ref` of the token's session; 404 otherwise."""
+    return _image_state(db, ref, lambda: session_by_token(db, token))
+
+
+def session_image_state(db: Session, session_id: int,
+                        ref: str) -> tuple[str, dict[str, Any], tuple]:
+    """The same for a session named by its id (the admin pages: no participant token)."""
+    def load() -> StudySession:
+        sess = db.get(StudySession, session_id, populate_existing=True)
+        if sess is None:
+            raise FlowError(404, "unknown session")
+        return sess
+
+    return _image_state(db, ref, load)
+
+
+def _image_state(db: Session, ref: str, load) -> tuple[str, dict[str, Any], tuple]:  # noqa: ANN001
     match = _REF.match(ref)
     if match is None:
         raise FlowError(404, "unknown image")
-    episode_id, t = int(match[1]), int(match[2])
-    try:
-        read_only(db)
-        sess = session_by_token(db, token)
+    episode_id, marked, t = int(match[1]), match[2] == "m", int(match[3])
+
+    def read():
+        sess = load()
         ep = db.get(Episode, episode_id)
         if ep is None or ep.session_id != sess.id:
             raise FlowError(404, "unknown image")
-        found = _state_at(db, sess, ep, t)
-        db.commit()
-    except BaseException:
-        db.rollback()
-        raise
+        return ep, _moves_of(db, sess, ep, t) if marked else _state_before(db, sess, ep, t)
+
+    ep, found = _reading(db, read)
     if found is None:
         raise FlowError(404, "unknown image")
     return ep.domain, found[0], found[1]
 
 
-def _state_at(db: Session, sess: Any, ep: Episode, t: int):
+def _reading(db: Session, read):
+    """`read()` in one read-only transaction (committed, or rolled back when it raises)."""
+    try:
+        read_only(db)
+        found = read()
+        db.commit()
+    except BaseException:
+        db.rollback()
+        raise
+    return found
+
+
+def clip_step(db: Session, token: str, ref: str) -> tuple[str, dict[str, Any], tuple, tuple]:
+    """(domain, the step that led to image `ref`, Before and After tags) of the token's session.
+
+    The step is what ``ClipStep.of`` reads (states and actions as stored); 404 when `ref` names
+    no step (t = 0, a step not yet submitted, another session's episode).
+    """
+    parsed = clip_ref(ref)
+    if parsed is None:
+        raise FlowError(404, "unknown clip")
+    episode_id, t = parsed
+    found = _reading(db, lambda: _step_into(db, session_by_token(db, token), episode_id, t))
+    if found is None:
+        raise FlowError(404, "unknown clip")
+    return found
+
+
+def clip_ref(ref: str) -> tuple[int, int] | None:
+    """(episode_id, t) of the image `ref` a clip leads to, or None when it names no step."""
+    match = _CLIP_REF.match(ref)
+    return (int(match[1]), int(match[2])) if match and int(match[2]) >= 1 else None
+
+
+def stored_clip_step(db: Session, session_id: int, episode_id: int, t: int
+                     ) -> tuple[str, dict[str, Any], tuple, tuple] | None:
+    """`clip_step` by ids, for the admin pages and the CLI (no participant token)."""
+    sess = db.get(StudySession, session_id)
+    return None if sess is None else _step_into(db, sess, episode_id, t)
+
+
+def _step_into(db: Session, sess: Any, episode_id: int, t: int):
+    ep = db.get(Episode, episode_id)
+    if ep is None or ep.session_id != sess.id or t < 1:
+        return None
+    # the clip runs from the untagged Before picture to the After picture with this step's marks
+    before, after = _state_before(db, sess, ep, t - 1), _moves_of(db, sess, ep, t - 1)
+    if before is None or after is None:
+        return None
     pending = sess.pending
     if pending and pending["episode_id"] == ep.id and t == pending["t"] + 1:
-        return pending["state_after"], _highlight(ep.current_state, pending)
+        step = {"state_before": ep.current_state, **{k: pending[k] for k in (
+            "state_after", "robot_action", "human_action", "robot_blocked")}}
+    else:
+        row = db.scalars(select(Step).where(Step.episode_id == ep.id, Step.t == t - 1)).first()
+        if row is None:
+            return None
+        step = {"state_before": row.state_before, "state_after": row.state_after,
+                "robot_action": row.robot_action, "human_action": row.human_action,
+                "robot_blocked": row.robot_blocked}
+    return ep.domain, step, before[1], after[1]
+
+
+def _state_before(db: Session, sess: Any, ep: Episode, t: int):
+    """(state before step t, no marks): the current state, the pending after, or a step's."""
+    pending = sess.pending
+    if pending and pending["episode_id"] == ep.id and t == pending["t"] + 1:
+        return pending["state_after"], ()
     if t > ep.steps_done:
         return None
-    if t == 0:  # no step before it to read
-        return (ep.current_state if ep.steps_done == 0 else ep.initial_state), ()
-    step = db.scalars(select(Step).where(Step.episode_id == ep.id, Step.t == t - 1)).first()
+    if t == ep.steps_done:
+        return ep.current_state, ()
+    if t == 0:
+        return ep.initial_state, ()
+    step = _step(db, ep, t - 1)
+    return None if step is None else (step.state_after, ())
+
+
+def _moves_of(db: Session, sess: Any, ep: Episode, t: int):
+    """(state after step t, the marks of step t's moves): pending or stored step t."""
+    pending = sess.pending
+    if pending and pending["episode_id"] == ep.id and t == pending["t"]:
+        return pending["state_after"], marks(ep.domain, ep.current_state, pending)
+    step = _step(db, ep, t) if t < ep.steps_done else None
     if step is None:
         return None
-    after = {"robot_action": step.robot_action, "human_action": step.human_action,
-             "robot_blocked": step.robot_blocked, "state_after": step.state_after}
-    return step.state_after, _highlight(step.state_before, after)
+    done = {"robot_action": step.robot_action, "human_action": step.human_action,
+            "robot_blocked": step.robot_blocked, "state_after": step.state_after}
+    return step.state_after, marks(ep.domain, step.state_before, done)
 
 
-def _highlight(before: dict, step: dict) -> tuple[str, ...]:
-    """Items whose place changed, tagged with the agent whose action names them."""
-    moved = _places(before) ^ _places(step["state_after"])
-    items = sorted({item for item, _ in moved})
-    tags = []
-    for item in items:
-        agent = "robot" if _names(step["robot_action"], item) and not step.get(
-            "robot_blocked") else "human"
-        tags.append(f"{agent}:{item}")
+def _step(db: Session, ep: Episode, t: int) -> Step | None:
+    return db.scalars(select(Step).where(Step.episode_id == ep.id, Step.t == t)).first()
+
+
+def marks(domain: str, before: dict, step: dict) -> tuple[str, ...]:
+    """Highlight entries of one step: ``human:<item>``, ``robot:<item>``, ``blocked:<item>``.
+
+    The human's moves are what the human's action alone does to `before` (the domain's own
+    step with the robot waiting); whatever else changed was the robot's. A blocked robot moved
+    nothing: the item its action names (the one the human took, or the one in its hand) is
+    marked as given way.
+    """
+    dom = get_domain(domain)
+    state = dom.state_from_dict(before)
+    human_only = dom.step_outcome(state, "WAIT", step["human_action"])[0]
+    after = dom.state_from_dict(step["state_after"])
+    human = _moved(state, human_only)
+    robot = _moved(human_only, after)
+    tags = [f"human:{i}" for i in sorted(human)] + [f"robot:{i}" for i in sorted(robot - human)]
+    if step.get("robot_blocked"):
+        named = [i for i in _items(state) if _names(step["robot_action"], i)]
+        reached = [i for i in named if i in human] or named
+        tags += [f"blocked:{i}" for i in reached[:1]]
     return tuple(tags)
 
 
-def _places(state: dict) -> set[tuple[str, str]]:
-    out = set()
-    for loc, items in state.items():
-        if isinstance(items, list):
-            out.update((str(i), loc) for i in items)
-    return out
+def _moved(before, after) -> set[str]:
+    """Items whose location differs between two states."""
+    return {item for item, _ in set(_places(before)) ^ set(_places(after))}
+
+
+def _places(state) -> list[tuple[str, str]]:
+    return [(item, loc) for loc, items in state.locations for item in items]
+
+
+def _items(state) -> list[str]:
+    return [item for _, items in state.locations for item in items]
 
 
 def _names(key: str, item: str) -> bool:
+    """Whether action `key` names `item` by instance (``cheese3``) or by kind (``cheese``)."""
     parts = key.split()
     return len(parts) == 3 and (parts[1] == item or parts[1] == item.rstrip("0123456789"))

@@ -3,8 +3,8 @@
 The feedback submission commits a ``learner_updates`` row (pending) together with the step. Any
 executor (the worker pool, or a request that waited too long) may compute it — the computation is
 deterministic from the block seed — but only the one whose final transaction still finds it not
-done stores derived labels, the before/after snapshots and ``done``. On start, running rows left by
-a killed process go back to pending and are re-run.
+done stores derived labels (as changes, `app.study.derived`), the before/after snapshots and
+``done``. On start, running rows left by a killed process go back to pending and are re-run.
 """
 
 from __future__ import annotations
@@ -17,13 +17,13 @@ from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
-from sqlalchemy import event, insert, select, update
+from sqlalchemy import event, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.base import utcnow
 from app.db.engine import read_only
-from app.db.models import DerivedLabel, LearnerUpdate, Step
-from app.study import beliefs
+from app.db.models import LearnerUpdate, Step, StudySession
+from app.study import beliefs, derived
 
 log = logging.getLogger(__name__)
 MAX_ATTEMPTS = 3
@@ -113,7 +113,7 @@ def run_update(db: Session, update_id: int, executor: Executor | None = None,
         _record_failure(db, update_id, exc)
         return False
     duration_ms = (time.perf_counter() - started) * 1000
-    return _store(db, upd, refs, result, before, seed, duration_ms)
+    return _store(db, upd, step.n, refs, result, before, seed, duration_ms)
 
 
 def _run_predecessors(db: Session, upd: LearnerUpdate, step: Step,
@@ -136,9 +136,14 @@ def _run_predecessors(db: Session, upd: LearnerUpdate, step: Step,
         run_update(db, update_id, executor)
 
 
-def _store(db: Session, upd: LearnerUpdate, refs: list, result: Any, before: Any, seed: int,
-           duration_ms: float) -> bool:
+def _store(db: Session, upd: LearnerUpdate, n: int, refs: list, result: Any, before: Any,
+           seed: int, duration_ms: float) -> bool:
+    """Mark the update done and store its labels (as changes) and snapshots, in one transaction."""
     try:
+        # one storer per session at a time (PostgreSQL row lock; SQLite's BEGIN IMMEDIATE already
+        # serialises writers): the label changes are relative to the block's stored updates
+        db.execute(select(StudySession.id).where(StudySession.id == upd.session_id)
+                   .with_for_update())
         claimed = db.execute(
             update(LearnerUpdate)
             .where(LearnerUpdate.id == upd.id, LearnerUpdate.status != "done")
@@ -148,14 +153,7 @@ def _store(db: Session, upd: LearnerUpdate, refs: list, result: Any, before: Any
         if claimed != 1:
             db.rollback()
             return False
-        rows = [
-            {"update_id": upd.id, "step_id": step_id, "model": upd.implication, "agent": agent,
-             "action_key": key, "accepted": bool(value)}
-            for (step_id, agent), labels in zip(refs, result.labels, strict=True)
-            for key, value in sorted(labels.items())
-        ]
-        if rows:  # one executemany: the whole history is relabelled at every update
-            db.execute(insert(DerivedLabel), rows)
+        derived.store(db, upd, n, derived.from_refs(refs, result.labels))
         db.add(beliefs.snapshot_row(before, upd.session_id, upd.block_index, "before", seed,
                                     upd.id))
         db.add(beliefs.snapshot_row(result.belief, upd.session_id, upd.block_index, "after",

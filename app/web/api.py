@@ -6,17 +6,24 @@ Stale submissions answer 409 with the current page; refused ones 4xx with what w
 
 from __future__ import annotations
 
+import logging
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, Path
+import anyio
+import anyio.to_thread
+from anyio import from_thread
+from fastapi import APIRouter, Header, Path, Request
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.study import flow
 from app.web.deps import SessionDep
+from app.web.images import prefetch_pending_clip
 
 router = APIRouter(prefix="/api/v1", tags=["participant"])
+log = logging.getLogger(__name__)
 
+START_THREADS = 4  # session starts in flight at once (each is a few short statements)
 TokenPath = Annotated[str, Path(min_length=20, max_length=64, pattern=r"^[A-Za-z0-9_\-]+$")]
 
 
@@ -102,12 +109,28 @@ def _bearer(authorization: str | None) -> str:
 
 @router.post("/studies/{study_id}/sessions", response_model=StartOut, status_code=201,
              responses={**_ERRORS, **_BODY_ERRORS})
-def start(study_id: Annotated[str, Path(max_length=64)], body: StartIn,
-          db: SessionDep) -> StartOut:
-    """Start a session in a study (assignment is balanced over the study's cells)."""
-    token = flow.start_session(db, study_id, body.recruitment.model_dump(exclude_none=True),
-                               body.label)
-    return StartOut(token=token, page=page_out(flow.current_page(db, token)))
+async def start(study_id: Annotated[str, Path(max_length=64)], body: StartIn,
+                request: Request) -> StartOut:
+    """Start a session in a study (assignment, balanced over the study's cells, at consent).
+
+    One thread hop per start, through a small pool of its own: at a launch hundreds arrive at
+    once, and forty threads fighting over the GIL and the write lock starve the event loop."""
+    recruitment = body.recruitment.model_dump(exclude_none=True)
+
+    def run() -> tuple[str, flow.Page]:
+        with request.app.state.sessionmaker() as db:
+            return flow.start(db, study_id, recruitment, body.label)
+
+    token, page = await anyio.to_thread.run_sync(run, limiter=_start_limiter(request))
+    return StartOut(token=token, page=page_out(page))
+
+
+def _start_limiter(request: Request) -> anyio.CapacityLimiter:
+    """The app's limiter of concurrent session starts (made on first use, in the event loop)."""
+    state = request.app.state
+    if getattr(state, "start_limiter", None) is None:
+        state.start_limiter = anyio.CapacityLimiter(START_THREADS)
+    return state.start_limiter
 
 
 @router.get("/sessions/{token}", response_model=PageOut, responses=_ERRORS)
@@ -118,9 +141,10 @@ def get_page(token: TokenPath, db: SessionDep) -> PageOut:
 
 @router.post("/sessions/{token}/submit", response_model=PageOut,
              responses={**_ERRORS, **_BODY_ERRORS, 409: {"model": StaleOut}})
-def submit(token: TokenPath, body: SubmitIn, db: SessionDep) -> PageOut | JSONResponse:
+def submit(token: TokenPath, body: SubmitIn, db: SessionDep,
+           request: Request) -> PageOut | JSONResponse:
     """Answer the current page; returns the next one (409 + current page when stale)."""
-    return _submit(db, token, body)
+    return _submit(db, token, body, request)
 
 
 @router.get("/session", response_model=PageOut, responses={**_ERRORS, 401: {"model": ErrorOut}})
@@ -133,15 +157,26 @@ def get_page_bearer(db: SessionDep,
 @router.post("/session/submit", response_model=PageOut,
              responses={**_ERRORS, **_BODY_ERRORS, 401: {"model": ErrorOut},
                         409: {"model": StaleOut}})
-def submit_bearer(body: SubmitIn, db: SessionDep,
+def submit_bearer(body: SubmitIn, db: SessionDep, request: Request,
                   authorization: Annotated[str | None, Header()] = None) -> PageOut | JSONResponse:
     """Answer the current page of the bearer token's session."""
-    return _submit(db, _bearer(authorization), body)
+    return _submit(db, _bearer(authorization), body, request)
 
 
-def _submit(db: Any, token: str, body: SubmitIn) -> PageOut | JSONResponse:
+def _prefetch(request: Request, token: str) -> None:
+    """Schedule the clip on the event loop; a failure here never fails the submission."""
     try:
-        return page_out(flow.submit(db, token, body.position, body.kind, body.payload))
+        from_thread.run_sync(prefetch_pending_clip, request.app, token)
+    except Exception as exc:  # the clip then renders when first asked for
+        log.warning("clip prefetch not scheduled: %r", exc)
+
+
+def _submit(db: Any, token: str, body: SubmitIn, request: Request) -> PageOut | JSONResponse:
+    try:
+        page = page_out(flow.submit(db, token, body.position, body.kind, body.payload))
+        if body.kind == "action":  # committed: render the step's clip now (docs/rendering.md)
+            _prefetch(request, token)
+        return page
     except flow.StaleSubmission as exc:
         page = page_out(flow.current_page(db, token))
         return JSONResponse({"detail": f"stale submission: {exc}", "page": page.model_dump()},

@@ -21,10 +21,13 @@ KINDS = frozenset(
     {
         "consent", "demographics", "instructions", "preference", "action", "feedback",
         "post_study", "complete", "practice_intro", "condition_intro", "comparison",
+        "quiz", "round_done", "task_done",
     }
 )  # fmt: skip
 SURVEY_KINDS = frozenset({"demographics", "post_study", "comparison"})
-NOTICE_KINDS = frozenset({"instructions", "practice_intro", "condition_intro"})
+NOTICE_KINDS = frozenset(
+    {"instructions", "practice_intro", "condition_intro", "round_done", "task_done"}
+)
 LABEL_PREFIXES = {"robot_label:": "robot_labels", "human_label:": "human_labels"}
 LABEL_VALUES = {"accept": True, "reject": False}
 FEEDBACK_NONE = {"", "none"}  # the "no feedback this time" choice of Study B
@@ -84,6 +87,8 @@ def parse_payload(kind: str, fields: Mapping[str, str], context: Mapping[str, An
         return {}
     if kind == "preference":
         return {"option": _required_choice(fields, "option", "Please choose one of the options.")}
+    if kind == "quiz":
+        return {"answer": _required_choice(fields, "answer", "Please choose an answer.")}
     if kind == "action":
         action = _required_choice(fields, "action", "Please choose your next action.")
         return _with_client_time({"action": action}, fields)
@@ -93,7 +98,9 @@ def parse_payload(kind: str, fields: Mapping[str, str], context: Mapping[str, An
 
 
 def parse_consent(fields: Mapping[str, str]) -> dict:
-    """`{"consent": true}` once the box is ticked; taking part needs it."""
+    """`{"consent": true}` once the box is ticked; `false` from the "I do not agree" button."""
+    if fields.get("decline", "").strip().lower() in CONSENT_YES:
+        return {"consent": False}
     if fields.get("consent", "").strip().lower() not in CONSENT_YES:
         raise ValueError("To take part, please tick the box to say that you agree.")
     return {"consent": True}

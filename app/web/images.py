@@ -1,28 +1,35 @@
-"""``/s/{token}/img/{ref}.jpg``: the rendered state a page shows, via the render pool."""
+"""``/s/{token}/img/{ref}.jpg`` and ``/s/{token}/clip/{ref}.mp4|webp``: what a page shows, via the
+render pool (a clip is prefetched when the action is submitted; see docs/rendering.md)."""
 
 from __future__ import annotations
 
-from typing import Annotated
+import logging
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Path, Request
 from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
-from app.study.images import image_state
+from app.study.flow import FlowError
+from app.study.images import clip_step, image_state
 
 router = APIRouter(include_in_schema=False)
+log = logging.getLogger(__name__)
+IMMUTABLE = {"Cache-Control": "private, max-age=86400, immutable"}
+VIEW = "table"  # the pages show the table, not the empty wall above and floor below it
 
 
 async def render(request: Request, domain: str, state: dict, highlight: tuple) -> bytes:
-    """JPEG bytes from the app's render pool, or in a worker thread when there is none."""
+    """JPEG bytes of the table view (a crop of a render_width x render_height frame), from the
+    app's render pool, or in a worker thread when there is none."""
     settings = request.app.state.settings
     size = (settings.render_width, settings.render_height)
     pool = getattr(request.app.state, "render_pool", None)
     if pool is not None:
-        return await pool.render(domain, state, size[0], size[1], highlight, "jpeg")
+        return await pool.render(domain, state, size[0], size[1], highlight, "jpeg", VIEW)
     from app.render import render_jpeg
 
-    return await run_in_threadpool(render_jpeg, domain, state, size[0], size[1], highlight)
+    return await run_in_threadpool(render_jpeg, domain, state, size[0], size[1], highlight, VIEW)
 
 
 @router.get("/s/{token}/img/{ref}.jpg")
@@ -35,6 +42,125 @@ async def state_image(request: Request, token: Annotated[str, Path(max_length=64
             return image_state(db, token, ref)
 
     domain, state, highlight = await run_in_threadpool(lookup)
+    return await jpeg_response(request, domain, state, highlight)
+
+
+async def jpeg_response(request: Request, domain: str, state: dict, highlight: tuple) -> Response:
+    """The rendered state as a JPEG (a stored state never changes, so it may be cached)."""
     body = await render(request, domain, state, highlight)
-    return Response(body, media_type="image/jpeg",
-                    headers={"Cache-Control": "private, max-age=86400, immutable"})
+    return Response(body, media_type="image/jpeg", headers=IMMUTABLE)
+
+
+def clip_pool(app: Any):
+    """The app's render pool, or an in-process one (size 0) made on first use."""
+    pool = getattr(app.state, "render_pool", None)
+    if pool is None:
+        pool = getattr(app.state, "clip_pool", None)
+        if pool is None:
+            from app.render.pool import RenderPool
+
+            pool = app.state.clip_pool = RenderPool(size=0)
+    return pool
+
+
+async def clip_bytes(app: Any, domain: str, step: dict, highlights: tuple[tuple, tuple],
+                     fmt: str) -> bytes:
+    """The clip of `step` at the server's picture size, from the pool (cached, joined or new)."""
+    from app.render.clip import ClipStep
+
+    settings = app.state.settings
+    return await clip_pool(app).clip(domain, ClipStep.of(step), settings.render_width,
+                                     settings.render_height, highlights[0], highlights[1], fmt,
+                                     view=VIEW)
+
+
+def clip_response(body: bytes, fmt: str) -> Response:
+    from app.render.clip import MEDIA_TYPES
+
+    return Response(body, media_type=MEDIA_TYPES[fmt], headers=IMMUTABLE)
+
+
+@router.get("/s/{token}/clip/{ref}.{fmt}")
+async def step_clip(request: Request, token: Annotated[str, Path(max_length=64)],
+                    ref: Annotated[str, Path(max_length=40)],
+                    fmt: Annotated[str, Path(pattern="^(mp4|webp)$")]) -> Response:
+    """The motion clip of the step that led to image `ref`; 503 when it cannot be rendered (the
+    page then keeps its stills, silently)."""
+
+    def lookup():
+        with request.app.state.sessionmaker() as db:
+            return clip_step(db, token, ref)
+
+    from app.render.pool import ClipBusy
+
+    domain, step, before, after = await run_in_threadpool(lookup)
+    try:
+        body = await clip_bytes(request.app, domain, step, (before, after), fmt)
+    except ClipBusy as exc:  # overloaded: the stills show the step, the request path stays fast
+        raise FlowError(503, "Too many clips are being made; the pictures show the step.",
+                        {"retry": False}) from exc
+    except Exception as exc:  # the page falls back to the stills; the log says why
+        log.warning("clip %s of a session failed: %r", ref, exc)
+        raise FlowError(503, "This clip cannot be shown; the pictures show the step.") from exc
+    return clip_response(body, fmt)
+
+
+def prefetch_pending_clip(app: Any, token: str) -> None:
+    """Start rendering the clip of the step just submitted (only with a real render pool: the
+    in-process fallback of tests and one-user dev renders a clip when it is first asked for)."""
+    import asyncio
+
+    pool = getattr(app.state, "render_pool", None)
+    if pool is None:
+        return
+    from app.render.clip import clip_format
+
+    async def prefetch() -> None:
+        def lookup():
+            with app.state.sessionmaker() as db:
+                return pending_clip(db, token)
+
+        found = await run_in_threadpool(lookup)
+        if found is None:
+            return
+        domain, step, before, after = found
+        size = (app.state.settings.render_width, app.state.settings.render_height)
+        # the two stills first (the After one is the clip's poster): the page asks for them now
+        await asyncio.gather(pool.render(domain, step["state_before"], *size, before, "jpeg"),
+                             pool.render(domain, step["state_after"], *size, after, "jpeg"))
+        await clip_bytes(app, domain, step, (before, after), clip_format())
+
+    task = asyncio.ensure_future(prefetch())
+    _PREFETCHES.add(task)
+    task.add_done_callback(_prefetched)
+
+
+_PREFETCHES: set = set()
+
+
+def _prefetched(task) -> None:
+    from app.render.pool import ClipBusy
+
+    _PREFETCHES.discard(task)
+    error = None if task.cancelled() else task.exception()
+    if error is not None and not isinstance(error, ClipBusy):  # busy: the stills will show
+        log.warning("clip prefetch failed: %r", error)
+
+
+def pending_clip(db, token: str):
+    """The clip lookup of the session's pending step (None when motion is off or none pends)."""
+    from app.db.engine import read_only
+    from app.study import flow
+    from app.study.flow import render_ref
+
+    read_only(db)
+    try:
+        sess = flow.session_by_token(db, token)
+        pending, motion = sess.pending, flow.session_config(db, sess).motion
+        db.commit()
+    except BaseException:
+        db.rollback()
+        raise
+    if not pending or not motion:
+        return None
+    return clip_step(db, token, render_ref(pending["episode_id"], pending["t"] + 1))

@@ -8,6 +8,7 @@ page (Post/Redirect/Get, 303). Every participant response carries `Cache-Control
 
 from __future__ import annotations
 
+import logging
 import re
 from collections.abc import Mapping
 from typing import Any
@@ -23,8 +24,10 @@ from app.study import flow
 from app.study.flow import RECRUITMENT_KEYS
 from app.web import forms
 from app.web.deps import SessionDep
+from app.web.images import prefetch_pending_clip
 from app.web.templating import templates
 
+logger = logging.getLogger(__name__)
 router = APIRouter(include_in_schema=False, default_response_class=HTMLResponse)
 
 PRIVATE_HEADERS = {"Cache-Control": "no-store", "Referrer-Policy": "no-referrer"}
@@ -33,6 +36,14 @@ DEFAULT_BODY_LIMIT = 64 * 1024
 _TOKEN = re.compile(r"[A-Za-z0-9_\-]{16,128}")
 _RECRUITMENT_VALUE = re.compile(r"[A-Za-z0-9_\-.]{1,64}")
 _FORM_TYPES = ("application/x-www-form-urlencoded", "multipart/form-data")
+RESUME_COOKIE = "implied_session_"  # + study id: this browser's session of that study
+RESUME_SECONDS = 7 * 24 * 3600
+NOTICE_COOKIE = "implied_notice"  # a one-shot message for the next view of /s/<token>
+STALE_NOTICE = (
+    "This page had already been answered (in another tab or window, or before you went back), "
+    "so the answer you just sent was not stored; below is the page you are on now, with what "
+    "was stored first."
+)
 
 TEMPLATE_OF_KIND = {
     "consent": "consent.html",
@@ -46,6 +57,10 @@ TEMPLATE_OF_KIND = {
     "post_study": "survey.html",
     "comparison": "survey.html",
     "complete": "complete.html",
+    "quiz": "quiz.html",
+    "round_done": "summary.html",
+    "task_done": "summary.html",
+    "screened_out": "screened_out.html",
 }
 
 
@@ -83,7 +98,7 @@ async def read_fields(request: Request) -> dict[str, str]:
 
 
 @router.get("/", name="landing")
-def landing(request: Request) -> Response:
+def landing(request: Request, db: SessionDep) -> Response:
     """The default (or only) study's start page, else the list of studies open now."""
     studies = open_studies(request)
     default = getattr(request.app.state.settings, "default_study", None)
@@ -91,6 +106,11 @@ def landing(request: Request) -> Response:
         default = next(iter(studies))
     query = urlencode(recruitment_query(request))
     suffix = f"?{query}" if query else ""
+    if default not in studies:  # a list of studies: carry on with this browser's open session
+        for study_id in sorted(studies):
+            token = _resumable(request, db, study_id, recruitment_query(request))
+            if token is not None:
+                return _redirect_to_session(request, token)
     if default in studies:
         return _private(RedirectResponse(_url(request, f"/start/{default}{suffix}"), 303))
     listed = [{"title": studies[k].title, "url": _url(request, f"/start/{k}{suffix}")}
@@ -99,11 +119,14 @@ def landing(request: Request) -> Response:
 
 
 @router.get("/start/{study_id}", name="start")
-def start_form(request: Request, study_id: str) -> Response:
+def start_form(request: Request, study_id: str, db: SessionDep) -> Response:
     """A one-button page that starts a session (a GET never creates one: link previews prefetch)."""
     study = open_studies(request).get(study_id)
     if study is None:
         return _error(request, 404, "Study not found", "There is no open study at this address.")
+    token = _resumable(request, db, study_id, recruitment_query(request))
+    if token is not None:  # Back to the welcome page, or the link opened again: carry on
+        return _redirect_to_session(request, token)
     context = {"study": study, "recruitment": recruitment_query(request),
                "post_url": _url(request, f"/start/{study_id}")}
     return _private(templates.TemplateResponse(request, "start.html", context))
@@ -131,11 +154,32 @@ async def start(request: Request, study_id: str, db: SessionDep) -> Response:
         return _error(request, exc.status, "This form could not be used", exc.message)
     except ValueError as exc:
         return _error(request, 422, "This form could not be used", str(exc))
+    token = await _in_thread(_resumable, request, db, study_id, recruitment)
+    if token is not None:  # a second "Begin" from this browser: never a second session
+        return _redirect_to_session(request, token)
     try:
         token = await _in_thread(flow.start_session, db, study_id, recruitment, label)
     except flow.FlowError as exc:
         return _error(request, exc.status, "The study could not start", exc.message)
-    return _redirect_to_session(request, token)
+    response = _redirect_to_session(request, token)
+    response.set_cookie(_resume_cookie(study_id), token, max_age=RESUME_SECONDS,
+                        path=_url(request, "/"), httponly=True, samesite="lax",
+                        secure=request.url.scheme == "https")
+    return response
+
+
+def _resume_cookie(study_id: str) -> str:
+    """The resume cookie's name for `study_id` (cookie names allow letters, digits, - and _)."""
+    return RESUME_COOKIE + re.sub(r"[^A-Za-z0-9_\-]", "-", study_id)
+
+
+def _resumable(request: Request, db: Any, study_id: str,
+               recruitment: Mapping[str, str]) -> str | None:
+    """The token of this browser's unfinished session of the study (its cookie), else None."""
+    token = request.cookies.get(_resume_cookie(study_id))
+    if not token or not _TOKEN.fullmatch(token):
+        return None
+    return token if flow.unfinished(db, study_id, token, dict(recruitment)) else None
 
 
 def parse_start(fields: Mapping[str, str]) -> tuple[dict[str, str], str | None]:
@@ -165,7 +209,11 @@ def show(request: Request, token: str, db: SessionDep) -> Response:
         page = flow.current_page(db, token)
     except flow.FlowError as exc:
         return _flow_error_page(request, exc)
-    return render_page(request, token, page)
+    stale = request.cookies.get(NOTICE_COOKIE) == "stale"
+    response = render_page(request, token, page, notice=STALE_NOTICE if stale else None)
+    if stale:
+        response.delete_cookie(NOTICE_COOKIE, path=_url(request, f"/s/{token}"))
+    return response
 
 
 @router.post("/s/{token}")
@@ -185,7 +233,7 @@ async def answer(request: Request, token: str, db: SessionDep) -> Response:
     except ValueError as exc:
         return render_page(request, token, page, error=str(exc), status=422)
     if (position, kind) != (page.position, page.kind):
-        return _redirect_to_session(request, token)  # stale, replayed or out of order
+        return _stale(request, token)  # another tab, Back, a replay: nothing is stored
     try:
         payload = forms.parse_payload(kind, fields, page.context)
     except ValueError as exc:
@@ -196,12 +244,15 @@ async def answer(request: Request, token: str, db: SessionDep) -> Response:
     try:
         await _in_thread(flow.apply, db, token, position, kind, payload)  # then redirect
     except flow.StaleSubmission:
-        return _redirect_to_session(request, token)
+        return _stale(request, token)
     except flow.FlowError as exc:
+        logger.info("refused %s at %s: %s", kind, position, exc.message)  # the technical detail
         return render_page(
-            request, token, page, error=exc.message, detail=exc.detail, submitted=fields,
-            status=exc.status,
+            request, token, page, error=_participant_text(exc), detail=exc.detail,
+            submitted=fields, status=exc.status,
         )  # fmt: skip
+    if kind == "action":  # both actions are known now: the step's clip renders while the
+        prefetch_pending_clip(request.app, token)  # participant's browser follows the redirect
     return _redirect_to_session(request, token)
 
 
@@ -211,6 +262,7 @@ def render_page(
     page: Any,
     *,
     error: str | None = None,
+    notice: str | None = None,
     detail: Mapping[str, Any] | None = None,
     submitted: Mapping[str, str] | None = None,
     status: int = 200,
@@ -225,6 +277,7 @@ def render_page(
         "c": page.context,
         "post_url": _url(request, f"/s/{token}"),
         "error": error,
+        "notice": notice,
         "missing": missing_texts(page.context, missing),
         "missing_names": set(missing),
         "submitted": dict(submitted or {}),
@@ -255,6 +308,11 @@ def missing_texts(context: Mapping[str, Any], missing: list[str]) -> list[str]:
 # --- helpers -------------------------------------------------------------------------------------
 
 
+def _participant_text(exc: Exception) -> str:
+    """The plain sentence a refusal shows on the page (keys and field names stay in the log)."""
+    return getattr(exc, "participant_text", None) or getattr(exc, "message", str(exc))
+
+
 async def _in_thread(func: Any, *args: Any) -> Any:
     """Run a synchronous flow call off the event loop."""
     return await run_in_threadpool(func, *args)
@@ -274,6 +332,14 @@ def _private(response: Response) -> Response:
 def _redirect_to_session(request: Request, token: str) -> Response:
     """Post/Redirect/Get to the session's one URL."""
     return _private(RedirectResponse(_url(request, f"/s/{token}"), status_code=303))
+
+
+def _stale(request: Request, token: str) -> Response:
+    """Redirect to the current page, which then says once that this answer was not stored."""
+    response = _redirect_to_session(request, token)
+    response.set_cookie(NOTICE_COOKIE, "stale", max_age=120, path=_url(request, f"/s/{token}"),
+                        httponly=True, samesite="lax", secure=request.url.scheme == "https")
+    return response
 
 
 def _error(request: Request, status: int, title: str, message: str) -> Response:

@@ -35,4 +35,29 @@ def root_path(request: Request) -> dict[str, Any]:
     return {"root_path": request.scope.get("root_path", "").rstrip("/")}
 
 
-templates = Jinja2Templates(env=build_environment(), context_processors=[root_path])
+def clip_format() -> str:
+    """``mp4``, or ``webp`` where this server has no H.264 encoder (feedback page clips)."""
+    from app.render.clip import clip_format as available
+
+    return available()
+
+
+def picture_size(request: Request) -> dict[str, Any]:
+    """`picture_size(domain)`: (width, height) of the step pictures, so <img> reserves its box
+    before the JPEG arrives (no layout shift)."""
+    settings = getattr(request.app.state, "settings", None)
+    width = getattr(settings, "render_width", None) or 1280
+    height = getattr(settings, "render_height", None) or 960
+
+    def size(domain: str) -> tuple[int, int]:
+        from app.render import view_rows
+        from app.web.images import VIEW
+
+        top, bottom = view_rows(domain, height, VIEW)
+        return width, bottom - top
+
+    return {"picture_size": size}
+
+
+templates = Jinja2Templates(env=build_environment(), context_processors=[root_path, picture_size])
+templates.env.globals["clip_format"] = clip_format

@@ -78,3 +78,22 @@ def db_url(tmp_path):
     url = f"sqlite:///{tmp_path / 'admin.sqlite'}"
     migrate(url)
     return url
+
+
+def finished_export(client, response, tries: int = 600) -> bytes:
+    """Follow an export POST's redirect to its job, wait for it to finish, download the zip."""
+    import time
+
+    assert response.status_code == 303, response.text
+    status_url = response.headers["location"]
+    for _ in range(tries):
+        page = client.get(status_url)
+        assert page.status_code == 200
+        if "status-done" in page.text:
+            download = client.get(f"{status_url}/download")
+            assert download.status_code == 200
+            assert download.headers["content-type"] == "application/zip"
+            return download.content
+        assert "status-failed" not in page.text, page.text
+        time.sleep(0.1)
+    raise AssertionError("the export job did not finish")

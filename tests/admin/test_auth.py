@@ -13,7 +13,7 @@ from tests.admin.conftest import PASSWORD, csrf_of, login, run_bot, session_id_o
 def _routes(session_id: int) -> list[tuple[str, str]]:
     """(method, concrete path) of every admin route except the login form itself."""
     values = {"study_id": "test_a", "session_id": str(session_id), "block": "0",
-              "chart": "belief"}
+              "chart": "belief", "ref": "e1t0", "fmt": "mp4"}
     out = []
     for route in router.routes:
         path = route.path

@@ -9,7 +9,7 @@ from sqlalchemy import func, select
 
 from app.db import models as m
 from app.db.admin_models import AuditEntry, SessionExclusion
-from tests.admin.conftest import csrf_of, login, run_bot, session_id_of
+from tests.admin.conftest import csrf_of, finished_export, login, run_bot, session_id_of
 
 
 def _audit(client) -> list[AuditEntry]:
@@ -31,7 +31,8 @@ def test_pages_show_the_session_and_its_learning(client):
     assert partial.status_code == 200 and "<html" not in partial.text
     page = client.get(f"/admin/sessions/{sid}")
     assert page.status_code == 200
-    assert f"/s/{record.token}/img/" in page.text  # the current render
+    assert f"/admin/sessions/{sid}/img/" in page.text  # the current render, by admin login
+    assert record.token not in page.text
     with client.app.state.sessionmaker() as db:
         n_steps = db.scalar(select(func.count()).select_from(m.Step)
                             .where(m.Step.session_id == sid))
@@ -58,16 +59,18 @@ def test_exclusion_is_recorded_audited_and_flagged_in_export(client):
     with client.app.state.sessionmaker() as db:
         row = db.scalar(select(SessionExclusion).where(SessionExclusion.session_id == sid))
         assert (row.reason, row.note, row.excluded_by) == ("bot", "scripted", "alice")
-    flagged = client.post("/admin/studies/test_a/export",
-                          data={"format": "jsonl", "csrf_token": token})
-    assert flagged.status_code == 200
-    files = zipfile.ZipFile(io.BytesIO(flagged.content))
+    flagged = finished_export(client, client.post(
+        "/admin/studies/test_a/export", data={"format": "jsonl", "csrf_token": token},
+        follow_redirects=False))
+    files = zipfile.ZipFile(io.BytesIO(flagged))
     assert {"sessions.jsonl", "steps.jsonl", "data-dictionary.md", "manifest.json"} <= set(
         files.namelist())
     assert '"excluded": true' in files.read("sessions.jsonl").decode()
-    omitted = client.post("/admin/studies/test_a/export",
-                          data={"format": "csv", "exclude_excluded": "true", "csrf_token": token})
-    sessions_csv = zipfile.ZipFile(io.BytesIO(omitted.content)).read("sessions.csv").decode()
+    omitted = finished_export(client, client.post(
+        "/admin/studies/test_a/export",
+        data={"format": "csv", "exclude_excluded": "true", "csrf_token": token},
+        follow_redirects=False))
+    sessions_csv = zipfile.ZipFile(io.BytesIO(omitted)).read("sessions.csv").decode()
     assert len(sessions_csv.strip().splitlines()) == 1  # header only
     actions = [(e.action, e.target) for e in _audit(client)]
     assert ("exclude", f"session:{sid}") in actions
@@ -189,3 +192,75 @@ def test_dashboard_pages_load_their_stylesheets(client):
     for sheet in ("/static/style.css", "/static/admin.css"):
         assert f'href="{sheet}"' in page
         assert client.get(sheet).headers["content-type"].startswith("text/css")
+
+
+def _add_answers(client, sid: int) -> str:
+    """A hostile free-text answer and two quiz attempts (as the quiz page stores them)."""
+    text = "<script>alert('x')</script> & | more"
+    with client.app.state.sessionmaker() as db:
+        row = db.scalar(select(m.SurveyAnswer).where(m.SurveyAnswer.session_id == sid,
+                                                     m.SurveyAnswer.question == "comments"))
+        if row is None:  # the bot skips the optional question half of the time
+            db.add(m.SurveyAnswer(session_id=sid, survey="post_study", question="comments",
+                                  value=text))
+        else:
+            row.value = text
+        db.add_all(m.Event(session_id=sid, kind="quiz", position=2,
+                           data={"item": 0, "question": "Who acts <first>?", "answer": a,
+                                 "correct": ok})
+                   for a, ok in (("the robot", False), ("both at once", True)))
+        db.commit()
+    return text
+
+
+def test_session_page_shows_every_answer_escaped_with_its_wording(client):
+    sid = session_id_of(client, run_bot(client).token)
+    text = _add_answers(client, sid)
+    login(client)
+    page = client.get(f"/admin/sessions/{sid}").text
+    assert "<script>alert" not in page and "&lt;script&gt;alert(&#39;x&#39;)&lt;/script&gt;" in page
+    assert "Who acts &lt;first&gt;?" in page and "both at once" in page
+    with client.app.state.sessionmaker() as db:
+        demographics = list(db.scalars(select(m.Demographic)
+                                       .where(m.Demographic.session_id == sid)))
+        surveys = list(db.scalars(select(m.SurveyAnswer).where(m.SurveyAnswer.session_id == sid)))
+    assert demographics and surveys
+    assert "Age (years)" in page and "Gender" in page  # the wording, from the study file
+    for d in demographics:
+        assert f"<td>{d.value}</td>" in page
+    assert text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace(
+        "'", "&#39;") in page
+
+
+def test_data_page_has_one_row_per_participant_and_the_long_tables_a_click_away(client):
+    from app.export import tables
+
+    sids = [session_id_of(client, run_bot(client, seed=s).token) for s in (3, 4)]
+    _add_answers(client, sids[0])
+    assert client.get("/admin/studies/test_a/data", follow_redirects=False).status_code in (
+        303, 401)
+    login(client)
+    page = client.get("/admin/studies/test_a/data")
+    assert page.status_code == 200 and page.headers["cache-control"] == "no-store"
+    with client.app.state.sessionmaker() as db:
+        data = tables.build(db, "test_a")
+    wide = page.text.split('id="wide"')[1].split("</table>")[0]
+    assert wide.count("<tr") == 1 + len(data["participants_wide"]) == 3
+    for c in tables.columns("participants_wide", data):
+        assert f">{c.name}</th>" in wide
+    assert "<script>" not in page.text and "&lt;script&gt;" in wide
+    for sid in sids:
+        assert f'/admin/sessions/{sid}">{sid}</a>' in wide
+    for name in tables.TABLES:
+        if name != "participants_wide":
+            assert f"/admin/studies/test_a/data/{name}\"" in page.text
+    steps = client.get("/admin/studies/test_a/data/steps?limit=2")
+    long = steps.text.split('id="long"')[1].split("</table>")[0]
+    assert steps.status_code == 200 and long.count("<tr") == 3 and "next</a>" in steps.text
+    assert client.get("/admin/studies/test_a/data/quiz_attempts").text.count("both at once") == 1
+    versions = client.get("/admin/studies/test_a/data/study_versions").text
+    assert 'id = &#34;test_a&#34;' in versions or "id = &quot;test_a&quot;" in versions
+    missing = client.get("/admin/studies/test_a/data/nope")
+    assert missing.status_code == 404 and "valid: sessions" in missing.text
+    assert client.get("/admin/studies/test_a/data/steps?offset=-1").status_code == 422
+    assert client.get("/admin/studies/nope/data").status_code == 404

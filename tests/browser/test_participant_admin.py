@@ -14,7 +14,6 @@ import csv
 import io
 import zipfile
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 from sqlalchemy import create_engine, select
@@ -24,25 +23,10 @@ from app.db.models import Episode, ExplicitFeedback, Step, StudySession, Unchose
 from tests.system import live
 
 pytestmark = pytest.mark.browser
-CHROMIUM = Path("/usr/bin/chromium")
 SHOTS = live.REPO / "artifacts" / "screenshots"
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--no-first-run"]
 ADMIN, PASSWORD = "browseradmin", "a long enough password"
 PID = "BROWSER_PID_1"
 WAIT_MS = 30_000
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator:
-    if not CHROMIUM.exists():
-        pytest.skip("/usr/bin/chromium is not installed")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=ARGS)
-        yield b
-        b.close()
 
 
 @pytest.fixture
@@ -107,6 +91,8 @@ def fill(page, kind: str, n: int) -> dict:
         choice = radios.nth(n % radios.count())
         choice.check()
         chosen[name] = choice.get_attribute("value")
+    elif kind == "quiz":  # the first answer not yet explained as wrong
+        chosen["answer"] = quiz_answer(page)
     elif kind == "feedback":
         verdict = "accept" if n % 2 == 0 else "reject"
         page.locator(f"input[name=feedback][value={verdict}]").check()
@@ -117,6 +103,16 @@ def fill(page, kind: str, n: int) -> dict:
             agent, key = radio.get_attribute("name").split(":", 1)
             chosen[(agent.removesuffix("_label"), key)] = radio.get_attribute("value") == "accept"
     return chosen
+
+
+def quiz_answer(page) -> str:
+    """Tick the first quiz choice that is not the one the explanation says was wrong."""
+    note = page.locator("#quiz-explanation")
+    wrong = note.get_attribute("data-wrong-answer") if note.count() else None
+    radio = next(r for r in page.locator("input[name=answer]").all()
+                 if r.get_attribute("value") != wrong)
+    radio.check()
+    return radio.get_attribute("value")
 
 
 def participant_run(page, base: str) -> tuple[str, list[tuple[str, int, dict]]]:
@@ -238,8 +234,12 @@ def test_participant_clicks_through_and_admin_sees_and_exports(browser, server, 
         shot(a, "admin_session")
         a.go_back()
         a.wait_for_selector("#sessions")
+        a.locator("form[action$='/export'] button[type=submit]").click()  # a background job
+        link = a.locator("a[href$='/download']")
+        expect(link).to_be_visible(timeout=WAIT_MS)  # the status page refreshed itself (htmx)
+        shot(a, "admin_export")
         with a.expect_download() as download:
-            a.locator("form[action$='/export'] button[type=submit]").click()
+            link.click()
         path = tmp_path / "export.zip"
         download.value.save_as(path)
         with zipfile.ZipFile(path) as zf:

@@ -63,7 +63,7 @@ def test_selection_prefers_the_best_validation_score():
     assert sel.scores[lopo.GP_GRID.index(sel.chosen)] == best
 
 
-@pytest.mark.parametrize("option", [{}, {"gp_variance": "bernoulli"},
+@pytest.mark.parametrize("option", [{}, {"gp_variance": "latent"},
                                     {"gp_scope": "collaborator"}])
 @pytest.mark.parametrize("variant", ["both", "explicit", "implicit"])
 @pytest.mark.parametrize("method", ["implied", "no_prior", "implied_knn"])
@@ -76,7 +76,8 @@ def test_batched_grid_scores_equal_the_learners_implication_functions(method, va
     fast = lopo.grid_scores(base, grid, train, val, seed=0)
     slow = [lopo.validation_f1(replace(base, **g), train, val, seed=0) for g in grid]
     assert np.allclose(fast, slow, equal_nan=True)
-    assert len(set(np.round(fast, 9))) > 1 or method == "implied_knn" or option or (
+    latent = option == {"gp_variance": "latent"}  # the default λ rarely leaves the fixed rule
+    assert len(set(np.round(fast, 9))) > 1 or method == "implied_knn" or not latent or (
         variant == "implicit")
     if variant == "implicit" and not option:  # all direct evidence trains it, not D_human alone
         fixed = lopo.validation_f1(replace(base, implication="fixed"), train, val, seed=0)

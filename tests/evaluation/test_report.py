@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -73,7 +74,9 @@ def test_implicit_only_implied_is_relabelled_from_all_direct_evidence():
     P_learned undefined and IMPLIED identical to Fixed-Rule.)
     """
     traces = cohort(4, episodes=("1",), max_steps=6)
-    run = evaluate(traces, methods=("fixed", "implied"), base=FAST, variants=("implicit",),
+    # latent λ: on 6 steps the default Bernoulli λ = 4(μ − ½)² keeps every fixed-rule label
+    latent = dataclasses.replace(FAST, gp_variance="latent")
+    run = evaluate(traces, methods=("fixed", "implied"), base=latent, variants=("implicit",),
                    taus=(0.5,), progress=False)
     implied = run.curves_for("block_sorting", "implicit", "implied")
     fixed = run.curves_for("block_sorting", "implicit", "fixed")
@@ -81,3 +84,86 @@ def test_implicit_only_implied_is_relabelled_from_all_direct_evidence():
     for c in implied + fixed:  # scored on the human's sets only
         assert all(lab == {} for lab in c.labels[0::2])  # robot sets come first at each step
     assert any(a.labels != b.labels for a, b in zip(implied, fixed, strict=True))
+
+
+def test_report_names_skipped_methods_n_per_table_and_lme_diagnostics(result, tmp_path):
+    from app.evaluation.report import _num
+
+    html = write_report(result, tmp_path)["html"].read_text()
+    assert result.skipped["llm_hb"] == "not requested (--methods)"
+    assert "<tr><td>LLM-HB</td><td class=\"text\">not requested (--methods)</td></tr>" in html
+    table = result.tables["both"]["block_sorting"]
+    assert table["n"] == 4 and table["participants"] == ["p0", "p1", "p2", "p3"]
+    assert "block_sorting (step 4, N = 4 participants)" in html
+    for metric, tests in table["tests"].items():
+        for method, test in tests.items():
+            assert {"coef", "se", "p", "flags", "fit"} <= set(test), (metric, method)
+            assert test["fit"]["n_groups"] == 4
+            assert f"<td>{_num(test['coef'])}</td><td>{_num(test['se'])}</td>" in html
+            for flag in test["flags"]:  # each warning statsmodels raised is in the HTML
+                assert flag in html
+
+
+def test_mixedlm_names_boundary_and_convergence_warnings():
+    from app.evaluation.stats import mixedlm_fit
+
+    rng = np.random.default_rng(0)
+    x = np.r_[np.zeros(6), np.ones(6)]  # one observation per participant: not identified
+    fit = mixedlm_fit(1.0 - 0.3 * x + rng.normal(0, 0.1, 12), np.column_stack([np.ones(12), x]),
+                      ["intercept", "x"], np.arange(12).astype(str))
+    assert "MLE on boundary" in fit["flags"] and fit["warnings"]
+    assert fit["terms"]["x"]["coef"] == pytest.approx(-0.3, abs=0.15)
+    flat = mixedlm_fit(np.ones(8), np.column_stack([np.ones(8), np.r_[np.zeros(4), np.ones(4)]]),
+                       ["intercept", "x"], np.repeat(np.arange(4), 2).astype(str))
+    assert flat["error"] or flat["flags"]  # a constant metric is never reported as a clean fit
+
+
+def test_hyperparameters_are_a_compact_table_not_dict_text(result, tmp_path):
+    from app.evaluation.report import hyper_counts, theta
+
+    html = write_report(result, tmp_path)["html"].read_text()
+    assert "{&#39;signal_variance&#39;" not in html and "signal_variance" not in html
+    counts = hyper_counts([s.to_dict() for s in result.selections])
+    assert len(counts) == 2  # block_sorting x {both, explicit} x IMPLIED
+    assert all(h["folds"] == 4 == sum(n for _, n in h["chosen"]) for h in counts)
+    for s in result.selections:
+        assert theta(s.chosen) in html
+    assert theta({"signal_variance": 1.0, "bias_variance": 0.2}) == "σ_b²=0.2, σ_l²=1"
+
+
+def _live_cohort():
+    """Four block-sorting traces with stored beliefs, two per condition."""
+    from dataclasses import replace
+
+    rng = np.random.default_rng(5)
+    out = []
+    for i, t in enumerate(cohort(4, episodes=("1",), max_steps=4)):
+        estimates = {n: list(rng.normal(size=t.w_true.shape)) for n in range(t.n_steps)}
+        implication = ("fixed", "human")[i % 2]
+        out.append(replace(t, condition=implication, live={
+            "estimates": estimates, "implication": implication, "config": {"gamma": 5.0}}))
+    return out
+
+
+def test_section3_uses_the_stored_beliefs_per_condition():
+    from app.evaluation import live
+    from app.learning.metrics import l2_error
+
+    traces = _live_cohort()
+    steps = live.eval_steps(traces)
+    assert steps == {"block_sorting": 3}
+    summary = live.summarise([live.trace_curves(t, 3, 5.0) for t in traces])
+    task = summary["tasks"]["block_sorting"]
+    assert task["conflict_steps"] == [0, 1, 2, 3]
+    for name, cond in task["conditions"].items():
+        mine = [t for t in traces if t.condition == name]
+        assert cond["n"] == 2 and cond["participants"] == [t.participant for t in mine]
+        direct = [l2_error(np.asarray(t.live["estimates"][3]), t.w_true) for t in mine]
+        assert cond["at_eval"]["l2"]["mean"] == pytest.approx(np.mean(direct))
+        assert 0.0 <= cond["at_eval"]["conflict"]["mean"] <= 1.0
+    test = summary["tests"]["l2"]
+    assert test["model"].startswith("l2 ~ 0 + task + task:condition, OLS")  # one task
+    (contrast,) = test["contrasts"].values()
+    fixed, human = (task["conditions"][c]["at_eval"]["l2"]["mean"] for c in ("fixed", "human"))
+    assert contrast["coef"] == pytest.approx(human - fixed, abs=1e-6)
+    assert test["fit"]["n_obs"] == test["fit"]["n_groups"] == 4

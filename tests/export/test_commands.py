@@ -55,6 +55,23 @@ def test_export_then_evaluate_writes_the_report(study_db, tmp_path, capsys):
     assert data["base_config"]["max_iteration"] == 30
     assert data["tables"]["both"]["sandwich"]["rows"]["human"]["f1"]["mean"] == 1.0
     assert (report / "plots" / "f1_sandwich_both.svg").stat().st_size > 1000
+    html = (report / "report.html").read_text()
+    assert "Section 3: the study" in html and "Section 5.1" in html
+    assert "block_sorting (step" in html and "N = 3 participants" in html
+    assert "sandwich: N = 3" in html and "No session was left out." in html
+    for name in ("LLM-HB", "IMPLIED-KNN"):  # methods not run are named with the reason
+        assert f"<tr><td>{name}</td><td class=\"text\">not" in html
+    assert data["skipped"]["llm"].startswith("not run: the LLM baselines need")
+    live = data["live"]["tasks"]["sandwich"]
+    assert sum(c["n"] for c in live["conditions"].values()) == 3
+    assert {c["implication"] for c in live["conditions"].values()} <= {"fixed", "human"}
+    from app.evaluation.report import _num
+
+    for test in data["live"]["tests"].values():  # the paper's LME, coefficient and SE shown
+        assert test["contrasts"] and test["fit"]["n_groups"] == 3
+        for term, c in test["contrasts"].items():
+            assert f"<td>{term}</td><td>{_num(c['coef'])}</td><td>{_num(c['se'])}</td>" in html
+    assert (report / "plots" / "live_l2_sandwich.svg").stat().st_size > 1000
     db_report = tmp_path / "db_report"
     args[2:3] = []  # same run from the database
     args[1:2] = ["--study", "test_a", "--url", study_db]

@@ -21,14 +21,28 @@ def test_writes_the_schema_and_reruns_byte_identically(tmp_path: Path, capsys) -
     assert first.read_bytes() == second.read_bytes()
     data = json.loads(first.read_text())
     assert set(data) == {"domain", "participants", "eval_step", "methods",
-                         "seed", "episodes", "human_model", "learner"}  # + what produced it
-    assert data["human_model"]["beta"] == 0.5 and data["learner"]["implication"] == "human"
+                         "seed", "episodes", "human_model", "learner",  # + what produced it
+                         "human_stats", "conditions"}
+    assert data["human_model"]["model"] == "random_utility"
+    assert data["learner"]["implication"] == "mixed"
+    assert data["conditions"] == {"fixed": 1, "human": 1}
+    stats = data["human_stats"]
+    assert set(stats) == {"timestep_inconsistency", "label_inconsistency", "implicit",
+                          "explicit", "robot_rejection_rate"}
+    for part in ("implicit", "explicit"):
+        assert set(stats[part]) == {"timestep_inconsistency", "label_inconsistency"}
+        assert set(stats[part]["label_inconsistency"]) == {"mean", "se"}
+    assert 0.0 <= stats["robot_rejection_rate"]["mean"] <= 1.0
+    assert "robot rejection rate" in printed and "online conditions" in printed
     assert data["domain"] == "block_sorting" and data["participants"] == 2
     assert list(data["methods"]) == ["human", "fixed"]
     for stats in data["methods"].values():
-        assert set(stats) == {"f1", "l2", "conflict", "f1_curve"}
-        assert set(stats["f1"]) == {"mean", "se"}
-        assert len(stats["f1_curve"]) == data["eval_step"]
+        f1s = ("f1", "f1_macro", "f1_weighted", "accuracy")
+        assert set(stats) == {*f1s, "l2", "conflict", *(f"{f}_curve" for f in f1s)}
+        for name in f1s:
+            assert set(stats[name]) == {"mean", "se"}
+            assert len(stats[f"{name}_curve"]) == data["eval_step"]
+    assert "F1 weighted" in printed and "Accuracy" in printed
     # the printed table has a row per method with the written numbers
     human = data["methods"]["human"]["l2"]
     assert "Fixed-Rule" in printed and "timestep inconsistency" in printed
@@ -48,12 +62,28 @@ def test_writes_the_schema_and_reruns_byte_identically(tmp_path: Path, capsys) -
         (["--human-threshold", "high"], "expected a number or 'none'"),
         (["--gp-variance", "exact"], "invalid choice: 'exact'"),
         (["--gp-scope", "agent"], "invalid choice: 'agent'"),
+        (["--condition", "both"], "invalid choice: 'both'"),
+        (["--human-model", "greedy"], "invalid choice: 'greedy'"),
     ],
 )
 def test_bad_arguments_exit_2(change: list[str], message: str, capsys) -> None:
     with pytest.raises(SystemExit) as exc:
         main([*ARGS, *change])
     assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (["--human-tolerance", "1"], "unknown random_utility human-model parameter(s) "
+                                     "['tolerance']"),
+        (["--human-model", "boltzmann", "--human-lapse", "0.1"], "['lapse']"),
+        (["--dask-scheduler", "localhost:8786"], "must be tcp://HOST:PORT"),
+    ],
+)
+def test_parameters_of_the_other_model_exit_2(change: list[str], message: str, capsys) -> None:
+    assert main([*ARGS, *change]) == 2
     assert message in capsys.readouterr().err
 
 
@@ -79,8 +109,8 @@ def test_gp_options_reach_the_replayed_config(monkeypatch, capsys) -> None:
         return original(cohort, *args, **kwargs)
 
     monkeypatch.setattr(replay_module, "replay", spy)
-    argv = [*ARGS, "--methods", "implied", "--gp-variance", "bernoulli", "--gp-scope",
+    argv = [*ARGS, "--methods", "implied", "--gp-variance", "latent", "--gp-scope",
             "collaborator"]
     assert main(argv) == 0
-    assert seen[0]["gp_variance"] == "bernoulli" and seen[0]["gp_scope"] == "collaborator"
+    assert seen[0]["gp_variance"] == "latent" and seen[0]["gp_scope"] == "collaborator"
     assert "IMPLIED" in capsys.readouterr().out

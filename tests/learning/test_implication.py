@@ -89,7 +89,7 @@ def test_implied_learns_against_the_fixed_rule_and_relabels_the_past() -> None:
 def test_implied_matches_eq4_on_the_gp_moments() -> None:
     rng = np.random.default_rng(2)
     history = _evidence_history(15, rng)
-    config = LearnerConfig(implication="implied", tau=0.5)
+    config = LearnerConfig(implication="implied", tau=0.5, gp_variance="latent")
     labels, _ = get_implication("implied")(history, config, rng)
     no_prior, _ = get_implication("no_prior")(history, config, rng)
     Z, y = direct_evidence(history)
@@ -147,7 +147,9 @@ def test_bernoulli_variance_uses_lambda_four_mu_minus_half_squared() -> None:
     history = _evidence_history(15, rng)
     config = LearnerConfig(implication="implied", gp_variance="bernoulli")
     labels, _ = get_implication("implied")(history, config, rng)
-    latent, _ = get_implication("implied")(history, LearnerConfig(implication="implied"), rng)
+    latent, _ = get_implication("implied")(
+        history, LearnerConfig(implication="implied", gp_variance="latent"), rng)
+    assert LearnerConfig().gp_variance == "bernoulli"  # the appendix's derivation is the default
     Z, y = direct_evidence(history)
     gp = LinearGPClassifier(config.signal_variance, config.bias_variance).fit(Z, y)
     for o, lab in zip(history, labels, strict=True):

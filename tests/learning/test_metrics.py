@@ -12,6 +12,7 @@ from app.learning.metrics import (
     earliest_completion_step,
     f1_curve,
     f1_score,
+    f1_scores,
     l2_error,
     label_inconsistency,
     mean_se,
@@ -89,3 +90,38 @@ def test_earliest_completion_and_mean_se() -> None:
         earliest_completion_step([])
     mean, se = mean_se([1.0, 2.0, 3.0, math.nan])
     assert mean == 2.0 and se == pytest.approx(1.0 / math.sqrt(3))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_f1_variants_equal_scikit_learn_on_random_labels(seed: int) -> None:
+    from sklearn.metrics import accuracy_score
+    from sklearn.metrics import f1_score as sk_f1
+
+    rng = np.random.default_rng(seed)
+    sizes = rng.integers(0, 5, size=12)
+    derived, human = [], []
+    for i, n in enumerate(sizes):  # ragged sets; a key the human did not label is not scored
+        keys = [f"s{i}a{j}" for j in range(n)]
+        derived.append({k: bool(rng.random() < 0.4) for k in keys})
+        human.append({k: bool(rng.random() < [0.2, 0.5, 0.9][seed % 3]) for k in keys[1:]})
+    pairs = [(d[k], h[k]) for d, h in zip(derived, human, strict=True) for k in h]
+    y_pred, y_true = [p for p, _ in pairs], [t for _, t in pairs]
+    scores = f1_scores(derived, human)
+    assert scores["f1"] == pytest.approx(sk_f1(y_true, y_pred))
+    assert scores["f1_macro"] == pytest.approx(sk_f1(y_true, y_pred, average="macro"))
+    assert scores["f1_weighted"] == pytest.approx(sk_f1(y_true, y_pred, average="weighted"))
+    assert scores["accuracy"] == pytest.approx(accuracy_score(y_true, y_pred))
+
+
+def test_f1_variants_credit_rejected_labels_where_binary_f1_cannot() -> None:
+    # all-rejected derived labels vs a human who accepted one of four: binary F1 0 (sec. 5.1's
+    # implicit-only puzzle), the other readings credit the three agreeing rejections
+    derived = [{"a": False, "b": False, "c": False, "d": False}]
+    human = [{"a": True, "b": False, "c": False, "d": False}]
+    scores = f1_scores(derived, human)
+    assert scores["f1"] == 0.0 and scores["accuracy"] == 0.75
+    assert scores["f1_macro"] == pytest.approx((0.0 + 6 / 7) / 2)
+    assert scores["f1_weighted"] == pytest.approx(0.75 * 6 / 7)
+    assert f1_scores([{"a": False}], [{"a": False}]) == {
+        "f1": 1.0, "f1_macro": 1.0, "f1_weighted": 1.0, "accuracy": 1.0}
+    assert all(math.isnan(v) for v in f1_scores([{}], [{}]).values())

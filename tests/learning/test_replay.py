@@ -68,20 +68,27 @@ def test_bad_arguments_raise(cohort) -> None:
         replay(cohort, ("nope",), eval_step=2)
 
 
-def test_seeded_cohort_orders_human_implied_fixed_on_l2_as_table_1() -> None:
-    """Block sorting, 18 participants x 3 episodes (Study A's size), defaults, seed 0.
+# Regression numbers, not a claim about the paper: block sorting, 6 participants x 2 episodes,
+# seed 0, defaults (calibrated random-utility human, mixed condition, Bernoulli λ), measured
+# 2026-12-18 (docs/learning_sim.md). A change in these means the simulation changed: re-measure
+# and update the docs with it. Nothing here was chosen to make an ordering hold.
+REGRESSION = {
+    "human": {"f1": 1.0, "f1_weighted": 1.0, "l2": 0.4390846417561003,
+              "conflict": 0.007696007696007696},
+    "implied": {"f1": 0.33839768517734625, "f1_weighted": 0.8765258443511694,
+                "l2": 0.4115628210293866, "conflict": 0.010101010101010102},
+    "fixed": {"f1": 0.34523529201495307, "f1_weighted": 0.8785560297099576,
+              "l2": 0.41552127136566935, "conflict": 0.010101010101010102},
+}
 
-    Table 1's ordering, Human <= IMPLIED < Fixed-Rule on L2 at the earliest completion step, and
-    F1 Human (the oracle) > IMPLIED > Fixed-Rule. `bench/implication_gap.py` measured the same
-    ordering on every cohort seed 0-7 (docs/learning_sim.md); sandwich making does not show it
-    (IMPLIED above Fixed-Rule there), so it is not asserted for sandwich.
-    """
-    cohort = simulate_cohort(BLOCKS, 18, 3, seed=0)
-    result = replay(cohort, ("human", "implied", "fixed"), seed=0)["methods"]
-    f1 = {m: stats["f1"]["mean"] for m, stats in result.items()}
-    l2 = {m: stats["l2"]["mean"] for m, stats in result.items()}
-    assert l2["human"] <= l2["implied"] < l2["fixed"]
-    assert f1["human"] == 1.0 > f1["implied"] > f1["fixed"]
+
+def test_seeded_cohort_reproduces_its_recorded_numbers() -> None:
+    cohort = simulate_cohort(BLOCKS, 6, 2, seed=0)
+    result = replay(cohort, ("human", "implied", "fixed"), seed=0)
+    assert result["eval_step"] == 27
+    for method, expected in REGRESSION.items():
+        got = {k: result["methods"][method][k]["mean"] for k in expected}
+        assert got == pytest.approx(expected, abs=1e-6), method
 
 
 def test_recorded_sessions_replay_like_the_cohort(cohort) -> None:

@@ -83,3 +83,25 @@ def test_osmesa_renders_the_same_picture_in_a_fresh_process(gl):
     there = np.asarray(Image.open(io.BytesIO(done.stdout)).convert("RGB"), dtype=float)
     # Both are Mesa's llvmpipe here; a GPU EGL driver may differ by a few levels, not more.
     assert there.shape == here.shape and np.abs(there - here).mean() < 4
+
+
+def test_the_health_check_leaves_rendering_working(gl):
+    """/healthz probes EGL in the serving process: later GL contexts must still be made."""
+    import threading
+
+    from app.domains import get_domain
+    from app.render.probe import render_status
+    from app.render.renderer import render_frame
+
+    state = get_domain("block_sorting").initial_state("3")
+    frames = []
+
+    def in_new_thread() -> None:  # a new thread makes a new GL context (eglChooseConfig)
+        frames.append(render_frame("block_sorting", state, 96, 72).rgb.copy())
+
+    for _ in range(2):
+        assert render_status() == "ok"
+        worker = threading.Thread(target=in_new_thread)
+        worker.start()
+        worker.join()
+    assert len(frames) == 2 and np.array_equal(frames[0], frames[1])

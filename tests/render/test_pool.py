@@ -5,21 +5,42 @@ from __future__ import annotations
 import asyncio
 import os
 
+import numpy as np
 import pytest
 
 from app.domains import get_domain
 from app.render import encode_frame
 from app.render.cache import RenderCache
+from app.render.clip import ClipStep, clip_format, decode_frames, encode_clip
 from app.render.pool import RenderPool
 
 pytestmark = pytest.mark.usefixtures("gl")
+
+
+def blocked_step(dom, state) -> ClipStep:
+    """Both pick the same mid block: the human gets it, the robot withdraws."""
+    key = f"PICK {state.items('mid')[0]} mid"
+    after, blocked = dom.step_outcome(state, key, key)
+    assert blocked
+    return ClipStep(dom.state_to_dict(state), dom.state_to_dict(after), key, key, blocked)
 
 
 def test_spawned_workers_render_the_same_bytes_as_in_process():
     dom = get_domain("block_sorting")
     state = dom.initial_state("2")
     item = state.items("mid")[0]
-    pool = RenderPool(size=1, cache=RenderCache(), warm=("block_sorting",))
+    step = blocked_step(dom, state)
+    cache = RenderCache()
+    fmt = clip_format()
+    pool = RenderPool(size=1, cache=cache, warm=("block_sorting",), clip_parts=2)
+    jobs = []
+    submit = pool._submit
+
+    async def counted(*args):
+        jobs.append(args[-1] if len(args) > 1 else "frame")
+        return await submit(*args)
+
+    pool._submit = counted
     pool.start()
     try:
         async def frames():
@@ -27,15 +48,37 @@ def test_spawned_workers_render_the_same_bytes_as_in_process():
             got = await pool.render("block_sorting", dom.state_to_dict(state), 160, 120,
                                     (f"human:{item}",), "png")
             jpeg = await pool.render("block_sorting", dom.state_to_dict(state), 160, 120)
-            return info, got, jpeg
+            # two requests for one clip while it renders: one job, both get its bytes
+            clips = await asyncio.gather(*(pool.clip("block_sorting", step, 160, 120, (),
+                                                     (f"human:{item}",), fmt)
+                                           for _ in range(2)))
+            return info, got, jpeg, clips
 
-        info, got, jpeg = asyncio.run(frames())
+        info, got, jpeg, clips = asyncio.run(frames())
     finally:
         pool.close()
     assert info["pid"] != str(os.getpid()) and info["renderer"]
+    assert pool.info["renderer"] == info["renderer"]  # what /healthz reports
     assert got == encode_frame("block_sorting", state, 160, 120, (f"human:{item}",), "png")
     assert jpeg == encode_frame("block_sorting", state, 160, 120, (), "jpeg")
+    whole = encode_clip("block_sorting", step, 160, 120, None, (), (f"human:{item}",), fmt)
+    assert clips[0] == clips[1]
+    if fmt == "mp4":  # rendered in two parts, remuxed: the same frames as the whole clip
+        assert len(jobs) == 4  # two frames, two parts; the second request joined the render
+        got, want = decode_frames(clips[0]), decode_frames(whole)
+        assert len(got) == len(want)
+        assert max(np.abs(a.astype(int) - b).mean() for a, b in zip(got, want, strict=True)) < 3
+    else:
+        assert clips[0] == whole and len(jobs) == 3
     assert not pool.started
+
+
+def test_software_renderers_are_not_taken_for_a_gpu():
+    from app.render.probe import is_gpu
+
+    assert not is_gpu("llvmpipe (LLVM 15.0.6, 256 bits)")
+    assert not is_gpu("softpipe")
+    assert is_gpu("NVIDIA GeForce RTX 3060/PCIe/SSE2")
 
 
 def test_size_zero_renders_in_process_and_caches():
@@ -79,3 +122,14 @@ def test_a_killed_worker_is_respawned_and_the_frame_still_comes():
     finally:
         pool.close()
     assert survivor != victim and frame[:3] == b"\xff\xd8\xff"
+
+
+def test_clips_beyond_the_backlog_are_refused_not_queued():
+    from app.render.pool import ClipBusy
+
+    dom = get_domain("block_sorting")
+    pool = RenderPool(size=0, cache=RenderCache(), clip_backlog=0)
+    with pytest.raises(ClipBusy):
+        asyncio.run(pool.clip("block_sorting", blocked_step(dom, dom.initial_state("2")),
+                              160, 120))
+    assert pool.clips_refused == 1

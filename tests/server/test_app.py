@@ -32,7 +32,7 @@ def sqlite_client(tmp_path, _migrated_templates):
 def test_healthz_reports_db_and_render(sqlite_client):
     response = sqlite_client.get("/healthz")
     body = response.json()
-    assert set(body) == {"status", "db", "render"}
+    assert set(body) == {"status", "db", "render", "gl"}
     assert body["db"] == "ok"
     assert (response.status_code == 200) == (body["render"] == "ok")
 

@@ -1,4 +1,5 @@
-"""Assignment is balanced over completed + recently active sessions; stale reservations expire."""
+"""Assignment (made at consent) is balanced over completed + recently active sessions; stale
+reservations expire; a start that never consents takes no cell."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from app.db import models as m
 from app.db.base import utcnow
 from app.study.assignment import build_plan, cells
 from app.study.config import load_study_file
-from tests.bots import Bot, run_session, start
+from tests.bots import Bot, run_session, start, submit
 from tests.conftest import SERVER_STUDIES
 
 
@@ -38,9 +39,19 @@ def test_within_plan_reuses_recipes_and_resets_belief_per_condition():
     assert plan[2]["preference_from"] == 1  # same pizza preference in both conditions
 
 
+def consented(client, study_id: str) -> str:
+    """Start a session and consent (the assignment is made then); its token."""
+    token, page = start(client, study_id)
+    assert submit(client, token, page, {"consent": True}).status_code == 200
+    return token
+
+
 def test_many_bots_are_balanced(app_client):
+    for _ in range(5):
+        start(app_client, "test_a")  # never consent: no cell taken
+    assert cell_counts(app_client.app) == Counter()
     for _ in range(24):
-        start(app_client, "test_a")
+        consented(app_client, "test_a")
     counts = cell_counts(app_client.app)
     assert len(counts) == 4 and set(counts.values()) == {6}
 
@@ -48,7 +59,7 @@ def test_many_bots_are_balanced(app_client):
 def test_expired_reservations_do_not_count(app_client):
     app = app_client.app
     for _ in range(4):
-        start(app_client, "test_a")
+        consented(app_client, "test_a")
     # a completed session keeps its cell; abandoned ones past the window free theirs
     done = run_session(app_client, "test_a", Bot(np.random.default_rng(2)))
     with app.state.sessionmaker() as db:
@@ -60,7 +71,7 @@ def test_expired_reservations_do_not_count(app_client):
         db.commit()
     new_cells = []
     for _ in range(3):
-        token, _page = start(app_client, "test_a")
+        token = consented(app_client, "test_a")
         with app.state.sessionmaker() as db:
             new_cells.append(db.scalars(select(m.Assignment.cell).join(
                 m.StudySession, m.StudySession.id == m.Assignment.session_id)

@@ -72,7 +72,19 @@ def check_stored(app, record, study_id: str) -> None:
         assert surveys == sent
         events = db.scalar(select(func.count()).select_from(m.Event)
                            .where(m.Event.session_id == sess.id))
-        assert events == len(record.submissions) + 1 + (1 if sess.fitted_beta else 0) + 1
+        quiz = record.of_kind("quiz")
+        # a submit event per submission, start, assign (at consent), [beta fit], complete,
+        # one attempt event per quiz answer, one per round end
+        assert events == len(record.submissions) + 2 + (1 if sess.fitted_beta else 0) + 1 + \
+            len(quiz) + len(episodes)
+        attempts = db.scalars(select(m.Event.data).where(
+            m.Event.session_id == sess.id, m.Event.kind == "quiz").order_by(m.Event.id)).all()
+        assert [a["answer"] for a in attempts] == [q.payload["answer"] for q in quiz]
+        ends = db.scalars(select(m.Event.data).where(
+            m.Event.session_id == sess.id, m.Event.kind.in_(("round_done", "task_done")))
+            .order_by(m.Event.id)).all()
+        assert [(e["episode_id"], e["steps"]) for e in ends] == \
+            [(e.id, e.steps_done) for e in episodes]
         session_id = sess.id
     updates = wait_updates_done(app, session_id)
     assert [(u.status, u.error) for u in updates] == [("done", None)] * len(steps)

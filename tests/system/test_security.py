@@ -193,7 +193,7 @@ def _admin_routes() -> list[tuple[str, str]]:
 def _concrete(path: str, session_id: int) -> str:
     return (path.replace("{study_id}", live.TINY_STUDY_ID)
             .replace("{session_id}", str(session_id)).replace("{block}", "0")
-            .replace("{chart}", "belief"))
+            .replace("{chart}", "belief").replace("{ref}", "e1t0"))
 
 
 def _a_session_id(db_url: str) -> int:
@@ -258,9 +258,9 @@ def test_admin_posts_need_the_csrf_token(admin_server, client):
         assert admin.post(url, data={"format": "csv"},
                           headers={"X-CSRF-Token": "nope"}).status_code == 403
         ok = admin.post(url, data={"format": "csv", "csrf_token": right})
-        assert ok.status_code == 200 and ok.headers["content-type"] == "application/zip"
-        assert admin.post(url, data={"format": "csv"},
-                          headers={"X-CSRF-Token": right}).status_code == 200
+        assert ok.status_code == 303 and ok.headers["location"].startswith("/admin/exports/")
+        again = admin.post(url, data={"format": "csv"}, headers={"X-CSRF-Token": right})
+        assert again.status_code in (303, 409)  # accepted; 409 while the first one still runs
 
 
 def _set_cookies(response: httpx.Response) -> dict[str, SimpleCookie]:

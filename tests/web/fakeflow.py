@@ -8,7 +8,24 @@ from typing import Any
 from app.study.flow import FlowError, Page, StaleSubmission
 
 TOKEN = "tok_" + "x" * 40
-PROGRESS = {"task": 1, "tasks": 2, "episode": 1, "episodes": 3, "step": 2}
+PROGRESS = {"task": 1, "tasks": 2, "episode": 1, "episodes": 3, "step": 2, "max_steps": 60,
+            "percent": 12}
+INSTRUCTIONS = {"title": "How it works", "text": "Pick actions.\n\nJudge the robot."}
+
+
+def panel(recipe: bool = True) -> dict[str, Any]:
+    """A task panel context (app.study.panel.task_panel's shape)."""
+    if recipe:
+        rows = [{"text": "2 bread slices", "need": 2, "done": 1, "complete": False},
+                {"text": "1 ham", "need": 1, "done": 1, "complete": True}]
+        goal = {"kind": "recipe", "product": "sandwich", "product_name": "the sandwich",
+                "rows": rows, "done": 2, "total": 3}
+    else:
+        goal = {"kind": "sorting", "rule": "Pink blocks to green", "done": 4, "total": 9,
+                "text": "Put all 9 blocks into the red bin or the green bin."}
+    return {"title": "Making a sandwich", "goal": goal,
+            "preference": {"key": "A", "text": "Bread before cheese", "reused": False},
+            "instructions": INSTRUCTIONS}
 
 
 def act(key: str, text: str | None = None) -> dict[str, str]:
@@ -42,22 +59,35 @@ def contexts(study_b: bool = False) -> dict[str, dict[str, Any]]:
         "robot_action": act("PICK ham storage"), "robot_blocked": False,
         "robot_unchosen": ROBOT_UNCHOSEN, "human_unchosen": HUMAN_UNCHOSEN,
         "label_unchosen": not study_b, "label_shortcuts": not study_b,
-        "feedback_optional": study_b,
+        "feedback_optional": study_b, "panel": panel(),
+        "state_text_before": "Storage shelf: ham.", "state_text_after": "Sandwich: ham.",
     }
+    summary = {"number": 1, "steps": 12, "cut_off": False, "max_steps": 60,
+               "made": "The sandwich has: bread slice, ham."}
     by_kind = {
         "consent": {"consent_text": "First paragraph.\n\nSecond paragraph.",
                     "consent_version": "v3"},
         "demographics": {"fields": FIELDS},
-        "instructions": {"title": "How it works", "text": "Pick actions.\n\nJudge the robot."},
+        "instructions": dict(INSTRUCTIONS),
         "preference": {"domain": "sandwich", "domain_title": "sandwich making",
                        "options": [{"key": k, "description": f"Option {k} words"}
                                    for k in "ABCDEF"]},
         "action": {"domain": "sandwich", "state_text": "Storage: ham, cheese.",
                    "image_url": "/s/t/img/1_0.jpg",
-                   "human_actions": [act("PUT ham sandwich"), *HUMAN_UNCHOSEN]},
+                   "human_actions": [act("PUT ham sandwich"), *HUMAN_UNCHOSEN],
+                   "forced_wait": False, "panel": panel()},
         "feedback": feedback,
         "post_study": {"fields": FIELDS[4:]},
         "comparison": {"fields": FIELDS[2:3]},
+        "quiz": {"number": 1, "count": 2, "question": "When is an action acceptable?",
+                 "choices": ["Always", "When it helps and fits my preference"],
+                 "wrong_answer": None, "explanation": None,
+                 "instructions_title": INSTRUCTIONS["title"],
+                 "instructions_text": INSTRUCTIONS["text"]},
+        "round_done": {"domain": "sandwich", "round": summary, "panel": panel()},
+        "task_done": {"domain": "block_sorting", "round": summary, "panel": panel(False),
+                      "rounds": [summary, {**summary, "number": 2, "cut_off": True}],
+                      "last_task": False},
         "complete": {"completion_code": "C0DE42", "redirect_url": "https://example.org/done?cc=C0DE42"},
     }
     return {kind: {**base, **ctx} for kind, ctx in by_kind.items()}
@@ -82,6 +112,9 @@ class FakeFlow:
         self.started.append((study_id, recruitment, label))
         return TOKEN
 
+    def unfinished(self, db: Any, study_id: str, token: str, recruitment: dict) -> bool:
+        return study_id == "demo" and token == TOKEN and self.pages[self.index].kind != "complete"
+
     def current_page(self, db: Any, token: str) -> Page:
         if token != TOKEN:
             raise FlowError(404, "unknown session")
@@ -102,8 +135,9 @@ class FakeFlow:
 
 
 def one_page_each(study_b: bool = False) -> list[Page]:
-    """Every page kind once, positions 0..n-1, in flow order."""
+    """Every page kind once, positions 0..n-1, in flow order (the quiz and the round summaries
+    last before the completion page, so the other pages keep their positions)."""
     order = ["consent", "demographics", "instructions", "preference", "action", "feedback",
-             "comparison", "post_study", "complete"]
+             "comparison", "post_study", "quiz", "round_done", "task_done", "complete"]
     ctx = contexts(study_b)
     return [Page(kind, i, ctx[kind]) for i, kind in enumerate(order)]

@@ -129,8 +129,11 @@ def answer_page(page) -> str:
     for box in page.query_selector_all("input[type=checkbox]"):
         box.check()
     names = page.eval_on_selector_all("input[type=radio]", "els => els.map(e => e.name)")
+    wrong = page.eval_on_selector_all("#quiz-explanation",
+                                      "els => els.map(e => e.dataset.wrongAnswer)")
     for name in dict.fromkeys(names):
-        page.check(f'input[type=radio][name="{name}"] >> nth=0')
+        radios = page.query_selector_all(f'input[type=radio][name="{name}"]')
+        next(r for r in radios if r.get_attribute("value") not in wrong).check()
     for field in page.query_selector_all("input[type=number]"):
         field.fill("30")
     page.click("button[type=submit]")

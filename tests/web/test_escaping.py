@@ -35,6 +35,14 @@ def test_context_text_is_escaped_on_every_page(client, fake_flow):
             context["consent_text"] = SCRIPT + "\n\n" + SCRIPT
         if page.kind == "instructions":
             context["text"] = SCRIPT
+        if "panel" in context:
+            context["panel"] = {**context["panel"], "title": SCRIPT,
+                                "preference": {"key": "A", "text": SCRIPT, "reused": True}}
+        if page.kind == "quiz":
+            context.update(question=SCRIPT, choices=[ATTR, SCRIPT], wrong_answer=ATTR,
+                           explanation=SCRIPT)
+        if page.kind in ("round_done", "task_done"):
+            context["round"] = {**context["round"], "made": SCRIPT}
         fake_flow.pages[index] = Page(page.kind, page.position, context)
         fake_flow.index = index
         html = client.get(f"/s/{TOKEN}").text

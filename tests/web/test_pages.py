@@ -7,7 +7,7 @@ from urllib.parse import urlencode
 
 import pytest
 
-from app.study.flow import FlowError, Page
+from app.study.flow import GENERIC_REFUSAL, FlowError, Page
 from tests.web.conftest import TestClient
 from tests.web.fakeflow import HUMAN_UNCHOSEN, ROBOT_UNCHOSEN, TOKEN, FakeFlow, one_page_each
 from tests.web.htmlform import parse_form
@@ -201,12 +201,24 @@ def test_a_full_feedback_form_becomes_the_contract_payload(client, fake_flow):
 
 def test_a_flow_refusal_rerenders_the_page_with_its_status(client, fake_flow):
     page = goto(fake_flow, "demographics")
-    fake_flow.refuse = FlowError(422, "please answer: gender", {"missing": ["gender"]})
+    fake_flow.refuse = FlowError(422, "please answer: gender", {"missing": ["gender"]},
+                                 say="Please answer every question.")
     response = post(client, {**envelope(page), "age": "41"})
     assert response.status_code == 422
-    assert "please answer: gender" in response.text
+    assert "Please answer every question." in response.text
+    assert "please answer: gender" not in response.text  # the technical text stays in the log
     assert "<li>Gender</li>" in response.text
     assert parse_form(response.text).defaults()["age"] == "41"
+
+
+def test_a_refusal_without_a_sentence_shows_the_generic_one_not_the_keys(client, fake_flow):
+    page = goto(fake_flow, "action")
+    fake_flow.refuse = FlowError(422, "illegal action 'PICK unicorn storage'; legal: ['WAIT']",
+                                 {"unknown": ["PICK unicorn storage"]})
+    response = post(client, {**envelope(page), "action": "PICK unicorn storage"})
+    assert response.status_code == 422
+    assert "unicorn" not in response.text and "legal:" not in response.text
+    assert GENERIC_REFUSAL in response.text
 
 
 def test_flow_label_refusal_names_the_actions(client, fake_flow):
@@ -324,3 +336,74 @@ def test_shipped_studies_leave_label_shortcuts_off():
 
     for path in sorted(Path(__file__).resolve().parents[2].joinpath("studies").glob("*.toml")):
         assert parse_study(path.read_text()).label_shortcuts is False, path
+
+
+@pytest.mark.parametrize("kind", ["action", "feedback", "round_done", "task_done"])
+def test_step_pages_carry_the_task_panel_before_the_questions(client, fake_flow, kind):
+    goto(fake_flow, kind)
+    html = client.get(URL).text
+    assert html.count('<aside class="task-panel" aria-label="Your task"') == 1
+    panel = html.index('<aside class="task-panel"')
+    submit = html.index('type="submit"')
+    assert panel < submit
+    if kind in ("action", "feedback"):  # panel, then the pictures, then the questions
+        pictures = html.index('<figure class="scene">')
+        assert panel < pictures < html.index("<fieldset", pictures) < submit
+        assert "Step 3 (at most 60)" in html.split("<aside", 1)[1]
+    assert re.search(r'commandfor="instructions-dialog"\s+command="show-modal"', html)
+    assert html.count('<dialog id="instructions-dialog"') == 1 and "Judge the robot." in html
+
+
+def test_the_panel_shows_counts_done_and_needed_and_the_preference_verbatim(client, fake_flow):
+    goto(fake_flow, "action")
+    aside = client.get(URL).text.split("<aside", 1)[1].split("</aside>", 1)[0]
+    assert "2 bread slices" in aside and "1 done, 1 still needed" in aside
+    assert "1 ham" in aside and ">done<" in aside
+    assert '<span class="key">A.</span> <q>Bread before cheese</q>' in aside
+    assert '<progress id="session-progress" max="100" value="12">' in aside
+    fake_flow.pages[fake_flow.index].context["panel"]["preference"]["reused"] = True
+    aside = client.get(URL).text.split("<aside", 1)[1]
+    assert "preference you chose before the first part" in aside
+
+
+def test_block_sorting_panel_shows_the_rule_and_the_blocks_in_bins(client, fake_flow):
+    goto(fake_flow, "task_done")
+    html = client.get(URL).text
+    assert "In a bin: <span data-panel-done>4</span> of 9 blocks." in html
+    assert "your sorting rule" in html and "Round 2:" in html and "step limit of 60" in html
+
+
+def test_a_forced_wait_is_explained_and_preselected(client, fake_flow):
+    page = goto(fake_flow, "action")
+    fake_flow.pages[fake_flow.index] = Page("action", page.position, {
+        **page.context, "human_actions": [{"key": "WAIT", "text": "Wait (do nothing this step)"}],
+        "forced_wait": True})
+    html = client.get(URL).text
+    assert 'id="forced-wait"' in html and "waiting is your only choice" in html
+    assert re.search(r'value="WAIT" required\s+checked', html)
+    assert post(client, {**envelope(page), "action": "WAIT"}).status_code == 303
+    assert fake_flow.submitted[-1][2] == {"action": "WAIT"}
+
+
+def test_the_quiz_page_posts_the_answer_and_shows_an_explanation(client, fake_flow):
+    page = goto(fake_flow, "quiz")
+    html = client.get(URL).text
+    assert "Question 1 of 2" in html and 'id="quiz-explanation"' not in html
+    refused = post(client, envelope(page))
+    assert refused.status_code == 422 and "Please choose an answer." in refused.text
+    assert post(client, {**envelope(page), "answer": "Always"}).status_code == 303
+    assert fake_flow.submitted[-1] == (page.position, "quiz", {"answer": "Always"})
+    fake_flow.index = KINDS.index("quiz")
+    fake_flow.pages[fake_flow.index] = Page("quiz", page.position, {
+        **page.context, "wrong_answer": "Always", "explanation": "Only when it helps."})
+    html = client.get(URL).text
+    assert 'data-wrong-answer="Always"' in html and "Only when it helps." in html
+
+
+@pytest.mark.parametrize("kind", ["round_done", "task_done"])
+def test_summary_pages_post_an_empty_answer(client, fake_flow, kind):
+    page = goto(fake_flow, kind)
+    html = client.get(URL).text
+    assert ("Round 1 done" if kind == "round_done" else "Task done") in html
+    assert post(client, envelope(page)).status_code == 303
+    assert fake_flow.submitted[-1] == (page.position, kind, {})

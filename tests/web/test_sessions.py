@@ -191,7 +191,8 @@ def test_missing_and_unknown_labels_are_refused_and_listed(app_client):
     assert alert.count("<li>") == sum(1 for n in form.names() if "_label:" in n)
     assert "Robot: " in alert and len(robot_names) <= alert.count("Robot: ")
     refused = submit(app_client, form, {**answer, "robot_label:PICK moon storage": "accept"})
-    assert refused.status_code == 422 and "not offered" in refused.text
+    assert refused.status_code == 422 and "this page did not offer" in refused.text
+    assert "moon" not in refused.text  # the key stays in the JSON API and the log
     assert count(app_client, m.Step, token) == steps_before
     assert submit(app_client, form, answer).status_code == 200
     assert count(app_client, m.Step, token) == steps_before + 1

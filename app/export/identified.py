@@ -1,0 +1,118 @@
+"""The identified part of an export: recruitment ids joined to sessions, and the payments table.
+
+The default export is de-identified: participants appear only by their opaque participant id.
+``implied export --identified`` (and the admins' dashboard choice) adds these two tables, which
+name people (PROLIFIC_PID) and what they are paid; handle them as personal data.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.db import models as m
+from app.db.base import as_utc, utcnow
+from app.export.tables import Col, Rows, _plain
+from app.study.config import StudyConfig
+
+RECRUITMENT = [
+    Col("session_id", "stable id of the session", "sessions.id"),
+    Col("participant_id", "opaque participant id (the de-identified export's only id)",
+        "sessions.participant_id"),
+    Col("PROLIFIC_PID", "Prolific participant id", kind="str"),
+    Col("STUDY_ID", "Prolific study id of the link", kind="str"),
+    Col("SESSION_ID", "Prolific session id of the link", kind="str"),
+    Col("label", "generic participant label given at start", "participants.label"),
+    Col("status", "active | completed | screened_out | abandoned", kind="str"),
+    Col("completion_code", "code shown at the end (completion or screen-out)",
+        "sessions.completion_code"),
+]
+
+PAYMENTS = [
+    Col("PROLIFIC_PID", "Prolific participant id", kind="str"),
+    Col("session_id", "stable id of the session", "sessions.id"),
+    Col("status", "active | completed | screened_out | abandoned", kind="str"),
+    Col("completion_code", "code the participant was shown", "sessions.completion_code"),
+    Col("started_at", "session start", "sessions.started_at", "ISO 8601 UTC"),
+    Col("finished_at", "completion / screen-out time, else last activity",
+        unit="ISO 8601 UTC", kind="str"),
+    Col("minutes", "minutes from start to finish (or to the last activity)", unit="min",
+        kind="float"),
+    Col("bonus", "bonus by the study file's [prolific.bonus] rule (completed only)",
+        kind="float"),
+    Col("currency", "currency of the bonus", kind="str"),
+]
+
+
+def status_of(sess: m.StudySession, now: datetime) -> str:
+    """The stored status, with an active session idle past the reservation as abandoned."""
+    from app.admin.monitor import session_status
+
+    return session_status(sess.status, (now - as_utc(sess.last_activity)).total_seconds())
+
+
+def minutes(sess: m.StudySession) -> float:
+    """Time spent: start to completion, else start to the last activity."""
+    end = sess.completed_at or sess.last_activity
+    return round((as_utc(end) - as_utc(sess.started_at)).total_seconds() / 60, 2)
+
+
+def bonus(cfg: StudyConfig | None, status: str, spent: float) -> float | None:
+    """The [prolific.bonus] rule: fixed + per_minute beyond after_minutes, capped (completed)."""
+    rule = cfg.prolific.bonus if cfg is not None and cfg.prolific is not None else None
+    if rule is None:
+        return None
+    if status != "completed":
+        return 0.0
+    amount = rule.fixed + rule.per_minute * max(0.0, spent - rule.after_minutes)
+    return round(min(amount, rule.max) if rule.max is not None else amount, 2)
+
+
+def _sessions(db: Session, ids: list[int]):
+    from app.study.flow import study_config
+
+    ids_by_participant: dict[str, dict[str, str]] = {}
+    query = (select(m.StudySession, m.Participant, m.StudyVersion)
+             .join(m.Participant, m.Participant.id == m.StudySession.participant_id)
+             .join(m.StudyVersion, m.StudyVersion.id == m.StudySession.study_version_id)
+             .where(m.StudySession.id.in_(ids)).order_by(m.StudySession.id))
+    rows = list(db.execute(query))
+    people = {p.id for _, p, _ in rows}
+    for r in db.scalars(select(m.RecruitmentId).where(m.RecruitmentId.participant_id.in_(people))):
+        ids_by_participant.setdefault(r.participant_id, {})[r.name] = r.value
+    for s, p, v in rows:
+        yield s, p, study_config(v), ids_by_participant.get(p.id, {})
+
+
+def recruitment_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
+    """One row per session: its recruitment ids, label, status and code."""
+    now = utcnow()
+    for s, p, _, rec in _sessions(db, ids):
+        yield {"session_id": s.id, "participant_id": p.id,
+               "PROLIFIC_PID": rec.get("PROLIFIC_PID"), "STUDY_ID": rec.get("STUDY_ID"),
+               "SESSION_ID": rec.get("SESSION_ID"), "label": p.label,
+               "status": status_of(s, now), "completion_code": s.completion_code}
+
+
+def payments_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
+    """One row per session: who (PID), status, code, minutes and the rule's bonus."""
+    now = utcnow()
+    for s, _, cfg, rec in _sessions(db, ids):
+        status, spent = status_of(s, now), minutes(s)
+        rule = cfg.prolific.bonus if cfg.prolific is not None else None
+        yield {"PROLIFIC_PID": rec.get("PROLIFIC_PID"), "session_id": s.id, "status": status,
+               "completion_code": s.completion_code, "started_at": _plain(s.started_at),
+               "finished_at": _plain(s.completed_at or s.last_activity), "minutes": spent,
+               "bonus": bonus(cfg, status, spent), "currency": rule.currency if rule else None}
+
+
+IDENTIFIED_TABLES: dict[str, tuple[list[Col], Rows, str]] = {
+    "recruitment": (RECRUITMENT, recruitment_rows,
+                    "recruitment ids per session (identified export only)"),
+    "payments": (PAYMENTS, payments_rows,
+                 "who to approve and pay: one row per session (identified export only)"),
+}

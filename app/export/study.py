@@ -1,0 +1,28 @@
+"""One study's export from one consistent snapshot, streamed table by table to files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from sqlalchemy.orm import Session
+
+from app.db.engine import snapshot
+from app.export import tables, writers
+
+
+def export_study(db: Session, study_id: str, out: Path, fmt: str, exclude_excluded: bool = False,
+                 derived: str = "final", progress: writers.Progress | None = None,
+                 identified: bool = False) -> dict[str, int]:
+    """Write the study's export into `out`; returns rows per table.
+
+    Everything is read in one snapshot transaction (SQLite: deferred, WAL; PostgreSQL:
+    REPEATABLE READ READ ONLY), so a participant's submission during the export neither waits
+    for it nor shows up half in it. `db` must not be inside a transaction.
+    """
+    snapshot(db)
+    try:
+        return writers.write_export(
+            tables.stream(db, study_id, exclude_excluded, derived, identified=identified), out,
+            fmt, study_id, exclude_excluded, progress, derived=derived, identified=identified)
+    finally:
+        db.rollback()  # ends the read-only snapshot

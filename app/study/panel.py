@@ -1,0 +1,80 @@
+"""What the task panel and the round summaries say (issue 11): goal, preference, where one is.
+
+Pure functions of a domain, a stored state dict and the plan, so the page contexts (app.study.flow)
+stay small and the wording is tested without a database.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from app.domains.names import listing, place_name
+from app.study.wording import product_text, recipe_rows
+
+# Pages before the first task and after the last: the bar's fixed ends.
+_BEFORE = frozenset({"consent", "demographics", "instructions", "quiz"})
+_AFTER = frozenset({"comparison", "post_study", "complete"})
+_ROUND_OVER = frozenset({"round_done", "task_done"})
+
+
+def session_percent(plan: list[dict[str, Any]], kind: str, block_index: int,
+                    episode_index: int, steps_done: int, max_steps: int) -> int:
+    """Progress over the whole session in whole percent; it never goes down as pages advance.
+
+    Every round (episode) of every block is one equal share; inside a round the share fills by
+    steps done over the step cap (the true length is unknown in advance), and the rest of it is
+    added when the round ends. Pages before the first round are 0, the final surveys 100.
+    """
+    total = sum(len(b["initial_states"]) for b in plan) or 1
+    if kind in _BEFORE:
+        return 0
+    if kind in _AFTER:
+        return 100
+    done = float(sum(len(b["initial_states"]) for b in plan[:block_index]) + episode_index)
+    if kind in _ROUND_OVER:
+        done += 1
+    elif kind in ("action", "feedback"):
+        done += min(steps_done / max(max_steps, 1), 0.99)
+    return min(100, math.floor(100 * done / total))
+
+
+def task_panel(dom: Any, state: dict[str, Any], *, title: str, option: str | None,
+               practice_text: str, reused: bool) -> dict[str, Any]:
+    """The panel's goal and preference for an episode of `dom` in `state`."""
+    if option is not None:
+        preference = {"key": option, "text": dom.preference_descriptions[option],
+                      "reused": reused}
+    else:
+        preference = {"key": None, "text": practice_text, "reused": False} if practice_text \
+            else None
+    return {"title": title, "goal": goal(dom, state, preference), "preference": preference}
+
+
+def goal(dom: Any, state: dict[str, Any], preference: dict[str, Any] | None) -> dict[str, Any]:
+    """Recipe domains: the target counts with done / still needed; block sorting: the rule."""
+    product = getattr(getattr(dom, "spec", None), "product", None)
+    if product is not None:
+        rows = recipe_rows(dom.NAME, state, product)
+        return {"kind": "recipe", "product": product, "product_name": place_name(
+            dom.NAME, product).name, "rows": rows,
+            "done": sum(r["done"] for r in rows), "total": sum(r["need"] for r in rows)}
+    in_bins = sum(len(state.get(b, [])) for b in ("red", "green"))
+    total = sum(len(v) for k, v in state.items() if isinstance(v, list))
+    rule = preference["text"] if preference else ""
+    return {"kind": "sorting", "rule": rule, "done": in_bins, "total": total,
+            "text": f"Put all {total} blocks into the red bin or the green bin, following "
+                    "your sorting rule (below)."}
+
+
+def round_summary(dom: Any, state: dict[str, Any], *, number: int, steps: int, cut_off: bool,
+                  max_steps: int) -> dict[str, Any]:
+    """What one finished round made, how many steps it took, whether the step cap ended it."""
+    product = getattr(getattr(dom, "spec", None), "product", None)
+    if product is not None:
+        made = f"The {product} has: {product_text(dom.NAME, state.get(product, []))}."
+    else:
+        made = " ".join(f"{place_name(dom.NAME, b).heading}: "
+                        f"{listing(dom.NAME, tuple(state.get(b, [])))}." for b in ("red", "green"))
+    return {"number": number, "steps": steps, "cut_off": cut_off, "max_steps": max_steps,
+            "made": made}

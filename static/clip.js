@@ -1,0 +1,80 @@
+/* Motion clips on the feedback page (issue 15): the After picture turns into the step's clip,
+   played once, muted, with a replay button. The stills stay without JavaScript, with
+   prefers-reduced-motion, and (silently) when the clip cannot be loaded. */
+(function () {
+  "use strict";
+
+  function reducedMotion() {
+    return !!(window.matchMedia && window.matchMedia("(prefers-reduced-motion: reduce)").matches);
+  }
+
+  function setup(root) {
+    if (!root.querySelectorAll) { return; }
+    root.querySelectorAll("video[data-clip]").forEach(function (video) {
+      if (video.dataset.clipReady || reducedMotion()) { return; }
+      video.dataset.clipReady = "1";
+      var figure = video.closest("figure") || video.parentNode;
+      var still = figure.querySelector("a") || figure.querySelector("img");
+      var stillImg = figure.querySelector("img");
+      var url = video.dataset.clip;
+      var replay = document.createElement("button");
+      replay.type = "button";
+      replay.className = "secondary replay";
+      replay.textContent = "Replay the step";
+      replay.hidden = true;
+      video.insertAdjacentElement("afterend", replay);
+
+      if (/\.webp$/.test(url)) { animatedPicture(stillImg, url, replay); return; }
+
+      function fallBack() {
+        video.hidden = true;
+        replay.hidden = true;
+        if (still) { still.hidden = false; }
+        figure.classList.remove("playing-clip");
+      }
+      function play() {
+        var started = video.play();
+        if (started && started.catch) {
+          started.catch(function () {  /* autoplay refused: offer the button, unless it failed */
+            if (!video.error && !video.hidden) { replay.hidden = false; }
+          });
+        }
+      }
+      video.addEventListener("error", fallBack);
+      video.addEventListener("ended", function () { replay.hidden = false; });
+      replay.addEventListener("click", function () {
+        replay.hidden = true;
+        video.currentTime = 0;
+        play();
+      });
+      video.muted = true;
+      video.hidden = false;
+      if (still) { still.hidden = true; }
+      figure.classList.add("playing-clip");
+      video.src = url;  /* the poster (the After picture) shows until the clip has arrived */
+      play();
+    });
+  }
+
+  /* Where the server has no H.264 encoder the clip is an animated WebP shown in the still's place. */
+  function animatedPicture(img, url, replay) {
+    if (!img) { return; }
+    var still = img.src;
+    var plays = 0;
+    function show() {
+      var next = new Image();
+      next.onload = function () {
+        img.src = next.src;
+        window.setTimeout(function () { replay.hidden = false; }, 2600);
+      };
+      next.onerror = function () { img.src = still; replay.hidden = true; };
+      plays += 1;
+      next.src = plays > 1 ? url + "?play=" + plays : url;
+    }
+    replay.addEventListener("click", function () { replay.hidden = true; show(); });
+    show();
+  }
+
+  document.addEventListener("DOMContentLoaded", function () { setup(document); });
+  document.addEventListener("htmx:load", function (event) { setup(event.detail.elt); });
+})();

@@ -1,0 +1,84 @@
+"""The step pictures: "Before" is the untagged state the participant chose in; "After" marks
+exactly this step's moves (each agent's, and the item the robot gave way on)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from app.domains import get_domain
+from app.study.images import marks
+from tests.bots import Bot, continue_session, run_session
+
+
+def _step(domain: str, state, robot: str, human: str) -> dict:
+    dom = get_domain(domain)
+    after, blocked = dom.step_outcome(state, robot, human)
+    return {"robot_action": robot, "human_action": human, "robot_blocked": blocked,
+            "state_after": dom.state_to_dict(after)}
+
+
+def test_marks_name_each_agents_own_move_and_the_item_the_robot_gave_way_on():
+    dom = get_domain("block_sorting")
+    state = dom.initial_state("1")
+    before = dom.state_to_dict(state)
+    both = _step("block_sorting", state, "PICK blue_square left", "PICK pink_square mid")
+    assert marks("block_sorting", before, both) == ("human:pink_square", "robot:blue_square")
+    collide = _step("block_sorting", state, "PICK blue_polygon mid", "PICK blue_polygon mid")
+    assert collide["robot_blocked"]
+    assert marks("block_sorting", before, collide) == ("human:blue_polygon",
+                                                       "blocked:blue_polygon")
+    waits = _step("block_sorting", state, "WAIT", "PICK pink_square mid")
+    assert marks("block_sorting", before, waits) == ("human:pink_square",)
+
+
+def test_same_kind_moves_are_told_apart_by_agent():
+    """Both agents move a cheese: each is tagged with its own agent (the kind alone cannot)."""
+    dom = get_domain("sandwich")
+    state = dom.initial_state("1").move("cheese3", "human_hand")
+    human = next(a.key for a in dom.feasible_actions(state, "human") if a.verb == "PUT"
+                 and a.location == "sandwich")
+    step = _step("sandwich", state, "PICK cheese storage", human)
+    assert not step["robot_blocked"]
+    tags = marks("sandwich", dom.state_to_dict(state), step)
+    assert tags == ("human:cheese3", "robot:cheese1")
+
+
+def _highlight(client, url: str) -> tuple:
+    from app.study.images import image_state
+
+    token, ref = url.split("/")[2], url.rsplit("/", 1)[1].removesuffix(".jpg")
+    with client.app.state.sessionmaker() as db:
+        return image_state(db, token, ref)[2]
+
+
+def test_before_of_the_next_step_is_the_untagged_state_never_the_last_steps_tags(app_client):
+    from app.render import render_jpeg
+    from app.render.probe import render_status
+
+    if render_status() != "ok":
+        pytest.skip(f"no GL backend: {render_status()}")
+    client = app_client
+    bot = Bot(np.random.default_rng(3))
+    record = run_session(client, "test_a", bot, stop_at="feedback")
+    for _ in range(10):  # a step in which something moved, so its After carries tags
+        first = record.final["context"]
+        if _highlight(client, first["after_image_url"]):
+            break
+        record = continue_session(client, record, record.final, bot, stop_at="action")
+        record = continue_session(client, record, record.final, bot, stop_at="feedback")
+    tags = _highlight(client, first["after_image_url"])
+    assert tags and all(t.split(":")[0] in ("robot", "human", "blocked") for t in tags)
+    after_t = client.get(first["after_image_url"]).content
+    record = continue_session(client, record, record.final, bot, stop_at="action")
+    action = record.final["context"]
+    record = continue_session(client, record, record.final, bot, stop_at="feedback")
+    second = record.final["context"]
+    assert second["before_image_url"] == action["image_url"]  # one picture, fetched once
+    assert _highlight(client, second["before_image_url"]) == ()
+    before = client.get(second["before_image_url"]).content
+    settings = client.app.state.settings
+    untagged = render_jpeg(second["domain"], first["state_after"], settings.render_width,
+                           settings.render_height, (), "table")
+    assert before == untagged
+    assert before != after_t  # the same state, but without step t's "moved" tags
