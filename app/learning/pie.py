@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from app.learning.evidence import Options
 
@@ -50,6 +51,16 @@ class FeedbackArrays:
     def scaled_goal(self) -> np.ndarray:
         """β_m R_goal, (N, A)."""
         return self.beta[:, None] * self.r_goal
+
+    @functools.cached_property
+    def masked_goal(self) -> np.ndarray:
+        """β_m R_goal with −inf on padding, (N, A): exp of the exponent is 0 there."""
+        return np.where(self.valid, self.scaled_goal, -np.inf)
+
+    @functools.cached_property
+    def accepted_weight(self) -> np.ndarray:
+        """f⁺ membership as 1.0 / 0.0, (N, A)."""
+        return self.accepted.astype(float)
 
     @property
     def n_sets(self) -> int:
@@ -122,7 +133,7 @@ def _log_partitions(
     """Softmax weights over f⁺ and over f⁺ ∪ f⁻ and both log-normalisers; u is (N, A, k).
 
     One exponential serves both sums (f⁺ ⊂ f⁺ ∪ f⁻); rows whose f⁺ sum underflows are redone
-    with their own shift.
+    with their own shift. The general path, taken by a block where some f⁺ sum underflows.
     """
     valid, accepted = valid[:, :, None], accepted[:, :, None]
     top = np.where(valid, u, -np.inf).max(axis=1, keepdims=True)
@@ -141,23 +152,50 @@ def _log_partitions(
     return e_acc / total_acc, lse_acc, e / total, lse_all
 
 
-def value_and_gradient(arrays: FeedbackArrays, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """log L(w) of Eq. 1 and its gradient for each row of `w` (k, d): shapes (k,), (k, d)."""
-    w = np.atleast_2d(np.asarray(w, float))
-    k = w.shape[0]
-    value, grad = np.zeros(k), np.zeros_like(w)
-    n, width, _ = arrays.phi.shape
-    for lo in range(0, n, _CHUNK):
-        hi = min(lo + _CHUNK, n)
-        scaled_phi = arrays.scaled_phi[lo * width : hi * width]
-        # u[n, a, j] = β_m (R_goal + γ w_j·φ), Eq. 1's exponent
-        u = arrays.scaled_goal[lo:hi, :, None] + (scaled_phi @ w.T).reshape(hi - lo, width, k)
+def _block(
+    arrays: FeedbackArrays, lo: int, hi: int, w: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """log L and its gradient over the sets lo:hi, for each row of `w` (k, d).
+
+    The same numbers as `_log_partitions` (padding is −inf in `masked_goal`, so exp gives the
+    zeros its `valid` mask does), with the temporaries reused in place: refine calls this up to
+    `max_iteration` times per update, so its cost is the learner's.
+    """
+    n, width, k = hi - lo, arrays.phi.shape[1], w.shape[0]
+    scaled_phi = arrays.scaled_phi[lo * width : hi * width]
+    # u[n, a, j] = β_m (R_goal + γ w_j·φ), Eq. 1's exponent
+    u = (scaled_phi @ w.T).reshape(n, width, k)
+    u += arrays.masked_goal[lo:hi, :, None]
+    top = u.max(axis=1, keepdims=True)
+    u -= top
+    e = np.exp(u, out=u)
+    total = e.sum(axis=1, keepdims=True)
+    e_acc = e * arrays.accepted_weight[lo:hi, :, None]
+    total_acc = e_acc.sum(axis=1, keepdims=True)
+    if total_acc.min() < 1e-250:  # f⁺ far below the row's maximum: shift f⁺ on its own
+        u = arrays.scaled_goal[lo:hi, :, None] + (scaled_phi @ w.T).reshape(n, width, k)
         p_acc, lse_acc, p_all, lse_all = _log_partitions(
             u, arrays.valid[lo:hi], arrays.accepted[lo:hi]
         )
-        value += (lse_acc - lse_all).sum(axis=0)
-        # ∂/∂w log P(f⁺|w) = β_m γ (E_{f⁺}[φ] − E_{f⁺∪f⁻}[φ]) under the Boltzmann weights
-        grad += (scaled_phi.T @ (p_acc - p_all).reshape(-1, k)).T
+        diff = p_acc - p_all
+    else:
+        top = top[:, 0, :]
+        lse_acc, lse_all = np.log(total_acc[:, 0, :]) + top, np.log(total[:, 0, :]) + top
+        e_acc /= total_acc
+        e /= total
+        diff = np.subtract(e_acc, e, out=e_acc)
+    # ∂/∂w log P(f⁺|w) = β_m γ (E_{f⁺}[φ] − E_{f⁺∪f⁻}[φ]) under the Boltzmann weights
+    return (lse_acc - lse_all).sum(axis=0), (scaled_phi.T @ diff.reshape(-1, k)).T
+
+
+def value_and_gradient(arrays: FeedbackArrays, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """log L(w) of Eq. 1 and its gradient for each row of `w` (k, d): shapes (k,), (k, d)."""
+    w = np.atleast_2d(np.asarray(w, float))
+    value, grad = np.zeros(w.shape[0]), np.zeros_like(w)
+    for lo in range(0, arrays.n_sets, _CHUNK):
+        block_value, block_grad = _block(arrays, lo, min(lo + _CHUNK, arrays.n_sets), w)
+        value += block_value
+        grad += block_grad
     return value, grad
 
 
@@ -178,6 +216,12 @@ def _tangent_norm(w: np.ndarray, grad: np.ndarray) -> np.ndarray:
     return np.linalg.norm(grad - radial, axis=1)
 
 
+@functools.cache
+def _blas() -> ThreadpoolController:
+    """The process's BLAS thread pools, looked up once (a lookup costs ~1 ms, a limit ~50 µs)."""
+    return ThreadpoolController()
+
+
 def refine(
     arrays: FeedbackArrays,
     start: np.ndarray,
@@ -194,6 +238,22 @@ def refine(
     """
     if criterion not in CRITERIA:
         raise ValueError(f"unknown criterion {criterion!r}; valid: {', '.join(CRITERIA)}")
+    # The products are (N·A, d) @ (d, k) with d, k ~ 10: far too small for threads, and OpenBLAS's
+    # thread hand-off made each iteration ~4x slower on 2 cores (bench/learning.py).
+    # Parallelism lives one level up, across participants and folds (joblib).
+    with _blas().limit(limits=1, user_api="blas"):
+        return _ascend(arrays, start, learning_rate, max_iteration, threshold, criterion)
+
+
+def _ascend(
+    arrays: FeedbackArrays,
+    start: np.ndarray,
+    learning_rate: float,
+    max_iteration: int,
+    threshold: float,
+    criterion: str,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The loop of `refine`."""
     w = project(np.array(start, dtype=float, ndmin=2))
     iterations = np.zeros(w.shape[0], dtype=int)
     value, grad = value_and_gradient(arrays, w)
