@@ -124,7 +124,7 @@ def extras(page, out: Path) -> None:
         rows.last.scroll_into_view_if_needed()
         page.screenshot(path=str(out / "feedback_last_row.png"))
         page.evaluate("window.scrollTo(0, 0)")
-    page.locator("a[data-zoom]").last.click()
+    page.locator("a[data-zoom]:visible").last.click()  # the After link hides while its clip shows
     page.wait_for_selector("dialog#zoom[open]")
     page.wait_for_timeout(300)
     page.screenshot(path=str(out / "feedback_zoom.png"))

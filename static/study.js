@@ -220,6 +220,18 @@
     }
   }, true);
 
+  /* --- invoker buttons (commandfor / command) where the browser predates them ---------------- */
+  if (typeof HTMLButtonElement !== "undefined" && !("command" in HTMLButtonElement.prototype)) {
+    document.addEventListener("click", function (event) {
+      var button = event.target.closest && event.target.closest("button[commandfor]");
+      var target = button && document.getElementById(button.getAttribute("commandfor"));
+      if (!target || typeof target.showModal !== "function") { return; }
+      var command = button.getAttribute("command");
+      if (command === "show-modal") { target.showModal(); }
+      else if (command === "close") { target.close(); }
+    });
+  }
+
   /* --- after a swap: focus the new page's heading and announce it ---------------------------- */
   function announce(root) {
     var main = document.getElementById("main");
