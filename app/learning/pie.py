@@ -191,6 +191,8 @@ def _block(
 def value_and_gradient(arrays: FeedbackArrays, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """log L(w) of Eq. 1 and its gradient for each row of `w` (k, d): shapes (k,), (k, d)."""
     w = np.atleast_2d(np.asarray(w, float))
+    if arrays.n_sets <= _CHUNK and arrays.n_sets:  # one block: its sums are the totals
+        return _block(arrays, 0, arrays.n_sets, w)
     value, grad = np.zeros(w.shape[0]), np.zeros_like(w)
     for lo in range(0, arrays.n_sets, _CHUNK):
         block_value, block_grad = _block(arrays, lo, min(lo + _CHUNK, arrays.n_sets), w)
@@ -204,9 +206,15 @@ def log_likelihood(arrays: FeedbackArrays, w: np.ndarray) -> np.ndarray:
     return value_and_gradient(arrays, w)[0]
 
 
+def _row_norm(x: np.ndarray, keepdims: bool = False) -> np.ndarray:
+    """‖x‖ of each row of a real (k, d) array: `np.linalg.norm(x, axis=-1)`'s numbers without
+    its per-call dispatch (the refine loop calls it twice per iteration)."""
+    return np.sqrt(np.add.reduce(x * x, axis=-1, keepdims=keepdims))
+
+
 def project(w: np.ndarray) -> np.ndarray:
     """Rows of `w` scaled onto the unit sphere (a zero row stays zero)."""
-    norm = np.linalg.norm(w, axis=-1, keepdims=True)
+    norm = _row_norm(w, keepdims=True)
     return np.divide(w, norm, out=np.zeros_like(w, dtype=float), where=norm > 0)
 
 
@@ -253,26 +261,39 @@ def _ascend(
     threshold: float,
     criterion: str,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The loop of `refine`."""
+    """The loop of `refine`, on the samples still moving, kept packed.
+
+    A sample that stops is written back once, and the rest repacked, instead of gathering and
+    scattering every sample each iteration: the products are small, so the loop's own numpy calls
+    are a large share of the time. The same numbers as stepping each sample on its own.
+    """
     w = project(np.array(start, dtype=float, ndmin=2))
     iterations = np.zeros(w.shape[0], dtype=int)
     value, grad = value_and_gradient(arrays, w)
     active = np.full(w.shape[0], arrays.n_sets > 0)
     if criterion == "grad":
         active &= _tangent_norm(w, grad) >= threshold
-    for _ in range(max_iteration):
-        idx = np.flatnonzero(active)
-        if idx.size == 0:
+    ids = np.flatnonzero(active)
+    w_on, value_on, grad_on = w[ids], value[ids], grad[ids]
+    done_iterations = 0
+    for done_iterations in range(1, max_iteration + 1):
+        if ids.size == 0:
             break
-        new_w = project(w[idx] + learning_rate * grad[idx])  # ascent step, then re-projection
+        new_w = project(w_on + learning_rate * grad_on)  # ascent step, then re-projection
         new_value, new_grad = value_and_gradient(arrays, new_w)
         if criterion == "step":
-            change = np.linalg.norm(new_w - w[idx], axis=1)
+            change = _row_norm(new_w - w_on)
         elif criterion == "loglik":
-            change = np.abs(new_value - value[idx])
+            change = np.abs(new_value - value_on)
         else:
             change = _tangent_norm(new_w, new_grad)
-        w[idx], value[idx], grad[idx] = new_w, new_value, new_grad
-        iterations[idx] += 1
-        active[idx[change < threshold]] = False
+        w_on, value_on, grad_on = new_w, new_value, new_grad
+        stop = change < threshold
+        if stop.any():
+            out = ids[stop]
+            w[out], value[out], iterations[out] = w_on[stop], value_on[stop], done_iterations
+            keep = ~stop
+            ids, w_on, value_on, grad_on = ids[keep], w_on[keep], value_on[keep], grad_on[keep]
+    if ids.size:  # max_iteration reached while still moving
+        w[ids], value[ids], iterations[ids] = w_on, value_on, done_iterations
     return w, iterations, value
