@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
 from sqlalchemy import func, select
 
@@ -56,7 +57,13 @@ def test_session_page_and_replay_play_the_stored_steps(client, gl, tmp_path):
     out = tmp_path / "step1.mp4" if clip_format() == "mp4" else tmp_path / "step1.webp"
     code = main(["render-clip", "--session", str(sid), "--step", "1", "--out", str(out),
                  "--size", f"{W}x{H}", "--url", client.app.state.settings.database_url])
-    assert code == 0 and out.read_bytes() == served.content  # the same clip, byte for byte
+    # the same clip: the same frames up to the codec's loss (the server may encode a clip in parts
+    # over its render workers and remux them, the CLI encodes it whole: the bytes then differ)
+    assert code == 0
+    written, shown = decode_frames(out.read_bytes()), decode_frames(served.content)
+    assert len(written) == len(shown)
+    for a, b in zip(written, shown, strict=True):  # measured ~0.03; two frames apart: ~8
+        assert np.abs(np.asarray(a, dtype=float) - np.asarray(b, dtype=float)).mean() < 0.5
     assert client.get(f"/admin/sessions/{sid + 999}/replay").status_code == 404
 
 
