@@ -13,8 +13,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import ThreadpoolController
 
+from app.learning import ascent
 from app.learning.evidence import Options
 
 __all__ = [
@@ -24,6 +24,7 @@ __all__ = [
     "log_likelihood",
     "value_and_gradient",
     "refine",
+    "refine_reference",
     "project",
 ]
 
@@ -224,12 +225,6 @@ def _tangent_norm(w: np.ndarray, grad: np.ndarray) -> np.ndarray:
     return np.linalg.norm(grad - radial, axis=1)
 
 
-@functools.cache
-def _blas() -> ThreadpoolController:
-    """The process's BLAS thread pools, looked up once (a lookup costs ~1 ms, a limit ~50 µs)."""
-    return ThreadpoolController()
-
-
 def refine(
     arrays: FeedbackArrays,
     start: np.ndarray,
@@ -243,14 +238,30 @@ def refine(
     Each sample stops on its own; returns (samples (k, d), iterations (k,), log L (k,)).
     criterion: "step" = ‖w_{i+1} − w_i‖, "loglik" = |log L_{i+1} − log L_i|,
     "grad" = ‖tangent ∇ log L‖ at the current point (checked before stepping, so 0 steps possible).
+    The loop is compiled (`app.learning.ascent`); `refine_reference` is the same in numpy.
     """
     if criterion not in CRITERIA:
         raise ValueError(f"unknown criterion {criterion!r}; valid: {', '.join(CRITERIA)}")
-    # The products are (N·A, d) @ (d, k) with d, k ~ 10: far too small for threads, and OpenBLAS's
-    # thread hand-off made each iteration ~4x slower on 2 cores (bench/learning.py).
-    # Parallelism lives one level up, across participants and folds (joblib).
-    with _blas().limit(limits=1, user_api="blas"):
-        return _ascend(arrays, start, learning_rate, max_iteration, threshold, criterion)
+    w, iterations, value = ascent.ascend(
+        arrays.scaled_phi, arrays.scaled_goal, arrays.accepted, arrays.valid,
+        np.array(start, dtype=float, ndmin=2), float(learning_rate), int(max_iteration),
+        float(threshold), ascent.CRITERION_CODES[criterion])
+    return w, iterations.astype(int), value
+
+
+def refine_reference(
+    arrays: FeedbackArrays,
+    start: np.ndarray,
+    learning_rate: float,
+    max_iteration: int,
+    threshold: float,
+    criterion: str = "step",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`refine` in vectorised numpy (Eq. 1 through `value_and_gradient`): the reference the
+    compiled loop is tested against."""
+    if criterion not in CRITERIA:
+        raise ValueError(f"unknown criterion {criterion!r}; valid: {', '.join(CRITERIA)}")
+    return _ascend(arrays, start, learning_rate, max_iteration, threshold, criterion)
 
 
 def _ascend(

@@ -32,9 +32,13 @@ _ANNOUNCED = "implied_new_updates"
 
 
 def _warm_learner() -> None:
-    """Import the learner in a fresh pool process before its first update."""
+    """Import the learner, and compile its ascent, in a fresh pool process before its first
+    update."""
     import app.learning.learner  # noqa: F401
     import app.learning.policy  # noqa: F401
+    from app.learning import ascent
+
+    ascent.warm()
 
 
 def announce(db: Session, update_id: int) -> None:

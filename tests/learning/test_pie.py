@@ -112,3 +112,38 @@ def test_accepted_set_far_below_the_maximum_does_not_underflow() -> None:
     expected = -800.0 - np.log1p(np.exp(-1.0)) - np.log(2.0)
     assert value[0] == pytest.approx(expected, abs=1e-9)
     assert np.isfinite(grad).all()
+
+
+def _random_arrays(rng: np.random.Generator, n: int, width: int, d: int) -> pie.FeedbackArrays:
+    """Feedback sets of varying size with padding, both modalities, large and small rewards."""
+    history, labels = [], []
+    for t in range(n):
+        size = int(rng.integers(2, width + 1))
+        o = make_options(list(rng.normal(0, 3, size)), rng.normal(0, 1, (size, d)).tolist(),
+                         chosen=int(rng.integers(size)), direct=bool(rng.random() < 0.6), t=t)
+        history.append(o)
+        labels.append({k: bool(rng.random() < 0.5) for k in o.keys})
+    return pie.pack(history, labels, 2.0, 0.5, 1.5)
+
+
+@pytest.mark.parametrize("criterion", pie.CRITERIA)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_compiled_ascent_is_the_numpy_reference(criterion: str, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    arrays = _random_arrays(rng, n=[1, 12, 60][seed], width=9, d=5)
+    start = rng.normal(size=(10, 5))
+    start[3] = 0.0  # a zero sample stays zero
+    fast = pie.refine(arrays, start, 1e-3, 400, 1e-4, criterion)
+    slow = pie.refine_reference(arrays, start, 1e-3, 400, 1e-4, criterion)
+    np.testing.assert_array_equal(fast[1], slow[1])  # the same number of steps, sample by sample
+    assert fast[1].max() > 1  # the comparison saw real ascents
+    np.testing.assert_allclose(fast[0], slow[0], atol=1e-12)
+    np.testing.assert_allclose(fast[2], slow[2], rtol=1e-10, atol=1e-9)
+
+
+def test_the_compiled_ascent_with_no_feedback_set_keeps_the_projected_start() -> None:
+    arrays = pie.pack([], [], 1.0, 1.0, 1.0, dim=3)
+    start = np.array([[3.0, 0.0, 4.0]])
+    w, iterations, value = pie.refine(arrays, start, 0.1, 10, 1e-3)
+    np.testing.assert_allclose(w, [[0.6, 0.0, 0.8]])
+    assert iterations.tolist() == [0] and value.tolist() == [0.0]
