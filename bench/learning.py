@@ -87,6 +87,22 @@ def bench_pie() -> None:
         )
 
 
+def bench_ascent() -> None:
+    """The compiled ascent (`pie.refine`) against its numpy reference on the same refinements."""
+    print("\nPIE refinement: compiled (app/learning/ascent.py) vs numpy reference, warm start")
+    config = LearnerConfig()
+    settings = (config.learning_rate, config.max_iteration, config.convergence_threshold)
+    for steps in LENGTHS[:3]:
+        rng = np.random.default_rng(steps)
+        history = synthetic_history(steps, rng)
+        start = update(config, history[:-2], initial_belief(DIM, rng), rng).belief.samples
+        arrays = pie.pack(history, fixed_labels(history), 1.0, 1.0, 5.0)
+        fast = median_ms(lambda a=arrays, s=start: pie.refine(a, s, *settings), 9)
+        slow = median_ms(lambda a=arrays, s=start: pie.refine_reference(a, s, *settings), 9)
+        print(f"{steps:>6} steps  compiled {fast:8.2f} ms  numpy {slow:8.2f} ms  "
+              f"speed-up x{slow / fast:.1f}")
+
+
 def bench_relabel() -> None:
     """IMPLIED: fit the GP on all direct evidence and relabel every past unchosen action."""
     print("\nIMPLIED relabelling of the whole history (GP fit + Eq. 4 for every unchosen action)")
@@ -129,5 +145,6 @@ def bench_gp() -> None:
 
 if __name__ == "__main__":
     bench_pie()
+    bench_ascent()
     bench_relabel()
     bench_gp()

@@ -25,7 +25,10 @@ CRITERION_CODES = {"step": 0, "loglik": 1, "grad": 2}
 def _value_and_gradient(scaled_phi: np.ndarray, scaled_goal: np.ndarray, accepted: np.ndarray,
                         valid: np.ndarray, w: np.ndarray, grad: np.ndarray,
                         u: np.ndarray) -> float:
-    """log L(w) of Eq. 1 for one sample `w` (d,); its gradient is written into `grad`."""
+    """log L(w) of Eq. 1 for one sample `w` (d,); its gradient is written into `grad`.
+
+    `u` (2, A) is scratch: the exponents, then the weights exp(u − max) over f⁺ ∪ f⁻.
+    """
     n, width = scaled_goal.shape
     d = scaled_phi.shape[1]
     grad[:] = 0.0
@@ -39,24 +42,29 @@ def _value_and_gradient(scaled_phi: np.ndarray, scaled_goal: np.ndarray, accepte
                 row = r * width + a
                 for q in range(d):
                     x += scaled_phi[row, q] * w[q]
-                u[a] = x
+                u[0, a] = x
                 top = max(top, x)
                 if accepted[r, a]:
                     top_acc = max(top_acc, x)
         total, total_acc = 0.0, 0.0
+        same_top = top_acc == top  # f⁺ holds the maximum: one exponential serves both sums
         for a in range(width):
             if valid[r, a]:
-                total += math.exp(u[a] - top)
+                e = math.exp(u[0, a] - top)
+                total += e
                 if accepted[r, a]:
-                    total_acc += math.exp(u[a] - top_acc)
+                    e_acc = e if same_top else math.exp(u[0, a] - top_acc)
+                    total_acc += e_acc
+                    u[1, a] = e_acc
+                u[0, a] = e
         # log P(f⁺|w) = lse over f⁺ − lse over f⁺ ∪ f⁻
         value += (math.log(total_acc) + top_acc) - (math.log(total) + top)
         for a in range(width):
             if valid[r, a]:
                 # ∂/∂w = β_m γ (E_{f⁺}[φ] − E_{f⁺∪f⁻}[φ]) under the Boltzmann weights
-                c = -math.exp(u[a] - top) / total
+                c = -u[0, a] / total
                 if accepted[r, a]:
-                    c += math.exp(u[a] - top_acc) / total_acc
+                    c += u[1, a] / total_acc
                 row = r * width + a
                 for q in range(d):
                     grad[q] += c * scaled_phi[row, q]
@@ -101,7 +109,7 @@ def ascend(scaled_phi: np.ndarray, scaled_goal: np.ndarray, accepted: np.ndarray
     iterations = np.zeros(k, dtype=np.int64)
     values = np.zeros(k)
     grad, new_grad = np.empty(d), np.empty(d)
-    u = np.empty(scaled_goal.shape[1])
+    u = np.empty((2, scaled_goal.shape[1]))
     new_w = np.empty(d)
     for j in range(k):
         w = start[j].copy()
