@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.learning import ascent
 from app.learning.evidence import Options
 
 __all__ = [
@@ -242,6 +241,10 @@ def refine(
     """
     if criterion not in CRITERIA:
         raise ValueError(f"unknown criterion {criterion!r}; valid: {', '.join(CRITERIA)}")
+    # imported here: numba costs ~110 MB per process, and a process that never refines (the web
+    # server's request workers, an evaluation's parent) need not carry it
+    from app.learning import ascent
+
     w, iterations, value = ascent.ascend(
         arrays.scaled_phi, arrays.scaled_goal, arrays.accepted, arrays.valid,
         np.array(start, dtype=float, ndmin=2), float(learning_rate), int(max_iteration),
