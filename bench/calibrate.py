@@ -6,15 +6,20 @@ of 0.30. Never L2, never a method comparison (issue 14).
 
 Method, per domain and round: simulate Study A cohorts (mixed condition, 6 participants × 3
 episodes) on the fitting seeds with the current parameters and keep every visited state with the
-robot's executed action; then minimise the squared distance of the statistics to the targets by
-Nelder–Mead over the parameters, re-deciding every recorded step with `humans.decide` under
-common random numbers (`REPLICATES` fixed noise draws per step), plus a weak pull (1e-3) of the
-log-parameters towards the start, which only matters where the targets leave a direction free.
-The next round re-simulates with the fit (the states a human visits depend on how it acts).
-At the end the fitted presets are checked by a full simulation on a held-out seed.
+robot's executed action; then minimise the largest miss plus the sum of squared misses of the
+statistics (`objective`) by Nelder–Mead over the parameters (log scale; lapse on a logit scale),
+from the current parameters and `--restarts` random starts around them, re-deciding every
+recorded step with `humans.decide` under common random numbers (`--replicates` fixed noise draws
+per step), plus a weak pull (1e-3) of the coordinates towards the start, which only matters where
+the targets leave a direction free. The next round re-simulates with the fit (the states a human
+visits depend on how it acts). At the end the fitted presets are checked by full simulations on
+held-out seeds (per seed, mean and SD); each round also prints how often a rejection already
+breaks the fixed rule on the robot's other actions, and the parameters at a bound.
 
-    .venv/bin/python bench/calibrate.py [--domains sandwich,block_sorting] [--seeds 101,102,103,104]
-        [--holdout 7] [--rounds 2] [--participants 6]
+    nice -n 5 .venv/bin/python bench/calibrate.py [--domains sandwich,block_sorting]
+        [--seeds 101,102,103,104] [--holdout 7,8,9] [--holdout-participants 18]
+        [--holdout-episodes 3] [--rounds 3] [--participants 6] [--replicates 16] [--restarts 2]
+        [--no-fit]
 
 Prints fitted vs target and the preset rows to paste into `humans.HUMAN_PRESETS`.
 """
@@ -45,9 +50,13 @@ from app.learning.simulate import (  # noqa: E402
     simulate_cohort,
 )
 
-FITTED = ("beta", "judge_noise", "own_margin", "perception_noise", "button_margin", "alt_margin")
-REPLICATES = 8
+FITTED = ("beta", "judge_noise", "own_margin", "perception_noise", "button_margin", "alt_margin",
+          "lapse")
+REPLICATES = 16
 PRIOR_WEIGHT = 1e-3
+LAPSE_MAX = 0.5  # lapse = LAPSE_MAX * sigmoid(x): a coin flip on every label at most half the time
+LAPSE_START = 0.005  # a lapse of exactly 0 has no logit; the fit moves it where it helps
+SPREAD = 1.5  # random restarts move each coordinate by up to ×/÷ e**SPREAD
 
 
 def recorded_steps(domain: Any, cohorts: list[Any]) -> dict[str, np.ndarray]:
@@ -117,77 +126,153 @@ def statistics(steps: dict[str, np.ndarray], noise: list[dict], params: dict) ->
     }
 
 
-def fit(steps: dict[str, np.ndarray], targets: dict[str, float], start: dict,
-        seed: int) -> tuple[dict[str, float], dict[str, float]]:
-    """Nelder–Mead on log-parameters, common random numbers, weak pull towards `start`.
+def fit(steps: dict[str, np.ndarray], targets: dict[str, float], start: dict, seed: int,
+        replicates: int = REPLICATES, restarts: int = 2,
+        maxfev: int = 1500) -> tuple[dict[str, float], dict[str, float]]:
+    """Nelder–Mead on log-parameters under common random numbers, from `start` and `restarts`
+    random starts near it (the loss is piecewise constant in the parameters, so one simplex can
+    stall), with a weak pull towards `start`.
 
     Returns the fitted parameters and their statistics on the recorded steps (in-sample)."""
     rng = np.random.default_rng(seed)
-    noise = [draw_noise(rng, steps["r_h"].shape, steps["r_r"].shape) for _ in range(REPLICATES)]
-    x0 = np.log([max(start[k], 1e-3) for k in FITTED])
-
-    def params_of(x: np.ndarray) -> dict[str, float]:
-        return {**start, **dict(zip(FITTED, np.exp(x).tolist(), strict=True))}
+    noise = [draw_noise(rng, steps["r_h"].shape, steps["r_r"].shape) for _ in range(replicates)]
+    x0 = to_x(start)
 
     def loss(x: np.ndarray) -> float:
-        stats = statistics(steps, noise, params_of(x))
-        miss = sum((stats[k] - v) ** 2 for k, v in targets.items())
-        return float(miss + PRIOR_WEIGHT * np.sum((x - x0) ** 2))
+        stats = statistics(steps, noise, {**start, **of_x(x)})
+        return objective(stats, targets) + PRIOR_WEIGHT * float(np.sum((x - x0) ** 2))
 
-    best = minimize(loss, x0, method="Nelder-Mead",
-                    options={"maxfev": 1500, "xatol": 1e-3, "fatol": 1e-7})
-    fitted = {k: round(v, 3) for k, v in params_of(best.x).items()}
+    best = min((minimize(loss, x, method="Nelder-Mead",
+                         options={"maxfev": maxfev, "xatol": 1e-3, "fatol": 1e-7})
+                for x in [x0, *starts_around(x0, restarts, rng)]), key=lambda r: r.fun)
+    fitted = {**start, **{k: round(v, 3) for k, v in of_x(best.x).items()}}
+    print("  " + structure(steps, noise, fitted), flush=True)
     return fitted, statistics(steps, noise, fitted)
 
 
-def simulate(domain: Any, params: dict, seeds: list[int], participants: int) -> list[Any]:
-    """Study A cohorts (mixed condition) of the fitting seeds with these parameters."""
+def structure(steps: dict[str, np.ndarray], noise: list[dict], params: dict) -> str:
+    """Why rejection and timestep inconsistency are tied: on a step the button rejects, how often
+    the robot-side labels already break the fixed rule (it accepts every alternative)."""
+    r_r, robot = steps["r_r"], steps["robot"]
+    alt_r = np.isfinite(r_r) & (np.arange(r_r.shape[1]) != robot[:, None])
+    rejected = broken = 0
+    for draws in noise:
+        out = decide(steps["r_h"], r_r, robot, draws, params)
+        reject = ~out["button"]
+        bad = ((out["robot_labels"] == out["button"][:, None]) & alt_r).any(1)
+        rejected += int(reject.sum())
+        broken += int((bad & reject).sum())
+    low = [k for k in FITTED if params[k] < 0.01]
+    return (f"P(robot labels break the fixed rule | reject) = {broken / max(rejected, 1):.3f}; "
+            f"parameters at their lower bound (< 0.01): {', '.join(low) or 'none'}"
+            + ("; lapse at its upper bound" if params["lapse"] > 0.99 * LAPSE_MAX else ""))
+
+
+def objective(stats: dict[str, float], targets: dict[str, float]) -> float:
+    """Largest miss plus the sum of squared misses: a Chebyshev fit (what the held-out check
+    asks, every statistic within a tolerance) with least squares breaking its ties."""
+    miss = np.array([stats[k] - v for k, v in targets.items()])
+    return float(np.abs(miss).max() + np.sum(miss ** 2))
+
+
+def to_x(params: dict[str, float]) -> np.ndarray:
+    """Unconstrained coordinates: log of every parameter, logit of lapse / LAPSE_MAX."""
+    lapse = min(max(params.get("lapse", 0.0), LAPSE_START), LAPSE_MAX * 0.99) / LAPSE_MAX
+    return np.array([np.log(max(params[k], 1e-3)) for k in FITTED[:-1]]
+                    + [np.log(lapse / (1.0 - lapse))])
+
+
+def of_x(x: np.ndarray) -> dict[str, float]:
+    """Inverse of `to_x`."""
+    out = dict(zip(FITTED[:-1], np.exp(x[:-1]).tolist(), strict=True))
+    out["lapse"] = float(LAPSE_MAX / (1.0 + np.exp(-x[-1])))
+    return out
+
+
+def starts_around(x0: np.ndarray, n: int, rng: np.random.Generator) -> list[np.ndarray]:
+    """`n` further Nelder–Mead starts, each coordinate moved by up to ×/÷ e**SPREAD from `x0`."""
+    return [x0 + rng.uniform(-SPREAD, SPREAD, size=len(x0)) for _ in range(n)]
+
+
+def simulate(domain: Any, params: dict, seeds: list[int], participants: int,
+             episodes: int = 3) -> list[Any]:
+    """Study A cohorts (mixed condition) of `seeds` with these parameters."""
     model = {"model": "random_utility", **params}
-    return [simulate_cohort(domain, participants, 3, seed=s, human_model=model) for s in seeds]
+    return [simulate_cohort(domain, participants, episodes, seed=s, human_model=model)
+            for s in seeds]
+
+
+def flat_stats(domain: Any, cohort: Any) -> dict[str, dict]:
+    """`human_stats` with the implicit pair under the target names."""
+    stats = human_stats(domain, cohort)
+    return {
+        "timestep_inconsistency": stats["timestep_inconsistency"],
+        "label_inconsistency": stats["label_inconsistency"],
+        "implicit_timestep_inconsistency": stats["implicit"]["timestep_inconsistency"],
+        "implicit_label_inconsistency": stats["implicit"]["label_inconsistency"],
+        "robot_rejection_rate": stats["robot_rejection_rate"],
+    }
+
+
+def held_out(domain: Any, params: dict, targets: dict[str, float], seeds: list[int],
+             participants: int, episodes: int) -> None:
+    """Full simulations on seeds no fit used: per-seed cohort means, their mean and SD."""
+    rows = [flat_stats(domain, c) for c in simulate(domain, params, seeds, participants,
+                                                    episodes)]
+    print(f"\n{domain.NAME}: held-out seeds {','.join(map(str, seeds))}, {participants} "
+          f"participants x {episodes} episodes each, full simulation")
+    print(f"{'statistic':<34}{'target':>8}{'per seed':>{8 * len(seeds)}}{'mean':>8}"
+          f"{'SD':>7}{'worst miss':>12}")
+    for key in rows[0]:
+        values = np.array([r[key]["mean"] for r in rows], dtype=float)
+        target = targets.get(key)
+        worst = "—" if target is None else f"{np.max(np.abs(values - target)):.3f}"
+        sd = f"{values.std(ddof=1):.3f}" if len(values) > 1 else "—"
+        print(f"{key:<34}{'—' if target is None else f'{target:.2f}':>8}"
+              + "".join(f"{v:8.3f}" for v in values) + f"{values.mean():8.3f}{sd:>7}{worst:>12}")
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Fit every domain, print fitted vs target, check on the held-out seed."""
+    """Fit every domain, print fitted vs target, check on held-out seeds."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--domains", default="sandwich,block_sorting")
     parser.add_argument("--seeds", default="101,102,103,104")
-    parser.add_argument("--holdout", type=int, default=7)
-    parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--holdout", default="7,8,9",
+                        help="held-out cohort seeds (comma-separated)")
+    parser.add_argument("--holdout-participants", type=int, default=18)
+    parser.add_argument("--holdout-episodes", type=int, default=3)
+    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--participants", type=int, default=6)
+    parser.add_argument("--replicates", type=int, default=REPLICATES)
+    parser.add_argument("--restarts", type=int, default=2)
+    parser.add_argument("--no-fit", action="store_true",
+                        help="only the held-out check of the current presets")
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
+    holdout = [int(s) for s in args.holdout.split(",")]
+    if set(seeds) & set(holdout):
+        parser.error("a held-out seed is also a fitting seed")
     presets = {}
     for name in args.domains.split(","):
         domain = get_domain(name)
         targets = CALIBRATION_TARGETS[name]
         params = dict(HUMAN_PRESETS[name])
-        for r in range(args.rounds):
+        for r in range(0 if args.no_fit else args.rounds):
             t0 = time.perf_counter()
             steps = recorded_steps(domain, simulate(domain, params, seeds, args.participants))
-            params, inside = fit(steps, targets, params, seed=r)
-            shown = ", ".join(f"{k} {v:.3f}" for k, v in inside.items() if k in targets)
+            before = statistics(steps, [draw_noise(np.random.default_rng(99), steps["r_h"].shape,
+                                                   steps["r_r"].shape)], params)
+            params, inside = fit(steps, targets, params, seed=r, replicates=args.replicates,
+                                 restarts=args.restarts)
+            shown = ", ".join(f"{k} {before[k]:.3f}->{v:.3f}" for k, v in inside.items()
+                              if k in targets)
             print(f"{name} round {r + 1}: {len(steps['robot'])} steps, "
-                  f"{time.perf_counter() - t0:.0f} s, fitted {params}; on these steps: {shown}",
-                  flush=True)
+                  f"{time.perf_counter() - t0:.0f} s, fitted {params}; on these steps "
+                  f"(start -> fit): {shown}", flush=True)
         presets[name] = params
-        holdout = simulate_cohort(domain, args.participants * 2, 3, seed=args.holdout,
-                                  human_model={"model": "random_utility", **params})
-        stats = human_stats(domain, holdout)
-        flat = {
-            "timestep_inconsistency": stats["timestep_inconsistency"],
-            "label_inconsistency": stats["label_inconsistency"],
-            "implicit_timestep_inconsistency": stats["implicit"]["timestep_inconsistency"],
-            "implicit_label_inconsistency": stats["implicit"]["label_inconsistency"],
-            "robot_rejection_rate": stats["robot_rejection_rate"],
-        }
-        print(f"\n{name}: held-out seed {args.holdout}, {args.participants * 2} participants "
-              "x 3 episodes, full simulation")
-        print(f"{'statistic':<34}{'target':>8}{'fitted (mean ± SE)':>22}")
-        for key, stat in flat.items():
-            target = targets.get(key)
-            shown = "—" if target is None else f"{target:.2f}"
-            print(f"{key:<34}{shown:>8}{stat['mean']:>14.3f} ± {stat['se']:.3f}")
-        print()
+        held_out(domain, params, targets, holdout, args.holdout_participants,
+                 args.holdout_episodes)
+        print(flush=True)
     print("HUMAN_PRESETS = {")
     for name, params in presets.items():
         print(f"    {name!r}: {params},")

@@ -42,16 +42,16 @@ __all__ = [
     "make_human",
 ]
 
-# Random-utility presets, one row per domain: written by `bench/calibrate.py` (fitted on seeds
-# 101-104 to the targets it prints; docs/learning_sim.md "Calibration"). Never tuned to L2 or to
-# any method comparison.
+# Random-utility presets, one row per domain: written by `bench/calibrate.py` (refit 2026-12-21 on
+# seeds 101-104 to the targets it prints, held out on 7-9; docs/learning_sim.md "Presets", which
+# also says what they miss and why). Never tuned to L2 or to any method comparison.
 HUMAN_PRESETS: dict[str, dict[str, float]] = {
-    "sandwich": {"beta": 0.998, "judge_noise": 0.275, "own_margin": 0.282,
-                 "perception_noise": 1.626, "button_margin": 0.191, "alt_margin": 0.258,
-                 "lapse": 0.0},
-    "block_sorting": {"beta": 0.992, "judge_noise": 0.214, "own_margin": 0.165,
-                      "perception_noise": 0.473, "button_margin": 0.404, "alt_margin": 0.089,
-                      "lapse": 0.0},
+    "sandwich": {"beta": 2.127, "judge_noise": 0.288, "own_margin": 0.382,
+                 "perception_noise": 1.918, "button_margin": 0.087, "alt_margin": 0.04,
+                 "lapse": 0.003},
+    "block_sorting": {"beta": 2.189, "judge_noise": 0.416, "own_margin": 0.127,
+                      "perception_noise": 0.329, "button_margin": 0.158, "alt_margin": 0.016,
+                      "lapse": 0.004},
 }
 RANDOM_UTILITY_PARAMS = tuple(HUMAN_PRESETS["sandwich"])
 

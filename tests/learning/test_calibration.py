@@ -1,7 +1,10 @@
 """The calibrated presets reproduce the behaviour statistics they were fitted to, out of sample.
 
-Fitting used cohort seeds 101-104 (`bench/calibrate.py`); seed 8 is used nowhere else. Targets
-are the paper's (`humans.CALIBRATION_TARGETS`); nothing about L2 or methods is checked here.
+Fitting used cohort seeds 101-104 (`bench/calibrate.py`); seed 8 is one of its held-out seeds
+(7, 8, 9), used by no fit. The cohort has the fit's design and Study A's size (mixed condition,
+18 participants × 3 episodes): the rejection rate falls as the robot learns over episodes, and
+with 6 participants the cohort-to-cohort SD (~0.04) is most of the ±0.05 tolerance. Targets are
+the paper's (`humans.CALIBRATION_TARGETS`); nothing about L2 or methods is checked here.
 """
 
 from __future__ import annotations
@@ -13,15 +16,17 @@ from app.learning.humans import CALIBRATION_TARGETS
 from app.learning.simulate import human_stats, simulate_cohort
 
 HELD_OUT_SEED = 8
+PARTICIPANTS, EPISODES = 18, 3
 TOLERANCE = 0.05
-# What the presets do NOT reproduce within ±0.05 on this seed (docs/learning_sim.md, "Presets"):
-# the measured value is pinned as a regression, not counted as a success. Sandwich cannot match
-# rejection rate and timestep inconsistency together even in sample; block sorting stays above
-# the paper's timestep inconsistency and, here, its rejection rate.
+# What the presets do NOT reproduce within ±0.05 on this cohort (docs/learning_sim.md, "Presets"):
+# the measured value is pinned as a regression, not counted as a success. In sandwich the
+# rejection rate and the timestep inconsistency cannot both be met (every rejection breaks the
+# fixed rule on the robot's other actions, so timestep inconsistency >= rejection rate, while the
+# paper has 0.27 < 0.30); the fit splits the miss. Block sorting's timestep / label inconsistency
+# conflict (its bad labels are too spread over steps) sits at the tolerance's edge: 0.457 / 0.171
+# here, 0.476 / 0.178 on seed 7 (a miss).
 KNOWN_MISSES: dict[tuple[str, str], float] = {
-    ("sandwich", "robot_rejection_rate"): 0.19979265730228501,  # target 0.30
-    ("block_sorting", "timestep_inconsistency"): 0.4972552387413068,  # target 0.41
-    ("block_sorting", "robot_rejection_rate"): 0.3694234558011648,  # target 0.30
+    ("sandwich", "robot_rejection_rate"): 0.24779522333954804,  # target 0.30
 }
 
 
@@ -38,7 +43,7 @@ def _flat(stats: dict) -> dict[str, float]:
 @pytest.mark.parametrize("name", ["sandwich", "block_sorting"])
 def test_presets_reproduce_their_targets_on_a_held_out_seed(name: str) -> None:
     domain = get_domain(name)
-    cohort = simulate_cohort(domain, 6, 2, seed=HELD_OUT_SEED)  # mixed condition, presets
+    cohort = simulate_cohort(domain, PARTICIPANTS, EPISODES, seed=HELD_OUT_SEED)  # mixed, presets
     measured = _flat(human_stats(domain, cohort))
     for key, target in CALIBRATION_TARGETS[name].items():
         if (name, key) in KNOWN_MISSES:

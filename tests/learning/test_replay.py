@@ -70,22 +70,23 @@ def test_bad_arguments_raise(cohort) -> None:
 
 # Regression numbers, not a claim about the paper: block sorting, 6 participants x 2 episodes,
 # seed 0, defaults (calibrated random-utility human, mixed condition, Bernoulli λ), measured
-# 2026-12-18 (docs/learning_sim.md). A change in these means the simulation changed: re-measure
-# and update the docs with it. Nothing here was chosen to make an ordering hold.
+# 2026-12-21 with the presets refitted that day (docs/learning_sim.md). A change in these means
+# the simulation changed: re-measure and update the docs with it. Nothing here was chosen to make
+# an ordering hold.
 REGRESSION = {
-    "human": {"f1": 1.0, "f1_weighted": 1.0, "l2": 0.4390846417561003,
-              "conflict": 0.007696007696007696},
-    "implied": {"f1": 0.33839768517734625, "f1_weighted": 0.8765258443511694,
-                "l2": 0.4115628210293866, "conflict": 0.010101010101010102},
-    "fixed": {"f1": 0.34523529201495307, "f1_weighted": 0.8785560297099576,
-              "l2": 0.41552127136566935, "conflict": 0.010101010101010102},
+    "human": {"f1": 1.0, "f1_weighted": 1.0, "l2": 0.4272214711337896,
+              "conflict": 0.10240134486906366},
+    "implied": {"f1": 0.330026387971638, "f1_weighted": 0.8484791376963549,
+                "l2": 0.4328355134858095, "conflict": 0.09965327594452415},
+    "fixed": {"f1": 0.330026387971638, "f1_weighted": 0.8484791376963549,
+              "l2": 0.43265589088794876, "conflict": 0.09965327594452415},
 }
 
 
 def test_seeded_cohort_reproduces_its_recorded_numbers() -> None:
     cohort = simulate_cohort(BLOCKS, 6, 2, seed=0)
     result = replay(cohort, ("human", "implied", "fixed"), seed=0)
-    assert result["eval_step"] == 27
+    assert result["eval_step"] == 26
     for method, expected in REGRESSION.items():
         got = {k: result["methods"][method][k]["mean"] for k in expected}
         assert got == pytest.approx(expected, abs=1e-6), method
