@@ -3,7 +3,8 @@
 ``state`` is a domain State or its ``state_to_dict`` form. ``highlight`` names the items each agent
 just moved: ``("robot:ham", "human:cheese3")`` (plain names are drawn in a neutral colour).
 ``view="table"`` keeps only the rows of the frame the table takes (the scene's ``TABLE_ROWS``), so
-the web pages show the items larger; ``"full"`` is the whole frame.
+the web pages show the items larger; ``"full"`` is the whole frame. Only the rows kept are
+rendered (through that slice of the camera's frustum).
 Frames are cached per process; MuJoCo is imported on the first render, not on import.
 """
 
@@ -32,7 +33,7 @@ __all__ = [
     "render_png",
 ]
 
-VERSION = "2"  # bump when scenes or the overlay change: it is part of every cache key
+VERSION = "3"  # bump when scenes or the overlay change: it is part of every cache key
 FORMATS = ("png", "jpeg")
 VIEWS = ("full", "table")
 JPEG_QUALITY = 85
@@ -93,12 +94,8 @@ def encode_frame(domain_name: str, state: State, width: int, height: int,
     from app.render.overlay import draw_overlay
     from app.render.renderer import render_frame
 
-    frame = render_frame(domain_name, state, width, height)
-    top, bottom = view_rows(domain_name, height, view)
-    image = draw_overlay(frame, scene_module(domain_name), state, highlight, bottom)
-    if view != "full":
-        image = image.crop((0, top, width, bottom))
-    return _encode(image, fmt)
+    frame = render_frame(domain_name, state, width, height, view_rows(domain_name, height, view))
+    return _encode(draw_overlay(frame, scene_module(domain_name), state, highlight), fmt)
 
 
 def render_image(domain_name: str, state: State | Mapping[str, Any], width: int = 640,

@@ -55,7 +55,11 @@ def domain_items(domain: str) -> tuple[str, ...]:
 
 @dataclass
 class Frame:
-    """What the overlay needs of one render: pixels, where items are and how to project points."""
+    """What the overlay needs of one render: pixels, where items are and how to project points.
+
+    `rgb` holds the rows `top` .. `top + len(rgb)` of a frame `height` rows high (a view's
+    crop is rendered on its own, not cut out of a whole frame); `project` gives pixels of `rgb`.
+    """
 
     rgb: np.ndarray
     positions: dict[str, Position]
@@ -64,15 +68,22 @@ class Frame:
     camera_pos: np.ndarray
     camera_mat: np.ndarray  # columns: camera right, up, backwards
     fovy: float
+    top: int = 0
+    height: int = 0  # the whole frame's rows (0: as many as rgb has)
+
+    @property
+    def frame_height(self) -> int:
+        """Rows of the whole frame (label sizes follow it, not the crop's)."""
+        return self.height or self.rgb.shape[0]
 
     def project(self, points: np.ndarray) -> np.ndarray:
-        """Pixel (u, v) of world points (n, 3), v downwards, for this frame's size."""
-        height, width = self.rgb.shape[:2]
+        """Pixel (u, v) of world points (n, 3), v downwards, in `rgb`."""
+        width, height = self.rgb.shape[1], self.frame_height
         local = (np.atleast_2d(points) - self.camera_pos) @ self.camera_mat
         focal = (height / 2) / np.tan(np.radians(self.fovy) / 2)
         depth = np.maximum(-local[:, 2], 1e-6)
         return np.column_stack([width / 2 + focal * local[:, 0] / depth,
-                                height / 2 - focal * local[:, 1] / depth])
+                                height / 2 - self.top - focal * local[:, 1] / depth])
 
 
 class SceneRenderer:
@@ -130,35 +141,53 @@ class SceneRenderer:
         self.place(positions, self.rest_qpos(state))
         return positions
 
-    def render(self, state: State, width: int, height: int) -> Frame:
-        """Pixels of `state` seen from the scene's front camera, with what the overlay needs."""
+    def render(self, state: State, width: int, height: int,
+               rows: tuple[int, int] | None = None) -> Frame:
+        """Pixels of `state` seen from the scene's front camera, with what the overlay needs;
+        only `rows` (top, bottom) of the frame when given."""
         self._check_size(width, height)
-        return self.draw(self.pose(state), width, height)
+        return self.draw(self.pose(state), width, height, rows)
 
     def render_posed(self, positions: dict[str, Position], qpos: np.ndarray, width: int,
-                     height: int) -> Frame:
+                     height: int, rows: tuple[int, int] | None = None) -> Frame:
         """Pixels of items at `positions` and arms at `qpos` (one frame of a motion clip)."""
         self._check_size(width, height)
         self.place(positions, qpos)
-        return self.draw(positions, width, height)
+        return self.draw(positions, width, height, rows)
 
     @staticmethod
     def _check_size(width: int, height: int) -> None:
         if not (0 < width <= MAX_WIDTH and 0 < height <= MAX_HEIGHT):
             raise ValueError(f"size {width}x{height}: allowed up to {MAX_WIDTH}x{MAX_HEIGHT}")
 
-    def draw(self, positions: dict[str, Position], width: int, height: int) -> Frame:
-        """Render the posed scene from the front camera."""
+    def draw(self, positions: dict[str, Position], width: int, height: int,
+             rows: tuple[int, int] | None = None) -> Frame:
+        """Render the posed scene from the front camera: rows `rows` of a width x height frame.
+
+        A band of rows is rendered through the matching slice of the camera's frustum, so it
+        costs only its own pixels and equals those rows of the whole frame (but for a few edge
+        pixels rounded the other way).
+        """
+        top, bottom = rows or (0, height)
+        if not 0 <= top < bottom <= height:
+            raise ValueError(f"rows {top}..{bottom} of a frame {height} rows high")
         mujoco.mjv_updateScene(self.model, self.data, self.option, self.perturb, self.camera,
                                mujoco.mjtCatBit.mjCAT_ALL.value, self.vscene)
         self.vscene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0  # 2x faster on llvmpipe
         self.vscene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        if (top, bottom) != (0, height):
+            for eye in self.vscene.camera:  # the frustum's slice through rows top..bottom
+                upper, span = eye.frustum_top, eye.frustum_top - eye.frustum_bottom
+                # the whole frame's half width (0: MuJoCo takes it from the viewport's shape)
+                eye.frustum_width = eye.frustum_width or 0.5 * width / height * span
+                eye.frustum_top = upper - span * top / height
+                eye.frustum_bottom = upper - span * bottom / height
         gl_context().make_current()
         # Several scenes share this GL context: bind this scene's framebuffer every time.
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
-        rect = mujoco.MjrRect(0, 0, width, height)
+        rect = mujoco.MjrRect(0, 0, width, bottom - top)
         mujoco.mjr_render(rect, self.vscene, self.context)
-        rgb = np.empty((height, width, 3), dtype=np.uint8)
+        rgb = np.empty((bottom - top, width, 3), dtype=np.uint8)
         mujoco.mjr_readPixels(rgb, None, rect, self.context)
         cam = self.camera.fixedcamid
         return Frame(
@@ -169,6 +198,8 @@ class SceneRenderer:
             camera_pos=self.data.cam_xpos[cam].copy(),
             camera_mat=self.data.cam_xmat[cam].reshape(3, 3).copy(),
             fovy=float(self.model.cam_fovy[cam]),
+            top=top,
+            height=height,
         )
 
 
@@ -232,9 +263,11 @@ def scene_renderer(domain: str) -> SceneRenderer:
     return renderers[domain]
 
 
-def render_frame(domain: str, state: State, width: int, height: int) -> Frame:
-    """Render `state` of `domain` in this thread's context."""
-    return scene_renderer(domain).render(state, width, height)
+def render_frame(domain: str, state: State, width: int, height: int,
+                 rows: tuple[int, int] | None = None) -> Frame:
+    """Render `state` of `domain` (only `rows` of the frame, when given) in this thread's
+    context."""
+    return scene_renderer(domain).render(state, width, height, rows)
 
 
 _queue_lock = threading.Lock()

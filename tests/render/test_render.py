@@ -124,3 +124,25 @@ def test_renders_from_many_threads_share_one_render_thread():
         got = list(threads.map(lambda _: render_png("pizza", state, W, H), range(4)))
     assert got == [want] * 4
     assert [t.name for t in threading.enumerate()].count("render") == 1
+
+
+@pytest.mark.parametrize("domain", DOMAINS)
+def test_a_view_renders_only_its_rows_and_they_match_the_whole_frame(domain):
+    """The table view goes through a slice of the camera's frustum: the same pixels as those
+    rows of the whole frame (a handful of edge pixels may round the other way)."""
+    from app.render import view_rows
+    from app.render.renderer import render_frame
+
+    state = states(domain)[0]
+    width, height = 320, 240
+    top, bottom = view_rows(domain, height, "table")
+    whole = render_frame(domain, state, width, height)
+    rows = render_frame(domain, state, width, height, (top, bottom))
+    assert rows.rgb.shape == (bottom - top, width, 3)
+    diff = np.abs(rows.rgb.astype(int) - whole.rgb[top:bottom]).sum(axis=2)
+    assert (diff > 30).mean() < 1e-3
+    item = next(iter(whole.positions))  # projections are in the view's own pixels
+    assert np.allclose(rows.project(np.asarray(whole.positions[item][:3])),
+                       whole.project(np.asarray(whole.positions[item][:3])) - (0, top))
+    with pytest.raises(ValueError, match="rows"):
+        render_frame(domain, state, width, height, (0, height + 2))
