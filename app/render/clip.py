@@ -2,16 +2,19 @@
 
 A clip is fully determined by a `ClipStep` (the stored states and actions), the size, the fps and
 the highlights of the two stills: its first frame is the Before still and its last frame the After
-still (pixel for pixel before encoding), so the After picture serves as the video's poster.
-MP4 is written with PyAV (libx264, yuv420p, one encoder thread, bit-exact flags: the same step
-gives the same bytes); where no H.264 encoder is available, an animated WebP (Pillow) is written.
+still at the clip's size (pixel for pixel before encoding), so the After picture serves as the
+video's poster.
+MP4 is written with PyAV (libx264 ultrafast, yuv420p, one encoder thread, bit-exact flags: the same
+step gives the same bytes); where no H.264 encoder is available, an animated WebP (Pillow) is
+written. The pages' clips are `clip_size` (at most 640x480 before the table crop); the poster
+is the page's larger still.
 """
 
 from __future__ import annotations
 
 import io
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 from typing import Any
 
@@ -24,6 +27,10 @@ from app.domains.base import State
 CLIP_FORMATS = ("mp4", "webp")
 MEDIA_TYPES = {"mp4": "video/mp4", "webp": "image/webp"}
 H264_CRF = "23"
+H264_PRESET = "ultrafast"  # 2-3x faster than veryfast; the clip is ~2x larger (~110 KiB)
+# The pages' clips are rendered at most this large (the frame before the table crop: 640x350
+# after it) and scaled up by the browser: a 1280x960 clip costs 3-4x the time to render.
+CLIP_SIZE = (640, 480)
 WEBP_QUALITY = 80
 
 
@@ -76,8 +83,10 @@ def clip_frames(domain: str, step: ClipStep, width: int, height: int, fps: int |
                 part: tuple[int, int] = (0, 1), view: str = "full") -> list[Image.Image]:
     """The clip's frames with labels, rendered in this thread's GL context.
 
-    `view` crops every frame as the stills are cropped (``app.render.view_rows``), so the first
-    and last frames equal the Before and After pictures the page shows.
+    `view` keeps the rows the stills keep (``app.render.view_rows``), so the first and last
+    frames equal the Before and After pictures at this size. Those two are drawn exactly as the
+    stills are; the frames in between paste the labels that stay put, laid out once
+    (`ClipOverlay`).
 
     `part` (k, n) renders only the k-th of n consecutive runs of frames (the pool splits a clip
     over its workers); the arms' joint angles are still solved from the first frame on, so every
@@ -85,8 +94,8 @@ def clip_frames(domain: str, step: ClipStep, width: int, height: int, fps: int |
     are copied, not rendered again (the still start and the tagged end).
     """
     from app.render import view_rows
-    from app.render.motion import FPS, TAIL, plan_step
-    from app.render.overlay import draw_overlay
+    from app.render.motion import FPS, LEAD, TAIL, plan_step
+    from app.render.overlay import ClipOverlay, draw_overlay
     from app.render.renderer import scene_renderer
 
     fps = fps or FPS
@@ -95,7 +104,10 @@ def clip_frames(domain: str, step: ClipStep, width: int, height: int, fps: int |
     plan = plan_step(renderer.scene, renderer.looks, before, after, step.robot_action,
                      step.human_action, step.robot_blocked)
     q = renderer.rest_qpos(before)
-    top, bottom = view_rows(domain, height, view)
+    rows = view_rows(domain, height, view)
+    moving = list(dict.fromkeys([h.item for h in plan.hands.values() if h.item]
+                                + [s.item for s in plan.settling]))
+    overlay: ClipOverlay | None = None
     images: list[Image.Image] = []
     last: tuple[Any, ...] | None = None
     times = plan.times(fps)
@@ -108,16 +120,30 @@ def clip_frames(domain: str, step: ClipStep, width: int, height: int, fps: int |
         positions = plan.positions(t, holds)
         if final:  # the still's order: labels are placed in layout order
             positions = {i: positions[i] for i in plan.after}
-        state, highlight = (after, highlight_after) if final else (before, highlight_before)
         key = (final, tuple(q.round(9)), tuple(sorted(positions.items())))
         if key == last:
             images.append(images[-1])
             continue
-        frame = renderer.render_posed(positions, q, width, height)
-        image = draw_overlay(frame, renderer.scene, state, highlight, bottom)
-        images.append(image if view == "full" else image.crop((0, top, width, bottom)))
+        frame = renderer.render_posed(positions, q, width, height, rows)
+        if final:
+            image = draw_overlay(frame, renderer.scene, after, highlight_after)
+        elif t <= LEAD + 1e-9:  # nothing has moved yet: the Before still
+            image = draw_overlay(frame, renderer.scene, before, highlight_before)
+        else:
+            if overlay is None:
+                overlay = ClipOverlay(replace(frame, positions=plan.before), renderer.scene,
+                                      before, highlight_before, moving)
+            image = overlay.draw(frame)
+        images.append(image)
         last = key
     return images
+
+
+def clip_size(width: int, height: int) -> tuple[int, int]:
+    """The frame size of the pages' clips for stills of `width` x `height`: the same shape, at
+    most `CLIP_SIZE`, even (the browser scales the clip to the picture's box)."""
+    scale = min(1.0, CLIP_SIZE[0] / width, CLIP_SIZE[1] / height)
+    return 2 * max(1, round(width * scale / 2)), 2 * max(1, round(height * scale / 2))
 
 
 def part_range(count: int, part: tuple[int, int]) -> range:
@@ -159,10 +185,9 @@ def encode_mp4(images: Sequence[Image.Image], fps: int) -> bytes:
         stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
         stream.codec_context.thread_count = 1
         stream.codec_context.flags |= av.codec.context.Flags.bitexact
-        stream.options = {"crf": H264_CRF, "preset": "veryfast", "tune": "animation"}
+        stream.options = {"crf": H264_CRF, "preset": H264_PRESET}
         for image in images:
-            frame = av.VideoFrame.from_ndarray(np.asarray(image.convert("RGB")), format="rgb24")
-            out.mux(stream.encode(frame))
+            out.mux(stream.encode(av.VideoFrame.from_image(image.convert("RGB"))))
         out.mux(stream.encode())
     return buffer.getvalue()
 

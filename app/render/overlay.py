@@ -34,6 +34,7 @@ AGENT_TAGS = {"robot": "robot moved", "human": "you moved", "blocked": "robot ga
 Font = ImageFont.FreeTypeFont | ImageFont.ImageFont
 Box = tuple[float, float, float, float]  # left, top, right, bottom in pixels
 Point = tuple[float, float]
+Placed = tuple[Image.Image, tuple[int, int]]  # a label plate and its top left corner
 
 
 @cache
@@ -77,9 +78,9 @@ def label_plate(text: str, size: int, bold: bool = False) -> Image.Image:
     return plate
 
 
-def text_box(image: Image.Image, xy: tuple[float, float], text: str, size: int,
-             taken: list[Box], bold: bool = False) -> None:
-    """`text` centred under `xy` on a plate, nudged down past the plates already in `taken`."""
+def place_plate(xy: tuple[float, float], text: str, size: int, taken: list[Box],
+                bold: bool = False) -> Placed:
+    """`text`'s plate centred under `xy`, nudged down past the plates already in `taken`."""
     plate = label_plate(text, size, bold)
     width, height = plate.size
     x, y = round(xy[0] - width / 2), round(xy[1])
@@ -89,7 +90,14 @@ def text_box(image: Image.Image, xy: tuple[float, float], text: str, size: int,
             break
         y += height
     taken.append(box)
-    image.paste(plate, (x, y), plate)
+    return plate, (x, y)
+
+
+def text_box(image: Image.Image, xy: tuple[float, float], text: str, size: int,
+             taken: list[Box], bold: bool = False) -> None:
+    """`text` centred under `xy` on a plate, nudged down past the plates already in `taken`."""
+    plate, at = place_plate(xy, text, size, taken, bold)
+    image.paste(plate, at, plate)
 
 
 def label_sizes(height: int) -> tuple[int, int]:
@@ -98,49 +106,107 @@ def label_sizes(height: int) -> tuple[int, int]:
 
 
 def draw_overlay(frame: Frame, scene: ModuleType, state: State,
-                 highlight: Sequence[str] = (), bottom: int | None = None) -> Image.Image:
-    """The frame as an image with item labels, place names, pile lists and highlights.
-
-    `bottom` is the last pixel row that will be shown (the legend sits above it).
-    """
+                 highlight: Sequence[str] = ()) -> Image.Image:
+    """The frame as an image with item labels, place names, pile lists and highlights; the
+    legend sits on its bottom rows."""
     image = Image.fromarray(frame.rgb)
-    draw = ImageDraw.Draw(image, "RGBA")
-    height = frame.rgb.shape[0]
-    small, large = label_sizes(height)
     taken: list[Box] = []
-    piled = {i for loc, items in state.locations if loc in scene.STACKS for i in items}
-    labelled = getattr(scene, "ITEM_LABELS", True) and height >= ITEM_LABEL_MIN_HEIGHT
-    for place, text in scene.PLACE_LABELS.items():  # first: item labels make way for them
+    _paste(image, _labels(frame, scene, state, taken))
+    _finish(image, frame, scene, highlight, taken)
+    return image
+
+
+class ClipOverlay:
+    """The labels of a clip's in-between frames, laid out once for the clip: place names, pile
+    lists, the labels of items that stay put; per frame only the moving items' labels (each
+    under its item, not grouped with the alike items it left) and the highlights.
+
+    `first` is any frame of the clip with `positions` where the items start (`state`).
+    """
+
+    def __init__(self, first: Frame, scene: ModuleType, state: State,
+                 highlight: Sequence[str], moving: Sequence[str]) -> None:
+        self.scene, self.highlight = scene, tuple(highlight)
+        self.taken: list[Box] = []
+        self.plates = _labels(first, scene, state, self.taken, skip=set(moving))
+        piled = _piled(scene, state)
+        labelled = _items_labelled(scene, first)
+        self.moving = [i for i in moving if labelled and i not in piled]
+        self.size = label_sizes(first.frame_height)[0]
+
+    def draw(self, frame: Frame) -> Image.Image:
+        """The frame with the clip's fixed labels pasted and the moving ones laid out."""
+        image = Image.fromarray(frame.rgb)
+        _paste(image, self.plates)
+        taken = list(self.taken)
+        for item in self.moving:
+            if item in frame.positions:
+                left, _, right, low = item_box(frame, item)
+                plate, at = place_plate(((left + right) / 2, low + 1), frame.looks[item].label,
+                                        self.size, taken)
+                image.paste(plate, at, plate)
+        _finish(image, frame, self.scene, self.highlight, taken)
+        return image
+
+
+def _piled(scene: ModuleType, state: State) -> set[str]:
+    return {i for loc, items in state.locations if loc in scene.STACKS for i in items}
+
+
+def _items_labelled(scene: ModuleType, frame: Frame) -> bool:
+    return getattr(scene, "ITEM_LABELS", True) and frame.frame_height >= ITEM_LABEL_MIN_HEIGHT
+
+
+def _paste(image: Image.Image, plates: Sequence[Placed]) -> None:
+    for plate, at in plates:
+        image.paste(plate, at, plate)
+
+
+def _labels(frame: Frame, scene: ModuleType, state: State, taken: list[Box],
+            skip: set[str] | frozenset[str] = frozenset()) -> list[Placed]:
+    """Place names (first: item labels make way for them), pile lists and item labels, laid
+    out against the boxes in `taken` (extended); items in `skip` get none."""
+    small, large = label_sizes(frame.frame_height)
+    plates: list[Placed] = []
+    for place, text in scene.PLACE_LABELS.items():
         if place not in frame.anchors:
             continue
         u, v = frame.project(frame.anchors[place])[0]
-        text_box(image, (u, v), text, large, taken, bold=True)
+        plates.append(place_plate((u, v), text, large, taken, bold=True))
         if place in scene.STACKS:
             listed = _runs([frame.looks[i].label for i in state.items(place)]) or ["(empty)"]
             for k, line in enumerate(_wrap(listed, 30)):
-                text_box(image, (u, v + large * 1.35 + k * small * 1.4), line, small, taken)
-    for label, boxes in (_label_groups(frame, state, piled) if labelled else []):
-        left, right = min(b[0] for b in boxes), max(b[2] for b in boxes)
-        low = max(b[3] for b in boxes)
-        text = label if len(boxes) == 1 else f"{label} ×{len(boxes)}"
-        text_box(image, ((left + right) / 2, low + 1), text, small, taken)
-    shown = (height if bottom is None else bottom, frame.rgb.shape[1])
-    _legend(draw, getattr(scene, "LEGEND", ()), shown, large)
+                plates.append(place_plate((u, v + large * 1.35 + k * small * 1.4), line, small,
+                                          taken))
+    if _items_labelled(scene, frame):
+        for label, boxes in _label_groups(frame, state, _piled(scene, state) | skip):
+            left, right = min(b[0] for b in boxes), max(b[2] for b in boxes)
+            low = max(b[3] for b in boxes)
+            text = label if len(boxes) == 1 else f"{label} ×{len(boxes)}"
+            plates.append(place_plate(((left + right) / 2, low + 1), text, small, taken))
+    return plates
+
+
+def _finish(image: Image.Image, frame: Frame, scene: ModuleType, highlight: Sequence[str],
+            taken: list[Box]) -> None:
+    """The legend along the image's bottom edge, then the highlights with their tags."""
+    draw = ImageDraw.Draw(image, "RGBA")
+    small, large = label_sizes(frame.frame_height)
+    _legend(draw, getattr(scene, "LEGEND", ()), (image.height, image.width), large)
     for entry in highlight:
         agent, item = parse_highlight(entry)
         if item in frame.positions:
             tag = f"{AGENT_TAGS[agent]}: {frame.looks[item].label}"
             _highlight(draw, item_box(frame, item), agent, tag, small, taken)
-    return image
 
 
-def _label_groups(frame: Frame, state: State, piled: set[str]) -> list[tuple[str, list[Box]]]:
+def _label_groups(frame: Frame, state: State, skip: set[str]) -> list[tuple[str, list[Box]]]:
     """One label per kind and place: items that look alike side by side (three bread slices on
     the shelf) share one "bread slice ×3" under them instead of three crowded labels."""
     groups: dict[tuple[str, str], list[Box]] = {}
     for loc, items in state.locations:
         for item in items:
-            if item in frame.positions and item not in piled:
+            if item in frame.positions and item not in skip:
                 key = (loc, frame.looks[item].label)
                 groups.setdefault(key, []).append(item_box(frame, item))
     return [(label, boxes) for (_, label), boxes in groups.items()]
