@@ -155,7 +155,21 @@ def clip_steps(count: int, seed: int = 3) -> list[tuple[str, object]]:
     return steps
 
 
-def clip_process(count: int) -> None:
+def served_clip_size() -> tuple[int, int]:
+    """The size the feedback page's clips render at (the pictures' size before issue 15's
+    latency work, `clip_size` of it since)."""
+    from app.config import Settings
+
+    settings = Settings()
+    size = (settings.render_width, settings.render_height)
+    try:
+        from app.render.clip import clip_size
+    except ImportError:  # an older tree: clips at the pictures' size
+        return size
+    return clip_size(*size)
+
+
+def clip_process(count: int, width: int = W, height: int = H, view: str = "full") -> None:
     """Frames/s of clip rendering in one process, and the encoder's share of a clip."""
     from app.render.clip import clip_format, clip_frames, encode_mp4, encode_webp
 
@@ -169,7 +183,7 @@ def clip_process(count: int) -> None:
     render_s, encode_s, sizes, totals = 0.0, 0.0, [], []
     for domain, step in steps:
         t0 = time.perf_counter()
-        images = clip_frames(domain, step, W, H)
+        images = clip_frames(domain, step, width, height, view=view)
         t1 = time.perf_counter()
         data = encode(images, 12)
         t2 = time.perf_counter()
@@ -178,7 +192,9 @@ def clip_process(count: int) -> None:
         render_s, encode_s = render_s + t1 - t0, encode_s + t2 - t1
         sizes.append(len(data))
         totals.append(t2 - t0)
-    print(f"clips in one process, {W}x{H}, {count} random steps, {fmt}: {frames / count:.1f} "
+    shape = f"{images[0].width}x{images[0].height}"
+    print(f"clips in one process, {width}x{height} {view} view ({shape}), {count} random steps, "
+          f"{fmt}: {frames / count:.1f} "
           f"frames per clip ({rendered / count:.1f} rendered, the rest repeat a still), "
           f"{rendered / render_s:.1f} rendered frames/s (GL + overlay + IK), "
           f"{frames / (render_s + encode_s):.1f} clip frames/s incl. encoding; clip p50 "
@@ -278,7 +294,8 @@ async def clip_level(n: int, steps: int, think: tuple[float, float], pool: int,
     renderer = health.get("gl", {}).get("renderer")
     print(f"\nN={n} participants x {steps} steps, think {think[0]}/{think[1]} s (action/"
           f"feedback, +-50 %), render pool {pool}, motion {motion}, GL_RENDERER {renderer}, "
-          f"wall {wall:.0f} s")
+          f"wall {wall:.0f} s, load average after it "
+          f"{' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     for name in sorted(timings):
         values = timings[name]
         print(f"  {name:30s} n={len(values):4d} p50 {ms(values):7.0f} ms  p95 "
@@ -300,7 +317,10 @@ def clip_bench(args: argparse.Namespace) -> None:
     CLIP_FORMAT = clip_format()
     sys.path.insert(0, str(Path(__file__).resolve().parent))  # bench/serve.py
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.bots
+    from app.web.images import VIEW
+
     clip_process(args.clip_count)
+    clip_process(args.clip_count, *served_clip_size(), VIEW)  # what the feedback page gets
     from app.render.renderer import gl_info
 
     print(f"GL_RENDERER (this process): {gl_info().get('renderer')}, {os.cpu_count()} CPUs, "

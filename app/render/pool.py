@@ -4,17 +4,24 @@ Mesa serialises GL contexts inside one process, so threads do not add throughput
 (1.9-2.1x with two). Workers are *spawned*, never forked: a forked child would inherit the
 parent's GL and thread state. Encoded frames are cached in the parent, so a hit never crosses a
 process boundary. ``size=0`` renders in this process's one render thread (tests, one-user dev).
+
+Jobs wait in the parent, not in the executor's FIFO queue: each worker is handed one job at a
+time, stills before clip parts (`STILL`, `CLIP`), so a still waits at most for one running job,
+never behind a queue of clips.
 """
 
 from __future__ import annotations
 
 import asyncio
+import heapq
+import itertools
 import logging
 import multiprocessing
 import os
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from functools import partial
 from typing import Any, TypeVar
@@ -27,6 +34,7 @@ from app.render.clip import ClipStep, clip_cache_key
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
+STILL, CLIP = 0, 1  # job priorities: lower first
 
 
 def _init_worker(domains: Sequence[str], gl_threads: int) -> None:
@@ -71,6 +79,62 @@ async def _in_process(job: Callable[[], T]) -> T:
     return await asyncio.wrap_future(submit_to_render_thread(job))
 
 
+class _Dispatcher:
+    """Hands queued jobs to the executor one per worker, lowest priority value first (FIFO
+    within one priority). Thread-safe: the executor's callbacks run in its manager thread."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self.busy = 0
+        self._lock = threading.Lock()
+        self._queue: list[tuple[int, int, Future, Callable[[], Future]]] = []
+        self._order = itertools.count()
+
+    def submit(self, priority: int, start: Callable[[], Future]) -> Future:
+        """A future of the job `start` submits to the executor once a worker is free for it."""
+        outer: Future = Future()
+        with self._lock:
+            heapq.heappush(self._queue, (priority, next(self._order), outer, start))
+        self._dispatch()
+        return outer
+
+    def fail_waiting(self, error: BaseException) -> None:
+        """Fail every job not yet handed to a worker (the pool is closing)."""
+        with self._lock:
+            queued, self._queue = self._queue, []
+        for _, _, outer, _ in queued:
+            if outer.set_running_or_notify_cancel():
+                outer.set_exception(error)
+
+    def _dispatch(self) -> None:
+        while True:
+            with self._lock:
+                if self.busy >= self.workers or not self._queue:
+                    return
+                _, _, outer, start = heapq.heappop(self._queue)
+                if not outer.set_running_or_notify_cancel():  # timed out while waiting
+                    continue
+                self.busy += 1
+            try:
+                inner = start()
+            except BaseException as exc:  # a broken or closed executor
+                self._done(outer, None, exc)
+                continue
+            inner.add_done_callback(lambda f, outer=outer: self._done(outer, f))
+
+    def _done(self, outer: Future, inner: Future | None,
+              error: BaseException | None = None) -> None:
+        with self._lock:
+            self.busy -= 1
+        if inner is not None:
+            error = inner.exception() if not inner.cancelled() else RuntimeError("cancelled")
+        if error is not None:
+            outer.set_exception(error)
+        else:
+            outer.set_result(inner.result())
+        self._dispatch()
+
+
 class ClipBusy(RuntimeError):
     """More clips wait than the pool can render soon: the page shows its stills instead."""
 
@@ -101,6 +165,7 @@ class RenderPool:
         self._clips: dict[tuple[Any, ...], asyncio.Future[bytes]] = {}
         self.info: dict[str, str] = {}
         self._executor: ProcessPoolExecutor | None = None
+        self._dispatcher = _Dispatcher(max(1, size))
 
     @property
     def started(self) -> bool:
@@ -135,6 +200,7 @@ class RenderPool:
     def close(self) -> None:
         """Stop the workers (pending frames are cancelled)."""
         executor, self._executor = self._executor, None
+        self._dispatcher.fail_waiting(RuntimeError("the render pool was closed"))
         if executor is not None:
             executor.shutdown(wait=True, cancel_futures=True)
 
@@ -214,14 +280,16 @@ class RenderPool:
 
     async def _submit(self, args: tuple[Any, ...], job: Callable[..., bytes] = _render_job
                       ) -> bytes:
-        """Run one job in a worker; a crashed pool is respawned once and the job retried."""
+        """Run one job in a worker (clip parts after every waiting still); a crashed pool is
+        respawned once and the job retried."""
         if self._executor is None:
             raise RuntimeError("RenderPool.render before start() (or after close())")
+        priority = CLIP if job is _clip_job else STILL
         for attempt in (1, 2):
             executor = self._executor
             try:
-                future = asyncio.wrap_future(executor.submit(job, *args))
-                return await asyncio.wait_for(future, self.timeout)
+                future = self._dispatcher.submit(priority, partial(executor.submit, job, *args))
+                return await asyncio.wait_for(asyncio.wrap_future(future), self.timeout)
             except BrokenProcessPool:
                 if attempt == 2:
                     raise

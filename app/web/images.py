@@ -65,13 +65,14 @@ def clip_pool(app: Any):
 
 async def clip_bytes(app: Any, domain: str, step: dict, highlights: tuple[tuple, tuple],
                      fmt: str) -> bytes:
-    """The clip of `step` at the server's picture size, from the pool (cached, joined or new)."""
-    from app.render.clip import ClipStep
+    """The clip of `step` at `clip_size` of the server's picture size (the browser scales it to
+    the picture's box), from the pool (cached, joined or new)."""
+    from app.render.clip import ClipStep, clip_size
 
     settings = app.state.settings
-    return await clip_pool(app).clip(domain, ClipStep.of(step), settings.render_width,
-                                     settings.render_height, highlights[0], highlights[1], fmt,
-                                     view=VIEW)
+    width, height = clip_size(settings.render_width, settings.render_height)
+    return await clip_pool(app).clip(domain, ClipStep.of(step), width, height, highlights[0],
+                                     highlights[1], fmt, view=VIEW)
 
 
 def clip_response(body: bytes, fmt: str) -> Response:
@@ -125,10 +126,13 @@ def prefetch_pending_clip(app: Any, token: str) -> None:
             return
         domain, step, before, after = found
         size = (app.state.settings.render_width, app.state.settings.render_height)
-        # the two stills first (the After one is the clip's poster): the page asks for them now
-        await asyncio.gather(pool.render(domain, step["state_before"], *size, before, "jpeg"),
-                             pool.render(domain, step["state_after"], *size, after, "jpeg"))
-        await clip_bytes(app, domain, step, (before, after), clip_format())
+        # the page asks for the two stills now (the After one is the clip's poster): the pool
+        # renders them before the clip's parts, which start as soon as a worker is free
+        await asyncio.gather(pool.render(domain, step["state_before"], *size, before, "jpeg",
+                                         VIEW),
+                             pool.render(domain, step["state_after"], *size, after, "jpeg",
+                                         VIEW),
+                             clip_bytes(app, domain, step, (before, after), clip_format()))
 
     task = asyncio.ensure_future(prefetch())
     _PREFETCHES.add(task)

@@ -133,3 +133,40 @@ def test_clips_beyond_the_backlog_are_refused_not_queued():
         asyncio.run(pool.clip("block_sorting", blocked_step(dom, dom.initial_state("2")),
                               160, 120))
     assert pool.clips_refused == 1
+
+
+def test_waiting_stills_go_to_a_free_worker_before_waiting_clip_parts():
+    """One job per worker; the rest wait in the parent, stills first, then in arrival order."""
+    from concurrent.futures import Future
+
+    from app.render.pool import CLIP, STILL, _Dispatcher
+
+    started: list[str] = []
+    running: dict[str, Future] = {}
+
+    def job(name: str):
+        def start() -> Future:
+            started.append(name)
+            running[name] = Future()
+            return running[name]
+        return start
+
+    dispatcher = _Dispatcher(workers=1)
+    first = dispatcher.submit(CLIP, job("clip part 1"))
+    second = dispatcher.submit(CLIP, job("clip part 2"))
+    late = dispatcher.submit(STILL, job("still"))
+    gone = dispatcher.submit(STILL, job("timed out"))
+    assert gone.cancel()  # a job whose caller gave up is never started
+    assert started == ["clip part 1"]
+    running["clip part 1"].set_result(b"1")
+    assert first.result() == b"1" and started == ["clip part 1", "still"]
+    running["still"].set_exception(RuntimeError("broken"))
+    with pytest.raises(RuntimeError, match="broken"):
+        late.result()
+    assert started == ["clip part 1", "still", "clip part 2"]
+    waiting = dispatcher.submit(STILL, job("after close"))
+    dispatcher.fail_waiting(RuntimeError("closed"))
+    with pytest.raises(RuntimeError, match="closed"):
+        waiting.result()
+    running["clip part 2"].set_result(b"2")
+    assert second.result() == b"2" and started[-1] == "clip part 2"

@@ -78,6 +78,40 @@ def test_the_feedback_clip_runs_from_the_before_to_the_after_picture(small_clien
     assert "<video" in html and "data-clip" in html and f'poster="{ctx["after_image_url"]}"' in html
 
 
+def test_the_served_clip_is_made_at_clip_size_and_matches_the_stills_made_at_that_size(
+        small_client, gl, monkeypatch):
+    """Clips are capped at CLIP_SIZE (the browser scales them to the picture's box): their
+    first and last frames are the Before and After stills rendered at the clip's size."""
+    from app.render import render_png, view_rows
+    from app.render.clip import clip_size
+    from app.study.images import clip_step
+
+    monkeypatch.setattr("app.render.clip.CLIP_SIZE", (120, 90))
+    assert clip_size(W, H) == (120, 90) and clip_size(1280, 960) == (120, 90)
+    record = run_session(small_client, "test_a", Bot(np.random.default_rng(6)),
+                         stop_at="feedback")
+    ctx = record.final["context"]
+    with small_client.app.state.sessionmaker() as db:
+        domain, step, before, after = clip_step(db, record.token, ctx["clip_url"].rsplit("/")[-1])
+    frames = clip_frames(small_client, ctx)
+    top, bottom = view_rows(domain, 90, "table")
+    assert frames[0].shape == (bottom - top, 120, 3)
+    for frame, state, tags in ((frames[0], "state_before", before),
+                               (frames[-1], "state_after", after)):
+        want = np.asarray(Image.open(io.BytesIO(render_png(domain, step[state], 120, 90, tags,
+                                                           "table"))).convert("RGB"), dtype=int)
+        assert close(frame, want)
+
+
+def test_clip_size_keeps_the_shape_and_even_sides():
+    from app.render.clip import clip_size
+
+    assert clip_size(1280, 960) == (640, 480)
+    assert clip_size(320, 240) == (320, 240)  # never enlarged
+    assert clip_size(1000, 500) == (640, 320)
+    assert all(v % 2 == 0 for v in clip_size(1279, 957))
+
+
 def test_the_blocked_clip_ends_on_the_state_the_flow_stored(small_client, gl, monkeypatch):
     """The robot reaches for the block the human takes: it withdraws; the clip's last frame is
     the picture of the stored state (which the After picture and the next step show)."""
