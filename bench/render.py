@@ -180,13 +180,15 @@ def clip_process(count: int, width: int = W, height: int = H, view: str = "full"
         render_jpeg(domain, get_domain(domain).initial_state(get_domain(domain)
                                                              .initial_state_ids[0]), W, H)
     frames = rendered = 0
-    render_s, encode_s, sizes, totals = 0.0, 0.0, [], []
+    render_s, encode_s, sizes, totals, cpu = 0.0, 0.0, [], [], 0.0
     for domain, step in steps:
+        c0 = time.process_time()  # CPU seconds (all threads): less at the mercy of other load
         t0 = time.perf_counter()
         images = clip_frames(domain, step, width, height, view=view)
         t1 = time.perf_counter()
         data = encode(images, 12)
         t2 = time.perf_counter()
+        cpu += time.process_time() - c0
         frames += len(images)
         rendered += len({id(i) for i in images})
         render_s, encode_s = render_s + t1 - t0, encode_s + t2 - t1
@@ -198,7 +200,8 @@ def clip_process(count: int, width: int = W, height: int = H, view: str = "full"
           f"frames per clip ({rendered / count:.1f} rendered, the rest repeat a still), "
           f"{rendered / render_s:.1f} rendered frames/s (GL + overlay + IK), "
           f"{frames / (render_s + encode_s):.1f} clip frames/s incl. encoding; clip p50 "
-          f"{ms(totals):.0f} ms p95 {ms(totals, 95):.0f} ms; the encoder's share "
+          f"{ms(totals):.0f} ms p95 {ms(totals, 95):.0f} ms, {1000 * cpu / count:.0f} CPU ms per "
+          f"clip; the encoder's share "
           f"{100 * encode_s / (render_s + encode_s):.0f} % ({1000 * encode_s / count:.0f} ms per "
           f"clip); {statistics.median(sizes) / 1024:.0f} KiB median")
 

@@ -27,6 +27,7 @@ __all__ = [
     "VERSION",
     "VIEWS",
     "encode_frame",
+    "encode_frames",
     "frame_cache_key",
     "render_image",
     "render_jpeg",
@@ -91,11 +92,19 @@ def view_rows(domain_name: str, height: int, view: str) -> tuple[int, int]:
 def encode_frame(domain_name: str, state: State, width: int, height: int,
                  highlight: Sequence[str], fmt: str, view: str = "full") -> bytes:
     """Render and encode one frame in this thread's GL context, bypassing the cache."""
+    return encode_frames(domain_name, state, width, height, (highlight,), fmt, view)[0]
+
+
+def encode_frames(domain_name: str, state: State, width: int, height: int,
+                  highlights: Sequence[Sequence[str]], fmt: str, view: str = "full"
+                  ) -> list[bytes]:
+    """`state` rendered once and encoded with each of `highlights` (only the overlays differ)."""
     from app.render.overlay import draw_overlay
     from app.render.renderer import render_frame
 
     frame = render_frame(domain_name, state, width, height, view_rows(domain_name, height, view))
-    return _encode(draw_overlay(frame, scene_module(domain_name), state, highlight), fmt)
+    scene = scene_module(domain_name)
+    return [_encode(draw_overlay(frame, scene, state, h), fmt) for h in highlights]
 
 
 def render_image(domain_name: str, state: State | Mapping[str, Any], width: int = 640,

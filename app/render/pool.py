@@ -28,7 +28,14 @@ from typing import Any, TypeVar
 from weakref import WeakKeyDictionary
 
 from app.domains import DOMAINS
-from app.render import CACHE, as_highlight, as_state, encode_frame, frame_cache_key
+from app.render import (
+    CACHE,
+    as_highlight,
+    as_state,
+    encode_frame,
+    encode_frames,
+    frame_cache_key,
+)
 from app.render.cache import RenderCache
 from app.render.clip import ClipStep, clip_cache_key
 
@@ -51,6 +58,14 @@ def _render_job(domain: str, state: Mapping[str, Any], width: int, height: int,
                 highlight: tuple[str, ...], fmt: str, view: str = "full") -> bytes:
     """One frame, in a worker: the state crosses the process boundary as its dict form."""
     return encode_frame(domain, as_state(domain, state), width, height, highlight, fmt, view)
+
+
+def _variants_job(domain: str, state: Mapping[str, Any], width: int, height: int,
+                  highlights: tuple[tuple[str, ...], ...], fmt: str, view: str = "full"
+                  ) -> list[bytes]:
+    """One GL render of `state`, encoded once per highlight (a state's tagged and untagged
+    pictures differ only in the overlay)."""
+    return encode_frames(domain, as_state(domain, state), width, height, highlights, fmt, view)
 
 
 def _clip_job(domain: str, step: Mapping[str, Any], width: int, height: int, fps: int,
@@ -135,6 +150,9 @@ class _Dispatcher:
         self._dispatch()
 
 
+_RUNNING: set[asyncio.Task] = set()  # still renders in flight (the loop keeps weak references)
+
+
 class ClipBusy(RuntimeError):
     """More clips wait than the pool can render soon: the page shows its stills instead."""
 
@@ -153,9 +171,11 @@ class RenderPool:
         self.timeout = timeout
         self.warm = tuple(warm)
         self.gl_threads = gl_threads  # llvmpipe threads per worker; 0 keeps Mesa's default
-        # an MP4 clip is split over this many workers (its parts are remuxed into one file), so
-        # one participant's clip is ready sooner; clips take turns for the workers
-        self.clip_parts = min(max(size, 1), 2) if clip_parts is None else max(1, clip_parts)
+        # an MP4 clip is rendered in this many parts on the workers at once (remuxed into one
+        # file), so one participant's clip is ready sooner; two parts per worker: a still waits
+        # for at most a quarter clip, and the worker that drew the poster still takes a share
+        # (4 parts cost ~10 % more CPU than 1); clips take turns for the workers
+        self.clip_parts = 2 * max(size, 1) if clip_parts is None else max(1, clip_parts)
         # clips waiting or rendering beyond this are refused (ClipBusy) rather than queued for
         # ever: under overload participants get the stills and the request path stays fast
         self.clip_backlog = 2 * max(1, size) if clip_backlog is None else clip_backlog
@@ -163,6 +183,7 @@ class RenderPool:
         self._clip_gates: WeakKeyDictionary[asyncio.AbstractEventLoop, asyncio.Semaphore] = (
             WeakKeyDictionary())
         self._clips: dict[tuple[Any, ...], asyncio.Future[bytes]] = {}
+        self._stills: dict[tuple[Any, ...], asyncio.Future[bytes]] = {}
         self.info: dict[str, str] = {}
         self._executor: ProcessPoolExecutor | None = None
         self._dispatcher = _Dispatcher(max(1, size))
@@ -207,20 +228,66 @@ class RenderPool:
     async def render(self, domain: str, state: Mapping[str, Any], width: int = 640,
                      height: int = 480, highlight: Sequence[str] = (), fmt: str = "jpeg",
                      view: str = "full") -> bytes:
-        """The encoded frame of `state` (a ``state_to_dict`` dict), rendered off the loop."""
-        highlight = as_highlight(highlight)
-        key = frame_cache_key(domain, as_state(domain, state), width, height, highlight, fmt,
-                              view)
-        cached = self.cache.get(key)
-        if cached is not None:
-            return cached
-        args = (domain, dict(state), width, height, highlight, fmt, view)
-        if self.size == 0:
-            frame = await _in_process(partial(_render_job, *args))
-        else:
-            frame = await self._submit(args)
-        self.cache.put(key, frame)
-        return frame
+        """The encoded frame of `state` (a ``state_to_dict`` dict), rendered off the loop; a
+        request arriving while the same frame renders joins that render."""
+        return (await self.render_variants(domain, state, width, height, (highlight,), fmt,
+                                           view))[0]
+
+    async def render_variants(self, domain: str, state: Mapping[str, Any], width: int,
+                              height: int, highlights: Sequence[Sequence[str]],
+                              fmt: str = "jpeg", view: str = "full") -> list[bytes]:
+        """The encoded frames of `state` with each of `highlights`: cached, joined while they
+        render, or drawn now from one GL render."""
+        wanted = [as_highlight(h) for h in highlights]
+        parsed = as_state(domain, state)
+        keys = [frame_cache_key(domain, parsed, width, height, h, fmt, view) for h in wanted]
+        loop = asyncio.get_running_loop()
+        found: dict[tuple[Any, ...], bytes | asyncio.Future[bytes]] = {}
+        missing = []
+        for key, highlight in zip(keys, wanted, strict=True):
+            cached = self.cache.get(key)
+            running = self._stills.get(key)
+            if cached is not None:
+                found[key] = cached
+            elif running is not None and running.get_loop() is loop:
+                found[key] = running
+            elif key not in found:
+                found[key] = loop.create_future()
+                self._stills[key] = found[key]
+                missing.append((key, highlight))
+        if missing:  # a task: the render goes on for the joiners if this request goes away
+            task = asyncio.ensure_future(self._render_missing(domain, state, width, height, fmt,
+                                                              view, missing))
+            _RUNNING.add(task)
+            task.add_done_callback(_RUNNING.discard)
+        return [v if isinstance(v, bytes) else await asyncio.shield(v)
+                for v in (found[k] for k in keys)]
+
+    async def _render_missing(self, domain: str, state: Mapping[str, Any], width: int,
+                              height: int, fmt: str, view: str,
+                              missing: list[tuple[tuple[Any, ...], tuple[str, ...]]]) -> None:
+        """Render the `missing` frames in one job; settle (and forget) their futures (an error
+        goes to whoever awaits them)."""
+        args = (domain, dict(state), width, height, tuple(h for _, h in missing), fmt, view)
+        try:
+            if self.size == 0:
+                frames = await _in_process(partial(_variants_job, *args))
+            elif len(missing) == 1:  # the plain job: what most requests need
+                frames = [await self._submit((*args[:4], missing[0][1], fmt, view))]
+            else:
+                frames = await self._submit(args, _variants_job)
+        except BaseException as exc:  # cancelled too: nobody may wait for ever
+            error = exc if isinstance(exc, Exception) else RuntimeError("render cancelled")
+            for key, _ in missing:
+                future = self._stills.pop(key)
+                future.set_exception(error)
+                future.exception()  # marked retrieved: those awaiting it re-raise it
+            if not isinstance(exc, Exception):
+                raise
+            return
+        for (key, _), frame in zip(missing, frames, strict=True):
+            self.cache.put(key, frame)
+            self._stills.pop(key).set_result(frame)
 
     async def clip(self, domain: str, step: ClipStep, width: int = 640, height: int = 480,
                    highlight_before: Sequence[str] = (), highlight_after: Sequence[str] = (),

@@ -126,12 +126,14 @@ def prefetch_pending_clip(app: Any, token: str) -> None:
             return
         domain, step, before, after = found
         size = (app.state.settings.render_width, app.state.settings.render_height)
-        # the page asks for the two stills now (the After one is the clip's poster): the pool
-        # renders them before the clip's parts, which start as soon as a worker is free
+        # the page asks for the two stills now (the After one is the clip's poster; its
+        # request joins this render): the pool renders them before the clip's parts, which
+        # start as soon as a worker is free. The state after, untagged, is the next action
+        # page's picture: drawn from the same GL render.
         await asyncio.gather(pool.render(domain, step["state_before"], *size, before, "jpeg",
                                          VIEW),
-                             pool.render(domain, step["state_after"], *size, after, "jpeg",
-                                         VIEW),
+                             pool.render_variants(domain, step["state_after"], *size,
+                                                  (after, ()), "jpeg", VIEW),
                              clip_bytes(app, domain, step, (before, after), clip_format()))
 
     task = asyncio.ensure_future(prefetch())

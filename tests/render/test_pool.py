@@ -170,3 +170,30 @@ def test_waiting_stills_go_to_a_free_worker_before_waiting_clip_parts():
         waiting.result()
     running["clip part 2"].set_result(b"2")
     assert second.result() == b"2" and started[-1] == "clip part 2"
+
+
+def test_concurrent_requests_for_a_still_share_one_render_and_variants_share_the_gl_frame(
+        monkeypatch):
+    """The feedback page's After picture is asked for while the prefetch renders it: one job.
+    A state's tagged and untagged pictures come from one GL render, byte for byte as alone."""
+    from app.render.renderer import render_frame
+
+    dom = get_domain("pizza")
+    state = dom.initial_state("combo")
+    item = state.items("storage")[0]
+    renders = []
+    monkeypatch.setattr("app.render.renderer.render_frame",
+                        lambda *a, **k: (renders.append(1), render_frame(*a, **k))[1])
+    pool = RenderPool(size=0, cache=RenderCache())
+    tags = (f"robot:{item}",)
+
+    async def ask():
+        return await asyncio.gather(
+            pool.render_variants("pizza", dom.state_to_dict(state), 160, 120, (tags, ()),
+                                 "png", "table"),
+            pool.render("pizza", dom.state_to_dict(state), 160, 120, tags, "png", "table"))
+
+    (tagged, plain), joined = asyncio.run(ask())
+    assert len(renders) == 1 and joined == tagged
+    assert tagged == encode_frame("pizza", state, 160, 120, tags, "png", "table")
+    assert plain == encode_frame("pizza", state, 160, 120, (), "png", "table") != tagged
