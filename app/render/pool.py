@@ -252,9 +252,8 @@ class RenderPool:
             elif running is not None and running.get_loop() is loop:
                 found[key] = running
             elif key not in found:
-                found[key] = loop.create_future()
-                self._stills[key] = found[key]
-                missing.append((key, highlight))
+                found[key] = self._stills[key] = loop.create_future()
+                missing.append((key, highlight, found[key]))
         if missing:  # a task: the render goes on for the joiners if this request goes away
             task = asyncio.ensure_future(self._render_missing(domain, state, width, height, fmt,
                                                               view, missing))
@@ -265,10 +264,13 @@ class RenderPool:
 
     async def _render_missing(self, domain: str, state: Mapping[str, Any], width: int,
                               height: int, fmt: str, view: str,
-                              missing: list[tuple[tuple[Any, ...], tuple[str, ...]]]) -> None:
+                              missing: list[tuple[tuple[Any, ...], tuple[str, ...],
+                                                  asyncio.Future[bytes]]]) -> None:
         """Render the `missing` frames in one job; settle (and forget) their futures (an error
         goes to whoever awaits them)."""
-        args = (domain, dict(state), width, height, tuple(h for _, h in missing), fmt, view)
+        for key, _, future in missing:
+            future.add_done_callback(partial(self._forget_still, key))
+        args = (domain, dict(state), width, height, tuple(h for _, h, _ in missing), fmt, view)
         try:
             if self.size == 0:
                 frames = await _in_process(partial(_variants_job, *args))
@@ -278,16 +280,19 @@ class RenderPool:
                 frames = await self._submit(args, _variants_job)
         except BaseException as exc:  # cancelled too: nobody may wait for ever
             error = exc if isinstance(exc, Exception) else RuntimeError("render cancelled")
-            for key, _ in missing:
-                future = self._stills.pop(key)
+            for _, _, future in missing:
                 future.set_exception(error)
                 future.exception()  # marked retrieved: those awaiting it re-raise it
             if not isinstance(exc, Exception):
                 raise
             return
-        for (key, _), frame in zip(missing, frames, strict=True):
+        for (key, _, future), frame in zip(missing, frames, strict=True):
             self.cache.put(key, frame)
-            self._stills.pop(key).set_result(frame)
+            future.set_result(frame)
+
+    def _forget_still(self, key: tuple[Any, ...], done: asyncio.Future[bytes]) -> None:
+        if self._stills.get(key) is done:
+            del self._stills[key]
 
     async def clip(self, domain: str, step: ClipStep, width: int = 640, height: int = 480,
                    highlight_before: Sequence[str] = (), highlight_after: Sequence[str] = (),
