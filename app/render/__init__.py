@@ -3,7 +3,8 @@
 ``state`` is a domain State or its ``state_to_dict`` form. ``highlight`` names the items each agent
 just moved: ``("robot:ham", "human:cheese3")`` (plain names are drawn in a neutral colour).
 ``view="table"`` keeps only the rows of the frame the table takes (the scene's ``TABLE_ROWS``), so
-the web pages show the items larger; ``"full"`` is the whole frame.
+the web pages show the items larger; ``"full"`` is the whole frame. Only the rows kept are
+rendered (through that slice of the camera's frustum).
 Frames are cached per process; MuJoCo is imported on the first render, not on import.
 """
 
@@ -26,13 +27,14 @@ __all__ = [
     "VERSION",
     "VIEWS",
     "encode_frame",
+    "encode_frames",
     "frame_cache_key",
     "render_image",
     "render_jpeg",
     "render_png",
 ]
 
-VERSION = "2"  # bump when scenes or the overlay change: it is part of every cache key
+VERSION = "3"  # bump when scenes or the overlay change: it is part of every cache key
 FORMATS = ("png", "jpeg")
 VIEWS = ("full", "table")
 JPEG_QUALITY = 85
@@ -90,15 +92,19 @@ def view_rows(domain_name: str, height: int, view: str) -> tuple[int, int]:
 def encode_frame(domain_name: str, state: State, width: int, height: int,
                  highlight: Sequence[str], fmt: str, view: str = "full") -> bytes:
     """Render and encode one frame in this thread's GL context, bypassing the cache."""
+    return encode_frames(domain_name, state, width, height, (highlight,), fmt, view)[0]
+
+
+def encode_frames(domain_name: str, state: State, width: int, height: int,
+                  highlights: Sequence[Sequence[str]], fmt: str, view: str = "full"
+                  ) -> list[bytes]:
+    """`state` rendered once and encoded with each of `highlights` (only the overlays differ)."""
     from app.render.overlay import draw_overlay
     from app.render.renderer import render_frame
 
-    frame = render_frame(domain_name, state, width, height)
-    top, bottom = view_rows(domain_name, height, view)
-    image = draw_overlay(frame, scene_module(domain_name), state, highlight, bottom)
-    if view != "full":
-        image = image.crop((0, top, width, bottom))
-    return _encode(image, fmt)
+    frame = render_frame(domain_name, state, width, height, view_rows(domain_name, height, view))
+    scene = scene_module(domain_name)
+    return [_encode(draw_overlay(frame, scene, state, h), fmt) for h in highlights]
 
 
 def render_image(domain_name: str, state: State | Mapping[str, Any], width: int = 640,

@@ -4,29 +4,44 @@ Mesa serialises GL contexts inside one process, so threads do not add throughput
 (1.9-2.1x with two). Workers are *spawned*, never forked: a forked child would inherit the
 parent's GL and thread state. Encoded frames are cached in the parent, so a hit never crosses a
 process boundary. ``size=0`` renders in this process's one render thread (tests, one-user dev).
+
+Jobs wait in the parent, not in the executor's FIFO queue: each worker is handed one job at a
+time, stills before clip parts (`STILL`, `CLIP`), so a still waits at most for one running job,
+never behind a queue of clips.
 """
 
 from __future__ import annotations
 
 import asyncio
+import heapq
+import itertools
 import logging
 import multiprocessing
 import os
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from functools import partial
 from typing import Any, TypeVar
 from weakref import WeakKeyDictionary
 
 from app.domains import DOMAINS
-from app.render import CACHE, as_highlight, as_state, encode_frame, frame_cache_key
+from app.render import (
+    CACHE,
+    as_highlight,
+    as_state,
+    encode_frame,
+    encode_frames,
+    frame_cache_key,
+)
 from app.render.cache import RenderCache
 from app.render.clip import ClipStep, clip_cache_key
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
+STILL, CLIP = 0, 1  # job priorities: lower first
 
 
 def _init_worker(domains: Sequence[str], gl_threads: int) -> None:
@@ -43,6 +58,14 @@ def _render_job(domain: str, state: Mapping[str, Any], width: int, height: int,
                 highlight: tuple[str, ...], fmt: str, view: str = "full") -> bytes:
     """One frame, in a worker: the state crosses the process boundary as its dict form."""
     return encode_frame(domain, as_state(domain, state), width, height, highlight, fmt, view)
+
+
+def _variants_job(domain: str, state: Mapping[str, Any], width: int, height: int,
+                  highlights: tuple[tuple[str, ...], ...], fmt: str, view: str = "full"
+                  ) -> list[bytes]:
+    """One GL render of `state`, encoded once per highlight (a state's tagged and untagged
+    pictures differ only in the overlay)."""
+    return encode_frames(domain, as_state(domain, state), width, height, highlights, fmt, view)
 
 
 def _clip_job(domain: str, step: Mapping[str, Any], width: int, height: int, fps: int,
@@ -71,6 +94,65 @@ async def _in_process(job: Callable[[], T]) -> T:
     return await asyncio.wrap_future(submit_to_render_thread(job))
 
 
+class _Dispatcher:
+    """Hands queued jobs to the executor one per worker, lowest priority value first (FIFO
+    within one priority). Thread-safe: the executor's callbacks run in its manager thread."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self.busy = 0
+        self._lock = threading.Lock()
+        self._queue: list[tuple[int, int, Future, Callable[[], Future]]] = []
+        self._order = itertools.count()
+
+    def submit(self, priority: int, start: Callable[[], Future]) -> Future:
+        """A future of the job `start` submits to the executor once a worker is free for it."""
+        outer: Future = Future()
+        with self._lock:
+            heapq.heappush(self._queue, (priority, next(self._order), outer, start))
+        self._dispatch()
+        return outer
+
+    def fail_waiting(self, error: BaseException) -> None:
+        """Fail every job not yet handed to a worker (the pool is closing)."""
+        with self._lock:
+            queued, self._queue = self._queue, []
+        for _, _, outer, _ in queued:
+            if outer.set_running_or_notify_cancel():
+                outer.set_exception(error)
+
+    def _dispatch(self) -> None:
+        while True:
+            with self._lock:
+                if self.busy >= self.workers or not self._queue:
+                    return
+                _, _, outer, start = heapq.heappop(self._queue)
+                if not outer.set_running_or_notify_cancel():  # timed out while waiting
+                    continue
+                self.busy += 1
+            try:
+                inner = start()
+            except BaseException as exc:  # a broken or closed executor
+                self._done(outer, None, exc)
+                continue
+            inner.add_done_callback(lambda f, outer=outer: self._done(outer, f))
+
+    def _done(self, outer: Future, inner: Future | None,
+              error: BaseException | None = None) -> None:
+        with self._lock:
+            self.busy -= 1
+        if inner is not None:
+            error = inner.exception() if not inner.cancelled() else RuntimeError("cancelled")
+        if error is not None:
+            outer.set_exception(error)
+        else:
+            outer.set_result(inner.result())
+        self._dispatch()
+
+
+_RUNNING: set[asyncio.Task] = set()  # still renders in flight (the loop keeps weak references)
+
+
 class ClipBusy(RuntimeError):
     """More clips wait than the pool can render soon: the page shows its stills instead."""
 
@@ -89,9 +171,11 @@ class RenderPool:
         self.timeout = timeout
         self.warm = tuple(warm)
         self.gl_threads = gl_threads  # llvmpipe threads per worker; 0 keeps Mesa's default
-        # an MP4 clip is split over this many workers (its parts are remuxed into one file), so
-        # one participant's clip is ready sooner; clips take turns for the workers
-        self.clip_parts = min(max(size, 1), 2) if clip_parts is None else max(1, clip_parts)
+        # an MP4 clip is rendered in this many parts on the workers at once (remuxed into one
+        # file), so one participant's clip is ready sooner; two parts per worker: a still waits
+        # for at most a quarter clip, and the worker that drew the poster still takes a share
+        # (4 parts cost ~10 % more CPU than 1); clips take turns for the workers
+        self.clip_parts = 2 * max(size, 1) if clip_parts is None else max(1, clip_parts)
         # clips waiting or rendering beyond this are refused (ClipBusy) rather than queued for
         # ever: under overload participants get the stills and the request path stays fast
         self.clip_backlog = 2 * max(1, size) if clip_backlog is None else clip_backlog
@@ -99,8 +183,10 @@ class RenderPool:
         self._clip_gates: WeakKeyDictionary[asyncio.AbstractEventLoop, asyncio.Semaphore] = (
             WeakKeyDictionary())
         self._clips: dict[tuple[Any, ...], asyncio.Future[bytes]] = {}
+        self._stills: dict[tuple[Any, ...], asyncio.Future[bytes]] = {}
         self.info: dict[str, str] = {}
         self._executor: ProcessPoolExecutor | None = None
+        self._dispatcher = _Dispatcher(max(1, size))
 
     @property
     def started(self) -> bool:
@@ -135,26 +221,78 @@ class RenderPool:
     def close(self) -> None:
         """Stop the workers (pending frames are cancelled)."""
         executor, self._executor = self._executor, None
+        self._dispatcher.fail_waiting(RuntimeError("the render pool was closed"))
         if executor is not None:
             executor.shutdown(wait=True, cancel_futures=True)
 
     async def render(self, domain: str, state: Mapping[str, Any], width: int = 640,
                      height: int = 480, highlight: Sequence[str] = (), fmt: str = "jpeg",
                      view: str = "full") -> bytes:
-        """The encoded frame of `state` (a ``state_to_dict`` dict), rendered off the loop."""
-        highlight = as_highlight(highlight)
-        key = frame_cache_key(domain, as_state(domain, state), width, height, highlight, fmt,
-                              view)
-        cached = self.cache.get(key)
-        if cached is not None:
-            return cached
-        args = (domain, dict(state), width, height, highlight, fmt, view)
-        if self.size == 0:
-            frame = await _in_process(partial(_render_job, *args))
-        else:
-            frame = await self._submit(args)
-        self.cache.put(key, frame)
-        return frame
+        """The encoded frame of `state` (a ``state_to_dict`` dict), rendered off the loop; a
+        request arriving while the same frame renders joins that render."""
+        return (await self.render_variants(domain, state, width, height, (highlight,), fmt,
+                                           view))[0]
+
+    async def render_variants(self, domain: str, state: Mapping[str, Any], width: int,
+                              height: int, highlights: Sequence[Sequence[str]],
+                              fmt: str = "jpeg", view: str = "full") -> list[bytes]:
+        """The encoded frames of `state` with each of `highlights`: cached, joined while they
+        render, or drawn now from one GL render."""
+        wanted = [as_highlight(h) for h in highlights]
+        parsed = as_state(domain, state)
+        keys = [frame_cache_key(domain, parsed, width, height, h, fmt, view) for h in wanted]
+        loop = asyncio.get_running_loop()
+        found: dict[tuple[Any, ...], bytes | asyncio.Future[bytes]] = {}
+        missing = []
+        for key, highlight in zip(keys, wanted, strict=True):
+            cached = self.cache.get(key)
+            running = self._stills.get(key)
+            if cached is not None:
+                found[key] = cached
+            elif running is not None and running.get_loop() is loop:
+                found[key] = running
+            elif key not in found:
+                found[key] = self._stills[key] = loop.create_future()
+                missing.append((key, highlight, found[key]))
+        if missing:  # a task: the render goes on for the joiners if this request goes away
+            task = asyncio.ensure_future(self._render_missing(domain, state, width, height, fmt,
+                                                              view, missing))
+            _RUNNING.add(task)
+            task.add_done_callback(_RUNNING.discard)
+        return [v if isinstance(v, bytes) else await asyncio.shield(v)
+                for v in (found[k] for k in keys)]
+
+    async def _render_missing(self, domain: str, state: Mapping[str, Any], width: int,
+                              height: int, fmt: str, view: str,
+                              missing: list[tuple[tuple[Any, ...], tuple[str, ...],
+                                                  asyncio.Future[bytes]]]) -> None:
+        """Render the `missing` frames in one job; settle (and forget) their futures (an error
+        goes to whoever awaits them)."""
+        for key, _, future in missing:
+            future.add_done_callback(partial(self._forget_still, key))
+        args = (domain, dict(state), width, height, tuple(h for _, h, _ in missing), fmt, view)
+        try:
+            if self.size == 0:
+                frames = await _in_process(partial(_variants_job, *args))
+            elif len(missing) == 1:  # the plain job: what most requests need
+                frames = [await self._submit((*args[:4], missing[0][1], fmt, view))]
+            else:
+                frames = await self._submit(args, _variants_job)
+        except BaseException as exc:  # cancelled too: nobody may wait for ever
+            error = exc if isinstance(exc, Exception) else RuntimeError("render cancelled")
+            for _, _, future in missing:
+                future.set_exception(error)
+                future.exception()  # marked retrieved: those awaiting it re-raise it
+            if not isinstance(exc, Exception):
+                raise
+            return
+        for (key, _, future), frame in zip(missing, frames, strict=True):
+            self.cache.put(key, frame)
+            future.set_result(frame)
+
+    def _forget_still(self, key: tuple[Any, ...], done: asyncio.Future[bytes]) -> None:
+        if self._stills.get(key) is done:
+            del self._stills[key]
 
     async def clip(self, domain: str, step: ClipStep, width: int = 640, height: int = 480,
                    highlight_before: Sequence[str] = (), highlight_after: Sequence[str] = (),
@@ -214,14 +352,16 @@ class RenderPool:
 
     async def _submit(self, args: tuple[Any, ...], job: Callable[..., bytes] = _render_job
                       ) -> bytes:
-        """Run one job in a worker; a crashed pool is respawned once and the job retried."""
+        """Run one job in a worker (clip parts after every waiting still); a crashed pool is
+        respawned once and the job retried."""
         if self._executor is None:
             raise RuntimeError("RenderPool.render before start() (or after close())")
+        priority = CLIP if job is _clip_job else STILL
         for attempt in (1, 2):
             executor = self._executor
             try:
-                future = asyncio.wrap_future(executor.submit(job, *args))
-                return await asyncio.wait_for(future, self.timeout)
+                future = self._dispatcher.submit(priority, partial(executor.submit, job, *args))
+                return await asyncio.wait_for(asyncio.wrap_future(future), self.timeout)
             except BrokenProcessPool:
                 if attempt == 2:
                     raise
