@@ -6,6 +6,7 @@ human's sets of one joint step), so a participant's episodes chain into one glob
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -78,9 +79,20 @@ def f1_score(derived: Labels, human: Labels) -> float:
     pairs = _pairs(derived, human)
     if not pairs:
         return math.nan
+    tp, fp, fn = _counts(pairs)
+    return _binary_f1(tp, fp, fn)
+
+
+def _counts(pairs: list[tuple[bool, bool]]) -> tuple[int, int, int]:
+    """(true positives, false positives, false negatives), accepted = positive."""
     tp = sum(d and h for d, h in pairs)
     fp = sum(d and not h for d, h in pairs)
     fn = sum(h and not d for d, h in pairs)
+    return tp, fp, fn
+
+
+def _binary_f1(tp: int, fp: int, fn: int) -> float:
+    """Accepted-positive F1; 1.0 when neither side has a positive label."""
     return 1.0 if tp + fp + fn == 0 else 2 * tp / (2 * tp + fp + fn)
 
 
@@ -106,9 +118,7 @@ def f1_scores(derived: Labels, human: Labels) -> dict[str, float]:
     pairs = _pairs(derived, human)
     if not pairs:
         return dict.fromkeys(F1_NAMES, math.nan)
-    tp = sum(d and h for d, h in pairs)
-    fp = sum(d and not h for d, h in pairs)
-    fn = sum(h and not d for d, h in pairs)
+    tp, fp, fn = _counts(pairs)
     tn = len(pairs) - tp - fp - fn
     classes = []  # (F1, support among the human labels) of accepted, then rejected
     if tp + fp + fn:
@@ -116,7 +126,7 @@ def f1_scores(derived: Labels, human: Labels) -> dict[str, float]:
     if tn + fn + fp:
         classes.append((_class_f1(tn, fn, fp), tn + fp))
     return {
-        "f1": f1_score(derived, human),
+        "f1": _binary_f1(tp, fp, fn),
         "f1_macro": float(np.mean([f for f, _ in classes])),
         "f1_weighted": sum(f * n for f, n in classes) / len(pairs),
         "accuracy": (tp + tn) / len(pairs),
@@ -191,14 +201,31 @@ def conflict_proportion(
         for _ in range(max_steps):
             if domain.is_complete(state):
                 break
-            robot, r_goal, phi = action_arrays(domain, state, "robot")
+            _, r_goal, phi = _rollout_arrays(domain, state, "robot")
             choice = int(np.argmax(combined_reward(r_goal, phi, estimate, gamma)))
             conflicts += not _is_argmax(combined_reward(r_goal, phi, w_true, gamma), choice)
             total += 1
-            human, h_goal, h_phi = action_arrays(domain, state, "human")
+            _, h_goal, h_phi = _rollout_arrays(domain, state, "human")
             h_choice = int(np.argmax(combined_reward(h_goal, h_phi, w_true, gamma)))
-            state = domain.step(state, robot[choice], human[h_choice])
+            state = _rollout_step(domain, state, choice, h_choice)
     return conflicts / total if total else math.nan
+
+
+@functools.lru_cache(maxsize=1 << 16)
+def _rollout_arrays(domain: Any, state: Any, agent: str) -> tuple[tuple, np.ndarray, np.ndarray]:
+    """`action_arrays`, memoised: the rollouts of every estimate start from the same initial
+    states and revisit the same states (an evaluation runs hundreds; domains and states are
+    immutable). Read-only arrays, so no caller can change a cached one."""
+    actions, r_goal, phi = action_arrays(domain, state, agent)
+    r_goal.flags.writeable = phi.flags.writeable = False
+    return tuple(actions), r_goal, phi
+
+
+@functools.lru_cache(maxsize=1 << 16)
+def _rollout_step(domain: Any, state: Any, robot: int, human: int) -> Any:
+    """The state after the robot's and the human's actions by index, memoised as above."""
+    return domain.step(state, _rollout_arrays(domain, state, "robot")[0][robot],
+                       _rollout_arrays(domain, state, "human")[0][human])
 
 
 def earliest_completion_step(step_counts: Sequence[int]) -> int:
