@@ -9,6 +9,10 @@ baseline the N=50 run is compared with (ratio of p95s, same process).
     .venv/bin/python bench/serve.py --participants 1 50 --steps 12 --think 1.0
     .venv/bin/python bench/serve.py --participants 200 --steps 6 --think 10 \
         --postgres postgresql+psycopg://postgres@127.0.0.1:5432/test
+    .venv/bin/python bench/serve.py --participants 1 200 --arrival --spread 1 --think 0
+
+`--arrival` is a Prolific launch: every participant, with its own PROLIFIC_PID, opens the start
+page, starts a session, consents (the balanced assignment) and answers the demographics.
 """
 
 from __future__ import annotations
@@ -104,9 +108,14 @@ def wait_healthy(proc: subprocess.Popen, port: int, seconds: float, poll: float
     raise RuntimeError("server did not become healthy")
 
 
+ARRIVAL = ("consent", "demographics")  # the pages of a launch's arrival (before instructions)
+
+
 async def participant(client: httpx.AsyncClient, index: int, steps: int, think: float,
-                      timings: dict[str, list[float]]) -> None:
-    """One simulated participant through `steps` joint steps."""
+                      timings: dict[str, list[float]], arrival: bool = False,
+                      delay: float = 0.0) -> None:
+    """One simulated participant through `steps` joint steps (`arrival`: as a Prolific recruit,
+    the landing page, start, consent and demographics only, `delay` seconds after the launch)."""
     rng = np.random.default_rng(index)
     bot = Bot(rng, simulated=True)
 
@@ -124,11 +133,15 @@ async def participant(client: httpx.AsyncClient, index: int, steps: int, think: 
         if think > 0:
             await asyncio.sleep(think * (0.5 + rng.random()))
 
+    recruitment = {"PROLIFIC_PID": f"{index:024x}"} if arrival else {}
+    if arrival:
+        await asyncio.sleep(delay)
+        await timed("GET landing", "GET", "/start/study_a", params=recruitment)
     data = (await timed("POST sessions", "POST", "/api/v1/studies/study_a/sessions",
-                        json={"recruitment": {}, "label": f"bench-{index}"})).json()
+                        json={"recruitment": recruitment, "label": f"bench-{index}"})).json()
     token, page = data["token"], data["page"]
     done = 0
-    while page["kind"] != "complete" and done < steps:
+    while page["kind"] != "complete" and (page["kind"] in ARRIVAL if arrival else done < steps):
         for key in ("image_url", "before_image_url", "after_image_url"):
             if key in page["context"]:
                 await timed("GET image", "GET", page["context"][key])
@@ -156,7 +169,8 @@ def pct(values: list[float], q: float) -> float:
 
 
 async def run(n: int, steps: int, think: float, pool: int, update_workers: int,
-              postgres: str | None = None) -> dict[str, list[float]]:
+              postgres: str | None = None, arrival: bool = False,
+              spread: float = 0.0) -> dict[str, list[float]]:
     with tempfile.TemporaryDirectory() as tmp:
         port = free_port()
         url = fresh_database(Path(tmp), postgres)
@@ -167,7 +181,9 @@ async def run(n: int, steps: int, think: float, pool: int, update_workers: int,
             async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}", timeout=60,
                                          limits=limits) as client:
                 t0 = time.perf_counter()
-                await asyncio.gather(*(participant(client, i, steps, think, timings)
+                delays = np.random.default_rng(n).uniform(0, spread, n)
+                await asyncio.gather(*(participant(client, i, steps, think, timings, arrival,
+                                                   float(delays[i]))
                                        for i in range(n)))
                 wall = time.perf_counter() - t0
             await asyncio.sleep(1.0)
@@ -179,9 +195,11 @@ async def run(n: int, steps: int, think: float, pool: int, update_workers: int,
             except subprocess.TimeoutExpired:
                 proc.kill()
             drop_database(url, postgres)
-    print(f"\n{'PostgreSQL' if postgres else 'SQLite'}: N={n} participants, {steps} steps each, "
+    walk = (f"arrival (landing, start, consent, demographics) within {spread}s" if arrival
+            else f"{steps} steps each")
+    print(f"\n{'PostgreSQL' if postgres else 'SQLite'}: N={n} participants, {walk}, "
           f"think {think}s, render pool {pool}, update threads {update_workers}, "
-          f"wall {wall:.1f}s")
+          f"wall {wall:.1f}s, load average {os.getloadavg()[0]:.2f}")
     print(f"{'endpoint':28s} {'count':>6s} {'p50 ms':>8s} {'p95 ms':>8s} {'max ms':>8s}")
     for name in sorted(timings):
         values = timings[name]
@@ -199,9 +217,14 @@ def main() -> None:
     parser.add_argument("--update-workers", type=int, default=4)
     parser.add_argument("--postgres", metavar="URL",
                         help="run on a fresh database of this PostgreSQL server (default: SQLite)")
+    parser.add_argument("--arrival", action="store_true",
+                        help="a launch: each participant (with a PROLIFIC_PID) opens the landing "
+                             "page, starts, consents and answers the demographics, then stops")
+    parser.add_argument("--spread", type=float, default=0.0, metavar="S",
+                        help="arrivals uniform over the first S seconds (default: all at once)")
     args = parser.parse_args()
     results = {n: asyncio.run(run(n, args.steps, args.think, args.pool, args.update_workers,
-                                  args.postgres))
+                                  args.postgres, args.arrival, args.spread))
                for n in args.participants}
     if len(results) > 1:
         base, *rest = args.participants
