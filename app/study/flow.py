@@ -9,15 +9,13 @@ Everything one submission writes is committed in one transaction, with the sessi
 from __future__ import annotations
 
 import functools
-import hashlib
-import secrets
+import weakref
 from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any
-from uuid import uuid4
 
 import numpy as np
-from sqlalchemy import bindparam, insert, select, text
+from sqlalchemy import bindparam, select
 from sqlalchemy.orm import Session
 
 from app.db.base import utcnow
@@ -30,7 +28,6 @@ from app.db.models import (
     Event,
     ExplicitFeedback,
     LearnerUpdate,
-    Participant,
     RecruitmentId,
     Step,
     Study,
@@ -93,64 +90,37 @@ def start(db: Session, study_id: str, recruitment: dict[str, str],
           label: str | None) -> tuple[str, Page]:
     """Create participant and session; (token, first page) from one short transaction.
 
-    A study's launch sends hundreds of starts within seconds, so a start writes only what the
-    consent page needs: the balanced assignment is made when consent is given (`_assign`), which
-    also keeps those who never consent from holding a cell. No study-wide lock is taken; on
-    PostgreSQL an advisory lock per (study, PROLIFIC_PID) keeps a double click from starting
-    two sessions (SQLite's write lock does that already).
+    A start writes only what the consent page needs: the balanced assignment is made when
+    consent is given (`_assign`), which also keeps those who never consent from holding a cell.
+    The work is app.study.starts' (which starts many at once at a launch); a recruit's earlier
+    session (same PROLIFIC_PID) resumes.
     """
-    _check_recruitment(recruitment, label)
-    try:
-        version_id, cfg = _latest_config(db, study_id)
-        wrong_study = completion.check_study_id(cfg, recruitment)
-        if wrong_study:
-            raise FlowError(422, wrong_study, {"invalid": ["STUDY_ID"]})
-        _lock_recruit(db, study_id, recruitment)
-        resumed = _resume_token(db, study_id, recruitment)
-        if resumed is not None:
-            db.commit()
-            return resumed, current_page(db, resumed)
-        now = utcnow()
-        participant = uuid4().hex
-        sess = StudySession(
-            token=secrets.token_urlsafe(32), participant_id=participant,
-            study_version_id=version_id, seed=secrets.randbits(62), position=0,
-            page_kind="consent", block_index=0, episode_index=0, started_at=now,
-            last_activity=now,
-        )
-        conn = db.connection()  # Core statements built once: a start costs a few inserts
-        conn.execute(_INSERT_PARTICIPANT, {"id": participant, "label": label, "created_at": now})
-        if recruitment:
-            conn.execute(_INSERT_RECRUITMENT, [
-                {"participant_id": participant, "name": k, "value": v}
-                for k, v in sorted(recruitment.items())])
-        sess.id = conn.execute(_INSERT_SESSION, {
-            "token": sess.token, "participant_id": participant,
-            "study_version_id": version_id, "seed": sess.seed, "status": "active",
-            "position": 0, "page_kind": "consent", "block_index": 0, "episode_index": 0,
-            "started_at": now, "last_activity": now}).scalar_one()
-        conn.execute(_INSERT_EVENT, {"session_id": sess.id, "kind": "start", "position": 0,
-                                     "data": {"study_version": version_id}, "created_at": now})
-        if label and label.startswith(BOT_LABEL):
-            _exclude_bot(db, sess.id, label)
-        page = _page_of(_View(db, sess, cfg))
-        db.commit()
-    except BaseException:
-        db.rollback()
-        raise
-    return sess.token, page
+    from app.study.starts import StartRequest, start_many
+
+    outcome = start_many(db, [StartRequest(study_id, recruitment, label)])[0]
+    if isinstance(outcome, FlowError):
+        raise outcome
+    return outcome
 
 
-_INSERT_PARTICIPANT = Participant.__table__.insert()
-_INSERT_RECRUITMENT = RecruitmentId.__table__.insert()
-_INSERT_SESSION = StudySession.__table__.insert().returning(StudySession.__table__.c.id)
-_INSERT_EVENT = Event.__table__.insert()
+def start_many(db: Session, requests: list) -> list:
+    """Many starts in one transaction (app.study.starts.start_many; the pages call it here)."""
+    from app.study.starts import start_many as run
+
+    return run(db, requests)
+
+
+def first_page(db: Session, sess: StudySession, cfg: StudyConfig) -> Page:
+    """The page of a session that has just been created (`sess` need not be ORM-loaded)."""
+    return _page_of(_View(db, sess, cfg))
+
+
 _LATEST = (select(StudyVersion.id, StudyVersion.content_hash)
            .where(StudyVersion.study_id == bindparam("study"))
            .order_by(StudyVersion.id.desc()).limit(1))
 
 
-def _latest_config(db: Session, study_id: str) -> tuple[int, StudyConfig]:
+def latest_config(db: Session, study_id: str) -> tuple[int, StudyConfig]:
     """The id and config of the version new sessions start with (config from the cache)."""
     row = db.connection().execute(_LATEST, {"study": study_id}).first()
     if row is None:
@@ -161,43 +131,23 @@ def _latest_config(db: Session, study_id: str) -> tuple[int, StudyConfig]:
     return row.id, config
 
 
-def _lock_recruit(db: Session, study_id: str, recruitment: dict[str, str]) -> None:
-    """PostgreSQL: serialise only the starts of the same recruit (same study and PID)."""
-    pid = recruitment.get("PROLIFIC_PID")
-    if not pid or db.get_bind().dialect.name != "postgresql":
-        return
-    digest = hashlib.sha256(f"{study_id}\0{pid}".encode()).digest()
-    key = int.from_bytes(digest[:8], "big", signed=True)
-    db.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": key})
-
-
-def _exclude_bot(db: Session, session_id: int, label: str) -> None:
-    """A session started by `implied bots` is marked excluded (reason bot) from the start."""
-    from app.db.admin_models import SessionExclusion
-
-    db.execute(insert(SessionExclusion).values(
-        session_id=session_id, reason="bot", note=f"started by implied bots ({label})",
-        excluded_by="implied bots", at=utcnow()))
-
-
-def _assign(db: Session, sess: StudySession, cfg: StudyConfig) -> None:
+def _assign(db: Session, sess: StudySession, cfg: StudyConfig, position: int) -> None:
     """The balanced cell and plan of a session that has just consented (once).
 
     Runs under a lock of the study row (PostgreSQL; SQLite's write lock serialises anyway) so
-    that concurrent consents see each other's cells."""
+    that concurrent consents see each other's cells. The lock is held until the commit, so the
+    caller flushes everything else first: under it run only the count and two inserts."""
+    db.execute(select(Study.id).where(Study.id == cfg.id).with_for_update())
     if db.scalar(select(Assignment.id).where(Assignment.session_id == sess.id)) is not None:
         return  # assigned at start by an earlier version of the server
-    study_id = db.scalar(select(StudyVersion.study_id)
-                         .where(StudyVersion.id == sess.study_version_id))
-    db.execute(select(Study.id).where(Study.id == study_id).with_for_update())
     now = utcnow()
-    counts = assignment.cell_counts(db, study_id, _minutes(cfg.reservation_minutes), now)
+    counts = assignment.cell_counts(db, cfg.id, _minutes(cfg.reservation_minutes), now)
     cell = assignment.choose_cell(cfg, counts)
     plan = assignment.build_plan(cfg, cell, np.random.default_rng([sess.seed, 9]))
     db.add(Assignment(session_id=sess.id, cell=assignment.cell_key(cell),
                       conditions=list(cell[0]), task_order=list(cell[1]), plan=plan,
                       assigned_at=now))
-    db.add(Event(session_id=sess.id, kind="assign", position=sess.position,
+    db.add(Event(session_id=sess.id, kind="assign", position=position,
                  data={"cell": assignment.cell_key(cell), "study_version": sess.study_version_id}))
 
 
@@ -233,11 +183,14 @@ def apply(db: Session, token: str, position: int, kind: str, payload: dict) -> N
         handler = _HANDLERS.get(kind)
         if handler is None:
             raise FlowError(422, f"page {kind!r} takes no submission")
-        handler(db, sess, _cfg(db, sess), payload)
+        finish = handler(db, sess, _cfg(db, sess), payload)
         sess.position += 1
         sess.last_activity = utcnow()
         db.add(Event(session_id=sess.id, kind=f"submit:{kind}", position=position,
                      data={"next": sess.page_kind}))
+        if finish is not None:  # work under a study-wide lock: everything else written first
+            db.flush()
+            finish()
         db.commit()
     except BaseException:
         db.rollback()
@@ -259,11 +212,23 @@ def study_config(version: StudyVersion) -> StudyConfig:
     return config
 
 
+# {database: {version id: (study id, content hash)}}: a version row is never changed or deleted
+_VERSION_KEYS: weakref.WeakKeyDictionary[Any, dict[int, tuple[str, str]]] = \
+    weakref.WeakKeyDictionary()
+
+
 def _cfg(db: Session, sess: StudySession) -> StudyConfig:
-    """The session's config; the stored version row (source, JSON) is read only on a cache miss."""
-    key = db.execute(select(StudyVersion.study_id, StudyVersion.content_hash)
-                     .where(StudyVersion.id == sess.study_version_id)).one()
-    config = _CONFIGS.get(tuple(key))
+    """The session's config: its version's key is read once per database (each request asked
+    for it once or twice), the stored version row (source, JSON) only on a config cache miss."""
+    keys = _VERSION_KEYS.get(db.get_bind())
+    if keys is None:
+        keys = _VERSION_KEYS.setdefault(db.get_bind(), {})
+    key = keys.get(sess.study_version_id)
+    if key is None:
+        row = db.execute(select(StudyVersion.study_id, StudyVersion.content_hash)
+                         .where(StudyVersion.id == sess.study_version_id)).one()
+        key = keys[sess.study_version_id] = (row[0], row[1])
+    config = _CONFIGS.get(key)
     if config is None:
         config = study_config(db.get(StudyVersion, sess.study_version_id))
     return config
@@ -588,25 +553,8 @@ def _unchosen(pending: dict, agent: str) -> list[str]:
 # --- validation helpers -----------------------------------------------------------------------
 
 
-def _resume_token(db: Session, study_id: str, recruitment: dict[str, str]) -> str | None:
-    """This recruit's earlier session of the study: reopening the study link resumes it."""
-    pid = recruitment.get("PROLIFIC_PID")
-    if not pid:
-        return None  # a generic label is not an identity; only the recruiter's id resumes
-    return db.connection().execute(_RESUME, {"study": study_id, "pid": pid}).scalar()
-
-
-_RESUME = (  # built once (a launch runs it hundreds of times a second)
-    select(StudySession.token)
-    .join(StudyVersion, StudyVersion.id == StudySession.study_version_id)
-    .join(RecruitmentId, RecruitmentId.participant_id == StudySession.participant_id)
-    .where(StudyVersion.study_id == bindparam("study"), RecruitmentId.name == "PROLIFIC_PID",
-           RecruitmentId.value == bindparam("pid"))
-    .order_by(StudySession.id).limit(1)
-)
-
-
-def _check_recruitment(recruitment: dict[str, str], label: str | None) -> None:
+def check_recruitment(recruitment: dict[str, str], label: str | None) -> None:
+    """FlowError 422 unless the recruitment ids and label have the accepted keys and sizes."""
     if not isinstance(recruitment, dict):
         raise FlowError(422, "recruitment ids must be an object")
     unknown = sorted(set(recruitment) - set(RECRUITMENT_KEYS))
@@ -697,8 +645,8 @@ def _submit_consent(db, sess, cfg, payload):
         raise FlowError(422, "consent is required to take part", {"missing": ["consent"]},
                         say="To take part, please tick the box to say that you agree.")
     db.add(Consent(session_id=sess.id, version=cfg.consent_version))
-    _assign(db, sess, cfg)
     sess.page_kind = "demographics"
+    return functools.partial(_assign, db, sess, cfg, sess.position)  # apply runs it last
 
 
 def _submit_demographics(db, sess, cfg, payload):

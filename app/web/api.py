@@ -9,21 +9,20 @@ from __future__ import annotations
 import logging
 from typing import Annotated, Any
 
-import anyio
-import anyio.to_thread
 from anyio import from_thread
 from fastapi import APIRouter, Header, Path, Request
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.study import flow
+from app.study import flow, starts
+from app.study.starts import StartRequest
 from app.web.deps import SessionDep
 from app.web.images import prefetch_pending_clip
+from app.web.start_queue import start_queue
 
 router = APIRouter(prefix="/api/v1", tags=["participant"])
 log = logging.getLogger(__name__)
 
-START_THREADS = 4  # session starts in flight at once (each is a few short statements)
 TokenPath = Annotated[str, Path(min_length=20, max_length=64, pattern=r"^[A-Za-z0-9_\-]+$")]
 
 
@@ -113,24 +112,12 @@ async def start(study_id: Annotated[str, Path(max_length=64)], body: StartIn,
                 request: Request) -> StartOut:
     """Start a session in a study (assignment, balanced over the study's cells, at consent).
 
-    One thread hop per start, through a small pool of its own: at a launch hundreds arrive at
-    once, and forty threads fighting over the GIL and the write lock starve the event loop."""
+    The starts that arrive together are made in one transaction (app.web.start_queue): at a
+    launch hundreds arrive at once, and one transaction each queued them for the write lock."""
     recruitment = body.recruitment.model_dump(exclude_none=True)
-
-    def run() -> tuple[str, flow.Page]:
-        with request.app.state.sessionmaker() as db:
-            return flow.start(db, study_id, recruitment, body.label)
-
-    token, page = await anyio.to_thread.run_sync(run, limiter=_start_limiter(request))
+    token, page = await start_queue(request.app).start(
+        StartRequest(study_id, recruitment, body.label), starts.start_many)
     return StartOut(token=token, page=page_out(page))
-
-
-def _start_limiter(request: Request) -> anyio.CapacityLimiter:
-    """The app's limiter of concurrent session starts (made on first use, in the event loop)."""
-    state = request.app.state
-    if getattr(state, "start_limiter", None) is None:
-        state.start_limiter = anyio.CapacityLimiter(START_THREADS)
-    return state.start_limiter
 
 
 @router.get("/sessions/{token}", response_model=PageOut, responses=_ERRORS)

@@ -22,9 +22,11 @@ from starlette.formparsers import MultiPartException
 
 from app.study import flow
 from app.study.flow import RECRUITMENT_KEYS
+from app.study.starts import StartRequest
 from app.web import forms
 from app.web.deps import SessionDep
 from app.web.images import prefetch_pending_clip
+from app.web.start_queue import start_queue
 from app.web.templating import templates
 
 logger = logging.getLogger(__name__)
@@ -158,7 +160,8 @@ async def start(request: Request, study_id: str, db: SessionDep) -> Response:
     if token is not None:  # a second "Begin" from this browser: never a second session
         return _redirect_to_session(request, token)
     try:
-        token = await _in_thread(flow.start_session, db, study_id, recruitment, label)
+        token, _ = await start_queue(request.app).start(
+            StartRequest(study_id, recruitment, label), flow.start_many)
     except flow.FlowError as exc:
         return _error(request, exc.status, "The study could not start", exc.message)
     response = _redirect_to_session(request, token)

@@ -1,18 +1,22 @@
 """Assignment (made at consent) is balanced over completed + recently active sessions; stale
-reservations expire; a start that never consents takes no cell."""
+reservations expire; a start that never consents takes no cell; a concurrent launch (batched
+starts, simultaneous consents) stays balanced with one session per recruit."""
 
 from __future__ import annotations
 
+import threading
 from collections import Counter
 from datetime import timedelta
 
 import numpy as np
-from sqlalchemy import select, update
+from sqlalchemy import func, select, update
 
 from app.db import models as m
 from app.db.base import utcnow
+from app.study import flow
 from app.study.assignment import build_plan, cells
 from app.study.config import load_study_file
+from app.study.starts import StartRequest, start_many
 from tests.bots import Bot, run_session, start, submit
 from tests.conftest import SERVER_STUDIES
 
@@ -78,3 +82,61 @@ def test_expired_reservations_do_not_count(app_client):
                 .where(m.StudySession.token == token)).one())
     assert done_cell not in new_cells
     assert len(set(new_cells)) == 3
+
+
+def test_a_concurrent_launch_is_balanced_with_one_session_per_recruit(app_client):
+    """24 recruits each open the link twice at the same moment (the starts are batched), then
+    all consent at once: one session per recruit, and the 24 cells are balanced 6/6/6/6."""
+    app = app_client.app
+    pids = [f"5f{n:022d}" for n in range(24)]
+    barrier = threading.Barrier(len(pids) * 2)
+    tokens: dict[str, list[str]] = {pid: [] for pid in pids}
+
+    def open_link(pid: str) -> None:
+        barrier.wait()
+        tokens[pid].append(start(app_client, "test_a", {"PROLIFIC_PID": pid})[0])
+
+    run_threads([lambda pid=pid: open_link(pid) for pid in pids for _ in range(2)])
+    assert all(len(set(t)) == 1 and len(t) == 2 for t in tokens.values()), tokens
+    with app.state.sessionmaker() as db:
+        assert db.scalar(select(func.count()).select_from(m.StudySession)) == len(pids)
+        assert db.scalar(select(func.count()).select_from(m.Participant)) == len(pids)
+        assert db.scalar(select(func.count()).select_from(m.Event)
+                         .where(m.Event.kind == "start")) == len(pids)
+    consent_barrier = threading.Barrier(len(pids))
+
+    def consent(token: str) -> None:
+        with app.state.sessionmaker() as db:
+            page = flow.current_page(db, token)
+            consent_barrier.wait()
+            flow.submit(db, token, page.position, page.kind, {"consent": True})
+
+    run_threads([lambda t=t[0]: consent(t) for t in tokens.values()])
+    counts = cell_counts(app)
+    assert len(counts) == 4 and set(counts.values()) == {6}, counts
+
+
+def test_a_batch_of_starts_answers_each_on_its_own(app_client):
+    """One batch: a refused start (unknown study, wrong STUDY_ID) fails alone; the same recruit
+    twice in the batch, or again later, gets one session."""
+    factory = app_client.app.state.sessionmaker
+    pid = {"PROLIFIC_PID": "5f0000000000000000000099"}
+    requests = [StartRequest("test_a", pid), StartRequest("nope", {}),
+                StartRequest("test_a", {}, "lab-1"), StartRequest("test_a", pid)]
+    with factory() as db:
+        out = start_many(db, requests)
+    assert isinstance(out[1], flow.FlowError) and out[1].status == 404
+    assert out[0][0] == out[3][0] and out[0][0] != out[2][0]
+    assert out[0][1].kind == out[2][1].kind == "consent"
+    with factory() as db:
+        again = start_many(db, [StartRequest("test_a", pid)])
+        assert again[0][0] == out[0][0]
+        assert db.scalar(select(func.count()).select_from(m.StudySession)) == 2
+
+
+def run_threads(targets) -> None:
+    threads = [threading.Thread(target=t) for t in targets]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(120)

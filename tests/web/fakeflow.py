@@ -112,6 +112,16 @@ class FakeFlow:
         self.started.append((study_id, recruitment, label))
         return TOKEN
 
+    def start_many(self, db: Any, requests: list) -> list:
+        outcomes: list = []
+        for r in requests:
+            try:
+                outcomes.append((self.start_session(db, r.study_id, r.recruitment, r.label),
+                                 self.pages[self.index]))
+            except FlowError as exc:
+                outcomes.append(exc)
+        return outcomes
+
     def unfinished(self, db: Any, study_id: str, token: str, recruitment: dict) -> bool:
         return study_id == "demo" and token == TOKEN and self.pages[self.index].kind != "complete"
 

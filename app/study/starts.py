@@ -1,0 +1,200 @@
+"""Session starts in batches: one transaction and a few multi-row inserts for many starts.
+
+At a study's launch hundreds of starts arrive within a second. One start is a handful of short
+statements, but each start was its own transaction, so on SQLite the starts queued one by one for
+the write lock (and on both databases each paid its own BEGIN/COMMIT and statement overheads):
+200 starts at once took ~1 s at the server, p95. `start_many` makes the starts that are waiting
+at the same moment in one transaction (a group commit, app.web.start_queue collects them), with
+one INSERT per table for all of them. Each start's outcome is its own: a refused start (unknown
+study, wrong STUDY_ID) is returned as its FlowError and the others go on.
+
+A recruit (study, PROLIFIC_PID) gets one session however often and however concurrently the
+study link is opened: an earlier session resumes; two starts of the same recruit in one batch
+share one session; on PostgreSQL an advisory lock per recruit (taken in key order: no deadlock
+between batches of two processes) serialises starts of the same recruit across transactions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import secrets
+from dataclasses import dataclass
+from typing import Any
+from uuid import uuid4
+
+from sqlalchemy import bindparam, select, text
+from sqlalchemy.orm import Session
+
+from app.db.admin_models import SessionExclusion
+from app.db.base import utcnow
+from app.db.models import Event, Participant, RecruitmentId, StudySession, StudyVersion
+from app.study import completion, flow
+from app.study.config import StudyConfig
+
+
+@dataclass(frozen=True)
+class StartRequest:
+    """One start: the study, the recruiter's ids and the optional generic label."""
+
+    study_id: str
+    recruitment: dict[str, str]
+    label: str | None = None
+
+
+Outcome = tuple[str, flow.Page] | flow.FlowError  # (token, first page) or the refusal
+
+
+def start_many(db: Session, requests: list[StartRequest]) -> list[Outcome]:
+    """Start every request in one transaction; outcomes in the order of `requests`.
+
+    Raises (after a rollback) only on a database error, which then concerns the whole batch."""
+    outcomes: list[Outcome | None] = [None] * len(requests)
+    try:
+        configs: dict[str, tuple[int, StudyConfig] | flow.FlowError] = {}
+        valid: list[int] = []
+        for i, req in enumerate(requests):
+            try:
+                _check(db, req, configs)
+                valid.append(i)
+            except flow.FlowError as exc:
+                outcomes[i] = exc
+        _lock_recruits(db, [requests[i] for i in valid])
+        tokens = _earlier_tokens(db, [requests[i] for i in valid])
+        new: list[tuple[int, StudySession, StudyConfig]] = []
+        resumed: list[int] = []
+        for i in valid:
+            req = requests[i]
+            key = _recruit(req)
+            if key is not None and key in tokens:
+                resumed.append(i)
+                continue
+            version_id, cfg = configs[req.study_id]  # type: ignore[misc]
+            sess = _new_session(version_id)
+            if key is not None:
+                tokens[key] = sess.token  # a second start of this recruit in the batch resumes
+            new.append((i, sess, cfg))
+        _insert(db, [(requests[i], sess) for i, sess, _ in new])
+        for i, sess, cfg in new:
+            outcomes[i] = (sess.token, flow.first_page(db, sess, cfg))
+        db.commit()
+    except BaseException:
+        db.rollback()
+        raise
+    for i in resumed:  # after the commit: a reader's transaction each (rare: links reopened)
+        token = tokens[_recruit(requests[i])]  # type: ignore[index]
+        outcomes[i] = (token, flow.current_page(db, token))
+    return outcomes  # type: ignore[return-value]
+
+
+def _check(db: Session, req: StartRequest,
+           configs: dict[str, tuple[int, StudyConfig] | flow.FlowError]) -> None:
+    """FlowError unless `req` may start (its study's latest version is put in `configs`)."""
+    flow.check_recruitment(req.recruitment, req.label)
+    if req.study_id not in configs:
+        try:
+            configs[req.study_id] = flow.latest_config(db, req.study_id)
+        except flow.FlowError as exc:
+            configs[req.study_id] = exc
+    found = configs[req.study_id]
+    if isinstance(found, flow.FlowError):
+        raise found
+    wrong_study = completion.check_study_id(found[1], req.recruitment)
+    if wrong_study:
+        raise flow.FlowError(422, wrong_study, {"invalid": ["STUDY_ID"]})
+
+
+def _recruit(req: StartRequest) -> tuple[str, str] | None:
+    """(study, PROLIFIC_PID): the identity a reopened link resumes by (a label is none)."""
+    pid = req.recruitment.get("PROLIFIC_PID")
+    return (req.study_id, pid) if pid else None
+
+
+def _lock_recruits(db: Session, requests: list[StartRequest]) -> None:
+    """PostgreSQL: serialise only the starts of the same recruits (SQLite's write lock does)."""
+    if db.get_bind().dialect.name != "postgresql":
+        return
+    keys = sorted({_lock_key(k) for k in map(_recruit, requests) if k is not None})
+    if keys:
+        db.execute(_ADVISORY, {"keys": keys})
+
+
+def _lock_key(recruit: tuple[str, str]) -> int:
+    digest = hashlib.sha256(f"{recruit[0]}\0{recruit[1]}".encode()).digest()
+    return int.from_bytes(digest[:8], "big", signed=True)
+
+
+_ADVISORY = text("SELECT count(pg_advisory_xact_lock(k)) FROM "
+                 "(SELECT unnest(CAST(:keys AS bigint[])) AS k ORDER BY 1) AS ordered")
+
+
+def _earlier_tokens(db: Session, requests: list[StartRequest]) -> dict[tuple[str, str], str]:
+    """{(study, PID): token of the recruit's first session} for the recruits of `requests`."""
+    by_study: dict[str, set[str]] = {}
+    for recruit in filter(None, map(_recruit, requests)):
+        by_study.setdefault(recruit[0], set()).add(recruit[1])
+    found: dict[tuple[str, str], str] = {}
+    conn = db.connection()
+    for study_id, pids in by_study.items():
+        rows = conn.execute(_EARLIER, {"study": study_id, "pids": sorted(pids)})
+        for pid, token in rows:  # by session id: the first session of each recruit wins
+            found.setdefault((study_id, pid), token)
+    return found
+
+
+_EARLIER = (
+    select(RecruitmentId.value, StudySession.token)
+    .join(StudySession, StudySession.participant_id == RecruitmentId.participant_id)
+    .join(StudyVersion, StudyVersion.id == StudySession.study_version_id)
+    .where(StudyVersion.study_id == bindparam("study"), RecruitmentId.name == "PROLIFIC_PID",
+           RecruitmentId.value.in_(bindparam("pids", expanding=True)))
+    .order_by(StudySession.id)
+)
+
+
+def _new_session(version_id: int) -> StudySession:
+    """A session object (not added to the ORM session: it is inserted in bulk)."""
+    now = utcnow()
+    return StudySession(
+        token=secrets.token_urlsafe(32), participant_id=uuid4().hex,
+        study_version_id=version_id, seed=secrets.randbits(62), status="active", position=0,
+        page_kind="consent", block_index=0, episode_index=0, started_at=now, last_activity=now)
+
+
+def _insert(db: Session, rows: list[tuple[StartRequest, StudySession]]) -> None:
+    """Participants, recruitment ids, sessions, start events (and bot exclusions) of `rows`,
+    one multi-row INSERT per table; sets each session's id."""
+    if not rows:
+        return
+    conn = db.connection()
+    conn.execute(_INSERT_PARTICIPANT, [
+        {"id": s.participant_id, "label": r.label, "created_at": s.started_at} for r, s in rows])
+    ids = [{"participant_id": s.participant_id, "name": k, "value": v}
+           for r, s in rows for k, v in sorted(r.recruitment.items())]
+    if ids:
+        conn.execute(_INSERT_RECRUITMENT, ids)
+    result = conn.execute(_INSERT_SESSION, [_session_row(s) for _, s in rows])
+    for (_, sess), session_id in zip(rows, result.scalars().all(), strict=True):
+        sess.id = session_id
+    conn.execute(_INSERT_EVENT, [
+        {"session_id": s.id, "kind": "start", "position": 0,
+         "data": {"study_version": s.study_version_id}, "created_at": s.started_at}
+        for _, s in rows])
+    bots = [{"session_id": s.id, "reason": "bot", "note": f"started by implied bots ({r.label})",
+             "excluded_by": "implied bots", "at": s.started_at}
+            for r, s in rows if r.label and r.label.startswith(flow.BOT_LABEL)]
+    if bots:
+        conn.execute(_INSERT_EXCLUSION, bots)
+
+
+def _session_row(sess: StudySession) -> dict[str, Any]:
+    return {c: getattr(sess, c) for c in _SESSION_COLUMNS}
+
+
+_SESSION_COLUMNS = ("token", "participant_id", "study_version_id", "seed", "status", "position",
+                    "page_kind", "block_index", "episode_index", "started_at", "last_activity")
+_INSERT_PARTICIPANT = Participant.__table__.insert()
+_INSERT_RECRUITMENT = RecruitmentId.__table__.insert()
+_INSERT_SESSION = StudySession.__table__.insert().returning(
+    StudySession.__table__.c.id, sort_by_parameter_order=True)
+_INSERT_EVENT = Event.__table__.insert()
+_INSERT_EXCLUSION = SessionExclusion.__table__.insert()
