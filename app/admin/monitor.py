@@ -16,7 +16,7 @@ from app.db.admin_models import SessionExclusion
 from app.db.base import as_utc, utcnow
 
 STALLED_AFTER = timedelta(minutes=5)  # active, nothing submitted for this long
-ABANDONED_AFTER = timedelta(minutes=90)  # = the assignment's default reservation window
+ABANDONED_AFTER = timedelta(minutes=90)  # = the default reservation_minutes (a study sets its own)
 
 
 @dataclass(frozen=True)
@@ -57,11 +57,14 @@ def latest_version(db: Session, study_id: str) -> m.StudyVersion | None:
 def studies(db: Session) -> list[dict[str, Any]]:
     """Every study with its latest config and session counts by status."""
     now = utcnow()
+    reservations = reservation_seconds(db)
     counts: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
-    for study_id, stored, last in db.execute(  # one pass over every study's sessions
-            select(m.StudyVersion.study_id, m.StudySession.status, m.StudySession.last_activity)
+    for study_id, version, stored, last in db.execute(  # one pass over every study's sessions
+            select(m.StudyVersion.study_id, m.StudySession.study_version_id,
+                   m.StudySession.status, m.StudySession.last_activity)
             .join(m.StudyVersion, m.StudyVersion.id == m.StudySession.study_version_id)):
-        counts[study_id][session_status(stored, (now - as_utc(last)).total_seconds())] += 1
+        counts[study_id][session_status(stored, (now - as_utc(last)).total_seconds(),
+                                        reservations.get(version))] += 1
     versions = dict(db.execute(select(m.StudyVersion.study_id, func.count())
                                .group_by(m.StudyVersion.study_id)).all())
     return [{"study": study, "version": latest_version(db, study.id),
@@ -69,11 +72,22 @@ def studies(db: Session) -> list[dict[str, Any]]:
             for study in db.scalars(select(m.Study).order_by(m.Study.id))]
 
 
-def session_status(stored: str, idle_seconds: float) -> str:
-    """active | completed | abandoned: an active session idle past the reservation is abandoned."""
-    if stored == "active" and idle_seconds > ABANDONED_AFTER.total_seconds():
+def session_status(stored: str, idle_seconds: float, reservation: float | None = None) -> str:
+    """active | completed | abandoned: an active session idle past the reservation (seconds; its
+    study's reservation_minutes, default 90) is abandoned, as it then holds no cell."""
+    limit = ABANDONED_AFTER.total_seconds() if reservation is None else reservation
+    if stored == "active" and idle_seconds > limit:
         return "abandoned"
     return stored
+
+
+def reservation_seconds(db: Session, study_id: str | None = None) -> dict[int, float]:
+    """{version id: its config's reservation_minutes in seconds} (of one study, or all)."""
+    query = select(m.StudyVersion.id, m.StudyVersion.config)
+    if study_id is not None:
+        query = query.where(m.StudyVersion.study_id == study_id)
+    return {vid: 60.0 * float(cfg.get("reservation_minutes", 90.0))
+            for vid, cfg in db.execute(query)}
 
 
 def session_rows(db: Session, study_id: str, now: datetime | None = None) -> list[SessionRow]:
@@ -99,10 +113,11 @@ def session_rows(db: Session, study_id: str, now: datetime | None = None) -> lis
         .join(m.StudyVersion, m.StudyVersion.id == m.StudySession.study_version_id)
         .where(m.RecruitmentId.name == "PROLIFIC_PID", m.StudyVersion.study_id == study_id)
     ).all())
+    reservations = reservation_seconds(db, study_id)
     rows = []
     for s, p, a, x in db.execute(query):
         idle = (now - as_utc(s.last_activity)).total_seconds()
-        status = session_status(s.status, idle)
+        status = session_status(s.status, idle, reservations.get(s.study_version_id))
         rows.append(SessionRow(
             id=s.id, participant=p.id, label=p.label, cell=a.cell if a else "–",
             conditions=", ".join(a.conditions) if a else "–",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import io
 import zipfile
 
@@ -155,6 +156,30 @@ def test_sessions_table_flags_stalled_and_abandoned_sessions(client):
     assert table.count("stalled</td>") == 1 and "abandoned" in table
 
 
+def test_abandoned_follows_the_study_reservation_minutes(client):
+    """A study with a 30-minute reservation calls a session idle for 45 minutes abandoned (the
+    90-minute default would not): the same window in which it stops holding a cell."""
+    from datetime import timedelta
+
+    from app.admin import monitor
+    from app.db.base import utcnow
+    from tests.bots import start
+
+    sid = session_id_of(client, start(client, "test_a", None)[0])
+    with client.app.state.sessionmaker() as db:
+        sess = db.get(m.StudySession, sid)
+        sess.last_activity = utcnow() - timedelta(minutes=45)
+        version = db.get(m.StudyVersion, sess.study_version_id)
+        assert version.config.get("reservation_minutes", 90) == 90
+        rows = {r.id: r for r in monitor.session_rows(db, "test_a")}
+        assert rows[sid].status == "active"
+        version.config = {**version.config, "reservation_minutes": 30}
+        db.commit()
+        assert {r.id: r for r in monitor.session_rows(db, "test_a")}[sid].status == "abandoned"
+        counts = next(s["counts"] for s in monitor.studies(db) if s["study"].id == "test_a")
+    assert counts == {"abandoned": 1}
+
+
 def test_config_upload_stores_a_new_version_and_is_audited(client):
     from pathlib import Path
 
@@ -264,3 +289,10 @@ def test_data_page_has_one_row_per_participant_and_the_long_tables_a_click_away(
     assert missing.status_code == 404 and "valid: sessions" in missing.text
     assert client.get("/admin/studies/test_a/data/steps?offset=-1").status_code == 422
     assert client.get("/admin/studies/nope/data").status_code == 404
+    download = client.get("/admin/studies/test_a/data.csv")
+    assert download.status_code == 200 and download.headers["cache-control"] == "no-store"
+    assert 'filename="test_a-participants_wide.csv"' in download.headers["content-disposition"]
+    table = list(csv.DictReader(io.StringIO(download.text)))
+    assert list(table[0]) == [c.name for c in tables.columns("participants_wide", data)]
+    assert sorted(int(r["session_id"]) for r in table) == sorted(sids)
+    assert "/data.csv" in page.text and _audit(client)[-1].action == "data_csv"
