@@ -216,7 +216,7 @@ DATA_PAGE_ROWS = 200  # rows per page of a long table on the Data page (max 1000
 
 
 @router.get("/studies/{study_id}/data", response_class=HTMLResponse)
-def data_page(request: Request, db: DB, admin: AdminDep, study_id: str) -> HTMLResponse:
+def data_page(request: Request, db: ReadDB, admin: AdminDep, study_id: str) -> HTMLResponse:
     """oTree-style Data page: one row per participant (the export's participants_wide)."""
     study = _study(db, study_id, admin)
     cols, rows = data_view.wide_table(db, study_id)
@@ -224,9 +224,29 @@ def data_page(request: Request, db: DB, admin: AdminDep, study_id: str) -> HTMLR
                  tables=data_view.long_tables(), cell=data_view.cell)
 
 
+@router.get("/studies/{study_id}/data.csv")
+def data_csv(db: ReadDB, admin: AdminDep, study_id: str) -> Response:
+    """The Data page's table as CSV, written as the export writes participants_wide (audited)."""
+    import tempfile
+
+    from app.export.dictionary import is_json
+    from app.export.writers import write_csv
+
+    _study(db, study_id, admin)
+    cols, rows = data_view.wide_table(db, study_id)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"{data_view.WIDE}.csv"
+        write_csv(path, [c.name for c in cols], rows, [c.name for c in cols if is_json(c)])
+        text = path.read_text()
+    _audit_now(db, admin, "data_csv", f"study:{study_id}", rows=len(rows))
+    return Response(text, media_type="text/csv", headers={
+        **NO_STORE,
+        "Content-Disposition": f'attachment; filename="{study_id}-{data_view.WIDE}.csv"'})
+
+
 @router.get("/studies/{study_id}/data/{table}", response_class=HTMLResponse)
 def data_table_page(
-    request: Request, db: DB, admin: AdminDep, study_id: str, table: str,
+    request: Request, db: ReadDB, admin: AdminDep, study_id: str, table: str,
     offset: Annotated[int, Query(ge=0)] = 0,
     limit: Annotated[int, Query(ge=1, le=1000)] = DATA_PAGE_ROWS,
 ) -> HTMLResponse:
