@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import Any
@@ -86,8 +87,12 @@ def reservation_seconds(db: Session, study_id: str | None = None) -> dict[int, f
     query = select(m.StudyVersion.id, m.StudyVersion.config)
     if study_id is not None:
         query = query.where(m.StudyVersion.study_id == study_id)
-    return {vid: 60.0 * float(cfg.get("reservation_minutes", 90.0))
-            for vid, cfg in db.execute(query)}
+    return {vid: reservation_of(cfg) for vid, cfg in db.execute(query)}
+
+
+def reservation_of(config: Mapping[str, Any]) -> float:
+    """A study version's reservation window in seconds, from its stored config JSON."""
+    return 60.0 * float(config.get("reservation_minutes", ABANDONED_AFTER.total_seconds() / 60))
 
 
 def session_rows(db: Session, study_id: str, now: datetime | None = None) -> list[SessionRow]:

@@ -48,11 +48,13 @@ PAYMENTS = [
 ]
 
 
-def status_of(sess: m.StudySession, now: datetime) -> str:
-    """The stored status, with an active session idle past the reservation as abandoned."""
+def status_of(sess: m.StudySession, now: datetime, reservation_minutes: float) -> str:
+    """The stored status, with an active session idle past its study's reservation window as
+    abandoned (the dashboard's rule)."""
     from app.admin.monitor import session_status
 
-    return session_status(sess.status, (now - as_utc(sess.last_activity)).total_seconds())
+    return session_status(sess.status, (now - as_utc(sess.last_activity)).total_seconds(),
+                          60.0 * reservation_minutes)
 
 
 def minutes(sess: m.StudySession) -> float:
@@ -91,18 +93,19 @@ def _sessions(db: Session, ids: list[int]):
 def recruitment_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     """One row per session: its recruitment ids, label, status and code."""
     now = utcnow()
-    for s, p, _, rec in _sessions(db, ids):
+    for s, p, cfg, rec in _sessions(db, ids):
         yield {"session_id": s.id, "participant_id": p.id,
                "PROLIFIC_PID": rec.get("PROLIFIC_PID"), "STUDY_ID": rec.get("STUDY_ID"),
                "SESSION_ID": rec.get("SESSION_ID"), "label": p.label,
-               "status": status_of(s, now), "completion_code": s.completion_code}
+               "status": status_of(s, now, cfg.reservation_minutes),
+               "completion_code": s.completion_code}
 
 
 def payments_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     """One row per session: who (PID), status, code, minutes and the rule's bonus."""
     now = utcnow()
     for s, _, cfg, rec in _sessions(db, ids):
-        status, spent = status_of(s, now), minutes(s)
+        status, spent = status_of(s, now, cfg.reservation_minutes), minutes(s)
         rule = cfg.prolific.bonus if cfg.prolific is not None else None
         yield {"PROLIFIC_PID": rec.get("PROLIFIC_PID"), "session_id": s.id, "status": status,
                "completion_code": s.completion_code, "started_at": _plain(s.started_at),

@@ -21,7 +21,7 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.admin.monitor import session_status
+from app.admin.monitor import reservation_of, session_status
 from app.db import models as m
 from app.db.admin_models import SessionExclusion
 from app.db.base import as_utc, utcnow
@@ -111,7 +111,8 @@ def sessions_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
         row = {
             "session_id": s.id, "participant_id": s.participant_id, "participant_label": label,
             "study_id": v.study_id, "study_version_id": v.id, "config_hash": v.content_hash,
-            "seed": s.seed, "status": session_status(s.status, idle), "stored_status": s.status,
+            "seed": s.seed, "status": session_status(s.status, idle, reservation_of(v.config)),
+            "stored_status": s.status,
             "completion_code": s.completion_code, "page_kind": s.page_kind,
             "position": s.position, "cell": a.cell if a else None,
             "conditions": a.conditions if a else None, "task_order": a.task_order if a else None,

@@ -209,6 +209,28 @@ def test_an_active_session_idle_past_the_reservation_is_abandoned(exported):
     assert (row["status"], row["stored_status"]) == ("abandoned", "active")
 
 
+def test_the_export_calls_abandoned_after_the_study_reservation_minutes(exported):
+    """The dashboard's rule: a 30-minute reservation makes a 45-minute idle session abandoned
+    in the sessions table (the 90-minute default would keep it active)."""
+    from datetime import timedelta
+
+    from app.db.base import utcnow
+    from app.db.models import StudySession, StudyVersion
+    from app.export.tables import sessions_rows
+
+    with exported[2]() as db:
+        sess = db.get(StudySession, 2)
+        sess.status, sess.last_activity = "active", utcnow() - timedelta(minutes=45)
+        db.flush()
+        (before,) = sessions_rows(db, [2])
+        version = db.get(StudyVersion, sess.study_version_id)
+        version.config = {**version.config, "reservation_minutes": 30}
+        db.flush()
+        (after,) = sessions_rows(db, [2])
+        db.rollback()
+    assert (before["status"], after["status"]) == ("active", "abandoned")
+
+
 def test_export_then_evaluate_reproduces_the_live_beliefs_and_labels(exported, tmp_path):
     _, data, _ = exported
     writers.write_export(data, tmp_path, "parquet", "test_a", False)
