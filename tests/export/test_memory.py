@@ -2,13 +2,19 @@
 
 One recorded bot session is copied into a 15- and a 30-session database; with batches of 100
 rows both exports peak at about one batch (the old export held every table, whole, at once, so
-its peak doubled with the sessions).
+its peak doubled with the sessions). The exports are measured in a fresh interpreter:
+tracemalloc counts every thread's allocations, and a test worker may still run threads an
+earlier test started (a learner update importing numba allocated ~8 MB in one CI run).
 """
 
 from __future__ import annotations
 
+import json
 import shutil
+import subprocess
+import sys
 import tracemalloc
+from pathlib import Path
 
 import pytest
 from sqlalchemy import create_engine
@@ -52,16 +58,25 @@ def _peak(url: str, out, fmt: str) -> tuple[int, dict[str, int]]:
     return peak, counts
 
 
-def test_export_memory_is_flat_in_the_number_of_sessions(grown, tmp_path, monkeypatch):
+def _measure(urls: list[str], out: Path) -> None:
+    """In a fresh interpreter: a warm-up export, then each URL's peak and counts, as JSON."""
     import pyarrow.parquet  # noqa: F401  (imported before measuring)
 
     from app.export import tables, writers
 
-    monkeypatch.setattr(tables, "BATCH", 100)
-    monkeypatch.setattr(writers, "BATCH", 100)
-    _peak(grown[15], tmp_path / "warm", "parquet")  # first-use imports and caches
-    peak15, counts15 = _peak(grown[15], tmp_path / "15", "parquet")
-    peak30, counts30 = _peak(grown[30], tmp_path / "30", "parquet")
+    tables.BATCH = writers.BATCH = 100
+    _peak(urls[0], out / "warm", "parquet")  # first-use imports and caches
+    print(json.dumps([_peak(url, out / str(i), "parquet") for i, url in enumerate(urls)]))
+
+
+def test_export_memory_is_flat_in_the_number_of_sessions(grown, tmp_path):
+    code = ("import sys, json; from pathlib import Path; from tests.export.test_memory import "
+            "_measure; _measure(json.loads(sys.argv[1]), Path(sys.argv[2]))")
+    done = subprocess.run([sys.executable, "-c", code, json.dumps([grown[15], grown[30]]),
+                           str(tmp_path)], capture_output=True, text=True, timeout=600,
+                          cwd=Path(__file__).resolve().parents[2], check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    (peak15, counts15), (peak30, counts30) = json.loads(done.stdout.strip().splitlines()[-1])
     assert counts30["sessions"] == 30 and counts15["sessions"] == 15
     assert counts30["belief_snapshots"] == 2 * counts15["belief_snapshots"] > 4 * 100
     assert peak30 < 1.25 * peak15, (peak15, peak30)  # held whole, it would double
