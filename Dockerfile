@@ -18,6 +18,8 @@ COPY studies ./studies
 COPY static ./static
 # editable: the app finds alembic.ini, migrations/, studies/ and static/ beside app/
 RUN pip install --no-cache-dir -e .
+# compile the learner's numba kernel into app/learning/__pycache__ now (readable by the server user)
+RUN python -c "from app.learning import ascent; ascent.warm()"
 
 RUN useradd --create-home --uid 10001 implied && mkdir -p /data && chown implied /data
 USER implied
