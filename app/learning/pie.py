@@ -224,6 +224,11 @@ def _tangent_norm(w: np.ndarray, grad: np.ndarray) -> np.ndarray:
     return np.linalg.norm(grad - radial, axis=1)
 
 
+def _check_criterion(criterion: str) -> None:
+    if criterion not in CRITERIA:
+        raise ValueError(f"unknown criterion {criterion!r}; valid: {', '.join(CRITERIA)}")
+
+
 def refine(
     arrays: FeedbackArrays,
     start: np.ndarray,
@@ -239,8 +244,7 @@ def refine(
     "grad" = ‖tangent ∇ log L‖ at the current point (checked before stepping, so 0 steps possible).
     The loop is compiled (`app.learning.ascent`); `refine_reference` is the same in numpy.
     """
-    if criterion not in CRITERIA:
-        raise ValueError(f"unknown criterion {criterion!r}; valid: {', '.join(CRITERIA)}")
+    _check_criterion(criterion)
     # imported here: numba costs ~110 MB per process, and a process that never refines (the web
     # server's request workers, an evaluation's parent) need not carry it
     from app.learning import ascent
@@ -262,52 +266,26 @@ def refine_reference(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`refine` in vectorised numpy (Eq. 1 through `value_and_gradient`): the reference the
     compiled loop is tested against."""
-    if criterion not in CRITERIA:
-        raise ValueError(f"unknown criterion {criterion!r}; valid: {', '.join(CRITERIA)}")
-    return _ascend(arrays, start, learning_rate, max_iteration, threshold, criterion)
-
-
-def _ascend(
-    arrays: FeedbackArrays,
-    start: np.ndarray,
-    learning_rate: float,
-    max_iteration: int,
-    threshold: float,
-    criterion: str,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The loop of `refine`, on the samples still moving, kept packed.
-
-    A sample that stops is written back once, and the rest repacked, instead of gathering and
-    scattering every sample each iteration: the products are small, so the loop's own numpy calls
-    are a large share of the time. The same numbers as stepping each sample on its own.
-    """
+    _check_criterion(criterion)
     w = project(np.array(start, dtype=float, ndmin=2))
     iterations = np.zeros(w.shape[0], dtype=int)
     value, grad = value_and_gradient(arrays, w)
     active = np.full(w.shape[0], arrays.n_sets > 0)
     if criterion == "grad":
         active &= _tangent_norm(w, grad) >= threshold
-    ids = np.flatnonzero(active)
-    w_on, value_on, grad_on = w[ids], value[ids], grad[ids]
-    done_iterations = 0
-    for done_iterations in range(1, max_iteration + 1):
-        if ids.size == 0:
+    for _ in range(max_iteration):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
             break
-        new_w = project(w_on + learning_rate * grad_on)  # ascent step, then re-projection
+        new_w = project(w[idx] + learning_rate * grad[idx])  # ascent step, then re-projection
         new_value, new_grad = value_and_gradient(arrays, new_w)
         if criterion == "step":
-            change = _row_norm(new_w - w_on)
+            change = _row_norm(new_w - w[idx])
         elif criterion == "loglik":
-            change = np.abs(new_value - value_on)
+            change = np.abs(new_value - value[idx])
         else:
             change = _tangent_norm(new_w, new_grad)
-        w_on, value_on, grad_on = new_w, new_value, new_grad
-        stop = change < threshold
-        if stop.any():
-            out = ids[stop]
-            w[out], value[out], iterations[out] = w_on[stop], value_on[stop], done_iterations
-            keep = ~stop
-            ids, w_on, value_on, grad_on = ids[keep], w_on[keep], value_on[keep], grad_on[keep]
-    if ids.size:  # max_iteration reached while still moving
-        w[ids], value[ids], iterations[ids] = w_on, value_on, done_iterations
+        w[idx], value[idx], grad[idx] = new_w, new_value, new_grad
+        iterations[idx] += 1
+        active[idx[change < threshold]] = False
     return w, iterations, value

@@ -80,12 +80,6 @@ class StaleSubmission(Exception):
 # --- public API -------------------------------------------------------------------------------
 
 
-def start_session(db: Session, study_id: str, recruitment: dict[str, str],
-                  label: str | None) -> str:
-    """Create participant and session; returns the session token."""
-    return start(db, study_id, recruitment, label)[0]
-
-
 def start(db: Session, study_id: str, recruitment: dict[str, str],
           label: str | None) -> tuple[str, Page]:
     """Create participant and session; (token, first page) from one short transaction.
