@@ -38,7 +38,7 @@ def server(tmp_path) -> Iterator[str]:
 
     url = f"sqlite:///{tmp_path / 'panel.sqlite'}"
     migrate(url)
-    studies = [_long("a", tmp_path, 8), _long("b", tmp_path, 6)]
+    studies = [_long("a", tmp_path, 10), _long("b", tmp_path, 6)]
     for port in _serve(uvicorn, create_app(make_settings(url, tmp_path, studies=studies)), 20):
         yield f"http://127.0.0.1:{port}"
 
@@ -77,12 +77,26 @@ def seen_text(page) -> str:
     return re.sub(r"Consent form version \S+", " ", text)
 
 
-def choose_action(page) -> None:
-    """A participant who builds: put on the product / into a bin, else take, else wait."""
+def needed_names(page, domain: str) -> list[str]:
+    """The names of the recipe's items still needed (from the panel's rows), for a builder."""
+    spec = getattr(get_domain(domain), "spec", None)
+    if spec is None:
+        return []
+    rows = page.locator("[data-recipe-row].needed .recipe-item").all_inner_texts()
+    return [item_name(domain, kind) for kind in spec.goal_class for row in rows
+            if row.split(" ", 1)[1] in (item_name(domain, kind), item_name(domain, kind, True))]
+
+
+def choose_action(page, domain: str) -> None:
+    """A participant who builds: put on the product / into a bin, else take what the recipe
+    still needs (block sorting: any block), else wait."""
     labels = page.eval_on_selector_all(
         "input[name=action]", "els => els.map(e => e.closest('label').innerText)")
+    needed = needed_names(page, domain)
+    takes = [f"{name} from the shared workspace" for name in needed] + [
+        "from the middle area", "from the right area"]
     for words in (" on the sandwich", " on the pizza", "into the red bin", "into the green bin",
-                  "from the shared workspace", "from the middle area", "from the right area"):
+                  *takes):
         for i, label in enumerate(labels):
             if words in label:
                 page.check(f"input[name=action] >> nth={i}")
@@ -90,7 +104,7 @@ def choose_action(page) -> None:
     page.check("input[name=action] >> nth=0")
 
 
-def answer(page, kind: str) -> None:
+def answer(page, kind: str, domain: str = "") -> None:
     """Fill the shown page like a participant (first sensible choice everywhere)."""
     if kind == "consent":
         page.check("input[name=consent]")
@@ -100,7 +114,7 @@ def answer(page, kind: str) -> None:
         radios = page.query_selector_all("input[name=answer]")
         next(r for r in radios if r.get_attribute("value") != wrong).check()
     elif kind == "action":
-        choose_action(page)
+        choose_action(page, domain)
     else:
         names = page.eval_on_selector_all("input[type=radio]", "els => els.map(e => e.name)")
         for name in dict.fromkeys(names):
@@ -161,7 +175,7 @@ def walk(page, base: str, study: str) -> dict:
                                     if c == cls)
                     assert f"{n} {item_name(dom_name, kind_key, plural=n != 1)}" in rows
             if kind == "action":
-                answer(page, kind)
+                answer(page, kind, dom_name)
                 last_action = (done, page.locator("input[name=action]:checked").evaluate(
                     "e => e.closest('label').innerText"))
                 submit_and_wait(page)
