@@ -9,7 +9,7 @@ The held-out participant's data (labels or direct evidence) never enters the cho
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from itertools import product
 
 import numpy as np
@@ -18,11 +18,11 @@ from app.evaluation.traces import Trace
 from app.learning.evidence import Options
 from app.learning.gp import zscore_fit
 from app.learning.implication import (
+    Queries,
     direct_evidence,
     get_implication,
+    gp_moments,
     mixture,
-    shared_gp_moments,
-    split_labels,
     unchosen_queries,
 )
 from app.learning.learner import LearnerConfig, kept_labels, learns_from
@@ -103,15 +103,111 @@ def validation_f1(
     return f1_score(kept_labels(config, held, labels[len(pooled):]), human_labels(held))
 
 
-def _validation_sets(config: LearnerConfig, train: list[Trace], validation: list[Trace]):
-    """D (pooled direct evidence, every modality) and the validation sets' queries.
+def _binary_f1(decisions: np.ndarray, human: np.ndarray) -> float:
+    """`metrics.f1_score` on flat rows: derived decisions vs participant labels (−1 = none)."""
+    labelled = human >= 0
+    if not labelled.any():
+        return float("nan")
+    d, h = decisions[labelled], human[labelled] == 1
+    tp, fp, fn = int(np.sum(d & h)), int(np.sum(d & ~h)), int(np.sum(~d & h))
+    return 1.0 if tp + fp + fn == 0 else 2 * tp / (2 * tp + fp + fn)
 
-    A set of a modality the variant does not learn from is not relabelled (no query rows).
+
+@dataclass
+class Fold:
+    """One fold's data, shared by every variant, method and θ scored on it (issue 12).
+
+    D is the pooled direct evidence of the training participants then the validation sets'
+    (every modality, Eq. 3); the queries are every unchosen action of the validation sets with
+    direct evidence, so a variant scores the rows of the modalities it learns from.
     """
-    pooled = [direct_only(o) for t in train for o in t.history if o.direct is not None]
-    held = [o for t in validation for o in t.history]
-    Z, y = direct_evidence(pooled + held)
-    return Z, y, held, unchosen_queries(held, keep=lambda o: learns_from(config, o))
+
+    Z: np.ndarray
+    y: np.ndarray
+    held: list[Options]
+    queries: Queries
+    human: np.ndarray  # (m,) the participant's label of each query row: 1, 0, or −1 (none)
+    _moments: dict = field(default_factory=dict)
+    _order: np.ndarray | None = None
+
+    @classmethod
+    def build(cls, train: list[Trace], validation: list[Trace],
+              direct: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> Fold:
+        """The fold of `train` and `validation`; `direct` caches each trace's (Z, y)."""
+        cache = {} if direct is None else direct
+
+        def evidence(t: Trace) -> tuple[np.ndarray, np.ndarray]:
+            if t.participant not in cache:
+                cache[t.participant] = direct_evidence(t.history)
+            return cache[t.participant]
+
+        parts = [evidence(t) for t in (*train, *validation)]
+        parts = [(Z, y) for Z, y in parts if y.size]
+        held = [o for t in validation for o in t.history]
+        queries = unchosen_queries(held)
+        if parts:
+            Z, y = np.vstack([Z for Z, _ in parts]), np.concatenate([y for _, y in parts])
+        else:
+            Z, y = np.zeros((0, queries.Z.shape[1])), np.zeros(0, dtype=bool)
+        human = [int(given[o.keys[i]]) if o.keys[i] in given else -1
+                 for o, others in queries.rows for given in [o.human_labels or {}]
+                 for i in others]
+        return cls(Z, y, held, queries, np.array(human, dtype=int))
+
+    def kept_rows(self, config: LearnerConfig) -> np.ndarray:
+        """The query rows of the sets `config` learns from (a modality-only variant: its own)."""
+        return np.repeat([learns_from(config, o) for o, _ in self.queries.rows],
+                         [len(others) for _, others in self.queries.rows]).astype(bool)
+
+    def _gp(self, config: LearnerConfig, rows: np.ndarray, seed: int) -> tuple:
+        """μ, v of the learner's GP P_learned at the kept rows (quadrature: fitted once per θ)."""
+        rng = np.random.default_rng([seed, 8])
+        if config.mc_samples is not None:  # MC draws depend on the rows asked: never shared
+            return gp_moments(self.Z, self.y, config, rng)(self.queries.Z[rows])
+        key = (config.signal_variance, config.bias_variance, config.gp_variance)
+        if key not in self._moments:
+            self._moments[key] = gp_moments(self.Z, self.y, config, rng)(self.queries.Z)
+        mu, v = self._moments[key]
+        return mu[rows], v[rows]
+
+    def _knn_order(self, kmax: int) -> np.ndarray:
+        """The `kmax` nearest z-scored training rows of every query row (ties: earlier first)."""
+        if self._order is None or self._order.shape[1] < kmax:
+            mean, scale = zscore_fit(self.Z)
+            train_z, q = (self.Z - mean) / scale, (self.queries.Z - mean) / scale
+            self._order = np.vstack([  # chunks keep the (m, n, d) difference array small
+                np.argsort(((q[a:a + 128, None, :] - train_z[None, :, :]) ** 2).sum(axis=2),
+                           axis=1, kind="stable")[:, :kmax]
+                for a in range(0, q.shape[0], 128)
+            ] or [np.zeros((0, kmax), dtype=int)])
+        return self._order
+
+    def scores(self, config: LearnerConfig, grid: tuple[dict, ...], seed: int
+               ) -> tuple[float, ...]:
+        """Validation F1 of `config` with each grid entry (`validation_f1`, batched)."""
+        rows = self.kept_rows(config)
+        y = self.y
+        if y.size == 0 or y.all() or not y.any() or not rows.any():
+            labels = kept_labels(config, self.held,
+                                 get_implication("fixed")(self.held, config, None)[0])
+            score = f1_score(labels, human_labels(self.held))
+            return tuple(score for _ in grid)
+        method, human = config.implication, self.human[rows]
+        p_fixed = self.queries.p_fixed[rows]
+        if method == "implied_knn":
+            kmax = min(max(int(g["knn_k"]) for g in grid), y.size)
+            order = self._knn_order(kmax)[rows]
+            moments = []
+            for g in grid:
+                mu = y[order[:, :min(int(g["knn_k"]), y.size)]].mean(axis=1)
+                moments.append((mu, mu * (1.0 - mu)))
+        else:
+            moments = [self._gp(replace(config, **g), rows, seed) for g in grid]
+        out = []
+        for mu, v in moments:
+            p = mu if method == "no_prior" else mixture(p_fixed, mu, v)
+            out.append(_binary_f1(p > config.tau, human))
+        return tuple(out)
 
 
 def grid_scores(
@@ -126,53 +222,55 @@ def grid_scores(
     if config.gp_scope != "pooled":
         # one classifier per collaborator (GP or KNN): no batched form, score entry by entry
         return tuple(validation_f1(replace(config, **g), train, validation, seed) for g in grid)
-    Z, y, held, queries = _validation_sets(config, train, validation)
-    Q = queries.Z
-    human = human_labels(held)
-    if y.size == 0 or y.all() or not y.any() or Q.shape[0] == 0:
-        labels = kept_labels(config, held, get_implication("fixed")(held, config, None)[0])
-        return tuple(f1_score(labels, human) for _ in grid)
-    method = config.implication
-    if method == "implied_knn":
-        mean, scale = zscore_fit(Z)
-        train_z, q = (Z - mean) / scale, (Q - mean) / scale
-        kmax = min(max(int(g["knn_k"]) for g in grid), train_z.shape[0])
-        order = np.vstack([  # chunks keep the (m, n, d) difference array small
-            np.argsort(((q[a:a + 128, None, :] - train_z[None, :, :]) ** 2).sum(axis=2),
-                       axis=1, kind="stable")[:, :kmax]  # ties: earlier evidence first
-            for a in range(0, q.shape[0], 128)
-        ])
-        moments = []
-        for g in grid:
-            k = min(int(g["knn_k"]), train_z.shape[0])
-            mu = y[order[:, :k]].mean(axis=1)
-            moments.append((mu, mu * (1.0 - mu)))
-    else:
-        moments = [shared_gp_moments(Z, y, replace(config, **g), np.random.default_rng([seed, 8]),
-                                     Q) for g in grid]  # the learner's own P_learned (GP rule)
-    scores = []
-    for mu, v in moments:
-        p = mu if method == "no_prior" else mixture(queries.p_fixed, mu, v)
-        scores.append(f1_score(split_labels(queries, p > config.tau), human))
-    return tuple(scores)
+    return Fold.build(train, validation).scores(config, grid, seed)
+
+
+def _selection(method: str, held_out: str, split: tuple[tuple[str, ...], tuple[str, ...]],
+               scores: tuple[float, ...], task: str) -> Selection:
+    """The best-scoring grid entry (ties: first in grid order) and the record of the choice."""
+    finite = np.nan_to_num(np.asarray(scores, dtype=float), nan=-1.0)
+    chosen = dict(TUNED[method][int(np.argmax(finite))])
+    return Selection(held_out, method, *split, chosen, scores, task=task)
+
+
+def select_folds(
+    held_outs: list[str], traces: list[Trace], configs: list[LearnerConfig], seed: int = 0
+) -> list[list[Selection]]:
+    """Per config, the choice for each held-out participant, from the others only.
+
+    One `Fold` per held-out participant serves every config (variants and methods), so its D,
+    queries, GP fits per θ and KNN neighbours are computed once (issue 12).
+    """
+    by_id = {t.participant: t for t in traces}
+    direct: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    out: list[list[Selection]] = [[] for _ in configs]
+    for held_out in held_outs:
+        split = split_others(list(by_id), held_out, seed)
+        train, val = ([by_id[p] for p in part] for part in split)
+        fold = None
+        for chosen, config in zip(out, configs, strict=True):
+            grid = TUNED[config.implication]
+            if config.gp_scope != "pooled":  # one classifier per collaborator: entry by entry
+                scores = tuple(validation_f1(replace(config, **g), train, val, seed)
+                               for g in grid)
+            else:
+                fold = fold or Fold.build(train, val, direct)
+                scores = fold.scores(config, grid, seed)
+            chosen.append(_selection(config.implication, held_out, split, scores,
+                                     traces[0].task))
+    return out
 
 
 def select(
     method: str, held_out: str, traces: list[Trace], base: LearnerConfig, seed: int = 0
 ) -> Selection:
     """Choose `method`'s hyperparameters for `held_out` from the other participants only."""
-    grid = TUNED[method]
-    by_id = {t.participant: t for t in traces}
-    train, val = split_others(list(by_id), held_out, seed)
-    config = replace(base, implication=method)
-    scores = grid_scores(config, grid, [by_id[p] for p in train], [by_id[p] for p in val], seed)
-    finite = np.nan_to_num(np.asarray(scores, dtype=float), nan=-1.0)
-    chosen = dict(grid[int(np.argmax(finite))])  # ties -> first in grid order
-    return Selection(held_out, method, train, val, chosen, scores, task=traces[0].task)
+    return select_folds([held_out], traces, [replace(base, implication=method)], seed)[0][0]
 
 
 def select_all(
     method: str, traces: list[Trace], base: LearnerConfig, seed: int = 0
 ) -> list[Selection]:
     """`select` for every participant of one task in turn (one job: the traces travel once)."""
-    return [select(method, t.participant, traces, base, seed) for t in traces]
+    return select_folds([t.participant for t in traces], traces,
+                        [replace(base, implication=method)], seed)[0]

@@ -8,6 +8,7 @@ updates are computed once (`app.learning.sharing`), so results equal separate ru
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -133,29 +134,36 @@ def evaluate(
     result.skipped = {m: (skipped or {}).get(m, "not requested (--methods)")
                       for m in NAMES if m not in methods}
 
-    # 1. LOPO choices (held-out participant never used for its own fold); one job per
-    #    (task, variant) so each task's traces are sent to a worker once and the tuned methods
-    #    share their GP fits (IMPLIED and No-Prior fit the same GP per fold and setting).
+    # 1. LOPO choices (held-out participant never used for its own fold); one job per task and
+    #    chunk of held-out participants, so every variant and tuned method of a fold shares its
+    #    D, queries and GP fits (IMPLIED and No-Prior fit the same GP per fold and θ).
     #    Variants keep the whole traces: the config's use_explicit / use_implicit restrict what
     #    is learned from and scored, while P_learned trains on all direct evidence (Eq. 3).
     sel_keys, sel_jobs = [], []
     for task, ts in tasks.items():
-        for variant in variants:
-            tuned = [m for m in methods if m in lopo.TUNED and len(ts) >= 3]
-            result.notes += [f"{task}/{variant}/{m}: hyperparameters not chosen by LOPO (fewer "
-                             "than 3 participants); the base settings were used"
-                             for m in methods if m in lopo.TUNED and len(ts) < 3]
-            if not tuned:
-                continue
-            sel_keys.append((task, variant, tuned))
-            sel_jobs.append(delayed(_select_methods)(
-                tuned, ts, [_config(base, variant, m) for m in tuned], seed))
-    chosen = {}
-    for (task, variant, tuned), batches in zip(
+        tuned = [m for m in methods if m in lopo.TUNED and len(ts) >= 3]
+        result.notes += [f"{task}/{variant}/{m}: hyperparameters not chosen by LOPO (fewer "
+                         "than 3 participants); the base settings were used"
+                         for variant in variants for m in methods
+                         if m in lopo.TUNED and len(ts) < 3]
+        cells = [(variant, m) for variant in variants for m in tuned]
+        if not cells:
+            continue
+        configs = [_config(base, variant, m) for variant, m in cells]
+        people = [t.participant for t in ts]
+        for chunk in _chunks(people, 2 * max(1, n_jobs if n_jobs > 0 else os.cpu_count() or 1)):
+            sel_keys.append((task, cells))
+            sel_jobs.append(delayed(_select_folds)(chunk, ts, configs, seed))
+    picked: dict[tuple[str, str, str], list[lopo.Selection]] = {}
+    for (task, cells), batches in zip(
             sel_keys, _run(sel_jobs, n_jobs, "LOPO selection", progress), strict=True):
-        for method, batch in zip(tuned, batches, strict=True):
-            result.selections += [replace(s, variant=variant) for s in batch]
-            chosen.update({(task, variant, method, s.held_out): s.chosen for s in batch})
+        for (variant, method), batch in zip(cells, batches, strict=True):
+            picked.setdefault((task, variant, method), []).extend(
+                replace(s, variant=variant) for s in batch)
+    chosen = {}
+    for (task, variant, method), batch in picked.items():  # task, variant, method order
+        result.selections += batch
+        chosen.update({(task, variant, method, s.held_out): s.chosen for s in batch})
 
     # 2. Replays: every method × variant × participant, plus τ sensitivity for IMPLIED; one job
     #    per participant and task, so its replays share GP fits and identical PIE updates.
@@ -191,12 +199,23 @@ def evaluate(
     return result
 
 
-def _select_methods(methods: list[str], traces: list[Trace], configs: list[LearnerConfig],
-                    seed: int) -> list[list[lopo.Selection]]:
-    """`lopo.select_all` for each method of one task and variant, GP fits shared."""
+def _chunks(items: list[str], n: int) -> list[list[str]]:
+    """`items` in at most `n` contiguous chunks of near-equal size (LOPO folds per job)."""
+    n = max(1, min(n, len(items)))
+    size, extra = divmod(len(items), n)
+    out, start = [], 0
+    for i in range(n):
+        end = start + size + (i < extra)
+        out.append(items[start:end])
+        start = end
+    return out
+
+
+def _select_folds(held_outs: list[str], traces: list[Trace], configs: list[LearnerConfig],
+                  seed: int) -> list[list[lopo.Selection]]:
+    """`lopo.select_folds` with identical GP fits of the per-collaborator scope shared."""
     with sharing.shared():
-        return [lopo.select_all(m, traces, c, seed) for m, c in zip(methods, configs,
-                                                                      strict=True)]
+        return lopo.select_folds(held_outs, traces, configs, seed)
 
 
 def _replay_all(trace: Trace, runs: list[tuple[LearnerConfig, str]], max_step: int | None,
