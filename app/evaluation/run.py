@@ -168,7 +168,7 @@ def evaluate(
     # 2. Replays: every method × variant × participant, plus τ sensitivity for IMPLIED; one job
     #    per participant and task, so its replays share GP fits and identical PIE updates.
     last = {task: (None if horizon == "full" else step) for task, step in eval_steps.items()}
-    rep_jobs = []
+    rep_jobs, sizes = [], []
     for task, ts in tasks.items():
         for t in ts:
             runs = []
@@ -184,7 +184,12 @@ def evaluate(
                     runs.append((_config(base, "both", "implied", tau=tau, **over),
                                  f"tau={tau:g}"))
             rep_jobs.append(delayed(_replay_all)(t, runs, last[task], eval_steps[task], llm))
-    result.curves = [c for curves in _run(rep_jobs, n_jobs, "replays", progress) for c in curves]
+            sizes.append(len(runs) * len(t.history) ** 2)  # each replayed step refits its prefix
+    # longest first, so the last jobs to start are short and the workers finish together
+    order = sorted(range(len(rep_jobs)), key=lambda i: -sizes[i])
+    done = _run([rep_jobs[i] for i in order], n_jobs, "replays", progress)
+    by_job = dict(zip(order, done, strict=True))
+    result.curves = [c for i in range(len(rep_jobs)) for c in by_job[i]]
 
     result.tables = {v: _table(result, v) for v in variants}
     if "implied" in methods and "both" in variants:

@@ -78,10 +78,22 @@ class Options:
         z.setflags(write=False)
         return z
 
-    @property
+    @functools.cached_property
     def unchosen(self) -> tuple[str, ...]:
         """Keys of the derived-evidence observations, in the domain's order."""
-        return tuple(k for i, k in enumerate(self.keys) if i != self.chosen)
+        return tuple(self.keys[i] for i in self.unchosen_index)
+
+    @functools.cached_property
+    def unchosen_index(self) -> list[int]:
+        """Indices of the unchosen actions in `keys` (cached: replays query every prefix)."""
+        return [i for i in range(len(self.keys)) if i != self.chosen]
+
+    @functools.cached_property
+    def unchosen_z(self) -> np.ndarray:
+        """z of the unchosen actions, (n − 1, d + 1), in `unchosen` order."""
+        z = self.z[self.unchosen_index]
+        z.setflags(write=False)
+        return z
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Options):

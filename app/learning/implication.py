@@ -129,13 +129,11 @@ def unchosen_queries(
     history: Sequence[Options], keep: Callable[[Options], bool] = lambda o: True
 ) -> Queries:
     """The observations to label: unchosen actions of each set with direct evidence (and `keep`)."""
-    rows = [(o, [i for i in range(len(o.keys)) if i != o.chosen]
-             if o.direct is not None and keep(o) else []) for o in history]
-    sizes = [len(others) for _, others in rows]
+    rows = [(o, o.unchosen_index if o.direct is not None and keep(o) else []) for o in history]
     width = observation_features(history[0]).shape[1] if history else 0
-    Z = np.vstack([observation_features(o)[others] for o, others in rows if others]
-                  or [np.zeros((0, width))])
-    p_fixed = np.repeat([0.0 if o.direct else 1.0 for o, _ in rows], sizes)
+    Z = np.vstack([o.unchosen_z for o, others in rows if others] or [np.zeros((0, width))])
+    p_fixed = np.repeat([0.0 if o.direct else 1.0 for o, _ in rows],
+                        [len(others) for _, others in rows])
     return Queries(rows, Z, p_fixed)
 
 
@@ -145,9 +143,12 @@ def split_labels(queries: Queries, accepted: np.ndarray) -> Labels:
     labels: Labels = []
     start = 0
     for o, others in queries.rows:
-        labels.append({o.keys[i]: a for i, a in zip(others, flat[start:start + len(others)],
-                                                     strict=True)})
-        start += len(others)
+        if others:
+            end = start + len(others)
+            labels.append(dict(zip(o.unchosen, flat[start:end], strict=True)))
+            start = end
+        else:
+            labels.append({})
     return labels
 
 

@@ -59,16 +59,31 @@ def human_labels(history: Sequence[Options]) -> list[dict[str, bool]]:
     ]
 
 
-def _pairs(derived: Labels, reference: Labels) -> list[tuple[bool, bool]]:
-    """(derived, reference) for every key labelled in both, set by set."""
+def _confusion(derived: Labels, reference: Labels) -> tuple[int, int, int, int]:
+    """(tp, fp, fn, tn) over every key labelled on both sides, accepted = positive.
+
+    One pass, no intermediate pairs: the replays score every prefix of every history.
+    """
     if len(derived) != len(reference):
         raise ValueError(f"{len(derived)} derived label dicts but {len(reference)} references")
-    return [
-        (bool(d[k]), bool(r[k]))
-        for d, r in zip(derived, reference, strict=True)
-        for k in d
-        if k in r
-    ]
+    tp = fp = fn = tn = 0
+    for d, r in zip(derived, reference, strict=True):
+        if not d or not r:
+            continue
+        for key, value in d.items():
+            human = r.get(key)
+            if human is None:
+                continue
+            if value:
+                if human:
+                    tp += 1
+                else:
+                    fp += 1
+            elif human:
+                fn += 1
+            else:
+                tn += 1
+    return tp, fp, fn, tn
 
 
 def f1_score(derived: Labels, human: Labels) -> float:
@@ -76,19 +91,10 @@ def f1_score(derived: Labels, human: Labels) -> float:
 
     With no positive label on either side the two agree perfectly: 1.0; with no labels at all: nan.
     """
-    pairs = _pairs(derived, human)
-    if not pairs:
+    tp, fp, fn, tn = _confusion(derived, human)
+    if tp + fp + fn + tn == 0:
         return math.nan
-    tp, fp, fn = _counts(pairs)
     return _binary_f1(tp, fp, fn)
-
-
-def _counts(pairs: list[tuple[bool, bool]]) -> tuple[int, int, int]:
-    """(true positives, false positives, false negatives), accepted = positive."""
-    tp = sum(d and h for d, h in pairs)
-    fp = sum(d and not h for d, h in pairs)
-    fn = sum(h and not d for d, h in pairs)
-    return tp, fp, fn
 
 
 def _binary_f1(tp: int, fp: int, fn: int) -> float:
@@ -115,11 +121,10 @@ def f1_scores(derived: Labels, human: Labels) -> dict[str, float]:
     their support among the human labels (scikit-learn's `f1_score(average=...)`); all nan
     without labels.
     """
-    pairs = _pairs(derived, human)
-    if not pairs:
+    tp, fp, fn, tn = _confusion(derived, human)
+    labelled = tp + fp + fn + tn
+    if not labelled:
         return dict.fromkeys(F1_NAMES, math.nan)
-    tp, fp, fn = _counts(pairs)
-    tn = len(pairs) - tp - fp - fn
     classes = []  # (F1, support among the human labels) of accepted, then rejected
     if tp + fp + fn:
         classes.append((_class_f1(tp, fp, fn), tp + fn))
@@ -128,8 +133,8 @@ def f1_scores(derived: Labels, human: Labels) -> dict[str, float]:
     return {
         "f1": _binary_f1(tp, fp, fn),
         "f1_macro": float(np.mean([f for f, _ in classes])),
-        "f1_weighted": sum(f * n for f, n in classes) / len(pairs),
-        "accuracy": (tp + tn) / len(pairs),
+        "f1_weighted": sum(f * n for f, n in classes) / labelled,
+        "accuracy": (tp + tn) / labelled,
     }
 
 

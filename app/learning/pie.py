@@ -73,17 +73,14 @@ class FeedbackArrays:
         return int(self.phi.shape[2])
 
 
-def _accepted_mask(o: Options, labels: dict[str, bool]) -> np.ndarray:
+def _accepted_flags(o: Options, labels: dict[str, bool]) -> list[bool]:
     """f⁺ membership of each feasible action: direct label if chosen, else the derived one."""
-    mask = np.empty(len(o.keys), dtype=bool)
-    for i, key in enumerate(o.keys):
-        if i == o.chosen:
-            mask[i] = bool(o.direct)
-        elif key in labels:
-            mask[i] = bool(labels[key])
-        else:
-            raise ValueError(f"no derived label for {key!r} at t={o.t} ({o.collaborator})")
-    return mask
+    chosen, direct = o.chosen, bool(o.direct)
+    try:
+        return [direct if i == chosen else bool(labels[key]) for i, key in enumerate(o.keys)]
+    except KeyError as exc:
+        raise ValueError(f"no derived label for {exc.args[0]!r} at t={o.t} ({o.collaborator})"
+                         ) from None
 
 
 def pack(
@@ -98,29 +95,36 @@ def pack(
 
     Skipped: sets without direct evidence (direct is None), sets with an empty f⁺ (P = 0 whatever w,
     a constant -inf carrying no gradient) and sets with an empty f⁻ (P = 1, a constant 0).
+    The kept sets are copied in one scatter per array (the replays pack every prefix).
     """
     if len(history) != len(labels):
         raise ValueError(f"{len(history)} feedback sets but {len(labels)} label dicts")
-    kept: list[tuple[Options, np.ndarray]] = []
+    kept: list[Options] = []
+    flags: list[bool] = []
     for o, lab in zip(history, labels, strict=True):
         if o.direct is None:
             continue
-        mask = _accepted_mask(o, lab)
-        if mask.any() and not mask.all():
-            kept.append((o, mask))
+        mask = _accepted_flags(o, lab)
+        if any(mask) and not all(mask):
+            kept.append(o)
+            flags += mask
     if dim is None:
         dim = history[0].phi.shape[1] if history else 0
-    n, width = len(kept), max((len(o.keys) for o, _ in kept), default=0)
+    sizes = np.array([len(o.keys) for o in kept], dtype=int)
+    n, width = len(kept), int(sizes.max(initial=0))
     r_goal = np.zeros((n, width))
     phi = np.zeros((n, width, dim))
     accepted = np.zeros((n, width), dtype=bool)
     valid = np.zeros((n, width), dtype=bool)
-    beta = np.empty(n)
-    for row, (o, mask) in enumerate(kept):
-        size = len(o.keys)
-        r_goal[row, :size], phi[row, :size], accepted[row, :size] = o.r_goal, o.phi, mask
-        valid[row, :size] = True
-        beta[row] = beta_exp if o.modality == "explicit" else beta_imp
+    if n:
+        rows = np.repeat(np.arange(n), sizes)
+        cols = np.arange(rows.size) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+        r_goal[rows, cols] = np.concatenate([o.r_goal for o in kept])
+        phi[rows, cols] = np.concatenate([o.phi for o in kept])
+        accepted[rows, cols] = flags
+        valid[rows, cols] = True
+    beta = np.array([beta_exp if o.modality == "explicit" else beta_imp for o in kept],
+                    dtype=float)
     return FeedbackArrays(r_goal, phi, accepted, valid, beta, float(gamma))
 
 
