@@ -130,7 +130,8 @@ def run(args: argparse.Namespace) -> int:
             result = evaluate(traces, args.methods, base=base, variants=variants,
                               taus=tuple(float(x) for x in args.taus.split(",") if x),
                               n_jobs=args.n_jobs, seed=args.seed, progress=not args.quiet,
-                              llm=llm, horizon=args.horizon, skipped=_skipped(args.methods))
+                              llm=llm, horizon=args.horizon, skipped=_skipped(args.methods),
+                              release_workers=True)
     except ValueError as exc:  # an unreachable or malformed scheduler address
         print(f"evaluate: {exc}", file=sys.stderr)
         return 2

@@ -118,12 +118,15 @@ def evaluate(
     llm=None,
     horizon: str = "full",
     skipped: dict[str, str] | None = None,
+    release_workers: bool = False,
 ) -> Evaluation:
     """Run the whole offline evaluation on `traces` (one per participant and task).
 
     `horizon` "full" replays every recorded step (curves to the end); "eval" stops at the
     earliest completion step, where every table is read (same tables, shorter curves).
     `skipped` gives the reason of a method left out (default: not requested).
+    `release_workers` stops joblib's worker processes after the parallel work (the CLI: the
+    report phase then runs without their memory); leave it off where other code shares them.
     """
     if horizon not in ("full", "eval"):
         raise ValueError(f"horizon must be 'full' or 'eval', got {horizon!r}")
@@ -191,17 +194,37 @@ def evaluate(
     by_job = dict(zip(order, done, strict=True))
     result.curves = [c for i in range(len(rep_jobs)) for c in by_job[i]]
 
-    result.tables = {v: _table(result, v) for v in variants}
-    if "implied" in methods and "both" in variants:
-        result.tau = _tau_table(result, taus, base.tau)
-    result.inconsistency = {task: inconsistency(ts, base) for task, ts in tasks.items()}
+    # 3. Section 3 on the stored live beliefs, the last parallel work; then the workers go
     live_steps = live.eval_steps(traces)
     live_jobs = [delayed(live.trace_curves)(t, live_steps[t.task], base.gamma)
                  for t in traces if live.has_live(t)]
     if live_jobs:
         result.live_curves = _run(live_jobs, n_jobs, "live beliefs", progress)
+    if release_workers:
+        _release_workers()
+
+    result.tables = {v: _table(result, v) for v in variants}
+    if "implied" in methods and "both" in variants:
+        result.tau = _tau_table(result, taus, base.tau)
+    result.inconsistency = {task: inconsistency(ts, base) for task, ts in tasks.items()}
+    if live_jobs:
         result.live = live.summarise(result.live_curves)
     return result
+
+
+def _release_workers() -> None:
+    """Stop joblib's idle worker processes once the parallel work is done (issue 12).
+
+    The tables, mixed models and report that follow run here alone; idle workers would keep
+    their memory (numba, caches: ~330 MB each) until loky's idle timeout.
+    """
+    if in_cluster():
+        return
+    from joblib.externals.loky import reusable_executor
+
+    executor = reusable_executor._executor
+    if executor is not None:
+        executor.shutdown(wait=True)
 
 
 def _chunks(items: list[str], n: int) -> list[list[str]]:
