@@ -23,6 +23,7 @@ from app.learning.implication import (
     get_implication,
     gp_moments,
     mixture,
+    nearest,
     unchosen_queries,
 )
 from app.learning.learner import LearnerConfig, kept_labels, learns_from
@@ -175,11 +176,7 @@ class Fold:
         if self._order is None or self._order.shape[1] < kmax:
             mean, scale = zscore_fit(self.Z)
             train_z, q = (self.Z - mean) / scale, (self.queries.Z - mean) / scale
-            self._order = np.vstack([  # chunks keep the (m, n, d) difference array small
-                np.argsort(((q[a:a + 128, None, :] - train_z[None, :, :]) ** 2).sum(axis=2),
-                           axis=1, kind="stable")[:, :kmax]
-                for a in range(0, q.shape[0], 128)
-            ] or [np.zeros((0, kmax), dtype=int)])
+            self._order = nearest(train_z, q, kmax)
         return self._order
 
     def scores(self, config: LearnerConfig, grid: tuple[dict, ...], seed: int

@@ -238,6 +238,35 @@ def shared_gp_moments(Z, y, config, rng, query):  # noqa: ANN001, ANN201
         Z, y, query, config.signal_variance, config.bias_variance, config.gp_variance), compute)
 
 
+def nearest(train: np.ndarray, query: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the `k` nearest `train` rows of each `query` row, nearest first (ties: earlier).
+
+    Equal to ``np.argsort(squared distances, kind="stable")[:, :k]``, but over the distinct rows
+    only: the features are discrete, so a study's thousands of rows repeat a few hundred (issue
+    12). Distances are computed by the same expression, so ties fall exactly as in the full sort.
+    """
+    n = train.shape[0]
+    k = min(int(k), n)
+    if query.shape[0] == 0 or k == 0:
+        return np.zeros((query.shape[0], k), dtype=int)
+    rows, inverse = np.unique(train, axis=0, return_inverse=True)
+    qrows, qinverse = np.unique(query, axis=0, return_inverse=True)
+    dist = ((qrows[:, None, :] - rows[None, :, :]) ** 2).sum(axis=2)  # (distinct q, distinct t)
+    inverse, qinverse = inverse.ravel(), qinverse.ravel()
+    by_row = np.argsort(inverse, kind="stable")  # train indices grouped by distinct row, in order
+    starts = np.searchsorted(inverse[by_row], np.arange(rows.shape[0]))
+    counts = np.bincount(inverse, minlength=rows.shape[0])
+    out = np.empty((qrows.shape[0], k), dtype=int)
+    for u, d in enumerate(dist):
+        ranked = np.argsort(d, kind="stable")
+        reach = np.searchsorted(np.cumsum(counts[ranked]), k)  # rows needed to hold k indices
+        cut = d[ranked[reach]]
+        near = np.flatnonzero(d <= cut)  # every row at most as far as the k-th index's row
+        idx = np.concatenate([by_row[starts[r]:starts[r] + counts[r]] for r in near])
+        out[u] = idx[np.lexsort((idx, d[inverse[idx]]))][:k]
+    return out[qinverse]
+
+
 def _knn_moments(Z, y, config, rng) -> Moments:  # noqa: ANN001, ARG001
     """μ = fraction of the k nearest z-scored neighbours accepted, v = μ(1 − μ) (appendix KNN)."""
     mean, scale = zscore_fit(Z)
@@ -245,10 +274,7 @@ def _knn_moments(Z, y, config, rng) -> Moments:  # noqa: ANN001, ARG001
     k = min(int(config.knn_k), train.shape[0])
 
     def moments(query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        q = (query - mean) / scale
-        dist = ((q[:, None, :] - train[None, :, :]) ** 2).sum(axis=2)
-        nearest = np.argsort(dist, axis=1, kind="stable")[:, :k]  # ties: earlier evidence first
-        mu = y[nearest].mean(axis=1)
+        mu = y[nearest(train, (query - mean) / scale, k)].mean(axis=1)
         return mu, mu * (1.0 - mu)
 
     return moments

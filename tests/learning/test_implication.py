@@ -12,6 +12,7 @@ from app.learning.implication import (
     get_implication,
     implication_names,
     mixture,
+    nearest,
     observation_features,
     register,
 )
@@ -186,3 +187,15 @@ def test_collaborator_scope_fits_the_robot_gp_on_robot_evidence_only() -> None:
     assert info["n_direct"] == 40
     with pytest.raises(ValueError, match="gp_scope"):
         LearnerConfig(gp_scope="nope")
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_nearest_equals_the_full_stable_sort_with_ties_and_repeated_rows(seed):
+    rng = np.random.default_rng(seed)
+    levels = rng.integers(2, 4)  # few distinct values: many equal distances and repeated rows
+    train = rng.integers(0, levels, size=(rng.integers(1, 120), 4)).astype(float) / 3
+    query = rng.integers(0, levels, size=(rng.integers(0, 60), 4)).astype(float) / 3
+    k = int(rng.integers(1, 12))
+    full = np.argsort(((query[:, None, :] - train[None, :, :]) ** 2).sum(axis=2), axis=1,
+                      kind="stable")[:, :k]
+    assert np.array_equal(nearest(train, query, k), full)
