@@ -96,7 +96,7 @@ def clip_frames(domain: str, step: ClipStep, width: int, height: int, fps: int |
     from app.render import view_rows
     from app.render.motion import FPS, LEAD, TAIL, plan_step
     from app.render.overlay import ClipOverlay, draw_overlay
-    from app.render.renderer import scene_renderer
+    from app.render.renderer import Box, Frame, scene_renderer
 
     fps = fps or FPS
     renderer = scene_renderer(domain)
@@ -107,9 +107,11 @@ def clip_frames(domain: str, step: ClipStep, width: int, height: int, fps: int |
     rows = view_rows(domain, height, view)
     moving = list(dict.fromkeys([h.item for h in plan.hands.values() if h.item]
                                 + [s.item for s in plan.settling]))
+    geoms = renderer.moving_geoms(moving)
     overlay: ClipOverlay | None = None
     images: list[Image.Image] = []
     last: tuple[Any, ...] | None = None
+    previous: tuple[Frame, Box | None] | None = None
     times = plan.times(fps)
     wanted = part_range(len(times), part)
     for k, t in enumerate(times):
@@ -124,7 +126,15 @@ def clip_frames(domain: str, step: ClipStep, width: int, height: int, fps: int |
         if key == last:
             images.append(images[-1])
             continue
-        frame = renderer.render_posed(positions, q, width, height, rows)
+        # the stills (first and last frames) are drawn whole; a frame in between redraws only
+        # the box the moving bodies cover then and now (unless some other item moved)
+        still = final or t <= LEAD + 1e-9
+        if still or (previous is not None
+                     and _others_moved(previous[0].positions, positions, moving)):
+            previous = None
+        frame, box = renderer.render_moving(positions, q, width, height, rows, geoms,
+                                            previous)
+        previous = frame, box
         if final:
             image = draw_overlay(frame, renderer.scene, after, highlight_after)
         elif t <= LEAD + 1e-9:  # nothing has moved yet: the Before still
@@ -137,6 +147,13 @@ def clip_frames(domain: str, step: ClipStep, width: int, height: int, fps: int |
         images.append(image)
         last = key
     return images
+
+
+def _others_moved(before: Mapping[str, Any], now: Mapping[str, Any], moving: Sequence[str]
+                  ) -> bool:
+    """Whether an item not in `moving` is elsewhere in `now` than in `before`."""
+    skip = set(moving)
+    return any(before.get(i) != now.get(i) for i in set(before) | set(now) if i not in skip)
 
 
 def clip_size(width: int, height: int) -> tuple[int, int]:

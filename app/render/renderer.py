@@ -13,10 +13,11 @@ import logging
 import os
 import queue
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from concurrent.futures import Future
 from dataclasses import dataclass
 from functools import cache
+from itertools import product
 from typing import TypeVar
 
 import numpy as np
@@ -41,6 +42,8 @@ CAMERA = "front"
 _local = threading.local()
 _logged = threading.Lock()
 _gl_info: dict[str, str] = {}
+Box = tuple[int, int, int, int]  # left, top, right, bottom pixels of a whole frame
+_CORNERS = np.array(list(product((-1.0, 1.0), repeat=3)))  # a box's corners, per half extent
 
 
 @cache
@@ -171,27 +174,103 @@ class SceneRenderer:
         top, bottom = rows or (0, height)
         if not 0 <= top < bottom <= height:
             raise ValueError(f"rows {top}..{bottom} of a frame {height} rows high")
+        return self._frame(self._pixels(width, height, (0, top, width, bottom)), positions,
+                           top, height)
+
+    def render_moving(self, positions: dict[str, Position], qpos: np.ndarray, width: int,
+                      height: int, rows: tuple[int, int] | None, geoms: np.ndarray,
+                      previous: tuple[Frame, Box | None] | None = None
+                      ) -> tuple[Frame, Box | None]:
+        """A clip frame and the pixel box its moving `geoms` cover (None: not known).
+
+        With `previous` (the clip's previous frame at this size and its box), only the box
+        covering the moving geoms then and now is rendered again, into a copy of that frame:
+        nothing else can have changed (no shadows, no reflections, fixed lights and camera).
+        The box is rendered through its slice of the frustum, like a view's rows.
+        """
+        self._check_size(width, height)
+        self.place(positions, qpos)
+        top, bottom = rows or (0, height)
+        box = self.pixel_box(geoms, width, height, (top, bottom))
+        if previous is None or box is None or previous[1] is None:
+            return self.draw(positions, width, height, (top, bottom)), box
+        frame, before = previous
+        x0, y0 = min(box[0], before[0]), min(box[1], before[1])
+        x1, y1 = max(box[2], before[2]), max(box[3], before[3])
+        rgb = frame.rgb.copy()
+        if x0 < x1 and y0 < y1:
+            rgb[y0 - top:y1 - top, x0:x1] = self._pixels(width, height, (x0, y0, x1, y1))
+        return self._frame(rgb, positions, top, height), box
+
+    def moving_geoms(self, items: Iterable[str]) -> np.ndarray:
+        """Geom ids of both arms' moving links (every geom behind a joint) and of `items`."""
+        m = self.model
+        bodies = {int(m.body(i).id) for i in items}
+        return np.array([g for g in range(m.ngeom)
+                         if int(m.geom_bodyid[g]) in bodies
+                         or (m.body_weldid[m.geom_bodyid[g]] != 0
+                             and m.body_mocapid[m.geom_bodyid[g]] < 0)], dtype=int)
+
+    def pixel_box(self, geoms: np.ndarray, width: int, height: int,
+                  rows: tuple[int, int]) -> Box | None:
+        """(left, top, right, bottom) pixels of the frame, within `rows`, that `geoms` as posed
+        now can cover (their bounding boxes projected, 2 px margin); None when one is not in
+        front of the camera."""
+        m, d = self.model, self.data
+        if len(geoms) == 0:
+            return 0, rows[0], 0, rows[0]
+        aabb = m.geom_aabb[geoms]
+        local = aabb[:, None, :3] + aabb[:, None, 3:] * _CORNERS[None]
+        mats = d.geom_xmat[geoms].reshape(-1, 3, 3)
+        world = d.geom_xpos[geoms][:, None, :] + np.einsum("gij,gkj->gki", mats, local)
+        cam = self.camera.fixedcamid
+        seen = (world.reshape(-1, 3) - d.cam_xpos[cam]) @ d.cam_xmat[cam].reshape(3, 3)
+        depth = -seen[:, 2]
+        if (depth < 1e-3).any():
+            return None
+        focal = (height / 2) / np.tan(np.radians(m.cam_fovy[cam]) / 2)
+        u = width / 2 + focal * seen[:, 0] / depth
+        v = height / 2 - focal * seen[:, 1] / depth
+        left, right = max(0, int(np.floor(u.min())) - 2), min(width, int(np.ceil(u.max())) + 2)
+        top = max(rows[0], int(np.floor(v.min())) - 2)
+        bottom = min(rows[1], int(np.ceil(v.max())) + 2)
+        if left >= right or top >= bottom:  # out of the view: nothing to draw
+            return 0, rows[0], 0, rows[0]
+        return left, top, right, bottom
+
+    def _pixels(self, width: int, height: int, box: Box) -> np.ndarray:
+        """RGB rows (top down) of pixel box (left, top, right, bottom) of a width x height
+        frame, rendered through that slice of the camera's frustum."""
+        left, top, right, bottom = box
         mujoco.mjv_updateScene(self.model, self.data, self.option, self.perturb, self.camera,
                                mujoco.mjtCatBit.mjCAT_ALL.value, self.vscene)
         self.vscene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0  # 2x faster on llvmpipe
         self.vscene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-        if (top, bottom) != (0, height):
-            for eye in self.vscene.camera:  # the frustum's slice through rows top..bottom
+        if (top, bottom) != (0, height) or (left, right) != (0, width):
+            for eye in self.vscene.camera:  # the frustum's slice through the box
                 upper, span = eye.frustum_top, eye.frustum_top - eye.frustum_bottom
                 # the whole frame's half width (0: MuJoCo takes it from the viewport's shape)
-                eye.frustum_width = eye.frustum_width or 0.5 * width / height * span
+                eye.frustum_width = half = eye.frustum_width or 0.5 * width / height * span
                 eye.frustum_top = upper - span * top / height
                 eye.frustum_bottom = upper - span * bottom / height
+                if (left, right) != (0, width):
+                    start = eye.frustum_center - half
+                    a, b = start + 2 * half * left / width, start + 2 * half * right / width
+                    eye.frustum_center, eye.frustum_width = (a + b) / 2, (b - a) / 2
         gl_context().make_current()
         # Several scenes share this GL context: bind this scene's framebuffer every time.
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.context)
-        rect = mujoco.MjrRect(0, 0, width, bottom - top)
+        rect = mujoco.MjrRect(0, 0, right - left, bottom - top)
         mujoco.mjr_render(rect, self.vscene, self.context)
-        rgb = np.empty((bottom - top, width, 3), dtype=np.uint8)
+        rgb = np.empty((bottom - top, right - left, 3), dtype=np.uint8)
         mujoco.mjr_readPixels(rgb, None, rect, self.context)
+        return np.ascontiguousarray(rgb[::-1])  # GL rows start at the bottom
+
+    def _frame(self, rgb: np.ndarray, positions: dict[str, Position], top: int,
+               height: int) -> Frame:
         cam = self.camera.fixedcamid
         return Frame(
-            rgb=np.ascontiguousarray(rgb[::-1]),  # GL rows start at the bottom
+            rgb=rgb,
             positions=positions,
             looks=self.looks,
             anchors={name: self.data.site_xpos[k].copy() for name, k in self.label_sites.items()},
