@@ -29,6 +29,7 @@ class Settings(BaseSettings):
     default_study: str | None = None
     secret_key: str | None = None
     render_pool_size: int = 2
+    render_nice: int = 0  # render workers' nice increment (docs/rendering.md: clips, speed)
     render_width: int = 1280  # the whole frame; the pages show its table rows (1280x701)
     render_height: int = 960
     max_body_bytes: int = 64 * 1024

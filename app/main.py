@@ -171,7 +171,7 @@ def _start_render_pool(settings: Settings):
         return None
     from app.render.pool import RenderPool
 
-    pool = RenderPool(settings.render_pool_size)
+    pool = RenderPool(settings.render_pool_size, nice=settings.render_nice)
     pool.start()
     return pool
 

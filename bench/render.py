@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import io
 import os
 import statistics
@@ -181,19 +182,21 @@ def clip_process(count: int, width: int = W, height: int = H, view: str = "full"
                                                              .initial_state_ids[0]), W, H)
     frames = rendered = 0
     render_s, encode_s, sizes, totals, cpu = 0.0, 0.0, [], [], 0.0
-    for domain, step in steps:
-        c0 = time.process_time()  # CPU seconds (all threads): less at the mercy of other load
-        t0 = time.perf_counter()
-        images = clip_frames(domain, step, width, height, view=view)
-        t1 = time.perf_counter()
-        data = encode(images, 12)
-        t2 = time.perf_counter()
-        cpu += time.process_time() - c0
-        frames += len(images)
-        rendered += len({id(i) for i in images})
-        render_s, encode_s = render_s + t1 - t0, encode_s + t2 - t1
-        sizes.append(len(data))
-        totals.append(t2 - t0)
+    stages: dict[str, float] = {}
+    with timed_stages(stages):
+        for domain, step in steps:
+            c0 = time.process_time()  # CPU seconds (all threads): less at the mercy of other load
+            t0 = time.perf_counter()
+            images = clip_frames(domain, step, width, height, view=view)
+            t1 = time.perf_counter()
+            data = encode(images, 12)
+            t2 = time.perf_counter()
+            cpu += time.process_time() - c0
+            frames += len(images)
+            rendered += len({id(i) for i in images})
+            render_s, encode_s = render_s + t1 - t0, encode_s + t2 - t1
+            sizes.append(len(data))
+            totals.append(t2 - t0)
     shape = f"{images[0].width}x{images[0].height}"
     print(f"clips in one process, {width}x{height} {view} view ({shape}), {count} random steps, "
           f"{fmt}: {frames / count:.1f} "
@@ -204,6 +207,44 @@ def clip_process(count: int, width: int = W, height: int = H, view: str = "full"
           f"clip; the encoder's share "
           f"{100 * encode_s / (render_s + encode_s):.0f} % ({1000 * encode_s / count:.0f} ms per "
           f"clip); {statistics.median(sizes) / 1024:.0f} KiB median")
+    print("  CPU ms per clip by stage: " + ", ".join(
+        f"{name} {1000 * value / count:.0f}" for name, value in stages.items())
+        + f"; load average {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+
+
+@contextlib.contextmanager
+def timed_stages(stages: dict[str, float]):
+    """CPU seconds spent in each stage of a clip's frames, summed into `stages` (wrappers
+    around what `clip_frames` calls, removed on exit; the encoder is timed by the caller)."""
+    from app.render import overlay, renderer
+    from app.render.motion import ArmIK
+
+    gl = "GL (pose, render, read pixels)"
+    targets = [(renderer.SceneRenderer, "render_moving", gl),
+               (renderer.SceneRenderer, "render_posed", gl),  # before the redrawn boxes
+               (ArmIK, "pose", "IK"), (overlay.ClipOverlay, "draw", "labels (in between)"),
+               (overlay, "draw_overlay", "labels (stills)")]
+    saved = []
+    for owner, name, label in targets:
+        function = owner.__dict__.get(name)
+        if function is None:  # not in this tree's code
+            continue
+        stages.setdefault(label, 0.0)
+
+        def wrapper(*args, _f=function, _label=label, **kwargs):
+            start = time.process_time()
+            try:
+                return _f(*args, **kwargs)
+            finally:
+                stages[_label] += time.process_time() - start
+
+        saved.append((owner, name, function))
+        setattr(owner, name, wrapper)
+    try:
+        yield stages
+    finally:
+        for owner, name, function in saved:
+            setattr(owner, name, function)
 
 
 async def clip_participant(client, index: int, steps: int, think: tuple[float, float],
@@ -282,6 +323,7 @@ async def clip_level(n: int, steps: int, think: tuple[float, float], pool: int,
         proc = start_server(Path(tmp), port, pool, 4, fresh_database(Path(tmp), None), study)
         try:
             health = httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=10).json()
+            cpu0 = server_cpu(proc.pid)
             timings: dict[str, list[float]] = defaultdict(list)
             limits = httpx.Limits(max_connections=n + 10)
             async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}", timeout=120,
@@ -290,6 +332,7 @@ async def clip_level(n: int, steps: int, think: tuple[float, float], pool: int,
                 await asyncio.gather(*(clip_participant(client, i, steps, think, timings)
                                        for i in range(n)))
                 wall = time.perf_counter() - t0
+            cpu = {k: v - cpu0.get(k, 0.0) for k, v in server_cpu(proc.pid).items()}
         finally:
             proc.terminate()
             proc.wait(30)
@@ -305,9 +348,43 @@ async def clip_level(n: int, steps: int, think: tuple[float, float], pool: int,
               f"{ms(values, 95):7.0f} ms  max {1000 * max(values):7.0f} ms")
     print(f"  {'every other request':30s} n={len(others):4d} p50 {ms(others):7.0f} ms  p95 "
           f"{ms(others, 95):7.0f} ms")
+    print("  server CPU seconds (cores busy on average): " + ", ".join(
+        f"{k} {v:.1f} ({v / wall:.2f})" for k, v in sorted(cpu.items())))
     refused = len(timings[READY[1]])
     print(f"  clips refused under overload: {refused} of {refused + len(timings[READY[0]])}")
     return {"ready": timings[READY[0]] or [float("nan")], "others": others}
+
+
+def server_cpu(root: int) -> dict[str, float]:
+    """CPU seconds so far of the server process `root` and its descendants, by role: the web
+    process, the render workers (they map a GL driver), the other children (learner updates)."""
+    from pathlib import Path
+
+    parent, ticks = {}, {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rpartition(")")[2].split()
+        except OSError:  # gone meanwhile
+            continue
+        pid = int(stat.parent.name)
+        parent[pid], ticks[pid] = int(fields[1]), int(fields[11]) + int(fields[12])
+    roles: dict[str, float] = {}
+    for pid in ticks:
+        up = pid
+        while up not in (root, 0, 1) and up in parent:
+            up = parent[up]
+        if up != root:
+            continue
+        if pid == root:
+            role = "web process"
+        else:
+            try:
+                maps = Path(f"/proc/{pid}/maps").read_text()
+            except OSError:
+                continue
+            role = "render workers" if ("libEGL" in maps or "libGL" in maps) else "other children"
+        roles[role] = roles.get(role, 0.0) + ticks[pid] / os.sysconf("SC_CLK_TCK")
+    return roles
 
 
 def clip_bench(args: argparse.Namespace) -> None:

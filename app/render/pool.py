@@ -44,8 +44,11 @@ T = TypeVar("T")
 STILL, CLIP = 0, 1  # job priorities: lower first
 
 
-def _init_worker(domains: Sequence[str], gl_threads: int) -> None:
-    """Pin llvmpipe's thread count, compile every scene so the first request is not slow."""
+def _init_worker(domains: Sequence[str], gl_threads: int, nice: int = 0) -> None:
+    """Pin llvmpipe's thread count, lower the worker's CPU priority by `nice` (the web
+    process's requests come first), compile every scene so the first request is not slow."""
+    if nice:
+        os.nice(nice)
     if gl_threads:
         os.environ["LP_NUM_THREADS"] = str(gl_threads)  # read when Mesa makes the context
     from app.render.renderer import scene_renderer
@@ -163,7 +166,7 @@ class RenderPool:
     def __init__(self, size: int = 2, cache: RenderCache | None = None,
                  timeout: float = 30.0, warm: Sequence[str] = DOMAINS,
                  gl_threads: int = 1, clip_parts: int | None = None,
-                 clip_backlog: int | None = None) -> None:
+                 clip_backlog: int | None = None, nice: int = 0) -> None:
         if size < 0:
             raise ValueError(f"pool size {size}: expected 0 (in-process) or more workers")
         self.size = size
@@ -171,6 +174,7 @@ class RenderPool:
         self.timeout = timeout
         self.warm = tuple(warm)
         self.gl_threads = gl_threads  # llvmpipe threads per worker; 0 keeps Mesa's default
+        self.nice = nice  # added to the workers' nice value: the request path preempts renders
         # an MP4 clip is rendered in this many parts on the workers at once (remuxed into one
         # file), so one participant's clip is ready sooner; two parts per worker: a still waits
         # for at most a quarter clip, and the worker that drew the poster still takes a share
@@ -216,7 +220,7 @@ class RenderPool:
         return ProcessPoolExecutor(max_workers=self.size,
                                    mp_context=multiprocessing.get_context("spawn"),
                                    initializer=_init_worker,
-                                   initargs=(self.warm, self.gl_threads))
+                                   initargs=(self.warm, self.gl_threads, self.nice))
 
     def close(self) -> None:
         """Stop the workers (pending frames are cancelled)."""

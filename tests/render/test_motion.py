@@ -206,3 +206,20 @@ def test_an_unreachable_target_is_an_error_not_a_wrong_picture():
     ik = _ik("sandwich")
     with pytest.raises(ValueError, match="cannot reach"):
         ik.solve(ik.rest_qpos(0.0), {"robot": np.array([3.0, 3.0, 0.1])})
+
+
+@pytest.mark.parametrize("domain", DOMAINS)
+def test_frames_redrawn_in_boxes_equal_frames_drawn_whole(domain, monkeypatch):
+    from app.render.renderer import SceneRenderer
+
+    step, tags = example(domain, "robot_pick")
+    boxed = clip_frames(domain, step, 320, 240, 12, (), tags, view="table")
+    whole_render = SceneRenderer.render_moving
+    monkeypatch.setattr(SceneRenderer, "render_moving",
+                        lambda self, *args: whole_render(self, *args[:6], None))
+    whole = clip_frames(domain, step, 320, 240, 12, (), tags, view="table")
+    assert len(boxed) == len(whole) > 18
+    for a, b in zip(boxed, whole, strict=True):  # but for a few edge pixels rounded otherwise
+        differ = (np.asarray(a) != np.asarray(b)).any(axis=2)
+        assert differ.sum() <= 20, differ.sum()
+    assert np.array_equal(np.asarray(boxed[-1]), np.asarray(whole[-1]))

@@ -94,6 +94,16 @@ def test_size_zero_renders_in_process_and_caches():
     assert asyncio.run(pool.worker_info())["pid"] == str(os.getpid())
 
 
+def test_workers_run_at_the_pools_nice_increment():
+    pool = RenderPool(size=1, cache=RenderCache(), warm=("pizza",), nice=3)
+    pool.start()
+    try:
+        pid = int(asyncio.run(pool.worker_info())["pid"])
+        assert os.getpriority(os.PRIO_PROCESS, pid) == os.getpriority(os.PRIO_PROCESS, 0) + 3
+    finally:
+        pool.close()
+
+
 def test_render_before_start_is_refused():
     dom = get_domain("pizza")
     pool = RenderPool(size=1, cache=RenderCache())
