@@ -30,6 +30,7 @@ class Settings(BaseSettings):
     secret_key: str | None = None
     render_pool_size: int = 2
     render_nice: int = 0  # render workers' nice increment (docs/rendering.md: clips, speed)
+    render_clip_parts: int | None = None  # parts an MP4 clip is split into (None: 2 per worker)
     render_width: int = 1280  # the whole frame; the pages show its table rows (1280x701)
     render_height: int = 960
     max_body_bytes: int = 64 * 1024

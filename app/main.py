@@ -171,7 +171,8 @@ def _start_render_pool(settings: Settings):
         return None
     from app.render.pool import RenderPool
 
-    pool = RenderPool(settings.render_pool_size, nice=settings.render_nice)
+    pool = RenderPool(settings.render_pool_size, nice=settings.render_nice,
+                      clip_parts=settings.render_clip_parts)
     pool.start()
     return pool
 
