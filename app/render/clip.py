@@ -85,8 +85,9 @@ def clip_frames(domain: str, step: ClipStep, width: int, height: int, fps: int |
 
     `view` keeps the rows the stills keep (``app.render.view_rows``), so the first and last
     frames equal the Before and After pictures at this size. Those two are drawn exactly as the
-    stills are; the frames in between paste the labels that stay put, laid out once
-    (`ClipOverlay`).
+    stills are; the frames in between redraw only the box the moving bodies cover then and now
+    (`SceneRenderer.render_moving`: equal to a whole frame but for a few edge pixels) and paste
+    the labels that stay put, laid out once (`ClipOverlay`).
 
     `part` (k, n) renders only the k-th of n consecutive runs of frames (the pool splits a clip
     over its workers); the arms' joint angles are still solved from the first frame on, so every
