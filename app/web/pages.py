@@ -121,12 +121,15 @@ def landing(request: Request, db: SessionDep) -> Response:
 
 
 @router.get("/start/{study_id}", name="start")
-def start_form(request: Request, study_id: str, db: SessionDep) -> Response:
-    """A one-button page that starts a session (a GET never creates one: link previews prefetch)."""
+async def start_form(request: Request, study_id: str) -> Response:
+    """A one-button page that starts a session (a GET never creates one: link previews prefetch).
+
+    On the event loop, without a database session: at a launch hundreds open it at once, and
+    each waited twice for a worker thread (the session, then the page) behind the others."""
     study = open_studies(request).get(study_id)
     if study is None:
         return _error(request, 404, "Study not found", "There is no open study at this address.")
-    token = _resumable(request, db, study_id, recruitment_query(request))
+    token = await _resumable_token(request, study_id, recruitment_query(request))
     if token is not None:  # Back to the welcome page, or the link opened again: carry on
         return _redirect_to_session(request, token)
     context = {"study": study, "recruitment": recruitment_query(request),
@@ -145,7 +148,7 @@ def open_studies(request: Request) -> Mapping[str, Any]:
 
 
 @router.post("/start/{study_id}")
-async def start(request: Request, study_id: str, db: SessionDep) -> Response:
+async def start(request: Request, study_id: str) -> Response:
     """Create the session from the start form and send the participant to its first page."""
     if study_id not in open_studies(request):
         return _error(request, 404, "Study not found", "There is no open study at this address.")
@@ -156,7 +159,7 @@ async def start(request: Request, study_id: str, db: SessionDep) -> Response:
         return _error(request, exc.status, "This form could not be used", exc.message)
     except ValueError as exc:
         return _error(request, 422, "This form could not be used", str(exc))
-    token = await _in_thread(_resumable, request, db, study_id, recruitment)
+    token = await _resumable_token(request, study_id, recruitment)
     if token is not None:  # a second "Begin" from this browser: never a second session
         return _redirect_to_session(request, token)
     try:
@@ -183,6 +186,21 @@ def _resumable(request: Request, db: Any, study_id: str,
     if not token or not _TOKEN.fullmatch(token):
         return None
     return token if flow.unfinished(db, study_id, token, dict(recruitment)) else None
+
+
+async def _resumable_token(request: Request, study_id: str,
+                           recruitment: Mapping[str, str]) -> str | None:
+    """`_resumable`, reading the database (in a worker thread, a session of its own) only when
+    this browser has a resume cookie: a launch's first visits have none."""
+    token = request.cookies.get(_resume_cookie(study_id))
+    if not token or not _TOKEN.fullmatch(token):
+        return None
+    return await _in_thread(_unfinished, request.app, study_id, token, dict(recruitment))
+
+
+def _unfinished(app: Any, study_id: str, token: str, recruitment: dict[str, str]) -> str | None:
+    with app.state.sessionmaker() as db:
+        return token if flow.unfinished(db, study_id, token, recruitment) else None
 
 
 def parse_start(fields: Mapping[str, str]) -> tuple[dict[str, str], str | None]:

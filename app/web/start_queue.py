@@ -4,6 +4,14 @@ One batch is in flight at a time per process; the starts that arrive meanwhile w
 the next batch. An idle server starts a session at once (a batch of one), a launch's burst in a
 few transactions instead of hundreds queueing for the write lock one by one. A database error
 fails no start that could have succeeded alone: the batch is then retried one start at a time.
+
+At a launch the loop first takes in the whole burst (200 requests: ~0.3 ms of loop time each
+here, more under load), and the task that picks the next batch runs only after that: the first
+batch is of one to a few starts, the second holds all the others. With batches capped at 50 the
+rest then went as four transactions one after another, each followed by the loop answering its
+starts (traced: +60 ms after the intake); 200 per batch makes it one. A thread of its own picking
+the batches (no wait for the loop) was tried and was slower: its transactions then ran while
+the loop was busy and lost the GIL to it at every statement (a batch of 82: 192 ms, not 10).
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ from app.study.starts import Outcome, StartRequest
 
 log = logging.getLogger(__name__)
 
-MAX_BATCH = 50  # starts per transaction (bounds the write lock's hold and a batch's latency)
+MAX_BATCH = 200  # starts per transaction (bounds the write lock's hold: ~25 ms for 200 alone)
 BatchFn = Callable[[Any, list[StartRequest]], list[Outcome]]
 
 
