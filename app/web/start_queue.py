@@ -5,13 +5,11 @@ the next batch. An idle server starts a session at once (a batch of one), a laun
 few transactions instead of hundreds queueing for the write lock one by one. A database error
 fails no start that could have succeeded alone: the batch is then retried one start at a time.
 
-At a launch the loop first takes in the whole burst (200 requests: ~0.3 ms of loop time each
-here, more under load), and the task that picks the next batch runs only after that: the first
-batch is of one to a few starts, the second holds all the others. With batches capped at 50 the
-rest then went as four transactions one after another, each followed by the loop answering its
-starts (traced: +60 ms after the intake); 200 per batch makes it one. A thread of its own picking
-the batches (no wait for the loop) was tried and was slower: its transactions then ran while
-the loop was busy and lost the GIL to it at every statement (a batch of 82: 192 ms, not 10).
+At a launch the loop first takes in the burst, and the task that picks the next batch runs only
+after that (traced: 200 starts entered within 33 ms, the second batch began at 174 ms). Batches of
+200 instead of 50 (one transaction after the intake, not four) and a thread of its own picking the
+batches were both tried and measured no better (docs/server.md, "re-measured"): the thread's
+transactions lost the GIL to the busy loop at every statement.
 """
 
 from __future__ import annotations
@@ -27,7 +25,7 @@ from app.study.starts import Outcome, StartRequest
 
 log = logging.getLogger(__name__)
 
-MAX_BATCH = 200  # starts per transaction (bounds the write lock's hold: ~25 ms for 200 alone)
+MAX_BATCH = 50  # starts per transaction (bounds the write lock's hold and a batch's latency)
 BatchFn = Callable[[Any, list[StartRequest]], list[Outcome]]
 
 
