@@ -27,7 +27,7 @@ from app.learning.implication import (
     unchosen_queries,
 )
 from app.learning.learner import LearnerConfig, kept_labels, learns_from
-from app.learning.metrics import f1_score, human_labels
+from app.learning.metrics import binary_f1, f1_score, human_labels
 
 # Appendix "GP Hyperparameter Search": σ_l² × σ_b² grid (25 settings) and KNN k (app. KNN).
 SIGNAL_VARIANCES = (0.25, 0.5, 1.0, 2.0, 4.0)
@@ -104,14 +104,13 @@ def validation_f1(
     return f1_score(kept_labels(config, held, labels[len(pooled):]), human_labels(held))
 
 
-def _binary_f1(decisions: np.ndarray, human: np.ndarray) -> float:
+def _flat_f1(decisions: np.ndarray, human: np.ndarray) -> float:
     """`metrics.f1_score` on flat rows: derived decisions vs participant labels (−1 = none)."""
     labelled = human >= 0
     if not labelled.any():
         return float("nan")
     d, h = decisions[labelled], human[labelled] == 1
-    tp, fp, fn = int(np.sum(d & h)), int(np.sum(d & ~h)), int(np.sum(~d & h))
-    return 1.0 if tp + fp + fn == 0 else 2 * tp / (2 * tp + fp + fn)
+    return binary_f1(int(np.sum(d & h)), int(np.sum(d & ~h)), int(np.sum(~d & h)))
 
 
 @dataclass
@@ -151,7 +150,7 @@ class Fold:
         else:
             Z, y = np.zeros((0, queries.Z.shape[1])), np.zeros(0, dtype=bool)
         human = [int(given[o.keys[i]]) if o.keys[i] in given else -1
-                 for o, others in queries.rows for given in [o.human_labels or {}]
+                 for (o, others), given in zip(queries.rows, human_labels(held), strict=True)
                  for i in others]
         return cls(Z, y, held, queries, np.array(human, dtype=int))
 
@@ -203,7 +202,7 @@ class Fold:
         out = []
         for mu, v in moments:
             p = mu if method == "no_prior" else mixture(p_fixed, mu, v)
-            out.append(_binary_f1(p > config.tau, human))
+            out.append(_flat_f1(p > config.tau, human))
         return tuple(out)
 
 

@@ -8,11 +8,10 @@ updates are computed once (`app.learning.sharing`), so results equal separate ru
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from joblib import Parallel, delayed
+from joblib import Parallel, delayed, effective_n_jobs
 from tqdm import tqdm
 
 from app.evaluation import live, lopo
@@ -154,9 +153,10 @@ def evaluate(
             continue
         configs = [_config(base, variant, m) for variant, m in cells]
         people = [t.participant for t in ts]
-        for chunk in _chunks(people, 2 * max(1, n_jobs if n_jobs > 0 else os.cpu_count() or 1)):
+        chunks = min(len(people), 2 * effective_n_jobs(n_jobs))  # contiguous, near-equal
+        for chunk in np.array_split(np.array(people, dtype=object), chunks):
             sel_keys.append((task, cells))
-            sel_jobs.append(delayed(_select_folds)(chunk, ts, configs, seed))
+            sel_jobs.append(delayed(_select_folds)(list(chunk), ts, configs, seed))
     picked: dict[tuple[str, str, str], list[lopo.Selection]] = {}
     for (task, cells), batches in zip(
             sel_keys, _run(sel_jobs, n_jobs, "LOPO selection", progress), strict=True):
@@ -225,18 +225,6 @@ def _release_workers() -> None:
     executor = reusable_executor._executor
     if executor is not None:
         executor.shutdown(wait=True)
-
-
-def _chunks(items: list[str], n: int) -> list[list[str]]:
-    """`items` in at most `n` contiguous chunks of near-equal size (LOPO folds per job)."""
-    n = max(1, min(n, len(items)))
-    size, extra = divmod(len(items), n)
-    out, start = [], 0
-    for i in range(n):
-        end = start + size + (i < extra)
-        out.append(items[start:end])
-        start = end
-    return out
 
 
 def _select_folds(held_outs: list[str], traces: list[Trace], configs: list[LearnerConfig],

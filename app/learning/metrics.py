@@ -94,10 +94,10 @@ def f1_score(derived: Labels, human: Labels) -> float:
     tp, fp, fn, tn = _confusion(derived, human)
     if tp + fp + fn + tn == 0:
         return math.nan
-    return _binary_f1(tp, fp, fn)
+    return binary_f1(tp, fp, fn)
 
 
-def _binary_f1(tp: int, fp: int, fn: int) -> float:
+def binary_f1(tp: int, fp: int, fn: int) -> float:
     """Accepted-positive F1; 1.0 when neither side has a positive label."""
     return 1.0 if tp + fp + fn == 0 else 2 * tp / (2 * tp + fp + fn)
 
@@ -131,7 +131,7 @@ def f1_scores(derived: Labels, human: Labels) -> dict[str, float]:
     if tn + fn + fp:
         classes.append((_class_f1(tn, fn, fp), tn + fp))
     return {
-        "f1": _binary_f1(tp, fp, fn),
+        "f1": binary_f1(tp, fp, fn),
         "f1_macro": float(np.mean([f for f, _ in classes])),
         "f1_weighted": sum(f * n for f, n in classes) / labelled,
         "accuracy": (tp + tn) / labelled,
