@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 import threading
 from collections.abc import AsyncIterator
@@ -50,10 +51,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                               processes=settings.update_processes)
         worker.start()
         app.state.update_worker = worker
+        _freeze_startup_objects()
         try:
             yield
         finally:
             worker.stop()
+            gc.unfreeze()  # (a test process starts many apps: nothing stays frozen after one)
             if app.state.render_pool is not None:
                 app.state.render_pool.close()
             engine.dispose()
@@ -163,6 +166,16 @@ def _warm_imports() -> None:
     import app.learning.implication  # noqa: F401
     import app.learning.learner  # noqa: F401
     import app.learning.policy  # noqa: F401
+
+
+def _freeze_startup_objects() -> None:
+    """Keep what startup built (modules, configs, ~150k objects) out of every later collection.
+
+    A launch's burst of requests allocates enough to trigger the collector's full passes, and
+    each walked the whole startup heap on the event loop while the burst waited (40 % of a
+    burst's samples, py-spy). `gc.freeze` is the standard library's remedy (docs: "gc.freeze")."""
+    gc.collect()
+    gc.freeze()
 
 
 def _start_render_pool(settings: Settings):

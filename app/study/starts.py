@@ -16,7 +16,9 @@ between batches of two processes) serialises starts of the same recruit across t
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import json
 import secrets
 from dataclasses import dataclass
 from typing import Any
@@ -162,28 +164,98 @@ def _new_session(version_id: int) -> StudySession:
 
 def _insert(db: Session, rows: list[tuple[StartRequest, StudySession]]) -> None:
     """Participants, recruitment ids, sessions, start events (and bot exclusions) of `rows`,
-    one multi-row INSERT per table; sets each session's id."""
+    one multi-row INSERT per table (PostgreSQL: one statement); sets each session's id."""
     if not rows:
         return
     conn = db.connection()
-    conn.execute(_INSERT_PARTICIPANT, [
-        {"id": s.participant_id, "label": r.label, "created_at": s.started_at} for r, s in rows])
+    participants = [{"id": s.participant_id, "label": r.label, "created_at": s.started_at}
+                    for r, s in rows]
     ids = [{"participant_id": s.participant_id, "name": k, "value": v}
            for r, s in rows for k, v in sorted(r.recruitment.items())]
-    if ids:
-        conn.execute(_INSERT_RECRUITMENT, ids)
-    result = conn.execute(_INSERT_SESSION, [_session_row(s) for _, s in rows])
-    for (_, sess), session_id in zip(rows, result.scalars().all(), strict=True):
-        sess.id = session_id
-    conn.execute(_INSERT_EVENT, [
-        {"session_id": s.id, "kind": "start", "position": 0,
-         "data": {"study_version": s.study_version_id}, "created_at": s.started_at}
-        for _, s in rows])
+    sessions = [_session_row(s) for _, s in rows]
+    events = [{"token": s.token, "kind": "start", "position": 0,
+               "data": {"study_version": s.study_version_id}} for _, s in rows]
+    if conn.dialect.name == "postgresql":
+        session_ids = _insert_postgresql(conn, participants, ids, sessions, events)
+    else:
+        session_ids = _insert_rows(conn, participants, ids, sessions, events)
+    for _, sess in rows:
+        sess.id = session_ids[sess.token]
     bots = [{"session_id": s.id, "reason": "bot", "note": f"started by implied bots ({r.label})",
              "excluded_by": "implied bots", "at": s.started_at}
             for r, s in rows if r.label and r.label.startswith(flow.BOT_LABEL)]
     if bots:
         conn.execute(_INSERT_EXCLUSION, bots)
+
+
+def _insert_rows(conn: Any, participants: list[dict], ids: list[dict], sessions: list[dict],
+                 events: list[dict]) -> dict[str, int]:
+    """{token: session id}: the rows inserted one executemany per table (SQLite runs them in
+    process, so statement count costs little there)."""
+    conn.execute(_INSERT_PARTICIPANT, participants)
+    if ids:
+        conn.execute(_INSERT_RECRUITMENT, ids)
+    result = conn.execute(_INSERT_SESSION, sessions)
+    session_ids = dict(zip((s["token"] for s in sessions), result.scalars().all(), strict=True))
+    by_token = {s["token"]: s for s in sessions}
+    conn.execute(_INSERT_EVENT, [
+        {"session_id": session_ids[e["token"]], "kind": e["kind"], "position": e["position"],
+         "data": e["data"], "created_at": by_token[e["token"]]["started_at"]} for e in events])
+    return session_ids
+
+
+def _insert_postgresql(conn: Any, participants: list[dict], ids: list[dict],
+                       sessions: list[dict], events: list[dict]) -> dict[str, int]:
+    """{token: session id}: all rows in one statement of column arrays (``unnest``).
+
+    psycopg's executemany sends a statement per row (150 for 50 starts) and the sessions'
+    multi-row VALUES is re-parsed for every batch; at a launch the batch's thread waits for the
+    GIL after each of them, behind the event loop taking in the burst. One statement is one
+    round trip with a fixed text that psycopg prepares once."""
+    params = {**_columns("p", participants, _PARTICIPANT_COLUMNS),
+              **_columns("r", ids, _RECRUITMENT_COLUMNS),
+              **_columns("s", sessions, _SESSION_COLUMNS),
+              **_columns("e", [{**e, "data": json.dumps(e["data"])} for e in events],
+                         _EVENT_COLUMNS)}
+    return {token: session_id for session_id, token in conn.execute(_insert_all_sql(), params)}
+
+
+def _columns(prefix: str, rows: list[dict], columns: tuple[str, ...]) -> dict[str, list]:
+    """Column arrays of `rows`, named ``<prefix>_<column>`` (the statement's parameters)."""
+    return {f"{prefix}_{c}": [row[c] for row in rows] for c in columns}
+
+
+@functools.cache
+def _insert_all_sql() -> Any:
+    """The one-statement insert of a batch: data-modifying CTEs over ``unnest`` of the column
+    arrays; foreign keys are checked at the statement's end, when every row exists."""
+    from sqlalchemy.dialects import postgresql
+
+    dialect = postgresql.dialect()
+
+    def unnest(prefix: str, tables: tuple[Any, ...], columns: tuple[str, ...]) -> str:
+        """unnest(CAST(:<prefix>_<c> AS <type of c in the first table having it>[]), ...)"""
+        types = [next(t.c[c].type for t in tables if c in t.c).compile(dialect=dialect)
+                 for c in columns]
+        return "unnest({})".format(", ".join(
+            f"CAST(:{prefix}_{c} AS {kind}[])" for c, kind in zip(columns, types, strict=True)))
+
+    def insert(prefix: str, table: Any, columns: tuple[str, ...]) -> str:
+        return (f"INSERT INTO {table.name} ({', '.join(columns)}) "
+                f"SELECT * FROM {unnest(prefix, (table,), columns)}")
+
+    participants, recruitment = Participant.__table__, RecruitmentId.__table__
+    sessions, events = StudySession.__table__, Event.__table__
+    data_columns = tuple(c for c in _EVENT_COLUMNS if c != "token")
+    return text(
+        f"WITH p AS ({insert('p', participants, _PARTICIPANT_COLUMNS)}), "
+        f"r AS ({insert('r', recruitment, _RECRUITMENT_COLUMNS)}), "
+        f"s AS ({insert('s', sessions, _SESSION_COLUMNS)} RETURNING id, token, started_at), "
+        f"e AS (INSERT INTO {events.name} (session_id, {', '.join(data_columns)}, created_at) "
+        f"SELECT s.id, {', '.join('d.' + c for c in data_columns)}, s.started_at "
+        f"FROM s JOIN {unnest('e', (events, sessions), _EVENT_COLUMNS)} "
+        f"AS d({', '.join(_EVENT_COLUMNS)}) USING (token)) "
+        f"SELECT id, token FROM s")
 
 
 def _session_row(sess: StudySession) -> dict[str, Any]:
@@ -192,6 +264,9 @@ def _session_row(sess: StudySession) -> dict[str, Any]:
 
 _SESSION_COLUMNS = ("token", "participant_id", "study_version_id", "seed", "status", "position",
                     "page_kind", "block_index", "episode_index", "started_at", "last_activity")
+_PARTICIPANT_COLUMNS = ("id", "label", "created_at")
+_RECRUITMENT_COLUMNS = ("participant_id", "name", "value")
+_EVENT_COLUMNS = ("token", "kind", "position", "data")  # (token: the session's, to join on)
 _INSERT_PARTICIPANT = Participant.__table__.insert()
 _INSERT_RECRUITMENT = RecruitmentId.__table__.insert()
 _INSERT_SESSION = StudySession.__table__.insert().returning(

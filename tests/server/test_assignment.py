@@ -12,6 +12,7 @@ import numpy as np
 from sqlalchemy import func, select, update
 
 from app.db import models as m
+from app.db.admin_models import SessionExclusion
 from app.db.base import utcnow
 from app.study import flow
 from app.study.assignment import build_plan, cells
@@ -132,6 +133,39 @@ def test_a_batch_of_starts_answers_each_on_its_own(app_client):
         again = start_many(db, [StartRequest("test_a", pid)])
         assert again[0][0] == out[0][0]
         assert db.scalar(select(func.count()).select_from(m.StudySession)) == 2
+
+
+def test_a_batch_stores_what_single_starts_store(app_client):
+    """The batch's insert (PostgreSQL: one statement of column arrays) stores each start's
+    participant, recruitment ids, session and start event as one start alone does."""
+    factory = app_client.app.state.sessionmaker
+    recruits = [{"PROLIFIC_PID": f"5f00000000000000000001{i:02d}", "STUDY_ID": "s1",
+                 "SESSION_ID": f"x{i}"} for i in range(3)]
+    batch = [StartRequest("test_a", r) for r in recruits[:2]] + [
+        StartRequest("test_a", {}, "lab-2"), StartRequest("test_a", {}, f"{flow.BOT_LABEL}-7")]
+    with factory() as db:
+        tokens = [t for t, _ in start_many(db, batch)]
+    with factory() as db:
+        tokens += [t for t, _ in start_many(db, [StartRequest("test_a", recruits[2])])]
+        rows = {}
+        for token in tokens:
+            sess = db.scalar(select(m.StudySession).where(m.StudySession.token == token))
+            person = db.get(m.Participant, sess.participant_id)
+            ids = dict(db.execute(select(m.RecruitmentId.name, m.RecruitmentId.value).where(
+                m.RecruitmentId.participant_id == person.id)).all())
+            events = db.execute(select(m.Event.kind, m.Event.position, m.Event.data,
+                                       m.Event.created_at)
+                                .where(m.Event.session_id == sess.id)).all()
+            assert [(e.kind, e.position, e.data) for e in events] == [
+                ("start", 0, {"study_version": sess.study_version_id})]
+            assert events[0].created_at == sess.started_at == person.created_at
+            assert (sess.status, sess.position, sess.page_kind) == ("active", 0, "consent")
+            excluded = db.scalar(select(func.count()).select_from(SessionExclusion)
+                                 .where(SessionExclusion.session_id == sess.id))
+            rows[token] = (person.label, ids, excluded)
+    assert list(rows.values()) == [
+        (None, recruits[0], 0), (None, recruits[1], 0), ("lab-2", {}, 0),
+        (f"{flow.BOT_LABEL}-7", {}, 1), (None, recruits[2], 0)]
 
 
 def run_threads(targets) -> None:
