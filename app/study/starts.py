@@ -5,8 +5,9 @@ statements, but each start was its own transaction, so on SQLite the starts queu
 the write lock (and on both databases each paid its own BEGIN/COMMIT and statement overheads):
 200 starts at once took ~1 s at the server, p95. `start_many` makes the starts that are waiting
 at the same moment in one transaction (a group commit, app.web.start_queue collects them), with
-one INSERT per table for all of them (on PostgreSQL one statement for all tables). Each start's outcome is its own: a refused start (unknown
-study, wrong STUDY_ID) is returned as its FlowError and the others go on.
+one INSERT per table for all of them (on PostgreSQL one statement for all tables). Each start's
+outcome is its own: a refused start (unknown study, wrong STUDY_ID) is returned as its FlowError
+and the others go on.
 
 A recruit (study, PROLIFIC_PID) gets one session however often and however concurrently the
 study link is opened: an earlier session resumes; two starts of the same recruit in one batch
