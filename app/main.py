@@ -173,8 +173,9 @@ def _freeze_startup_objects() -> None:
 
     A launch's burst of requests allocates enough to trigger the collector's full passes, and
     each walked the whole startup heap on the event loop while the burst waited (40 % of a
-    burst's samples, py-spy). `gc.freeze` is the standard library's remedy (docs: "gc.freeze")."""
-    gc.collect()
+    burst's samples, py-spy). `gc.freeze` is the standard library's remedy (docs: "gc.freeze");
+    no `gc.collect()` first: startup leaves little garbage, and a test process starts hundreds
+    of apps."""
     gc.freeze()
 
 
