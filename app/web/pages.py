@@ -182,8 +182,8 @@ def _resume_cookie(study_id: str) -> str:
 def _resumable(request: Request, db: Any, study_id: str,
                recruitment: Mapping[str, str]) -> str | None:
     """The token of this browser's unfinished session of the study (its cookie), else None."""
-    token = request.cookies.get(_resume_cookie(study_id))
-    if not token or not _TOKEN.fullmatch(token):
+    token = _cookie_token(request, study_id)
+    if token is None:
         return None
     return token if flow.unfinished(db, study_id, token, dict(recruitment)) else None
 
@@ -192,15 +192,21 @@ async def _resumable_token(request: Request, study_id: str,
                            recruitment: Mapping[str, str]) -> str | None:
     """`_resumable`, reading the database (in a worker thread, a session of its own) only when
     this browser has a resume cookie: a launch's first visits have none."""
-    token = request.cookies.get(_resume_cookie(study_id))
-    if not token or not _TOKEN.fullmatch(token):
+    if _cookie_token(request, study_id) is None:
         return None
-    return await _in_thread(_unfinished, request.app, study_id, token, dict(recruitment))
+    return await _in_thread(_resumable_in_session, request, study_id, recruitment)
 
 
-def _unfinished(app: Any, study_id: str, token: str, recruitment: dict[str, str]) -> str | None:
-    with app.state.sessionmaker() as db:
-        return token if flow.unfinished(db, study_id, token, recruitment) else None
+def _resumable_in_session(request: Request, study_id: str,
+                          recruitment: Mapping[str, str]) -> str | None:
+    with request.app.state.sessionmaker() as db:
+        return _resumable(request, db, study_id, recruitment)
+
+
+def _cookie_token(request: Request, study_id: str) -> str | None:
+    """This browser's resume cookie of the study, when it has a token's shape."""
+    token = request.cookies.get(_resume_cookie(study_id))
+    return token if token and _TOKEN.fullmatch(token) else None
 
 
 def parse_start(fields: Mapping[str, str]) -> tuple[dict[str, str], str | None]:
