@@ -151,13 +151,6 @@ class SceneRenderer:
         self._check_size(width, height)
         return self.draw(self.pose(state), width, height, rows)
 
-    def render_posed(self, positions: dict[str, Position], qpos: np.ndarray, width: int,
-                     height: int, rows: tuple[int, int] | None = None) -> Frame:
-        """Pixels of items at `positions` and arms at `qpos` (one frame of a motion clip)."""
-        self._check_size(width, height)
-        self.place(positions, qpos)
-        return self.draw(positions, width, height, rows)
-
     @staticmethod
     def _check_size(width: int, height: int) -> None:
         if not (0 < width <= MAX_WIDTH and 0 < height <= MAX_HEIGHT):
