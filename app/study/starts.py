@@ -175,7 +175,8 @@ def _insert(db: Session, rows: list[tuple[StartRequest, StudySession]]) -> None:
            for r, s in rows for k, v in sorted(r.recruitment.items())]
     sessions = [_session_row(s) for _, s in rows]
     events = [{"token": s.token, "kind": "start", "position": 0,
-               "data": {"study_version": s.study_version_id}} for _, s in rows]
+               "data": {"study_version": s.study_version_id}, "created_at": s.started_at}
+              for _, s in rows]
     if conn.dialect.name == "postgresql":
         session_ids = _insert_postgresql(conn, participants, ids, sessions, events)
     else:
@@ -198,10 +199,9 @@ def _insert_rows(conn: Any, participants: list[dict], ids: list[dict], sessions:
         conn.execute(_INSERT_RECRUITMENT, ids)
     result = conn.execute(_INSERT_SESSION, sessions)
     session_ids = dict(zip((s["token"] for s in sessions), result.scalars().all(), strict=True))
-    by_token = {s["token"]: s for s in sessions}
     conn.execute(_INSERT_EVENT, [
-        {"session_id": session_ids[e["token"]], "kind": e["kind"], "position": e["position"],
-         "data": e["data"], "created_at": by_token[e["token"]]["started_at"]} for e in events])
+        {"session_id": session_ids[e["token"]], **{k: v for k, v in e.items() if k != "token"}}
+        for e in events])
     return session_ids
 
 
@@ -251,9 +251,9 @@ def _insert_all_sql() -> Any:
     return text(
         f"WITH p AS ({insert('p', participants, _PARTICIPANT_COLUMNS)}), "
         f"r AS ({insert('r', recruitment, _RECRUITMENT_COLUMNS)}), "
-        f"s AS ({insert('s', sessions, _SESSION_COLUMNS)} RETURNING id, token, started_at), "
-        f"e AS (INSERT INTO {events.name} (session_id, {', '.join(data_columns)}, created_at) "
-        f"SELECT s.id, {', '.join('d.' + c for c in data_columns)}, s.started_at "
+        f"s AS ({insert('s', sessions, _SESSION_COLUMNS)} RETURNING id, token), "
+        f"e AS (INSERT INTO {events.name} (session_id, {', '.join(data_columns)}) "
+        f"SELECT s.id, {', '.join('d.' + c for c in data_columns)} "
         f"FROM s JOIN {unnest('e', (events, sessions), _EVENT_COLUMNS)} "
         f"AS d({', '.join(_EVENT_COLUMNS)}) USING (token)) "
         f"SELECT id, token FROM s")
@@ -267,7 +267,7 @@ _SESSION_COLUMNS = ("token", "participant_id", "study_version_id", "seed", "stat
                     "page_kind", "block_index", "episode_index", "started_at", "last_activity")
 _PARTICIPANT_COLUMNS = ("id", "label", "created_at")
 _RECRUITMENT_COLUMNS = ("participant_id", "name", "value")
-_EVENT_COLUMNS = ("token", "kind", "position", "data")  # (token: the session's, to join on)
+_EVENT_COLUMNS = ("token", "kind", "position", "data", "created_at")  # token: to join on
 _INSERT_PARTICIPANT = Participant.__table__.insert()
 _INSERT_RECRUITMENT = RecruitmentId.__table__.insert()
 _INSERT_SESSION = StudySession.__table__.insert().returning(
