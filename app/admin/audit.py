@@ -10,7 +10,7 @@ from sqlalchemy.orm import Session
 from app.db.admin_models import AuditEntry
 
 ACTIONS = (
-    "login", "login_failed", "logout", "export", "exclude", "include", "withdraw",
+    "login", "login_failed", "logout", "export", "export_failed", "exclude", "include", "withdraw",
     "config_upload", "audit_export", "create_admin", "user_disable", "user_enable",
     "user_delete", "password_reset", "study_grant", "study_revoke", "access_denied",
     "view_session", "view_image", "evaluate", "payments",

@@ -4,9 +4,11 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 
+log = logging.getLogger(__name__)
 HELP = "export a study's data as long-format tables with a data dictionary"
 
 
@@ -27,14 +29,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Write the tables from one snapshot, then audit the export."""
+    """Write the tables from one snapshot, then audit the export (or its failure)."""
     from app.admin import audit
     from app.config import Settings
     from app.db import models
     from app.db.engine import make_engine, make_sessionmaker, read_only
+    from app.export.folder import FolderRefused
     from app.export.study import export_study
 
     engine = make_engine(args.url or Settings().database_url)
+    options = {"format": args.format, "exclude_excluded": args.exclude_excluded,
+               "derived": args.derived, "identified": args.identified, "out": str(args.out)}
     try:
         with make_sessionmaker(engine)() as db:
             read_only(db)
@@ -43,11 +48,23 @@ def run(args: argparse.Namespace) -> int:
             if not known:
                 print(f"export: unknown study {args.study!r}", file=sys.stderr)
                 return 2
-            counts = export_study(db, args.study, args.out, args.format, args.exclude_excluded,
-                                  args.derived, identified=args.identified)
-            audit.record(db, "cli", "admin", "export", f"study:{args.study}",
-                         format=args.format, exclude_excluded=args.exclude_excluded,
-                         derived=args.derived, identified=args.identified, out=str(args.out),
+            try:
+                counts = export_study(db, args.study, args.out, args.format,
+                                      args.exclude_excluded, args.derived,
+                                      identified=args.identified)
+            except FolderRefused as exc:
+                print(f"export: {exc}", file=sys.stderr)
+                return 2
+            except Exception as exc:  # nothing was written (folder.staged); say it and audit
+                log.exception("export of study %r failed", args.study)
+                db.rollback()
+                audit.record(db, "cli", "admin", "export_failed", f"study:{args.study}",
+                             **options, error=f"{type(exc).__name__}: {exc}"[:2000])
+                db.commit()
+                print(f"export: failed ({type(exc).__name__}: {exc}); nothing was written to "
+                      f"{args.out}; the traceback is above", file=sys.stderr)
+                return 1
+            audit.record(db, "cli", "admin", "export", f"study:{args.study}", **options,
                          rows=counts)
             db.commit()
     finally:

@@ -16,6 +16,7 @@ from sqlalchemy.orm import Session
 
 from app.db import models as m
 from app.db.base import as_utc, utcnow
+from app.export.columns import UTC
 from app.export.tables import Col, Rows, _plain
 from app.study.config import StudyConfig
 
@@ -37,9 +38,9 @@ PAYMENTS = [
     Col("session_id", "stable id of the session", "sessions.id"),
     Col("status", "active | completed | screened_out | abandoned", kind="str"),
     Col("completion_code", "code the participant was shown", "sessions.completion_code"),
-    Col("started_at", "session start", "sessions.started_at", "ISO 8601 UTC"),
-    Col("finished_at", "completion / screen-out time, else last activity",
-        unit="ISO 8601 UTC", kind="str"),
+    Col("started_at", "session start", "sessions.started_at", UTC),
+    Col("finished_at", "completion / screen-out time, else last activity", unit=UTC,
+        kind="datetime"),
     Col("minutes", "minutes from start to finish (or to the last activity)", unit="min",
         kind="float"),
     Col("bonus", "bonus by the study file's [prolific.bonus] rule (completed only)",

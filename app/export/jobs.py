@@ -10,6 +10,7 @@ row; a job whose heartbeat stops is marked failed at the next request.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import shutil
 import subprocess
@@ -27,6 +28,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.db.base import as_utc, utcnow
 from app.db.models import ExportJob
 
+log = logging.getLogger(__name__)
 ACTIVE = ("queued", "running")
 STALE_AFTER = timedelta(seconds=120)  # no heartbeat this long: the job's process is gone
 HEARTBEAT_SECONDS = 1.0
@@ -146,10 +148,25 @@ def run_job(factory: sessionmaker[Session], job_id: int, var_dir: Path) -> str:
                      progress={"tables": counts, "current": None})
         return "done"
     except Exception as exc:  # recorded for the dashboard; the study server is unaffected
-        shutil.rmtree(files, ignore_errors=True)
-        report.write(status="failed", slot=None, finished_at=utcnow(),
-                     error=f"{type(exc).__name__}: {exc}"[:2000])
+        log.exception("export job %s of study %r failed", job_id, job.study_id)
+        shutil.rmtree(base, ignore_errors=True)  # nothing of a failed export stays on disk
+        error = f"{type(exc).__name__}: {exc}"[:2000]
+        report.write(status="failed", slot=None, finished_at=utcnow(), error=error)
+        _audit_failure(factory, job, error)
         return "failed"
+
+
+def _audit_failure(factory: sessionmaker[Session], job: ExportJob, error: str) -> None:
+    """The audit entry of a failed job, in the requester's name and role."""
+    from app.admin import audit
+    from app.db.admin_models import AdminUser
+
+    with factory() as db:
+        role = db.scalar(select(AdminUser.role).where(AdminUser.username == job.requested_by))
+        audit.record(db, job.requested_by, role or "unknown", "export_failed",
+                     f"study:{job.study_id}", format=job.format, job=job.id, error=error,
+                     **job.options)
+        db.commit()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -161,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--job", type=int, required=True)
     parser.add_argument("--var-dir", type=Path, required=True)
     args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     engine = make_engine(Settings().database_url)
     try:
         status = run_job(make_sessionmaker(engine), args.job, args.var_dir)

@@ -15,11 +15,11 @@ from itertools import islice
 from pathlib import Path
 from typing import Any
 
-from app.export import dictionary
+from app.export import dictionary, folder
 from app.export.tables import columns, describe
 
 FORMATS = ("csv", "parquet", "jsonl")
-MANIFEST = "manifest.json"
+MANIFEST = folder.MANIFEST
 
 
 def _text(value: Any) -> Any:
@@ -117,11 +117,19 @@ def write_export(tables: Mapping[str, Iterable[dict]] | Iterable[tuple[str, Iter
     """Write every table (streamed, one batch in memory) plus the dictionary and manifest.
 
     `tables` is a mapping or the (name, rows) pairs of `tables.stream`; returns rows per table.
-    `options` (e.g. derived="final") are recorded in the manifest.
+    `options` (e.g. derived="final") are recorded in the manifest. `out` must be new, empty or
+    an earlier export's folder (`folder.staged`): the export appears there whole or not at all.
     """
     if fmt not in FORMATS:
         raise ValueError(f"unknown format {fmt!r}; valid: {', '.join(FORMATS)}")
-    out.mkdir(parents=True, exist_ok=True)
+    with folder.staged(Path(out)) as work:
+        return _write_all(tables, work, fmt, study_id, exclude_excluded, progress, options)
+
+
+def _write_all(tables: Mapping[str, Iterable[dict]] | Iterable[tuple[str, Iterable[dict]]],
+               out: Path, fmt: str, study_id: str, exclude_excluded: bool,
+               progress: Progress | None, options: dict[str, Any]) -> dict[str, int]:
+    """The tables, dictionary and (last) the manifest listing every file, into `out`."""
     pairs = tables.items() if isinstance(tables, Mapping) else tables
     counts: dict[str, int] = {}
     cols: dict[str, list] = {}
@@ -140,6 +148,7 @@ def write_export(tables: Mapping[str, Iterable[dict]] | Iterable[tuple[str, Iter
         "study_id": study_id, "format": fmt, "exclude_excluded": exclude_excluded, **options,
         "created_at": datetime.now(UTC).isoformat(), "json_columns": json_cols,
         "column_kinds": kinds, "tables": counts,
+        "files": sorted([f"{name}.{fmt}" for name in counts] + list(folder.DICTIONARY_FILES)),
     }
     (out / MANIFEST).write_text(json.dumps(manifest, indent=1))
     return counts

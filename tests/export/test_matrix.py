@@ -1,0 +1,175 @@
+"""Every format × identified/de-identified × CLI/dashboard reads back to the tables (issue 21),
+an export never mixes with another's files, and a failed one leaves nothing and is audited."""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sqlalchemy import select
+
+from app.cli import main
+from app.db.admin_models import AuditEntry
+from app.export import jobs, tables, writers
+from app.export.reader import read_export
+from tests.admin.conftest import csrf_of, finished_export, login
+from tests.bots import Bot, run_session
+from tests.conftest import SERVER_STUDIES, TestClient, make_settings
+from tests.export.conftest import wait_for_updates
+
+PID, SESSION = "5f00000000000000000000a1", "sess000000a1"
+PROLIFIC = '\n[prolific]\ncompletion_code = "PCODE1"\nstudy_id = "PSTUDY42"\n' \
+           '\n[prolific.bonus]\nfixed = 0.5\n'
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    """One Prolific bot session of a [prolific] copy of the test Study A (SQLite, admin alice)."""
+    from app.admin.auth import create_user
+    from tests.admin.conftest import PASSWORD, admin_app
+    from tests.conftest import migrate
+
+    tmp = tmp_path_factory.mktemp("matrix")
+    path = tmp / "test_p.toml"
+    text = (SERVER_STUDIES / "test_a.toml").read_text()
+    path.write_text(text.replace('id = "test_a"', 'id = "test_p"', 1) + PROLIFIC)
+    url = f"sqlite:///{tmp / 'study.sqlite'}"
+    migrate(url)
+    with TestClient(admin_app(make_settings(url, tmp, studies=[path]))) as client:
+        with client.app.state.sessionmaker() as db:
+            create_user(db, "alice", PASSWORD, "admin")
+            db.commit()
+        run_session(client, "test_p", Bot(np.random.default_rng(3)),
+                    {"PROLIFIC_PID": PID, "STUDY_ID": "PSTUDY42", "SESSION_ID": SESSION})
+        wait_for_updates(client)
+        login(client)
+        yield url, client
+
+
+def _expected(client, identified: bool) -> dict[str, list[dict]]:
+    with client.app.state.sessionmaker() as db:
+        return tables.build(db, "test_p", identified=identified)
+
+
+def _jsonable(rows):
+    from datetime import datetime
+
+    return [{k: v if isinstance(v, datetime) else json.loads(json.dumps(v))
+             for k, v in r.items()} for r in rows]
+
+
+def _cli(url: str, out: Path, fmt: str, identified: bool) -> int:
+    flags = ["--identified"] if identified else []
+    return main(["export", "--study", "test_p", "--format", fmt, "--out", str(out),
+                 "--url", url, *flags])
+
+
+def _dashboard(client, out: Path, fmt: str, identified: bool, monkeypatch) -> Path:
+    """The dashboard's job, run in this process (the subprocess itself: test_export_job.py)."""
+
+    class Ended:
+        returncode = 0
+
+        def poll(self) -> int:
+            return 0
+
+    def launch(job_id, url, var_dir):
+        jobs.run_job(client.app.state.sessionmaker, job_id, var_dir)
+        return Ended()
+
+    monkeypatch.setattr(jobs, "launch", launch)
+    data = {"format": fmt, "csrf_token": csrf_of(client)}
+    if identified:
+        data["identified"] = "true"
+    response = client.post("/admin/studies/test_p/export", data=data, follow_redirects=False)
+    zipfile.ZipFile(io.BytesIO(finished_export(client, response))).extractall(out)
+    return out
+
+
+def _pid_files(out: Path) -> list[str]:
+    return sorted(p.name for p in out.iterdir() if PID.encode() in p.read_bytes())
+
+
+@pytest.mark.parametrize("identified", [False, True], ids=["deidentified", "identified"])
+@pytest.mark.parametrize("fmt", writers.FORMATS)
+def test_every_format_and_kind_reads_back_from_cli_and_dashboard(study, fmt, identified,
+                                                                 tmp_path, monkeypatch):
+    url, client = study
+    expected = _expected(client, identified)
+    assert _cli(url, tmp_path / "cli", fmt, identified) == 0
+    outs = [tmp_path / "cli", _dashboard(client, tmp_path / "web", fmt, identified, monkeypatch)]
+    for out in outs:
+        back = read_export(out)
+        manifest = json.loads((out / "manifest.json").read_text())
+        assert manifest["identified"] is identified and manifest["format"] == fmt
+        assert sorted(p.name for p in out.iterdir()) == sorted([*manifest["files"],
+                                                                "manifest.json"])
+        assert set(back) == set(expected)
+        for name, rows in expected.items():
+            assert back[name] == _jsonable(rows), (out.name, name)
+        if identified:
+            assert back["payments"][0]["PROLIFIC_PID"] == PID
+            assert back["payments"][0]["finished_at"].tzinfo is not None  # a time, not text
+            assert _pid_files(out) == sorted([f"recruitment.{fmt}", f"payments.{fmt}"])
+        else:
+            assert _pid_files(out) == []
+    newest = client.get("/admin/studies/test_p").text.split("/admin/exports/")[1]
+    newest = newest.split("</tr>")[0]  # the dashboard's list, newest job first
+    assert ("identified</strong> (PROLIFIC_PID, payments)" in newest) is identified
+    assert ("de-identified" in newest) is not identified
+
+
+def test_a_deidentified_export_where_an_identified_one_was_holds_no_pid(study, tmp_path):
+    url, _ = study
+    out = tmp_path / "out"
+    assert _cli(url, out, "csv", True) == 0
+    assert _pid_files(out) == ["payments.csv", "recruitment.csv"]
+    assert _cli(url, out, "parquet", False) == 0
+    assert _pid_files(out) == []
+    assert not (out / "recruitment.csv").exists() and not (out / "payments.csv").exists()
+    assert json.loads((out / "manifest.json").read_text())["identified"] is False
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no staging folder left beside it
+
+
+def test_a_folder_with_other_files_is_refused_and_left_as_it_was(study, tmp_path, capsys):
+    url, _ = study
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me")
+    assert _cli(url, out, "csv", False) == 2
+    assert "notes.txt" in capsys.readouterr().err
+    assert [p.name for p in out.iterdir()] == ["notes.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"]
+
+
+def _audits(client, action: str) -> list[AuditEntry]:
+    with client.app.state.sessionmaker() as db:
+        return list(db.scalars(select(AuditEntry).where(AuditEntry.action == action)))
+
+
+def test_a_failed_export_leaves_nothing_logs_its_traceback_and_is_audited(
+        study, tmp_path, monkeypatch, caplog):
+    url, client = study
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk on fire")
+
+    monkeypatch.setitem(writers._WRITERS, "jsonl", broken)
+    before = len(_audits(client, "export_failed"))
+    assert _cli(url, tmp_path / "cli", "jsonl", True) == 1
+    assert list(tmp_path.iterdir()) == []
+    assert "disk on fire" in caplog.text and "Traceback" in caplog.text
+    with client.app.state.sessionmaker() as db:
+        job, _ = jobs.request_job(db, "test_p", "jsonl", {"identified": True}, "alice")
+    var_dir = tmp_path / "var"
+    assert jobs.run_job(client.app.state.sessionmaker, job.id, var_dir) == "failed"
+    assert not jobs.job_dir(var_dir, job.id).exists()
+    failed = _audits(client, "export_failed")[before:]
+    assert [(e.actor, e.detail["identified"]) for e in failed] == [("cli", True), ("alice", True)]
+    assert all("disk on fire" in e.detail["error"] for e in failed)
+    assert failed[1].role == "admin" and failed[1].detail["job"] == job.id
+    assert caplog.text.count("Traceback") == 2
