@@ -137,10 +137,12 @@ def session_rows(db: Session, study_id: str, now: datetime | None = None) -> lis
 
 
 def cell_counts(rows: list[SessionRow]) -> dict[str, dict[str, int]]:
-    """Per assignment cell, sessions by status (excluded ones counted apart)."""
+    """Per assignment cell, sessions as analysed (completed, not excluded), excluded (bots too),
+    or by their status otherwise (active, abandoned, screened_out)."""
     out: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
     for r in rows:
-        out[r.cell]["excluded" if r.excluded else r.status] += 1
+        key = "excluded" if r.excluded else "analysed" if r.status == "completed" else r.status
+        out[r.cell][key] += 1
     return {cell: dict(v) for cell, v in sorted(out.items())}
 
 

@@ -2,6 +2,9 @@
 
 A cell counts the sessions that completed plus those active within the reservation window, so a
 participant who abandons frees their cell once the reservation expires (dropouts do not unbalance).
+Excluded sessions free their cell too (the study file's ``rebalance_excluded``, default on), and
+bot sessions (label ``bot:…``) never hold one unless ``bots_occupy_cells`` (issue 21): the cells
+balance the sample that is analysed.
 Ties go to the first cell in the fixed cell order: assignment is deterministic and testable.
 """
 
@@ -15,8 +18,11 @@ import numpy as np
 from sqlalchemy import func, or_, select
 from sqlalchemy.orm import Session
 
-from app.db.models import Assignment, StudySession, StudyVersion
+from app.db.admin_models import SessionExclusion
+from app.db.models import Assignment, Participant, StudySession, StudyVersion
 from app.study.config import StudyConfig
+
+BOT_LABEL = "bot:"  # a session label starting so is a pilot bot's: excluded from analysis
 
 
 def cells(config: StudyConfig) -> list[tuple[tuple[str, ...], tuple[str, ...]]]:
@@ -36,20 +42,31 @@ def cell_key(cell: tuple[tuple[str, ...], tuple[str, ...]]) -> str:
     return ",".join(cell[0]) + "|" + ",".join(cell[1])
 
 
-def cell_counts(db: Session, study_id: str, reservation: timedelta, now: datetime) -> dict:
-    """Sessions per cell that completed, or are active and seen within the reservation window."""
+def cell_counts(db: Session, study_id: str, reservation: timedelta, now: datetime,
+                rebalance_excluded: bool = True, bots_occupy_cells: bool = False) -> dict:
+    """Sessions per cell that completed, or are active and seen within the reservation window;
+    without the excluded ones (`rebalance_excluded`) and the bots (unless `bots_occupy_cells`)."""
     live = or_(
         StudySession.status == "completed",
         (StudySession.status == "active") & (StudySession.last_activity >= now - reservation),
     )
-    rows = db.execute(
+    query = (
         select(Assignment.cell, func.count())
         .join(StudySession, StudySession.id == Assignment.session_id)
         .join(StudyVersion, StudyVersion.id == StudySession.study_version_id)
         .where(StudyVersion.study_id == study_id, live)
-        .group_by(Assignment.cell)
     )
-    return {cell: count for cell, count in rows}
+    bot = Participant.label.startswith(BOT_LABEL, autoescape=True)
+    if not bots_occupy_cells:
+        query = query.join(Participant, Participant.id == StudySession.participant_id).where(
+            or_(Participant.label.is_(None), ~bot))
+    if rebalance_excluded:
+        excluded = select(SessionExclusion.session_id).where(
+            SessionExclusion.session_id == StudySession.id)
+        if bots_occupy_cells:  # a bot's own exclusion (reason "bot") then keeps its cell
+            excluded = excluded.where(SessionExclusion.reason != "bot")
+        query = query.where(~excluded.exists())
+    return {cell: count for cell, count in db.execute(query.group_by(Assignment.cell))}
 
 
 def choose_cell(config: StudyConfig, counts: dict[str, int]) -> tuple:

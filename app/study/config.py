@@ -155,6 +155,8 @@ class StudyConfig(_Strict):
     motion: bool = True  # feedback pages play the step as a short clip (issue 15); false: stills
     max_steps: int = Field(default=60, ge=1)  # safety cut-off of one episode
     reservation_minutes: float = 90.0  # an active session counts for balance this long
+    rebalance_excluded: bool = True  # an excluded session frees its cell for the next recruit
+    bots_occupy_cells: bool = False  # bot sessions (label "bot:…") count for balance only if set
     completion_code: str | None = None  # a fixed code (Prolific); None = one per session
     completion_redirect: str | None = None  # may contain {code}
     prolific: ProlificSpec | None = None  # takes precedence over the two fields above

@@ -41,7 +41,7 @@ from app.study.config import FieldSpec, StudyConfig
 from app.study.wording import action_entry, state_text
 
 RECRUITMENT_KEYS = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")
-BOT_LABEL = "bot:"  # a session label starting so is a pilot bot's: excluded from analysis
+BOT_LABEL = assignment.BOT_LABEL  # a session label starting so is a pilot bot's (excluded)
 BEFORE_ASSIGNMENT = ("consent", "screened_out")
 MAX_TEXT = 2000
 GENERIC_REFUSAL = "This answer could not be used. Please check the page and try again."
@@ -135,7 +135,8 @@ def _assign(db: Session, sess: StudySession, cfg: StudyConfig, position: int) ->
     if db.scalar(select(Assignment.id).where(Assignment.session_id == sess.id)) is not None:
         return  # assigned at start by an earlier version of the server
     now = utcnow()
-    counts = assignment.cell_counts(db, cfg.id, _minutes(cfg.reservation_minutes), now)
+    counts = assignment.cell_counts(db, cfg.id, _minutes(cfg.reservation_minutes), now,
+                                    cfg.rebalance_excluded, cfg.bots_occupy_cells)
     cell = assignment.choose_cell(cfg, counts)
     plan = assignment.build_plan(cfg, cell, np.random.default_rng([sess.seed, 9]))
     db.add(Assignment(session_id=sess.id, cell=assignment.cell_key(cell),

@@ -51,6 +51,8 @@ def test_exclusion_is_recorded_audited_and_flagged_in_export(client):
     sid = session_id_of(client, record.token)
     login(client)
     token = csrf_of(client)
+    cell_row = '<td class="analysed">{}</td><td class="active">0</td><td class="excluded">{}</td>'
+    assert cell_row.format(1, 0) in client.get("/admin/studies/test_a/sessions").text
     r = client.post(f"/admin/sessions/{sid}/exclude",
                     data={"reason": "bot", "note": "scripted", "csrf_token": token},
                     follow_redirects=False)
@@ -60,6 +62,7 @@ def test_exclusion_is_recorded_audited_and_flagged_in_export(client):
     with client.app.state.sessionmaker() as db:
         row = db.scalar(select(SessionExclusion).where(SessionExclusion.session_id == sid))
         assert (row.reason, row.note, row.excluded_by) == ("bot", "scripted", "alice")
+    assert cell_row.format(0, 1) in client.get("/admin/studies/test_a/sessions").text
     flagged = finished_export(client, client.post(
         "/admin/studies/test_a/export", data={"format": "jsonl", "csrf_token": token},
         follow_redirects=False))

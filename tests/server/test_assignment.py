@@ -174,3 +174,39 @@ def run_threads(targets) -> None:
         t.start()
     for t in threads:
         t.join(120)
+
+
+def _cell_of(app, token: str) -> str:
+    with app.state.sessionmaker() as db:
+        return db.scalars(select(m.Assignment.cell).join(
+            m.StudySession, m.StudySession.id == m.Assignment.session_id)
+            .where(m.StudySession.token == token)).one()
+
+
+def test_an_excluded_session_or_a_bot_frees_its_cell_for_the_next_recruit(app_client):
+    """Issue 21: the cells balance the analysed sample. Four recruits fill the four cells; the
+    last cell's one is excluded, so the next recruit gets that cell (without the rule the tie
+    would go to the first cell); a bot takes a cell but holds none."""
+    from app.study import assignment
+
+    app = app_client.app
+    tokens = [consented(app_client, "test_a") for _ in range(4)]
+    order = [_cell_of(app, t) for t in tokens]
+    assert len(set(order)) == 4
+    with app.state.sessionmaker() as db:
+        sid = db.scalar(select(m.StudySession.id).where(m.StudySession.token == tokens[-1]))
+        db.add(SessionExclusion(session_id=sid, reason="inattentive", excluded_by="alice"))
+        db.commit()
+    refill = consented(app_client, "test_a")
+    assert _cell_of(app, refill) == order[-1]
+    bot, page = start(app_client, "test_a", label="bot:run-0")  # excluded at start (reason bot)
+    assert submit(app_client, bot, page, {"consent": True}).status_code == 200
+    after_bot = consented(app_client, "test_a")
+    assert _cell_of(app, after_bot) == _cell_of(app, bot)
+    with app.state.sessionmaker() as db:  # the study file's switches bring the old counts back
+        now, window = utcnow(), timedelta(minutes=90)
+        assert sum(assignment.cell_counts(db, "test_a", window, now).values()) == 5
+        kept = assignment.cell_counts(db, "test_a", window, now, rebalance_excluded=False)
+        assert kept[order[-1]] == 2 and sum(kept.values()) == 6
+        with_bots = assignment.cell_counts(db, "test_a", window, now, bots_occupy_cells=True)
+        assert sum(with_bots.values()) == 6
