@@ -21,6 +21,7 @@ COMMANDS = {
     "evaluate": "app.commands.evaluate",
     "render-clip": "app.commands.render_clip",
     "power": "app.commands.power",
+    "domains": "app.commands.domains",
 }
 
 

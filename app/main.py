@@ -46,7 +46,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         with factory() as db:
             app.state.studies = load_studies(db, settings.studies)
         _warm_imports()
-        app.state.render_pool = _start_render_pool(settings)
+        app.state.render_pool = _start_render_pool(settings, _used_domains(app.state.studies))
         worker = UpdateWorker(factory, settings.update_workers,
                               processes=settings.update_processes)
         worker.start()
@@ -179,14 +179,21 @@ def _freeze_startup_objects() -> None:
     gc.freeze()
 
 
-def _start_render_pool(settings: Settings):
+def _used_domains(studies: dict) -> tuple[str, ...]:
+    """The domains the loaded studies' tasks and practices use: the render workers warm these."""
+    used = {t.domain for c in studies.values() for t in c.tasks}
+    used |= {c.practice.domain for c in studies.values() if c.practice is not None}
+    return tuple(sorted(used))
+
+
+def _start_render_pool(settings: Settings, warm: tuple[str, ...] = ()):
     """A started render pool of the configured size, or None (images render in threads)."""
     if settings.render_pool_size <= 0:
         return None
     from app.render.pool import RenderPool
 
     pool = RenderPool(settings.render_pool_size, nice=settings.render_nice,
-                      clip_parts=settings.render_clip_parts)
+                      clip_parts=settings.render_clip_parts, warm=warm)
     pool.start()
     return pool
 

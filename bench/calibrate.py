@@ -1,8 +1,8 @@
 """Fit the random-utility human's per-domain presets to the paper's behaviour statistics only.
 
-Targets (`humans.CALIBRATION_TARGETS`): timestep / label inconsistency of the participants'
-labels against the fixed rule (overall; sandwich also implicit-only) and a robot rejection rate
-of 0.30. Never L2, never a method comparison (issue 14).
+Targets (each domain plugin's `humans.calibration_targets`): timestep / label inconsistency of
+the participants' labels against the fixed rule (overall; sandwich also implicit-only) and a robot
+rejection rate of 0.30. Never L2, never a method comparison (issue 14).
 
 Method, per domain and round: simulate Study A cohorts (mixed condition, 6 participants × 3
 episodes) on the fitting seeds with the current parameters and keep every visited state with the
@@ -21,7 +21,7 @@ breaks the fixed rule on the robot's other actions, and the parameters at a boun
         [--holdout-episodes 3] [--rounds 3] [--participants 6] [--replicates 16] [--restarts 2]
         [--no-fit]
 
-Prints fitted vs target and the preset rows to paste into `humans.HUMAN_PRESETS`.
+Prints fitted vs target and the preset rows to paste into the domain's `HUMANS` preset.
 """
 
 from __future__ import annotations
@@ -40,10 +40,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from app.domains import get_domain  # noqa: E402
 from app.learning.evidence import match_key  # noqa: E402
 from app.learning.humans import (  # noqa: E402
-    CALIBRATION_TARGETS,
-    HUMAN_PRESETS,
+    calibration_targets,
     decide,
     draw_noise,
+    human_presets,
 )
 from app.learning.simulate import (  # noqa: E402
     human_stats,
@@ -255,8 +255,8 @@ def main(argv: list[str] | None = None) -> int:
     presets = {}
     for name in args.domains.split(","):
         domain = get_domain(name)
-        targets = CALIBRATION_TARGETS[name]
-        params = dict(HUMAN_PRESETS[name])
+        targets = calibration_targets(name)
+        params = human_presets(name)
         for r in range(0 if args.no_fit else args.rounds):
             t0 = time.perf_counter()
             steps = recorded_steps(domain, simulate(domain, params, seeds, args.participants))
@@ -273,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
         held_out(domain, params, targets, holdout, args.holdout_participants,
                  args.holdout_episodes)
         print(flush=True)
-    print("HUMAN_PRESETS = {")
+    print("random_utility presets (each domain's HUMANS) = {")
     for name, params in presets.items():
         print(f"    {name!r}: {params},")
     print("}")

@@ -14,10 +14,10 @@ import sys
 from pathlib import Path
 
 from app.commands.simulate import (
-    DOMAIN_CHOICES,
     _positive,
     add_human_arguments,
     add_parallel_arguments,
+    domain_arg,
     human_overrides,
     method_list,
     too_many_episodes,
@@ -52,7 +52,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The design (domain, sizes, episodes, between/within, two methods, metric) and S."""
     from app.evaluation.power import DESIGNS, REPLAY_METRICS
 
-    parser.add_argument("--domain", required=True, choices=DOMAIN_CHOICES)
+    parser.add_argument("--domain", required=True, type=domain_arg,
+                        help="an installed domain id (`implied domains`)")
     parser.add_argument("--sizes", type=_sizes, default=_sizes("6,12,18"),
                         help="participants per condition to plan for (within: in all)")
     parser.add_argument("--episodes", type=_positive, default=3, help="episodes per participant")

@@ -20,7 +20,17 @@ from app.evaluation.methods import NAMES
 
 HELP = "simulate a Study A cohort and replay it with each implication model (Table 1 with F1)"
 
-DOMAIN_CHOICES = ("sandwich", "block_sorting")
+
+
+def domain_arg(name: str) -> str:
+    """`--domain`: an installed domain id (`implied domains`), else a usage error."""
+    from app.domains import DomainError, get_plugin
+
+    try:
+        get_plugin(name)
+    except DomainError as error:
+        raise argparse.ArgumentTypeError(str(error).splitlines()[0]) from None
+    return name
 DEFAULT_METHODS = "human,implied,fixed,no_prior,implied_knn"
 
 
@@ -68,7 +78,8 @@ def method_list(text: str) -> list[str]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The issue's flags, plus --condition, --n-jobs and the human-model knobs."""
-    parser.add_argument("--domain", required=True, choices=DOMAIN_CHOICES)
+    parser.add_argument("--domain", required=True, type=domain_arg,
+                        help="an installed domain id (`implied domains`)")
     parser.add_argument("--participants", type=_positive, default=18)
     parser.add_argument("--episodes", type=_positive, default=3, help="episodes per participant")
     parser.add_argument("--seed", type=int, default=0)

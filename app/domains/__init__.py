@@ -1,24 +1,64 @@
-"""Registry of the collaboration domains: ``get_domain(name)`` and ``DOMAINS``."""
+"""The collaboration domains: ``get_plugin(id)``, ``get_domain(id)`` (its rules), ``domain_ids()``.
+
+Domains come from installed packages' ``implied_study.domains`` entry points (app.domains.registry;
+the paper's three are declared in the platform's own pyproject.toml) or a ``"module:attr"`` pilot.
+"""
 
 from __future__ import annotations
 
-from importlib import import_module
+from typing import Any
 
 from app.domains.base import AGENTS, WAIT, Action, Agent, Domain, State
+from app.domains.plugin import DomainPlugin, MissingLayer
+from app.domains.registry import DomainError, Registry
 
-__all__ = ["AGENTS", "DOMAINS", "WAIT", "Action", "Agent", "Domain", "State", "get_domain"]
+__all__ = ["AGENTS", "DOMAINS", "WAIT", "Action", "Agent", "Domain", "DomainError",
+           "DomainPlugin", "MissingLayer", "State", "domain_ids", "get_domain", "get_plugin",
+           "registry", "use_registry"]
 
-# name -> module that defines `DOMAIN`, an instance satisfying the Domain protocol.
-_MODULES = {
-    "sandwich": "app.domains.sandwich",
-    "block_sorting": "app.domains.block_sorting",
-    "pizza": "app.domains.pizza",
-}
-DOMAINS: tuple[str, ...] = tuple(_MODULES)
+_registry: Registry | None = None
+
+
+def registry() -> Registry:
+    """The process's registry of installed domains (discovered on first use)."""
+    global _registry
+    if _registry is None:
+        _registry = Registry()
+    return _registry
+
+
+def use_registry(new: Registry | None) -> Registry | None:
+    """Swap the process's registry (tests; None: rediscover); returns the previous one."""
+    global _registry
+    previous, _registry = _registry, new
+    return previous
+
+
+def get_plugin(name: str) -> DomainPlugin:
+    """The plugin of domain `name` (id or ``module:attr``); a DomainError says why not."""
+    return registry().get(name)
 
 
 def get_domain(name: str) -> Domain:
-    """The domain registered as `name`; unknown names raise ValueError listing the valid ones."""
-    if name not in _MODULES:
-        raise ValueError(f"unknown domain {name!r}; valid: {', '.join(DOMAINS)}")
-    return import_module(_MODULES[name]).DOMAIN
+    """The rules of domain `name`; unknown names raise ValueError listing the installed ones."""
+    return get_plugin(name).rules
+
+
+def domain_ids(*layers: str) -> tuple[str, ...]:
+    """Installed domain ids that load and provide every one of `layers`, sorted."""
+    found = []
+    for name in registry().ids():
+        try:
+            plugin = get_plugin(name)
+        except DomainError:
+            continue  # reported by `implied domains` and at the study that names it
+        if all(getattr(plugin, layer) is not None for layer in layers):
+            found.append(name)
+    return tuple(found)
+
+
+def __getattr__(name: str) -> Any:
+    """``DOMAINS``: every installed domain id that loads, computed on access (not at import)."""
+    if name == "DOMAINS":
+        return domain_ids()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

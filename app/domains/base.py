@@ -56,7 +56,10 @@ class State:
         raise KeyError(item)
 
     def move(self, item: str, target: str) -> State:
-        """A new state with `item` appended at `target`."""
+        """A new state with `item` appended at `target`; an unknown `target` is a KeyError."""
+        if all(loc != target for loc, _ in self.locations):
+            known = ", ".join(loc for loc, _ in self.locations)
+            raise KeyError(f"move {item!r} into unknown location {target!r}; locations: {known}")
         source = self.where(item)
         moved = []
         for loc, items in self.locations:

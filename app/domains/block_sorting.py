@@ -16,13 +16,17 @@ from typing import Any
 import numpy as np
 
 from app.domains.base import WAIT, Action, Agent, State, check_agent, unit
+from app.domains.names import DomainNames, Place
+from app.domains.plugin import HumanPresets
 
 __all__ = [
     "BINS",
     "BLOCKS",
     "DOMAIN",
     "HANDS",
+    "HUMANS",
     "LOCATIONS",
+    "NAMES",
     "REACH",
     "REGIONS",
     "BlockSorting",
@@ -351,3 +355,35 @@ class BlockSorting:
 
 
 DOMAIN = BlockSorting()
+
+
+# What a participant reads (app.domains.names): block kinds (singular, plural) and places.
+NAMES = DomainNames(
+    kinds=MappingProxyType({
+        f"{colour}_{shape}": (f"{colour} {shape}", f"{colour} {shape}s")
+        for colour in COLORS
+        for shape in ("square", "polygon", "trapezoid")
+    }),
+    places=MappingProxyType({
+        "left": Place("the left area", "onto", "from", "Left area (robot side)"),
+        "red": Place("the red bin", "into", "out of", "Red bin"),
+        "mid": Place("the middle area", "onto", "from", "Middle area (shared)"),
+        "green": Place("the green bin", "into", "out of", "Green bin"),
+        "right": Place("the right area", "onto", "from", "Right area (your side)"),
+        "robot_hand": Place("the robot's hand", "into", "from", "Robot's hand"),
+        "human_hand": Place("your hand", "into", "from", "Your hand"),
+    }),
+    describe_order=("left", "red", "mid", "green", "right", "robot_hand", "human_hand"),
+)
+
+# Random-utility preset written by `bench/calibrate.py` (refit 2026-12-21; docs/learning_sim.md
+# "Presets"). Targets: label inconsistency against the fixed rule, sec. 3 (0.41 ± 0.02 /
+# 0.22 ± 0.01), robot rejection rate of the appendix's printed traces (0.30).
+HUMANS = HumanPresets(
+    random_utility=MappingProxyType({
+        "beta": 2.189, "judge_noise": 0.416, "own_margin": 0.127, "perception_noise": 0.329,
+        "button_margin": 0.158, "alt_margin": 0.016, "lapse": 0.004}),
+    calibration_targets=MappingProxyType({
+        "timestep_inconsistency": 0.41, "label_inconsistency": 0.22,
+        "robot_rejection_rate": 0.30}),
+)

@@ -9,20 +9,22 @@ from __future__ import annotations
 from pathlib import Path
 
 from app.domains.base import State
+from app.domains.block_sorting import NAMES
 from app.domains.common_scene import Look, Position, all_items, anchors, grid, held, on_slots
-from app.domains.names import item_name, place_name
+from app.domains.names import item_name
 
+VERSION = "1"  # bump when this scene's looks or layout change: part of its cache keys
 XML = Path(__file__).with_name("block_sorting.xml")
 TABLE_ROWS = (0.13, 0.86)  # rows of the frame the table and its labels take (view "table")
 REGIONS = ("left", "red", "mid", "green", "right")
 STACKS: tuple[str, ...] = ()
 ITEM_LABELS = False  # colour and shape say it; the legend names the shapes
 PLACE_LABELS = {
-    "left": place_name("block_sorting", "left").short,
-    "red": place_name("block_sorting", "red").short,
-    "mid": place_name("block_sorting", "mid").short,
-    "green": place_name("block_sorting", "green").short,
-    "right": place_name("block_sorting", "right").short,
+    "left": NAMES.places["left"].short,
+    "red": NAMES.places["red"].short,
+    "mid": NAMES.places["mid"].short,
+    "green": NAMES.places["green"].short,
+    "right": NAMES.places["right"].short,
     "robot": "Robot",
     "human": "You",
 }

@@ -1,4 +1,4 @@
-"""Participant-facing names of every domain's items and places: one table per domain (issue 11).
+"""Participant-facing names of a domain's items and places, read from its plugin's table (issue 11).
 
 Action labels, the in-words description, alt texts, the task panel and the pictures' item and
 place labels all read these tables, so a participant never sees an internal key (``bread_slice1``,
@@ -12,12 +12,10 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from types import MappingProxyType
 
 from app.domains.recipe import kind_of
 
 __all__ = [
-    "DOMAIN_NAMES",
     "DomainNames",
     "Place",
     "describe",
@@ -27,6 +25,7 @@ __all__ = [
     "kind_of",
     "listing",
     "place_name",
+    "recipe_places",
 ]
 
 
@@ -57,7 +56,8 @@ class DomainNames:
     counted: frozenset[str] = frozenset()  # kinds with numbered, interchangeable instances
 
 
-def _recipe_places(product: str, word: str) -> dict[str, Place]:
+def recipe_places(product: str, word: str) -> dict[str, Place]:
+    """The places of a storage / workspace / product station (sandwich, pizza)."""
     return {
         "storage": Place("the storage shelf", "back on", "from", "Storage shelf (robot side)"),
         "workspace": Place("the shared workspace", "into", "from", "Shared workspace"),
@@ -67,68 +67,11 @@ def _recipe_places(product: str, word: str) -> dict[str, Place]:
     }
 
 
-_SANDWICH = DomainNames(
-    kinds=MappingProxyType({
-        "bread_slice": ("bread slice", "bread slices"),
-        "cheese": ("cheese slice", "cheese slices"),
-        "bacon": ("bacon", "bacon"),
-        "ham": ("ham", "ham"),
-        "beef_patty": ("beef patty", "beef patties"),
-        "tomato": ("tomato slice", "tomato slices"),
-        "cucumber": ("cucumber slice", "cucumber slices"),
-    }),
-    places=MappingProxyType(_recipe_places("sandwich", "sandwich")),
-    product="sandwich",
-    describe_order=("storage", "workspace", "sandwich", "robot_hand", "human_hand"),
-    capacity=MappingProxyType({"workspace": 4}),
-    counted=frozenset({"bread_slice", "cheese", "tomato", "cucumber"}),
-)
-_PIZZA = DomainNames(
-    kinds=MappingProxyType({
-        "sauce": ("sauce", "sauces"),
-        "cheese": ("cheese", "cheeses"),
-        "ham": ("ham", "ham"),
-        "pepperoni": ("pepperoni", "pepperoni"),
-        "sausage": ("sausage", "sausages"),
-        "broccoli": ("broccoli", "broccoli"),
-        "greenpepper": ("green pepper", "green peppers"),
-        "blackolive": ("black olive", "black olives"),
-        "mushroom": ("mushroom", "mushrooms"),
-        "pineapple": ("pineapple", "pineapple"),
-    }),
-    places=MappingProxyType(_recipe_places("pizza", "pizza")),
-    product="pizza",
-    describe_order=("storage", "workspace", "pizza", "robot_hand", "human_hand"),
-    capacity=MappingProxyType({"workspace": 4}),
-    counted=frozenset({"sauce", "cheese"}),
-)
-_BLOCKS = DomainNames(
-    kinds=MappingProxyType({
-        f"{colour}_{shape}": (f"{colour} {shape}", f"{colour} {shape}s")
-        for colour in ("blue", "pink", "yellow")
-        for shape in ("square", "polygon", "trapezoid")
-    }),
-    places=MappingProxyType({
-        "left": Place("the left area", "onto", "from", "Left area (robot side)"),
-        "red": Place("the red bin", "into", "out of", "Red bin"),
-        "mid": Place("the middle area", "onto", "from", "Middle area (shared)"),
-        "green": Place("the green bin", "into", "out of", "Green bin"),
-        "right": Place("the right area", "onto", "from", "Right area (your side)"),
-        "robot_hand": Place("the robot's hand", "into", "from", "Robot's hand"),
-        "human_hand": Place("your hand", "into", "from", "Your hand"),
-    }),
-    describe_order=("left", "red", "mid", "green", "right", "robot_hand", "human_hand"),
-)
-DOMAIN_NAMES: Mapping[str, DomainNames] = MappingProxyType(
-    {"sandwich": _SANDWICH, "pizza": _PIZZA, "block_sorting": _BLOCKS}
-)
-
-
 def _table(domain: str) -> DomainNames:
-    names = DOMAIN_NAMES.get(domain)
-    if names is None:
-        raise ValueError(f"no display names for domain {domain!r}; known: {sorted(DOMAIN_NAMES)}")
-    return names
+    """`domain`'s names table, from its plugin's words layer (ValueError when it has none)."""
+    from app.domains import get_plugin
+
+    return get_plugin(domain).require("words", why="names of items and places").words.names
 
 
 def item_name(domain: str, item: str, plural: bool = False) -> str:

@@ -7,11 +7,14 @@ The robot stages ingredients from ``storage`` in the 4-slot ``workspace``; the h
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 import numpy as np
 
+from app.domains.names import DomainNames, recipe_places
 from app.domains.recipe import RecipeDomain, RecipeSpec
 
-__all__ = ["DOMAIN", "PRACTICE_PREFERENCE", "SPEC"]
+__all__ = ["DOMAIN", "NAMES", "PRACTICE_PREFERENCE", "SPEC"]
 
 # The appendix's ingredient listing: sauce, cheese, meat, veggie.
 CATALOGUE = (
@@ -170,5 +173,26 @@ SPEC = RecipeSpec(
 )
 
 DOMAIN = RecipeDomain(SPEC)
+
+# What a participant reads (app.domains.names): item kinds (singular, plural) and places.
+NAMES = DomainNames(
+    kinds=MappingProxyType({
+        "sauce": ("sauce", "sauces"),
+        "cheese": ("cheese", "cheeses"),
+        "ham": ("ham", "ham"),
+        "pepperoni": ("pepperoni", "pepperoni"),
+        "sausage": ("sausage", "sausages"),
+        "broccoli": ("broccoli", "broccoli"),
+        "greenpepper": ("green pepper", "green peppers"),
+        "blackolive": ("black olive", "black olives"),
+        "mushroom": ("mushroom", "mushrooms"),
+        "pineapple": ("pineapple", "pineapple"),
+    }),
+    places=MappingProxyType(recipe_places("pizza", "pizza")),
+    product="pizza",
+    describe_order=("storage", "workspace", "pizza", "robot_hand", "human_hand"),
+    capacity=MappingProxyType({"workspace": 4}),
+    counted=frozenset({"sauce", "cheese"}),
+)
 # The practice pizza's fixed preference, "cheese before sauce" (appendix), for fitting β̂.
 PRACTICE_PREFERENCE: np.ndarray = DOMAIN.weights({"cheese_before_sauce": 1})

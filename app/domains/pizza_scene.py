@@ -20,15 +20,17 @@ from app.domains.common_scene import (
     ringed,
     station_layout,
 )
-from app.domains.names import item_name, place_name
+from app.domains.names import item_name
+from app.domains.pizza import NAMES
 
+VERSION = "1"  # bump when this scene's looks or layout change: part of its cache keys
 XML = Path(__file__).with_name("pizza.xml")
 TABLE_ROWS = (0.13, 0.90)  # rows of the frame the table and its labels take (view "table")
 STACKS = ("pizza",)  # listed in placement order under the pizza's name
 PLACE_LABELS = {
-    "storage": place_name("pizza", "storage").short,
-    "workspace": place_name("pizza", "workspace").short + " (4 places)",
-    "pizza": place_name("pizza", "pizza").short,
+    "storage": NAMES.places["storage"].short,
+    "workspace": NAMES.places["workspace"].short + " (4 places)",
+    "pizza": NAMES.places["pizza"].short,
     "robot": "Robot",
     "human": "You",
 }

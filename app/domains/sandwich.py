@@ -7,9 +7,13 @@ The robot stages ingredients from ``storage`` in the 4-slot ``workspace``; the h
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
+from app.domains.names import DomainNames, recipe_places
+from app.domains.plugin import HumanPresets
 from app.domains.recipe import RecipeDomain, RecipeSpec
 
-__all__ = ["DOMAIN", "SPEC"]
+__all__ = ["DOMAIN", "HUMANS", "NAMES", "SPEC"]
 
 # The order the paper's prompts list actions in (Task 2, step 4: meat, bread, cheese, veggie).
 CATALOGUE = (
@@ -152,3 +156,35 @@ SPEC = RecipeSpec(
 )
 
 DOMAIN = RecipeDomain(SPEC)
+
+# What a participant reads (app.domains.names): item kinds (singular, plural) and places.
+NAMES = DomainNames(
+    kinds=MappingProxyType({
+        "bread_slice": ("bread slice", "bread slices"),
+        "cheese": ("cheese slice", "cheese slices"),
+        "bacon": ("bacon", "bacon"),
+        "ham": ("ham", "ham"),
+        "beef_patty": ("beef patty", "beef patties"),
+        "tomato": ("tomato slice", "tomato slices"),
+        "cucumber": ("cucumber slice", "cucumber slices"),
+    }),
+    places=MappingProxyType(recipe_places("sandwich", "sandwich")),
+    product="sandwich",
+    describe_order=("storage", "workspace", "sandwich", "robot_hand", "human_hand"),
+    capacity=MappingProxyType({"workspace": 4}),
+    counted=frozenset({"bread_slice", "cheese", "tomato", "cucumber"}),
+)
+
+# Random-utility preset written by `bench/calibrate.py` (refit 2026-12-21 on seeds 101-104 to the
+# targets, held out on 7-9; docs/learning_sim.md "Presets"). Targets: inconsistency of the labels
+# against the fixed rule, sec. 3 (0.27 ± 0.03 / 0.21 ± 0.02), the appendix's implicit-only
+# discussion (0.04 ± 0.01 / 0.03 ± 0.01), robot rejection rate of the printed traces (0.30).
+HUMANS = HumanPresets(
+    random_utility=MappingProxyType({
+        "beta": 2.127, "judge_noise": 0.288, "own_margin": 0.382, "perception_noise": 1.918,
+        "button_margin": 0.087, "alt_margin": 0.04, "lapse": 0.003}),
+    calibration_targets=MappingProxyType({
+        "timestep_inconsistency": 0.27, "label_inconsistency": 0.21,
+        "implicit_timestep_inconsistency": 0.04, "implicit_label_inconsistency": 0.03,
+        "robot_rejection_rate": 0.30}),
+)

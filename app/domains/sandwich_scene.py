@@ -15,15 +15,17 @@ from app.domains.common_scene import (
     stacked,
     station_layout,
 )
-from app.domains.names import item_name, place_name
+from app.domains.names import item_name
+from app.domains.sandwich import NAMES
 
+VERSION = "1"  # bump when this scene's looks or layout change: part of its cache keys
 XML = Path(__file__).with_name("sandwich.xml")
 TABLE_ROWS = (0.13, 0.90)  # rows of the frame the table and its labels take (view "table")
 STACKS = ("sandwich",)  # locations listed bottom-to-top beside the pile instead of per-item labels
 PLACE_LABELS = {  # label site suffix -> text
-    "storage": place_name("sandwich", "storage").short,
-    "workspace": place_name("sandwich", "workspace").short + " (4 places)",
-    "sandwich": place_name("sandwich", "sandwich").short,
+    "storage": NAMES.places["storage"].short,
+    "workspace": NAMES.places["workspace"].short + " (4 places)",
+    "sandwich": NAMES.places["sandwich"].short,
     "robot": "Robot",
     "human": "You",
 }

@@ -15,9 +15,10 @@ sec. 2, R_c(s, a) = R_goal_c(s, a) + γ w·φ_c(s, a), for either collaborator c
   U_R(a) ≥ max U_R − δ_alt.
 * Lapse: each label and the button is, with probability `lapse`, a fair coin instead.
 
-Its parameters per domain are `HUMAN_PRESETS`, fitted by `bench/calibrate.py` to the paper's
-behaviour statistics only (timestep / label inconsistency, robot rejection rate); see
-docs/learning_sim.md. `BoltzmannHuman` is the former model (``--human-model boltzmann``).
+Its parameters per domain are the plugin's `humans` layer (`human_presets`), fitted by
+`bench/calibrate.py` to the paper's behaviour statistics only (timestep / label inconsistency,
+robot rejection rate); see docs/learning_sim.md. `BoltzmannHuman` is the former model
+(``--human-model boltzmann``).
 """
 
 from __future__ import annotations
@@ -31,43 +32,45 @@ from app.learning.policy import combined_reward, sample_action
 
 __all__ = [
     "BOLTZMANN_DEFAULTS",
-    "CALIBRATION_TARGETS",
     "HUMAN_MODELS",
-    "HUMAN_PRESETS",
+    "RANDOM_UTILITY_PARAMS",
     "BoltzmannHuman",
     "SimulatedHuman",
     "decide",
     "draw_noise",
+    "calibration_targets",
     "human_model",
+    "human_presets",
     "make_human",
 ]
 
-# Random-utility presets, one row per domain: written by `bench/calibrate.py` (refit 2026-12-21 on
-# seeds 101-104 to the targets it prints, held out on 7-9; docs/learning_sim.md "Presets", which
-# also says what they miss and why). Never tuned to L2 or to any method comparison.
-HUMAN_PRESETS: dict[str, dict[str, float]] = {
-    "sandwich": {"beta": 2.127, "judge_noise": 0.288, "own_margin": 0.382,
-                 "perception_noise": 1.918, "button_margin": 0.087, "alt_margin": 0.04,
-                 "lapse": 0.003},
-    "block_sorting": {"beta": 2.189, "judge_noise": 0.416, "own_margin": 0.127,
-                      "perception_noise": 0.329, "button_margin": 0.158, "alt_margin": 0.016,
-                      "lapse": 0.004},
-}
-RANDOM_UTILITY_PARAMS = tuple(HUMAN_PRESETS["sandwich"])
+# Random-utility presets live on each domain's plugin (its ``humans`` layer: parameters fitted by
+# `bench/calibrate.py` to the targets beside them; docs/learning_sim.md "Presets"). Only the
+# paper's behaviour statistics are targets, never L2 or any method comparison (issue 14).
+RANDOM_UTILITY_PARAMS = ("beta", "judge_noise", "own_margin", "perception_noise",
+                         "button_margin", "alt_margin", "lapse")
 
-# What the presets are fitted to, and only this (issue 14): the paper's behaviour statistics.
-# Inconsistency of the participants' labels against the fixed rule, sec. 3 (sandwich 0.27 ± 0.03 /
-# 0.21 ± 0.02, block sorting 0.41 ± 0.02 / 0.22 ± 0.01) and the appendix's implicit-only
-# discussion (sandwich implicit 0.04 ± 0.01 / 0.03 ± 0.01; none printed for block sorting); the
-# robot rejection rate of the two participants whose traces the appendix prints (29 % and 32 %:
-# target 0.30). Human-oracle L2 and every method comparison are validation, never targets.
-CALIBRATION_TARGETS: dict[str, dict[str, float]] = {
-    "sandwich": {"timestep_inconsistency": 0.27, "label_inconsistency": 0.21,
-                 "implicit_timestep_inconsistency": 0.04, "implicit_label_inconsistency": 0.03,
-                 "robot_rejection_rate": 0.30},
-    "block_sorting": {"timestep_inconsistency": 0.41, "label_inconsistency": 0.22,
-                      "robot_rejection_rate": 0.30},
-}
+
+def human_presets(domain_name: str) -> dict[str, float]:
+    """`domain_name`'s random-utility preset; ValueError saying what to pass when it has none."""
+    from app.domains import get_plugin
+
+    plugin = get_plugin(domain_name)
+    if plugin.humans is None:
+        raise ValueError(
+            f"domain {domain_name!r} has no simulated-human preset (no 'humans' layer); pass "
+            "--human-model boltzmann, or give every random-utility parameter "
+            f"({', '.join(RANDOM_UTILITY_PARAMS)}) as overrides")
+    return dict(plugin.humans.random_utility)
+
+
+def calibration_targets(domain_name: str) -> dict[str, float]:
+    """What `domain_name`'s preset was fitted to (empty when the paper gives no targets)."""
+    from app.domains import get_plugin
+
+    humans = get_plugin(domain_name).humans
+    return dict(humans.calibration_targets) if humans is not None else {}
+
 
 # The former model (until 2026-12-18): Boltzmann acting, an independent noisy judge. β = 0.5 was
 # chosen to reproduce the Human-vs-Fixed L2 gap, i.e. tuned to a result (issue 14).
@@ -81,9 +84,12 @@ def human_model(kind: str, domain_name: str, overrides: dict[str, Any] | None = 
     """The full parameter set of model `kind` in a domain: its preset (or defaults) + overrides."""
     if kind not in HUMAN_MODELS:
         raise ValueError(f"unknown human model {kind!r}; valid: {', '.join(HUMAN_MODELS)}")
-    base: dict[str, Any] = dict(
-        HUMAN_PRESETS[domain_name] if kind == "random_utility" else BOLTZMANN_DEFAULTS
-    )
+    if kind == "random_utility" and set(RANDOM_UTILITY_PARAMS) <= set(overrides or {}):
+        base: dict[str, Any] = dict.fromkeys(RANDOM_UTILITY_PARAMS, 0.0)  # all given
+    elif kind == "random_utility":
+        base = human_presets(domain_name)
+    else:
+        base = dict(BOLTZMANN_DEFAULTS)
     unknown = set(overrides or {}) - set(base)
     if unknown:
         raise ValueError(f"unknown {kind} human-model parameter(s) {sorted(unknown)}; "

@@ -26,13 +26,12 @@ from app.domains.recipe import kind_of
 from app.learning.evidence import Options
 from app.learning.implication import fixed_labels, register
 from app.learning.prompts import (
-    BLOCK_GOAL,
     VARIANTS,
     PromptStep,
     belief_lines,
     build_prompt,
     parse_display_key,
-    sandwich_goal_text,
+    prompt_pieces,
 )
 
 __all__ = ["LLMClient", "LLMContext", "LLMError", "goal_text", "group_steps", "parse_answer"]
@@ -102,10 +101,10 @@ class LLMClient:
 class LLMContext:
     """What the LLM models need beyond the history: client, domain, task goals and the belief.
 
-    `goals[i]` is the goal text of task i + 1 (sandwich: `goal_text(domain, initial_state)`);
-    block sorting needs none. `belief` is the samples (k, d) *before* the current step's update,
-    used by llm_b and llm_hb with `feature_names` (the domain's). `memory` keeps the labels each
-    step got when it was current.
+    `goals[i]` is the goal text of task i + 1 (`goal_text(domain, initial_state)`); a domain
+    whose goal line is the same in every task needs none. `belief` is the samples (k, d)
+    *before* the current step's update, used by llm_b and llm_hb with `feature_names` (the
+    domain's). `memory` keeps the labels each step got when it was current.
     """
 
     client: LLMClient
@@ -117,9 +116,10 @@ class LLMContext:
 
     def goal(self, task: int) -> str:
         """The goal line of 1-based `task`."""
-        if self.domain == "block_sorting":
-            return BLOCK_GOAL
         if not 0 < task <= len(self.goals):
+            fixed = _fixed_goal(self.domain)
+            if fixed is not None:
+                return fixed
             n = len(self.goals)
             raise ValueError(f"LLMContext.goals has {n} entries; task {task} needs one")
         return self.goals[task - 1]
@@ -127,9 +127,20 @@ class LLMContext:
 
 def goal_text(domain: Any, state: Any) -> str:
     """The prompt's goal wording for an episode starting in `state` of `domain`."""
-    if domain.NAME == "block_sorting":
-        return BLOCK_GOAL
-    return sandwich_goal_text(state.recipe)
+    return prompt_pieces(domain.NAME).goal_text(state)
+
+
+def _fixed_goal(domain: str) -> str | None:
+    """The goal line of a domain whose goal does not depend on the initial state, else None."""
+    dom = _rules(domain)
+    texts = {prompt_pieces(domain).goal_text(dom.initial_state(w)) for w in dom.initial_state_ids}
+    return texts.pop() if len(texts) == 1 else None
+
+
+def _rules(domain: str) -> Any:
+    from app.domains import get_domain
+
+    return get_domain(domain)
 
 
 def group_steps(history: Sequence[Options]) -> list[tuple[int, list[int]]]:

@@ -19,8 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.domains import sandwich
-from app.domains.recipe import kind_of
+from app.domains.plugin import PromptPieces
 
 __all__ = [
     "VARIANTS",
@@ -29,7 +28,7 @@ __all__ = [
     "build_prompt",
     "display_key",
     "parse_display_key",
-    "sandwich_goal_text",
+    "prompt_pieces",
 ]
 
 # variant name -> (with history, with belief)
@@ -40,8 +39,6 @@ VARIANTS: dict[str, tuple[bool, bool]] = {
     "llm_hb": (True, True),
 }
 
-BLOCK_GOAL = "place all blocks into either the red bin or the green bin"
-
 
 @dataclass(frozen=True)
 class PromptStep:
@@ -49,7 +46,7 @@ class PromptStep:
 
     task: int  # 1-based task (episode) number within the domain
     step: int  # 0-based step within the task
-    goal: str  # "1 cheese, 2 breads, ..." (sandwich) or BLOCK_GOAL
+    goal: str  # the domain's goal line, e.g. "1 cheese, 2 breads, ..."
     state_lines: tuple[str, ...]  # "human_hand: (empty)", "storage: bacon, ham", ...
     robot: str  # executed robot action key
     human: str  # executed human action key
@@ -72,110 +69,6 @@ achieved, and the human consistently follows this preference when selecting acti
 feedback.
 The human's actions and explicit binary feedback to you reflect both task-goal progress and this \
 preference."""
-
-_SANDWICH_INTRO = f"""\
-You are a robot collaborating with a human to make a sandwich together.
-
-In the environment, there are three areas: the storage, the workspace, and the sandwich area.
-
-The storage initially contains ingredient instances from four ingredient types: cheese, bread, \
-meat, and veggies.
-These ingredients are selected and used to make the sandwich.
-
-The workspace starts empty. You (Robot) can:
-- PICK ingredients from storage to your hand,
-- PUT ingredients from your hand to workspace,
-- PICK ingredients from workspace to your hand,
-- PUT ingredients from your hand back to storage,
-- WAIT.
-The workspace can contain at most 4 ingredients.
-
-The human can:
-- PICK ingredients from workspace,
-- PUT ingredients from hand to sandwich,
-- PUT ingredients from hand back to workspace,
-- WAIT.
-
-You can only reach storage/workspace. The human can only reach workspace/sandwich.
-{_COLLABORATION}
-
-The goal of each sandwich-making task is to complete a specific target sandwich in as few steps as \
-possible, and the task goal may change when a new task begins.
-
-The human's preference over the collaboration specifies how the target sandwich should be made, \
-and this preference does not change across tasks.
-In particular, the human cares about the following aspects of the collaboration:
-
-1) The order in which ingredient types are used (6 dimensions):
-- cheese before bread
-- cheese before meat
-- cheese before veggie
-- bread before meat
-- bread before veggie
-- meat before veggie
-Here, ingredient types are cheese, bread, meat, and veggie. Each dimension reflects whether one \
-ingredient type should generally be completed before another.
-Example: 'cheese before bread' means required cheese ingredients should be placed before required \
-bread ingredients.
-
-2) How full the workspace should be during collaboration (4 dimensions):
-- whether the human prefers the workspace to contain at most 0 ingredients,
-- at most 1 ingredient,
-- at most 2 ingredients,
-- or at most 3 ingredients, whenever possible.
-
-In each task, you know the target sandwich recipe goal, but you do not know the human's latent \
-preference. Infer it from interaction history and feedback."""
-
-_BLOCK_INTRO = f"""\
-You are a robot collaborating with a human to sort the blocks on the table together.
-
-In the environment, there are nine unique blocks:
-- blue square
-- blue polygon
-- blue trapezoid
-- pink square
-- pink polygon
-- pink trapezoid
-- yellow square
-- yellow polygon
-- yellow trapezoid
-
-From left to right, there are five areas: left panel, red bin, middle panel, green bin, right panel.
-
-The blocks are initially placed in the left panel, the middle panel, or the right panel.
-
-You can only reach the left panel, the middle panel, and the red bin.
-The human can only reach the middle panel, the right panel, and the green bin.
-The middle panel can be reached by both you and the human.
-
-Both you and the human can pick blocks from and place blocks into reachable areas. All areas can \
-contain any number of blocks.
-
-{_COLLABORATION}
-
-The goal of each block-sorting task is to place all blocks into either the red bin or the green \
-bin in as few steps as possible.
-
-The human's preference over the collaboration specifies how the blocks should be sorted, and this \
-preference does not change across tasks.
-In particular, the human cares about which bin each block should be sorted into.
-
-There are 9 preference dimensions, one for each unique block type:
-- blue square
-- blue trapezoid
-- blue polygon
-- pink square
-- pink trapezoid
-- pink polygon
-- yellow square
-- yellow trapezoid
-- yellow polygon
-For each block type, a positive preference means the human prefers that block in the red bin, \
-while a negative preference means the human prefers that block in the green bin.
-
-In each task, you know the sorting goal, but you do not know the human's latent preference. Infer \
-it from interaction history and feedback."""
 
 _LABEL_RULES = """\
 Label each unchosen action as:
@@ -203,39 +96,21 @@ _BASIS = {
     (False, False): "CURRENT step (state, actions, human feedback)",
 }
 
-_DOMAINS = {
-    "sandwich": (_SANDWICH_INTRO, "Sandwich recipe goal"),
-    "block_sorting": (_BLOCK_INTRO, "Block-sorting goal"),
-}
+def prompt_pieces(domain: str) -> PromptPieces:
+    """`domain`'s prompt pieces; a domain without them raises ValueError (no LLM prompt)."""
+    from app.domains import get_plugin
 
-# Sandwich item kind or goal class -> ingredient type printed after each action key,
-# "PICK ham storage (meat)"; the domain's own tables (app/domains/sandwich.py).
-_SANDWICH_TYPES = {
-    **sandwich.CLASS_TYPE,
-    **{kind: sandwich.CLASS_TYPE[c] for kind, c in sandwich.GOAL_CLASS.items()},
-}
-
-# Recipe goal classes in the order the sandwich prompt lists them, with singular/plural words;
-# an item kind that names its class differently (bread_slice -> bread) is accepted as an alias.
-_SANDWICH_GOAL_WORDS = sandwich.CLASS_WORDS
-_GOAL_ALIASES = {kind: c for kind, c in sandwich.GOAL_CLASS.items() if kind != c}
-
-# Belief dimension wording per feature name (prompt "Latest belief over preference ...").
-_SANDWICH_BELIEF = {
-    "workspace_size_le0": "workspace at most 0 ingredients",
-    "workspace_size_le1": "workspace at most 1 ingredient",
-    "workspace_size_le2": "workspace at most 2 ingredients",
-    "workspace_size_le3": "workspace at most 3 ingredients",
-}
+    pieces = get_plugin(domain).prompts
+    if pieces is None:
+        raise ValueError(f"no LLM prompt for domain {domain!r} (its plugin has no 'prompts' "
+                         "layer): evaluate it without the llm* methods")
+    return pieces
 
 
 def display_key(domain: str, key: str) -> str:
-    """The action as the prompt prints it: sandwich keys get their ingredient type appended."""
-    parts = key.split()
-    if domain != "sandwich" or len(parts) < 2:
-        return key
-    kind = _SANDWICH_TYPES.get(kind_of(parts[1]))
-    return f"{key} ({kind})" if kind else key
+    """The action as the prompt prints it, with the domain's note ("PICK ham storage (meat)")."""
+    note = prompt_pieces(domain).action_note(key) if key != "WAIT" else ""
+    return f"{key} ({note})" if note else key
 
 
 def parse_display_key(text: str) -> str:
@@ -243,26 +118,9 @@ def parse_display_key(text: str) -> str:
     return re.sub(r"\s*\([a-z]+\)\s*$", "", text.strip())
 
 
-def sandwich_goal_text(recipe: Sequence[tuple[str, int]]) -> str:
-    """`Sandwich recipe goal` words from (goal class, count) pairs, in the prompt's class order."""
-    counts = {_GOAL_ALIASES.get(name, name): n for name, n in recipe}
-    unknown = set(counts) - set(_SANDWICH_GOAL_WORDS)
-    if unknown:
-        known = ", ".join(_SANDWICH_GOAL_WORDS)
-        raise ValueError(f"unknown recipe classes {sorted(unknown)}; known: {known}")
-    words = []
-    for name, (one, many) in _SANDWICH_GOAL_WORDS.items():
-        n = counts.get(name, 0)
-        if n:
-            words.append(f"{n} {one if n == 1 else many}")
-    return ", ".join(words)
-
-
 def _dimension_text(domain: str, feature: str) -> str:
     """How the belief section names one preference dimension."""
-    if domain == "sandwich":
-        return _SANDWICH_BELIEF.get(feature, feature.replace("_", " "))
-    return f"{feature.replace('_', ' ')} to red bin"
+    return prompt_pieces(domain).dimension_text(feature)
 
 
 def belief_lines(
@@ -358,15 +216,14 @@ def build_prompt(
 
     `belief` is the list from `belief_lines` (the belief *before* the current step's update).
     """
-    if domain not in _DOMAINS:
-        raise ValueError(f"no LLM prompt for domain {domain!r}; available: {', '.join(_DOMAINS)}")
+    pieces = prompt_pieces(domain)
     if variant not in VARIANTS:
         raise ValueError(f"unknown LLM variant {variant!r}; valid: {', '.join(VARIANTS)}")
     with_history, with_belief = VARIANTS[variant]
     if with_belief and belief is None:
         raise ValueError(f"variant {variant!r} needs the belief lines")
-    intro, label = _DOMAINS[domain]
-    lines = [intro, ""]
+    label = pieces.goal_label
+    lines = [pieces.intro.replace("{collaboration}", _COLLABORATION), ""]
     if with_history and past:
         lines += _history(domain, label, past)
     lines += [

@@ -13,12 +13,11 @@ from __future__ import annotations
 import io
 from collections.abc import Mapping, Sequence
 from functools import partial
-from importlib import import_module
-from types import ModuleType
 from typing import Any
 
-from app.domains import get_domain
+from app.domains import get_domain, get_plugin
 from app.domains.base import State
+from app.domains.plugin import Scene
 from app.render.cache import RenderCache, frame_key
 
 __all__ = [
@@ -32,9 +31,11 @@ __all__ = [
     "render_image",
     "render_jpeg",
     "render_png",
+    "scene_module",
+    "scene_version",
 ]
 
-VERSION = "3"  # bump when scenes or the overlay change: it is part of every cache key
+VERSION = "3"  # bump when the overlay or the rig change (a domain bumps its scene's own VERSION)
 FORMATS = ("png", "jpeg")
 VIEWS = ("full", "table")
 JPEG_QUALITY = 85
@@ -42,12 +43,15 @@ PNG_COMPRESS_LEVEL = 3  # zlib level: 6 (Pillow's default) costs ~3x the time fo
 CACHE = RenderCache()
 
 
-def scene_module(domain: str) -> ModuleType:
-    """The scene module kept beside the domain module (``app.domains.<domain>_scene``)."""
-    try:
-        return import_module(f"app.domains.{domain}_scene")
-    except ModuleNotFoundError as error:
-        raise ValueError(f"no scene for domain {domain!r}") from error
+def scene_module(domain: str) -> Scene:
+    """The scene layer of `domain`'s plugin; MissingLayer (a ValueError) when it has none."""
+    return get_plugin(domain).require("scene", why="pictures and clips").scene
+
+
+def scene_version(domain: str) -> str:
+    """The part of every cache key that changes with the domain: rules, scene and renderer."""
+    plugin = get_plugin(domain)
+    return f"{plugin.version}/{getattr(scene_module(domain), 'VERSION', '0')}/{VERSION}"
 
 
 def as_state(domain_name: str, state: State | Mapping[str, Any]) -> State:
@@ -71,12 +75,12 @@ def _encode(image: Any, fmt: str) -> bytes:
 
 def frame_cache_key(domain_name: str, state: State, width: int, height: int,
                     highlight: Sequence[str], fmt: str, view: str = "full") -> tuple[Any, ...]:
-    """The cache key of a frame: the domain's and the renderer's VERSION are part of it."""
+    """The cache key of a frame: the domain's, its scene's and the renderer's VERSION are in it."""
     if fmt not in FORMATS:
         raise ValueError(f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
     if view not in VIEWS:
         raise ValueError(f"view {view!r}: expected one of {', '.join(VIEWS)}")
-    version = f"{get_domain(domain_name).VERSION}/{VERSION}/{view}"
+    version = f"{scene_version(domain_name)}/{view}"
     return frame_key(domain_name, version, state, width, height, highlight, fmt)
 
 

@@ -67,12 +67,12 @@ def clip_cache_key(domain: str, step: ClipStep, width: int, height: int, fps: in
                    highlight_before: Sequence[str], highlight_after: Sequence[str],
                    fmt: str, view: str = "full") -> tuple[Any, ...]:
     """(domain and renderer version, states, actions, size, fps, highlights, format, view)."""
-    from app.render import VERSION
+    from app.render import scene_version
 
     if fmt not in CLIP_FORMATS:
         raise ValueError(f"clip format {fmt!r}: expected one of {', '.join(CLIP_FORMATS)}")
     before, after = step.states(domain)
-    version = f"{get_domain(domain).VERSION}/{VERSION}"
+    version = scene_version(domain)
     return ("clip", domain, version, before.locations, after.locations, step.robot_action,
             step.human_action, step.robot_blocked, width, height, fps,
             tuple(highlight_before), tuple(highlight_after), fmt, view)

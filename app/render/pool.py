@@ -27,7 +27,6 @@ from functools import partial
 from typing import Any, TypeVar
 from weakref import WeakKeyDictionary
 
-from app.domains import DOMAINS
 from app.render import (
     CACHE,
     as_highlight,
@@ -54,7 +53,10 @@ def _init_worker(domains: Sequence[str], gl_threads: int, nice: int = 0) -> None
     from app.render.renderer import scene_renderer
 
     for domain in domains:
-        scene_renderer(domain)
+        try:
+            scene_renderer(domain)
+        except Exception:  # that domain's pictures fail on their own; the others keep serving
+            log.exception("render worker: the scene of domain %r does not compile", domain)
 
 
 def _render_job(domain: str, state: Mapping[str, Any], width: int, height: int,
@@ -164,7 +166,7 @@ class RenderPool:
     """`size` spawned render processes behind an async API; started and stopped explicitly."""
 
     def __init__(self, size: int = 2, cache: RenderCache | None = None,
-                 timeout: float = 30.0, warm: Sequence[str] = DOMAINS,
+                 timeout: float = 30.0, warm: Sequence[str] = (),
                  gl_threads: int = 1, clip_parts: int | None = None,
                  clip_backlog: int | None = None, nice: int = 0) -> None:
         if size < 0:

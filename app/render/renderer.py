@@ -93,6 +93,7 @@ class SceneRenderer:
     """One domain's compiled scene and its MuJoCo render context inside the current GL context."""
 
     def __init__(self, domain: str, looks: dict[str, Look] | None = None) -> None:
+        self.domain = domain
         self.scene = scene_module(domain)
         self.looks = looks or {i: self.scene.look(i) for i in domain_items(domain)}
         self.model = mujoco.MjModel.from_xml_string(scene_xml(self.scene.XML, self.looks))
@@ -131,7 +132,7 @@ class SceneRenderer:
         """Put every item body at its position (absent items out of view) and the arms at qpos."""
         unknown = set(positions) - set(self.mocap)
         if unknown:
-            raise ValueError(f"{self.scene.__name__}: no body for items {sorted(unknown)}")
+            raise ValueError(f"scene of {self.domain!r}: no body for items {sorted(unknown)}")
         for item, k in self.mocap.items():
             self.data.mocap_pos[k] = positions.get(item, HIDDEN)
         self.data.qpos[:] = qpos

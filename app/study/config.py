@@ -191,17 +191,26 @@ def load_study_file(path: Path) -> tuple[StudyConfig, str, str]:
     return parse_study(text), text, hashlib.sha256(text.encode()).hexdigest()
 
 
+# What serving participants needs of a domain plugin (app.domains.plugin): words and a scene.
+SERVING_LAYERS = ("rules", "words", "scene")
+
+
 def check_domains(config: StudyConfig) -> None:
-    """Fail early when a config names a domain, state or feature the domains do not have."""
-    from app.domains import get_domain
+    """Fail early when a config names a domain, layer, state, name or feature the domains lack."""
+    from app.domains import get_plugin
 
     for task in config.tasks:
-        dom = get_domain(task.domain)
+        plugin = get_plugin(task.domain).require(*SERVING_LAYERS, why="serving participants")
+        dom = plugin.rules
         unknown = [s for s in task.initial_states if s not in _state_ids(dom)]
         if unknown:
             raise ValueError(f"task {task.domain}: unknown initial states {unknown}")
+        _check_names(plugin, task.initial_states)
     if config.practice is not None:
-        dom = get_domain(config.practice.domain)
+        plugin = get_plugin(config.practice.domain).require(*SERVING_LAYERS,
+                                                             why="serving the practice")
+        dom = plugin.rules
+        _check_names(plugin, [config.practice.initial_state])
         bad = sorted(set(config.practice.weights) - set(dom.feature_names))
         if bad:
             valid = ", ".join(dom.feature_names)
@@ -227,6 +236,24 @@ def check_study(config: StudyConfig) -> None:
     """Every check that needs the domains or the learner: what pydantic alone cannot see."""
     check_domains(config)
     check_learning(config)
+
+
+def _check_names(plugin: Any, initial_states: Any) -> None:
+    """Every place and item kind of the initial states has a participant-facing name."""
+    from app.domains.names import kind_of
+
+    names = plugin.words.names
+    for which in initial_states:
+        state = plugin.rules.initial_state(which)
+        places = [loc for loc, _ in state.locations if loc not in names.places]
+        kinds = sorted({kind_of(i) for _, items in state.locations for i in items}
+                       - set(names.kinds))
+        if places or kinds:
+            raise ValueError(f"domain {plugin.id!r}: its words layer names no "
+                             f"{'place ' + ', '.join(places) if places else ''}"
+                             f"{'; ' if places and kinds else ''}"
+                             f"{'item kind ' + ', '.join(kinds) if kinds else ''} "
+                             f"(initial state {which}); add them to its names table")
 
 
 def _state_ids(dom: Any) -> set[str]:

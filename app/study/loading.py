@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -10,16 +11,27 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.db.models import Study, StudyVersion
+from app.domains.registry import DomainError
 from app.study.config import StudyConfig, check_study, load_study_file
+
+log = logging.getLogger(__name__)
 
 
 def load_studies(db: Session, paths: Iterable[Path]) -> dict[str, StudyConfig]:
-    """Validate every file, store new versions, return {study id: config}."""
+    """Validate every file, store new versions, return {study id: config}.
+
+    A study whose domain is not installed, fails to load or lacks a layer serving needs is
+    refused (logged with the reason) and the others are served; any other error stops the start.
+    """
     loaded = {}
     try:
         for path in paths:
             config, source, digest = load_study_file(Path(path))
-            check_study(config)
+            try:
+                check_study(config)
+            except DomainError as error:
+                log.error("study %s (%s) refused: %s", config.id, path, error)
+                continue
             store_version(db, config, source, digest)
             loaded[config.id] = config
         db.commit()

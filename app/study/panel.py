@@ -9,8 +9,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from app.domains.names import listing, place_name
-from app.study.wording import product_text, recipe_rows
+from app.domains.plugin import Words
 
 # Pages before the first task and after the last: the bar's fixed ends.
 _BEFORE = frozenset({"consent", "demographics", "instructions", "quiz"})
@@ -52,29 +51,21 @@ def task_panel(dom: Any, state: dict[str, Any], *, title: str, option: str | Non
 
 
 def goal(dom: Any, state: dict[str, Any], preference: dict[str, Any] | None) -> dict[str, Any]:
-    """Recipe domains: the target counts with done / still needed; block sorting: the rule."""
-    product = getattr(getattr(dom, "spec", None), "product", None)
-    if product is not None:
-        rows = recipe_rows(dom.NAME, state, product)
-        return {"kind": "recipe", "product": product, "product_name": place_name(
-            dom.NAME, product).name, "rows": rows,
-            "done": sum(r["done"] for r in rows), "total": sum(r["need"] for r in rows)}
-    in_bins = sum(len(state.get(b, [])) for b in ("red", "green"))
-    total = sum(len(v) for k, v in state.items() if isinstance(v, list))
+    """The domain's goal words for `state` (its plugin's words layer) plus the panel's heading."""
+    words = _words(dom)
     rule = preference["text"] if preference else ""
-    return {"kind": "sorting", "rule": rule, "done": in_bins, "total": total,
-            "text": f"Put all {total} blocks into the red bin or the green bin, following "
-                    "your sorting rule (below)."}
+    return {**words.goal(state, rule), "preference_heading": words.preference_heading}
 
 
 def round_summary(dom: Any, state: dict[str, Any], *, number: int, steps: int, cut_off: bool,
                   max_steps: int) -> dict[str, Any]:
     """What one finished round made, how many steps it took, whether the step cap ended it."""
-    product = getattr(getattr(dom, "spec", None), "product", None)
-    if product is not None:
-        made = f"The {product} has: {product_text(dom.NAME, state.get(product, []))}."
-    else:
-        made = " ".join(f"{place_name(dom.NAME, b).heading}: "
-                        f"{listing(dom.NAME, tuple(state.get(b, [])))}." for b in ("red", "green"))
     return {"number": number, "steps": steps, "cut_off": cut_off, "max_steps": max_steps,
-            "made": made}
+            "made": _words(dom).summary(state)}
+
+
+def _words(dom: Any) -> Words:
+    """The words layer of `dom`'s plugin (studies are refused at load without one)."""
+    from app.domains import get_plugin
+
+    return get_plugin(dom.NAME).require("words", why="the task panel's goal").words

@@ -46,31 +46,3 @@ def state_text(domain: str, state: Mapping[str, Any]) -> str:
     """Where everything is, in words (a state dict as the domain stores it)."""
     locations = {k: v for k, v in state.items() if isinstance(v, list)}
     return names.describe(domain, locations)
-
-
-def recipe_rows(domain: str, state: Mapping[str, Any], product: str) -> list[dict[str, Any]]:
-    """The target recipe per goal class: name with count, how many are on the product already."""
-    from app.domains import get_domain
-
-    dom = get_domain(domain)
-    on_product: dict[str, int] = {}
-    for item in state.get(product, []):
-        cls = dom.goal_class(item)
-        on_product[cls] = on_product.get(cls, 0) + 1
-    rows = []
-    for cls, n in (state.get("recipe") or {}).items():
-        kind = _class_kind(dom, cls)
-        done = min(on_product.get(cls, 0), n)
-        rows.append({"text": names.count_text(domain, kind, n), "need": n, "done": done,
-                     "complete": done >= n})
-    return rows
-
-
-def _class_kind(dom: Any, cls: str) -> str:
-    """The item kind a goal class counts (``bread`` -> ``bread_slice``)."""
-    return next((k for k, c in dom.spec.goal_class.items() if c == cls), cls)
-
-
-def product_text(domain: str, items: list[str]) -> str:
-    """What is on the product, in order (for the round summary)."""
-    return ", ".join(item_name(domain, i) for i in items) or "nothing"

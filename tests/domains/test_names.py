@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.domains import DOMAINS, get_domain
-from app.domains.names import DOMAIN_NAMES, describe, held_text, item_name, place_name
+from app.domains import DOMAINS, get_domain, get_plugin
+from app.domains.names import describe, held_text, item_name, place_name
+from app.domains.paper import recipe_rows
 from app.study.panel import goal, round_summary, session_percent
-from app.study.wording import action_text, recipe_rows, state_text
+from app.study.wording import action_text, state_text
 from tests.participant_words import internal_words
 
 
@@ -47,7 +48,7 @@ def test_the_state_in_words_names_every_place_without_keys(name):
     for dom, state in walk_states(name, seed=5, steps=25):
         text = state_text(name, dom.state_to_dict(state))
         assert internal_words(text) == [], text
-        assert len(text.splitlines()) == len(DOMAIN_NAMES[name].describe_order)
+        assert len(text.splitlines()) == len(get_plugin(name).words.names.describe_order)
 
 
 def test_display_names_are_the_participant_words():
@@ -78,13 +79,14 @@ def test_recipe_rows_count_what_is_on_the_product():
     state = dom.state_to_dict(dom.initial_state("1"))
     state["storage"].remove("bread_slice2")
     state["sandwich"] = ["bread_slice2"]
-    rows = {r["text"]: r for r in recipe_rows("sandwich", state, "sandwich")}
+    rows = {r["text"]: r for r in recipe_rows(dom, get_plugin("sandwich").words.names, state)}
     assert rows["2 bread slices"]["done"] == 1 and not rows["2 bread slices"]["complete"]
     assert rows["1 cheese slice"]["done"] == 0
     assert set(rows) == {"1 cheese slice", "2 bread slices", "1 bacon", "1 ham",
                          "1 tomato slice", "1 cucumber slice"}
     g = goal(dom, state, None)
-    assert (g["kind"], g["done"], g["total"]) == ("recipe", 1, 7)
+    assert (g["done"], g["total"], len(g["rows"])) == (1, 7, 6)
+    assert g["progress"] == "On the sandwich" and g["preference_heading"] == ""
 
 
 def test_block_sorting_goal_is_the_rule_and_the_count_in_bins():
@@ -92,7 +94,8 @@ def test_block_sorting_goal_is_the_rule_and_the_count_in_bins():
     state = dom.state_to_dict(dom.initial_state("1"))
     rule = {"key": "A", "text": dom.preference_descriptions["A"], "reused": False}
     g = goal(dom, state, rule)
-    assert g["rule"] == "Blue and yellow blocks to red; pink blocks to green"
+    assert g["rows"] == [] and g["progress"] == "In a bin"
+    assert g["preference_heading"] == "your sorting rule"
     assert (g["done"], g["total"]) == (0, 9)
     state["red"] = [state["left"].pop()]
     summary = round_summary(dom, state, number=1, steps=3, cut_off=True, max_steps=3)

@@ -4,7 +4,7 @@ Fitting used cohort seeds 101-104 (`bench/calibrate.py`); seed 8 is one of its h
 (7, 8, 9), used by no fit. The cohort has the fit's design and Study A's size (mixed condition,
 18 participants × 3 episodes): the rejection rate falls as the robot learns over episodes, and
 with 6 participants the cohort-to-cohort SD (~0.04) is most of the ±0.05 tolerance. Targets are
-the paper's (`humans.CALIBRATION_TARGETS`); nothing about L2 or methods is checked here.
+the paper's (`humans.calibration_targets`); nothing about L2 or methods is checked here.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import pytest
 
 from app.domains import get_domain
-from app.learning.humans import CALIBRATION_TARGETS
+from app.learning.humans import calibration_targets
 from app.learning.simulate import human_stats, simulate_cohort
 
 HELD_OUT_SEED = 8
@@ -45,7 +45,7 @@ def test_presets_reproduce_their_targets_on_a_held_out_seed(name: str) -> None:
     domain = get_domain(name)
     cohort = simulate_cohort(domain, PARTICIPANTS, EPISODES, seed=HELD_OUT_SEED)  # mixed, presets
     measured = _flat(human_stats(domain, cohort))
-    for key, target in CALIBRATION_TARGETS[name].items():
+    for key, target in calibration_targets(name).items():
         if (name, key) in KNOWN_MISSES:
             assert measured[key] == pytest.approx(KNOWN_MISSES[name, key], abs=1e-6)
             assert abs(measured[key] - target) > TOLERANCE  # still a miss: update docs if not

@@ -53,7 +53,7 @@ def test_writes_the_schema_and_reruns_byte_identically(tmp_path: Path, capsys) -
 @pytest.mark.parametrize(
     "change, message",
     [
-        (["--domain", "pizza"], "invalid choice: 'pizza'"),
+        (["--domain", "chess"], "unknown domain 'chess'; installed: block_sorting, pizza"),
         (["--methods", "human,oracle"], "unknown method(s) ['oracle']; valid: human"),
         (["--methods", "fixed,fixed"], "listed twice"),
         (["--participants", "0"], "must be >= 1"),
@@ -80,6 +80,8 @@ def test_bad_arguments_exit_2(change: list[str], message: str, capsys) -> None:
                                      "['tolerance']"),
         (["--human-model", "boltzmann", "--human-lapse", "0.1"], "['lapse']"),
         (["--dask-scheduler", "localhost:8786"], "must be tcp://HOST:PORT"),
+        (["--domain", "pizza"], "no simulated-human preset (no 'humans' layer); pass "
+                                "--human-model boltzmann"),
     ],
 )
 def test_parameters_of_the_other_model_exit_2(change: list[str], message: str, capsys) -> None:

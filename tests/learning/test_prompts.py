@@ -15,14 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.domains.paper_prompts import BLOCK_GOAL, sandwich_goal_text
 from app.learning.prompts import (
-    BLOCK_GOAL,
     PromptStep,
     belief_lines,
     build_prompt,
     display_key,
     parse_display_key,
-    sandwich_goal_text,
 )
 
 DATA = Path(__file__).resolve().parents[1] / "data"

@@ -143,20 +143,19 @@ def test_the_panel_names_the_goal_and_preference_and_follows_each_step(long_clie
         assert pref["key"] == option[ctx["domain"]] and not pref["reused"]
         assert pref["text"] == dom.preference_descriptions[pref["key"]]  # verbatim
         goal = panel["goal"]
-        if goal["kind"] == "sorting":
-            assert goal["done"] == _on_product(dom, state)
-        if goal["kind"] == "recipe":
+        if not goal["rows"]:  # block sorting: the count in the bins, the rule is the choice
+            assert goal["done"] == _on_product(dom, state) and goal["total"] == 9
+            assert goal["preference_heading"] == "your sorting rule"
+        else:
             recipe = state["recipe"]
             assert [r["need"] for r in goal["rows"]] == list(recipe.values())
             assert goal["total"] == sum(recipe.values())
-            on = [dom.goal_class(i) for i in state[goal["product"]]]
+            on = [dom.goal_class(i) for i in state[dom.spec.product]]
             assert [r["done"] for r in goal["rows"]] == [min(on.count(c), n)
                                                          for c, n in recipe.items()]
             if sub.kind == "feedback" and ctx["human_action"]["key"].startswith("PUT") and \
                     ctx["human_action"]["key"].endswith("sandwich"):
                 placed += 1
-        else:
-            assert goal["rule"] == pref["text"] and goal["total"] == 9
         assert sub.context["progress"]["max_steps"] == 12
     assert placed, "no ingredient was placed: the update after a placement was not seen"
 

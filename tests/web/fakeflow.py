@@ -18,11 +18,13 @@ def panel(recipe: bool = True) -> dict[str, Any]:
     if recipe:
         rows = [{"text": "2 bread slices", "need": 2, "done": 1, "complete": False},
                 {"text": "1 ham", "need": 1, "done": 1, "complete": True}]
-        goal = {"kind": "recipe", "product": "sandwich", "product_name": "the sandwich",
-                "rows": rows, "done": 2, "total": 3}
+        goal = {"text": "Make the sandwich with exactly these ingredients:", "rows": rows,
+                "done": 2, "total": 3, "progress": "On the sandwich", "unit": "ingredients",
+                "preference_heading": ""}
     else:
-        goal = {"kind": "sorting", "rule": "Pink blocks to green", "done": 4, "total": 9,
-                "text": "Put all 9 blocks into the red bin or the green bin."}
+        goal = {"text": "Put all 9 blocks into the red bin or the green bin.", "rows": [],
+                "done": 4, "total": 9, "progress": "In a bin", "unit": "blocks",
+                "preference_heading": "your sorting rule"}
     return {"title": "Making a sandwich", "goal": goal,
             "preference": {"key": "A", "text": "Bread before cheese", "reused": False},
             "instructions": INSTRUCTIONS}
