@@ -43,6 +43,11 @@ class Settings(BaseSettings):
     llm_timeout: float = 30.0
     public_base_url: str = "http://127.0.0.1:8000"
     var_dir: Path = VAR_DIR
+    # The client address and scheme come from these headers only when the direct peer is one of
+    # `trusted_proxies` (app.web.client); unset, the peer address is the client.
+    trusted_proxy_header: str | None = None  # e.g. "X-Forwarded-For" (its right-most entry)
+    trusted_proxy_proto_header: str = "X-Forwarded-Proto"
+    trusted_proxies: list[str] = Field(default_factory=lambda: ["127.0.0.1", "::1"])
 
     def resolved_secret_key(self) -> str:
         """The configured secret, else one generated once and kept in `var_dir/secret_key`.

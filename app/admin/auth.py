@@ -22,7 +22,7 @@ from app.db.base import as_utc, utcnow
 
 COOKIE = "implied_admin"
 _hasher = PasswordHasher()  # argon2id, library defaults (RFC 9106 low-memory profile)
-_DUMMY_HASH = _hasher.hash("not-a-password")  # verify against it when the user is unknown
+DUMMY_HASH = _hasher.hash("not-a-password")  # verify against it when the user is unknown
 
 
 class AdminSettings(BaseSettings):
@@ -34,7 +34,13 @@ class AdminSettings(BaseSettings):
     session_hours: float = 8.0
     login_max_failures: int = 5  # per username + client within the window
     login_max_failures_user: int = 20  # per username from any client within the window
+    login_max_failures_client: int = 50  # per client address over all usernames, in the window
+    login_user_max_delay_seconds: float = 60.0  # cap of the per-username delay (never a lock)
     login_window_seconds: int = 900
+    login_checks: int = 1  # password verifications at once (argon2: ~0.65 s of CPU each)
+    login_queue: int = 4  # verifications waiting beyond those; more answer 429 at once
+    login_refusal_delay_seconds: float = 1.0  # a 429 is answered after this pause
+    login_nice: int = 10  # nice increment of the verifying threads (participants come first)
 
 
 @dataclass(frozen=True)
@@ -57,6 +63,14 @@ def verify_password(password_hash: str, password: str) -> bool:
     try:
         return _hasher.verify(password_hash, password)
     except (VerificationError, InvalidHashError):
+        return False
+
+
+def needs_rehash(password_hash: str) -> bool:
+    """Whether a stored hash uses parameters older than the hasher's."""
+    try:
+        return _hasher.check_needs_rehash(password_hash)
+    except InvalidHashError:
         return False
 
 
@@ -83,7 +97,7 @@ def authenticate(db: Session, username: str, password: str) -> AdminUser | None:
     """The active account `username` if `password` is right (same work when it does not exist)."""
     user = db.scalar(select(AdminUser).where(AdminUser.username == username))
     if user is None or not user.active:
-        verify_password(_DUMMY_HASH, password)
+        verify_password(DUMMY_HASH, password)
         return None
     if not verify_password(user.password_hash, password):
         return None

@@ -17,7 +17,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.admin import accounts, audit, auth, charts, csrf, monitor, ratelimit
+from app.admin import accounts, audit, auth, charts, csrf, monitor
 from app.admin.deps import (
     DB,
     AdminDep,
@@ -68,45 +68,46 @@ def login_form(request: Request, next: str | None = None) -> HTMLResponse:  # no
 
 def _set_login_cookie(request: Request, response: Response, token: str) -> None:
     response.set_cookie(csrf.LOGIN_COOKIE, token, httponly=True, samesite="lax",
-                        secure=admin_settings(request).cookie_secure, path="/admin")
+                        secure=_secure(request), path="/admin")
 
 
 @router.post("/login")
-def login(
-    request: Request, db: DB,
+async def login(
+    request: Request,
     username: Annotated[str, Form(max_length=64)],
     password: Annotated[str, Form(max_length=512)],
     csrf_token: Annotated[str, Form(max_length=200)] = "",
     next: Annotated[str, Form(max_length=500)] = "/admin/",  # noqa: A002
 ) -> Response:
-    """Check CSRF, rate limit, then the password; on success set the signed session cookie."""
+    """Check CSRF, then app.admin.login (throttle, bounded argon2, short write); set the cookie."""
+    from app.admin.login import attempt
+
     if not csrf.matches(request.cookies.get(csrf.LOGIN_COOKIE), csrf_token):
         raise HTTPException(403, "CSRF token missing or invalid; reload the login page")
-    settings, key = admin_settings(request), secret(request)
-    client = request.client.host if request.client else None
-    keys = [ratelimit.attempt_key(key, username, client), ratelimit.attempt_key(key, username)]
-    window = settings.login_window_seconds
-    if (ratelimit.is_locked(db, keys[0], settings.login_max_failures, window)
-            or ratelimit.is_locked(db, keys[1], settings.login_max_failures_user, window)):
-        db.rollback()
-        return _login_error(request, "Too many failed attempts; try again later.", 429)
-    user = auth.authenticate(db, username, password)
-    ratelimit.record(db, keys, user is not None, window)
-    if user is None:
-        audit.record(db, username[:64], "-", "login_failed")
-        db.commit()
+    result = await attempt(request, username, password)
+    if result.status == 429:
+        response = _login_error(request, "Too many login attempts; try again in "
+                                f"{result.retry_after} s.", 429)
+        response.headers["Retry-After"] = str(result.retry_after)
+        return response
+    if result.session_id is None:
         return _login_error(request, "Unknown username or wrong password.", 401)
-    sid = auth.start_session(db, user, settings)
-    audit.record(db, user.username, user.role, "login")
-    db.commit()
+    settings = admin_settings(request)
     response = _see_other(_safe_next(next))
     response.set_cookie(
-        auth.COOKIE, auth.cookie_value(key, sid), httponly=True, samesite="lax",
-        secure=settings.cookie_secure, path="/admin",
+        auth.COOKIE, auth.cookie_value(secret(request), result.session_id), httponly=True,
+        samesite="lax", secure=_secure(request), path="/admin",
         max_age=int(timedelta(hours=settings.session_hours).total_seconds()),
     )
     response.delete_cookie(csrf.LOGIN_COOKIE, path="/admin")
     return response
+
+
+def _secure(request: Request) -> bool:
+    """Cookies are Secure when configured so or when the browser talks HTTPS (issue 20)."""
+    from app.web.client import is_https
+
+    return admin_settings(request).cookie_secure or is_https(request)
 
 
 def _login_error(request: Request, message: str, status: int) -> HTMLResponse:
