@@ -17,7 +17,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.admin import accounts, audit, auth, charts, csrf, monitor
+from app.admin import accounts, audit, auth, charts, csrf, monitor, visibility
 from app.admin.deps import (
     DB,
     AdminDep,
@@ -41,6 +41,8 @@ NO_STORE = {"Cache-Control": "no-store", "Referrer-Policy": "no-referrer"}
 def _page(request: Request, name: str, status: int = 200, **context: Any) -> HTMLResponse:
     """Render an admin template with the account and its CSRF token."""
     context.setdefault("admin", getattr(request.state, "admin", None))
+    admin = context["admin"]
+    context.setdefault("sees_identified", admin is not None and visibility.sees_identified(admin))
     context.setdefault("csrf_token", getattr(request.state, "csrf_token", ""))
     return templates.TemplateResponse(request, f"admin/{name}", context, status_code=status,
                                       headers=NO_STORE)
@@ -204,9 +206,10 @@ def study_page(request: Request, db: ReadDB, admin: AdminDep, study_id: str,
                q: Annotated[str, Query(max_length=200)] = "") -> HTMLResponse:
     """One study: config, cell balance, the live sessions table (searchable)."""
     study = _study(db, study_id, admin)
-    rows = monitor.session_rows(db, study_id)
-    jobs = db.scalars(select(m.ExportJob).where(m.ExportJob.study_id == study_id)
-                      .order_by(m.ExportJob.id.desc()).limit(5)).all()
+    rows = visibility.session_rows(admin, monitor.session_rows(db, study_id))
+    jobs = visibility.visible_jobs(admin, db.scalars(
+        select(m.ExportJob).where(m.ExportJob.study_id == study_id)
+        .order_by(m.ExportJob.id.desc()).limit(5)))
     return _page(request, "study.html", study=study, version=monitor.latest_version(db, study_id),
                  rows=[r for r in rows if r.matches(q)], q=q, cells=monitor.cell_counts(rows),
                  formats=("csv", "parquet", "jsonl"), named=accounts.named(db, study_id),
@@ -267,7 +270,7 @@ def sessions_partial(request: Request, db: ReadDB, admin: AdminDep, study_id: st
                      q: Annotated[str, Query(max_length=200)] = "") -> HTMLResponse:
     """The sessions table and cell counts alone (htmx refresh every few seconds)."""
     _study(db, study_id, admin)
-    rows = monitor.session_rows(db, study_id)
+    rows = visibility.session_rows(admin, monitor.session_rows(db, study_id))
     return _page(request, "_sessions.html", study_id=study_id, q=q,
                  rows=[r for r in rows if r.matches(q)], cells=monitor.cell_counts(rows))
 
@@ -490,7 +493,7 @@ def export(
 
     _study(db, study_id, admin)
     if identified:
-        require_admin_role(admin)
+        visibility.require_identified(admin, "the identified export")
     if format not in writers.FORMATS:
         raise HTTPException(422, f"unknown format {format!r}; valid: {', '.join(writers.FORMATS)}")
     if derived not in DERIVED_MODES:
@@ -549,6 +552,7 @@ def export_status(request: Request, db: ReadDB, admin: AdminDep, job_id: int,
     """Status, progress and (when done) the download link of one export job."""
     job = _job(request, db, job_id)
     _check_rights(db, admin, job.study_id, export=job_id)
+    visibility.check_job(admin, job)
     return _page(request, "_export_job.html" if partial else "export.html", job=job)
 
 
@@ -559,6 +563,7 @@ def export_download(request: Request, db: ReadDB, admin: AdminDep, job_id: int) 
 
     job = _job(request, db, job_id)
     _check_rights(db, admin, job.study_id, export=job_id)
+    visibility.check_job(admin, job)
     path = Path(request.app.state.settings.var_dir) / (job.path or "")
     if job.status != "done" or not job.path or not path.is_file():
         raise HTTPException(404, f"export {job_id} has no file (status {job.status})")
@@ -575,7 +580,7 @@ def payments(db: DB, admin: PostAdminDep, study_id: str) -> Response:
     from app.export import identified, tables
 
     _study(db, study_id, admin)
-    require_admin_role(admin)
+    visibility.require_identified(admin, "the payments CSV")
     rows = list(identified.payments_rows(db, tables.session_ids(db, study_id)))
     audit.record(db, admin.username, admin.role, "payments", f"study:{study_id}", rows=len(rows))
     db.commit()
@@ -590,7 +595,7 @@ def payments(db: DB, admin: PostAdminDep, study_id: str) -> Response:
 @router.get("/audit", response_class=HTMLResponse)
 def audit_page(request: Request, db: ReadDB, admin: AdminDep) -> HTMLResponse:
     """The audit log, newest first."""
-    return _page(request, "audit.html", entries=audit.entries(db, limit=1000))
+    return _page(request, "audit.html", entries=visibility.audit_entries(db, admin, limit=1000))
 
 
 @router.post("/audit/export")
@@ -602,7 +607,7 @@ def audit_export(
         raise HTTPException(422, "format must be csv or jsonl")
     audit.record(db, admin.username, admin.role, "audit_export", format=format)
     db.commit()
-    rows = audit.as_rows(list(reversed(audit.entries(db))))
+    rows = audit.as_rows(list(reversed(visibility.audit_entries(db, admin))))
     if format == "jsonl":
         body = "".join(json.dumps(r) + "\n" for r in rows)
         media = "application/x-ndjson"

@@ -1,5 +1,5 @@
-"""The sessions table shows PROLIFIC_PID and completion code and is searchable by them; the
-identified export and the payments CSV are for admins only."""
+"""The sessions table shows PROLIFIC_PID (admins only, issue 20) and completion code and is
+searchable by them; the identified export and the payments CSV are for admins only."""
 
 from __future__ import annotations
 
@@ -20,11 +20,10 @@ def test_sessions_table_shows_and_finds_pid_and_code_and_identified_data_is_for_
     codes = [r.final["context"]["completion_code"] for r in records]
     login(client, "eve")
     table = client.get("/admin/studies/test_a").text
-    assert all(pid in table for pid in PIDS) and all(code in table for code in codes)
-    found = client.get("/admin/studies/test_a", params={"q": PIDS[1][:10]}).text
-    assert PIDS[1] in found and PIDS[0] not in found and "Sessions (1)" in found
+    assert not any(pid in table for pid in PIDS) and all(code in table for code in codes)
+    assert "Sessions (0)" in client.get("/admin/studies/test_a", params={"q": PIDS[1][:10]}).text
     by_code = client.get("/admin/studies/test_a/sessions", params={"q": codes[0].lower()}).text
-    assert PIDS[0] in by_code and PIDS[1] not in by_code
+    assert codes[0] in by_code and codes[1] not in by_code
     assert 'name="identified"' not in table and "/payments" not in table
 
     token = csrf_of(client)
@@ -44,6 +43,9 @@ def test_sessions_table_shows_and_finds_pid_and_code_and_identified_data_is_for_
     login(client, "alice")
     token = csrf_of(client)
     assert 'name="identified"' in client.get("/admin/studies/test_a").text
+    assert all(pid in client.get("/admin/studies/test_a").text for pid in PIDS)
+    found = client.get("/admin/studies/test_a", params={"q": PIDS[1][:10]}).text
+    assert PIDS[1] in found and PIDS[0] not in found and "Sessions (1)" in found
     full = finished_export(client, client.post("/admin/studies/test_a/export",
                                                data={"csrf_token": token, "identified": "true"},
                                                follow_redirects=False))
