@@ -31,6 +31,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--include-excluded", action="store_true")
     parser.add_argument("--include-incomplete", action="store_true",
                         help="also evaluate sessions not completed (default: completed only)")
+    parser.add_argument("--study-version", type=int, metavar="ID",
+                        help="evaluate only the sessions of this study version (study_version_id)")
+    parser.add_argument("--pool-versions", action="store_true",
+                        help="pool sessions of study versions whose analysed settings differ "
+                             "(default: refuse; the report lists every version and its hashes)")
     parser.add_argument("--url", help="SQLAlchemy URL for --study")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     parser.add_argument("--horizon", choices=("full", "eval"), default="full",
@@ -89,6 +94,23 @@ def _cohort(loaded, traces, include_incomplete: bool) -> dict:
             "left_out": loaded.left_out + unlabelled}
 
 
+def _versions(loaded, traces, only: int | None) -> tuple[list, list[dict], list[dict]]:
+    """(traces kept, sessions left out by --study-version, the study versions of the kept)."""
+    from app.evaluation.versions import summary
+
+    of = loaded.session_versions
+    dropped: dict[int, dict] = {}
+    if only is not None:
+        for t in traces:
+            sid = t.live.get("session_id")
+            if of.get(sid) != only:
+                dropped[sid] = {"session_id": sid, "participant": t.participant.split("/")[0],
+                                "reason": f"study version {of.get(sid)} (--study-version {only})"}
+        traces = [t for t in traces if t.live.get("session_id") not in dropped]
+    kept = {t.live.get("session_id") for t in traces}
+    return traces, list(dropped.values()), summary(loaded.study_versions, of, kept)
+
+
 def _skipped(methods) -> dict[str, str]:  # noqa: ANN001
     """Why each LLM baseline not asked for was not run (the report names them)."""
     from app.config import Settings
@@ -119,6 +141,13 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, TypeError, FileNotFoundError) as exc:
         print(f"evaluate: {exc}", file=sys.stderr)
         return 2
+    traces, dropped, pooled = _versions(loaded, traces, args.study_version)
+    from app.evaluation.versions import pooling_error, public
+
+    problem = pooling_error(pooled)
+    if problem and not args.pool_versions:
+        print(f"evaluate: {problem}", file=sys.stderr)
+        return 2
     if len({t.participant for t in traces}) < 3:
         print("evaluate: need traces with implication labels from >= 3 participants",
               file=sys.stderr)
@@ -136,6 +165,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"evaluate: {exc}", file=sys.stderr)
         return 2
     result.cohort = _cohort(loaded, traces, args.include_incomplete)
+    result.cohort["left_out"] += dropped
+    result.cohort["versions"] = public(pooled)
+    result.cohort["pooled_versions"] = bool(problem)  # versions with differing settings pooled
     for r in result.cohort["left_out"]:
         print(f"evaluate: left out {r['participant']} (session {r['session_id']}): {r['reason']}",
               file=sys.stderr)

@@ -43,11 +43,13 @@ class Loaded:
 
     traces: list[Trace]
     left_out: list[dict[str, Any]] = field(default_factory=list)
+    study_versions: list[dict[str, Any]] = field(default_factory=list)  # the study_versions rows
+    session_versions: dict[int, int] = field(default_factory=dict)  # session id -> version id
 
 
 # what the evaluation reads of an export (not the derived labels, offered actions or events)
 EVALUATED_TABLES = ("sessions", "episodes", "steps", "explicit_feedback", "labels", "updates",
-                    "belief_snapshots")
+                    "belief_snapshots", "study_versions")
 
 
 def _loaded(data: dict[str, list[dict[str, Any]]], include_excluded: bool,
@@ -56,7 +58,9 @@ def _loaded(data: dict[str, list[dict[str, Any]]], include_excluded: bool,
 
     traces = traces_from_tables(data, include_excluded=include_excluded,
                                 include_incomplete=include_incomplete)
-    return Loaded(with_goals(traces, data), left_out(data, include_excluded, include_incomplete))
+    return Loaded(with_goals(traces, data), left_out(data, include_excluded, include_incomplete),
+                  list(data.get("study_versions") or []),
+                  {s["session_id"]: s["study_version_id"] for s in data["sessions"]})
 
 
 def export(directory: Path, include_excluded: bool = False,

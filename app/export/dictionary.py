@@ -3,7 +3,8 @@
 Types come from the SQLAlchemy models (``Col.source`` = ``table.column``) so the dictionary
 follows the schema; derived columns state their type in the spec. The CSV has one row per
 exported column (table, column, type, kind, unit, meaning, source) and, for the survey answers
-of ``participants_wide``, REDCap-like item fields (form, field type, label, choices, bounds).
+of ``participants_wide``, REDCap-like item fields (form, field type, label, choices, bounds)
+and the study versions that asked the item in that form.
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ from app.export.columns import Col
 
 _JSON_NOTE = "JSON (lists/objects; a JSON string in CSV and Parquet)"
 CSV_FIELDS = ("table", "column", "type", "kind", "unit", "meaning", "source", "form_name",
-              "field_type", "field_label", "choices", "required", "min", "max")
+              "field_type", "field_label", "choices", "required", "min", "max",
+              "study_versions")
 
 
 def _sql_column(col: Col):  # noqa: ANN202
@@ -125,6 +127,7 @@ def rows(columns: dict[str, list[Col]]) -> list[dict[str, str]]:
                 "required": "" if not q else ("y" if q.get("required") else ""),
                 "min": "" if q.get("min") is None else f"{q['min']:g}",
                 "max": "" if q.get("max") is None else f"{q['max']:g}",
+                "study_versions": " | ".join(str(v) for v in q.get("versions") or []),
             })
     return out
 

@@ -9,6 +9,7 @@ truth and the dashboard's Data page shows the same rows.
 
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 from collections.abc import Iterator
 from typing import Any
@@ -61,15 +62,35 @@ def block_count(episodes: list[dict[str, Any]]) -> int:
     return 1 + max((int(e["block_index"]) for e in episodes), default=-1)
 
 
+_SPEC = ("wording", "type", "choices", "required", "min", "max")  # what makes two questions one
+
+
 def answer_columns(questions: list[dict[str, Any]]) -> list[Col]:
-    """One column per distinct (survey, question) over the study versions, first version first."""
-    cols: dict[str, Col] = {}
+    """One column per (survey, question) over the study versions, first version first; a
+    question that differs between versions (a 1–7 scale made 1–8) gets one column per form,
+    ``post_study.rating.v2`` for the form first asked in study version 2 (issue 21)."""
+    forms: dict[str, dict[str, list[dict[str, Any]]]] = {}  # name -> spec -> its questions
     for q in questions:
-        name = f"{q['survey']}.{q['question']}"
-        if q["survey"] == QUIZ or name in cols:
+        if q["survey"] == QUIZ:
             continue
-        cols[name] = Col(name, f"answer to: {q['wording']}", kind="str", question=q)
-    return list(cols.values())
+        spec = json.dumps({k: q.get(k) for k in _SPEC}, sort_keys=True)
+        forms.setdefault(f"{q['survey']}.{q['question']}", {}).setdefault(spec, []).append(q)
+    cols = []
+    for name, by_spec in forms.items():
+        for same in by_spec.values():
+            versions = [q["study_version_id"] for q in same]
+            label = "study version" + ("s " if len(versions) > 1 else " ")
+            cols.append(Col(
+                f"{name}.v{versions[0]}" if len(by_spec) > 1 else name,
+                f"answer to: {same[0]['wording']} ({label}{', '.join(map(str, versions))})",
+                kind="str", question={**same[0], "versions": versions}))
+    return cols
+
+
+def _answer_column(cols: list[Col]) -> dict[tuple[str, int], str]:
+    """(survey.question, study version id) -> the wide column holding that version's answer."""
+    return {(f"{c.question['survey']}.{c.question['question']}", v): c.name
+            for c in cols if c.question for v in c.question["versions"]}
 
 
 def columns(questions: list[dict[str, Any]], episodes: list[dict[str, Any]]) -> list[Col]:
@@ -99,6 +120,7 @@ def rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     quiz: dict[int, list[bool]] = defaultdict(list)
     for q in quiz_rows(db, ids):
         quiz[q["session_id"]].append(bool(q["correct"]))
+    where = _answer_column(cols)
     for s in sessions_rows(db, ids):
         sid = s["session_id"]
         end = s["completed_at"] or s["last_activity"]
@@ -108,7 +130,8 @@ def rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
                 "quiz.attempts": len(quiz[sid]), "quiz.wrong": quiz[sid].count(False)}
         for b, values in blocks[sid].items():
             row |= {f"block{b + 1}.{k}": v for k, v in values.items()}
-        row |= answers[sid]
+        version = s["study_version_id"]
+        row |= {where.get((key, version), key): value for key, value in answers[sid].items()}
         yield {c.name: row.get(c.name) for c in cols}
 
 

@@ -13,6 +13,7 @@ from sqlalchemy.orm import Session
 from app.db.models import Study, StudyVersion
 from app.domains.registry import DomainError
 from app.study.config import StudyConfig, check_study, load_study_file
+from app.study.versions import analysed, differences
 
 log = logging.getLogger(__name__)
 
@@ -32,7 +33,7 @@ def load_studies(db: Session, paths: Iterable[Path]) -> dict[str, StudyConfig]:
             except DomainError as error:
                 log.error("study %s (%s) refused: %s", config.id, path, error)
                 continue
-            store_version(db, config, source, digest)
+            store_version(db, config, source, digest, origin=str(path))
             loaded[config.id] = config
         db.commit()
     except BaseException:
@@ -41,11 +42,13 @@ def load_studies(db: Session, paths: Iterable[Path]) -> dict[str, StudyConfig]:
     return loaded
 
 
-def store_version(db: Session, config: StudyConfig, source: str, digest: str) -> StudyVersion:
-    """The StudyVersion of (study, digest), created when the content is new.
+def store_version(db: Session, config: StudyConfig, source: str, digest: str,
+                  origin: str = "an upload") -> StudyVersion:
+    """The StudyVersion of (study, digest), created (and logged) when the content is new.
 
     Several server processes may start at once on a fresh database: each insert runs in a
-    savepoint, and losing the race to another process's insert just means reading its row.
+    savepoint, and losing the race to another process's insert just means reading its row
+    (only the process that inserted logs the new version).
     """
     if db.get(Study, config.id) is None:
         _insert_once(db, Study(id=config.id, title=config.title))
@@ -53,15 +56,36 @@ def store_version(db: Session, config: StudyConfig, source: str, digest: str) ->
     query = select(StudyVersion).where(StudyVersion.study_id == config.id,
                                        StudyVersion.content_hash == digest)
     if db.scalars(query).first() is None:
-        _insert_once(db, StudyVersion(study_id=config.id, content_hash=digest,
-                                      config=config.model_dump(mode="json"), source=source))
+        previous = db.scalars(select(StudyVersion).where(StudyVersion.study_id == config.id)
+                              .order_by(StudyVersion.id.desc()).limit(1)).first()
+        dumped = config.model_dump(mode="json")
+        if _insert_once(db, StudyVersion(study_id=config.id, content_hash=digest,
+                                         config=dumped, source=source)):
+            _log_new_version(db.scalars(query).one(), previous, dumped, origin)
     return db.scalars(query).one()
 
 
-def _insert_once(db: Session, row: object) -> None:
-    """Insert `row` unless a concurrent transaction inserted the same key first."""
+def _log_new_version(new: StudyVersion, previous: StudyVersion | None, config: dict,
+                     origin: str) -> None:
+    """Say that a study file's content is a new version, and what of the analysis changed."""
+    head = (f"study {new.study_id!r}: new version {new.id} (config {new.content_hash[:12]}) "
+            f"from {origin}")
+    if previous is None:
+        log.info("%s", head)
+        return
+    changed = differences([analysed(previous.config), analysed(config)])
+    log.warning("%s; new sessions run it instead of version %d (config %s); %s", head,
+                previous.id, previous.content_hash[:12],
+                f"analysed settings changed: {', '.join(changed)} (implied evaluate will not "
+                "pool the two without --pool-versions)" if changed
+                else "only texts, codes or recruitment settings changed")
+
+
+def _insert_once(db: Session, row: object) -> bool:
+    """Insert `row` unless a concurrent transaction inserted the same key first (False)."""
     try:
         with db.begin_nested():
             db.add(row)
     except IntegrityError:
-        pass
+        return False
+    return True

@@ -59,6 +59,9 @@ def test_export_then_evaluate_writes_the_report(study_db, tmp_path, capsys):
     assert "Section 3: the study" in html and "Section 5.1" in html
     assert "block_sorting (step" in html and "N = 3 participants" in html
     assert "sandwich: N = 3" in html and "No session was left out." in html
+    (version,) = data["cohort"]["versions"]  # one study version, stated with its hashes
+    assert version["sessions"] == 3 and not data["cohort"]["pooled_versions"]
+    assert f"<code>{version['content_hash']}</code>" in html
     for name in ("LLM-HB", "IMPLIED-KNN"):  # methods not run are named with the reason
         assert f"<tr><td>{name}</td><td class=\"text\">not" in html
     assert data["skipped"]["llm"].startswith("not run: the LLM baselines need")
