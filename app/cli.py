@@ -22,6 +22,8 @@ COMMANDS = {
     "render-clip": "app.commands.render_clip",
     "power": "app.commands.power",
     "domains": "app.commands.domains",
+    "robot-sim": "app.commands.robot_sim",
+    "lab-token": "app.commands.lab_token",
 }
 
 

@@ -149,10 +149,13 @@ def _describe(error: dict) -> str:
 def _include_pages(app: FastAPI) -> None:
     """The participant pages, the admin area and /static."""
     from app.admin import routes as admin_routes
+    from app.lab import bridge, console
     from app.web import pages
 
     app.include_router(pages.router)
     app.include_router(admin_routes.router)
+    app.include_router(bridge.router)  # lab mode: the robot executor's WebSocket
+    app.include_router(console.router)  # lab mode: the operator console
     static = REPO_ROOT / "static"
     if static.is_dir():
         from fastapi.staticfiles import StaticFiles

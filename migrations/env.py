@@ -6,6 +6,7 @@ import contextlib
 
 from alembic import context
 
+import app.db.lab_models  # noqa: F401  (lab mode's tables, issue 24)
 import app.db.models  # noqa: F401  (registers the core tables)
 from app.db.base import Base
 from app.db.engine import is_sqlite, make_engine

@@ -105,6 +105,23 @@ class LearningSpec(_Strict):
     gp_scope: Literal["pooled", "collaborator"] = "pooled"  # GP on all of D or per c
 
 
+class LabSpec(_Strict):
+    """Lab mode (issue 24, docs/lab.md): a robot executes the robot's actions, the operator
+    records the participant's, physical buttons give the explicit feedback at any time."""
+
+    accept_keys: list[str] = Field(default=["g", "ArrowUp"], min_length=1)  # green button
+    reject_keys: list[str] = Field(default=["r", "ArrowDown"], min_length=1)  # red button
+    heartbeat_seconds: float = Field(default=0.5, gt=0, le=5)  # the executor's ping interval
+    offline_after_seconds: float = Field(default=1.5, gt=0, le=10)  # silence → "offline"
+
+    @model_validator(mode="after")
+    def _keys_differ(self) -> LabSpec:
+        both = sorted(set(self.accept_keys) & set(self.reject_keys))
+        if both:
+            raise ValueError(f"lab keys {both} are both accept and reject keys")
+        return self
+
+
 PROLIFIC_COMPLETE_URL = "https://app.prolific.com/submissions/complete?cc={code}"
 _CODE = r"^[A-Za-z0-9_\-]{1,32}$"
 
@@ -162,6 +179,7 @@ class StudyConfig(_Strict):
     prolific: ProlificSpec | None = None  # takes precedence over the two fields above
     practice: PracticeSpec | None = None
     learning: LearningSpec = LearningSpec()
+    lab: LabSpec | None = None  # present: lab mode (robot, operator console, buttons)
 
     @model_validator(mode="after")
     def _design_rules(self) -> StudyConfig:
@@ -173,6 +191,9 @@ class StudyConfig(_Strict):
         for task in self.tasks:
             if task.episodes > len(task.initial_states):
                 raise ValueError(f"task {task.domain}: more episodes than initial states")
+        if self.lab is not None and (self.label_unchosen or not self.feedback_optional):
+            raise ValueError("lab mode: buttons are pressed when the participant wants, so set "
+                             "feedback_optional = true and label_unchosen = false")
         return self
 
     def condition(self, name: str) -> ConditionSpec:

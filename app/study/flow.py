@@ -44,6 +44,7 @@ RECRUITMENT_KEYS = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")
 BOT_LABEL = assignment.BOT_LABEL  # a session label starting so is a pilot bot's (excluded)
 BEFORE_ASSIGNMENT = ("consent", "screened_out")
 MAX_TEXT = 2000
+LAB_KINDS = ("action", "feedback")  # in lab mode submitted by app.lab only
 GENERIC_REFUSAL = "This answer could not be used. Please check the page and try again."
 
 
@@ -165,8 +166,11 @@ def submit(db: Session, token: str, position: int, kind: str, payload: dict) -> 
     return current_page(db, token)  # built after the commit: the write lock is held briefly
 
 
-def apply(db: Session, token: str, position: int, kind: str, payload: dict) -> None:
-    """Apply one submission in one transaction (a caller that redirects needs no next page)."""
+def apply(db: Session, token: str, position: int, kind: str, payload: dict,
+          lab: bool = False) -> None:
+    """Apply one submission in one transaction (a caller that redirects needs no next page).
+
+    In lab mode the step pages are the operator console's (`app.lab.steps`, ``lab=True``)."""
     if not isinstance(payload, dict):
         raise FlowError(422, "payload must be an object")
     if kind == "action":
@@ -178,7 +182,12 @@ def apply(db: Session, token: str, position: int, kind: str, payload: dict) -> N
         handler = _HANDLERS.get(kind)
         if handler is None:
             raise FlowError(422, f"page {kind!r} takes no submission")
-        finish = handler(db, sess, _cfg(db, sess), payload)
+        cfg = _cfg(db, sess)
+        if cfg.lab is not None and kind in LAB_KINDS and not lab:
+            raise FlowError(409, f"lab mode: the {kind} of a step is recorded on the operator "
+                                 "console (/admin/lab/<session>), not by the participant",
+                            say="The experimenter records this step. Please follow the robot.")
+        finish = handler(db, sess, cfg, payload)
         sess.position += 1
         sess.last_activity = utcnow()
         db.add(Event(session_id=sess.id, kind=f"submit:{kind}", position=position,
