@@ -126,10 +126,10 @@ async def _sender(ws: WebSocket, conn: Connection, factory: Any) -> None:
         except TimeoutError:
             item = WAKE
         if item is not WAKE:
-            await ws.send_text(dumps(item))
+            await conn.send(dumps(item))
             continue
         for payload in await run_in_threadpool(_due, factory, conn.study_id, set(conn.sent)):
-            await ws.send_text(dumps(payload))
+            await conn.send(dumps(payload))
             conn.sent.add(payload["id"])
             await run_in_threadpool(_sent, factory, payload["id"])
 
@@ -185,17 +185,17 @@ async def _receive(ws: WebSocket, conn: Connection, factory: Any) -> None:
         try:
             message = parse(text)
         except ProtocolError as exc:
-            await ws.send_text(dumps({"type": "refused", "id": None, "reason": str(exc)}))
+            await conn.send(dumps({"type": "refused", "id": None, "reason": str(exc)}))
             continue
         kind = message["type"]
         if kind == "ping":
-            await ws.send_text(dumps({"type": "pong"}))
+            await conn.send(dumps({"type": "pong"}))
         elif kind in ANSWERS:
-            await ws.send_text(dumps(await run_in_threadpool(_answer, factory, conn, message)))
+            await conn.send(dumps(await run_in_threadpool(_answer, factory, conn, message)))
         elif kind == "press":
-            await ws.send_text(dumps(await run_in_threadpool(_press, factory, conn, message)))
+            await conn.send(dumps(await run_in_threadpool(_press, factory, conn, message)))
         else:
-            await ws.send_text(dumps({"type": "refused", "id": message.get("id"),
+            await conn.send(dumps({"type": "refused", "id": message.get("id"),
                                       "reason": f"unknown type {kind!r}; allowed: ping, "
                                                 f"{', '.join(ANSWERS)}, press"}))
 

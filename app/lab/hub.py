@@ -27,8 +27,15 @@ class Connection:
     executor: str
     websocket: Any
     queue: asyncio.Queue = field(default_factory=asyncio.Queue)
+    sending: asyncio.Lock = field(default_factory=asyncio.Lock)  # one frame at a time
     sent: set[str] = field(default_factory=set)  # command ids sent on this connection
     last_seen: float = field(default_factory=time.monotonic)
+
+
+    async def send(self, text: str) -> None:
+        """Send one frame (the sender task and the receive loop both answer)."""
+        async with self.sending:
+            await self.websocket.send_text(text)
 
 
 class Hub:

@@ -1,0 +1,111 @@
+"""The robot bridge and the lab step loop in-process (TestClient WebSocket as the executor):
+refusals are logged and audited, answers stored once, presses attached by the documented rule."""
+
+from __future__ import annotations
+
+from sqlalchemy import func, select
+
+from app.db.admin_models import AuditEntry
+from app.db.lab_models import LabCommand, LabPress
+from app.db.models import ExplicitFeedback, Step
+from tests.bots import API, submit
+from tests.lab.conftest import start_lab_session
+
+JSON = {"X-Lab-Console": "1"}
+
+
+def _post(client, sid: int, what: str, **data):
+    return client.post(f"/admin/lab/{sid}/{what}", data={**data, "csrf_token": client.csrf},
+                       headers=JSON)
+
+
+def _answer(ws, kind: str, command: dict, **extra) -> dict:
+    ws.send_json({"type": kind, "id": command["id"], "session": command["session"],
+                  "step": {"episode": command["step"]["episode"], "t": command["step"]["t"]},
+                  **extra})
+    return ws.receive_json()
+
+
+def _hello(ws, token: str) -> dict:
+    ws.send_json({"type": "hello", "token": token, "executor": "test"})
+    return ws.receive_json()
+
+
+def _refusals(client) -> int:
+    with client.app.state.sessionmaker() as db:
+        return db.scalar(select(func.count()).select_from(AuditEntry)
+                         .where(AuditEntry.action == "lab_refused"))
+
+
+def test_a_wrong_device_token_is_refused_logged_and_audited(lab_client, caplog):
+    import pytest
+    from starlette.websockets import WebSocketDisconnect
+
+    with lab_client.websocket_connect("/lab/ws") as ws:
+        reply = _hello(ws, "dev_not-a-token-of-this-server")
+        assert reply["type"] == "refused" and "device token" in reply["reason"]
+        with pytest.raises(WebSocketDisconnect) as closed:
+            ws.receive_json()
+    assert closed.value.code == 4401
+    assert _refusals(lab_client) == 1
+    assert "lab bridge refused" in caplog.text
+
+
+def test_a_step_through_the_bridge_and_the_button_rule(lab_client):
+    client = lab_client
+    token, sid, bot = start_lab_session(client)
+    page = client.get(f"{API}/sessions/{token}").json()
+    own = submit(client, token, page, bot.answer(page))  # lab mode: the console records steps
+    assert own.status_code == 409 and "operator console" in own.json()["detail"]
+
+    assert _post(client, sid, "press", button="accept", key="g").json()["attached"] == "none"
+    with client.websocket_connect("/lab/ws") as ws:
+        assert _hello(ws, client.device_token)["type"] == "welcome"
+        key = page["context"]["human_actions"][0]["key"]
+        entered = _post(client, sid, "action", action=key,
+                        client_time="2026-12-23T15:00:00+00:00")
+        assert entered.status_code == 200, entered.text
+        command = ws.receive_json()
+        assert command["type"] == "command" and command["id"] == entered.json()["command"]
+        assert command["session"] == sid and command["step"]["t"] == 0
+        assert command["action_text"] and command["human_action"] == key
+        assert _answer(ws, "accepted", command) == {"type": "ack", "id": command["id"],
+                                                    "status": "accepted"}
+        moving = _post(client, sid, "action", action=key)
+        assert moving.status_code == 409 and "robot" in moving.json()["detail"]
+        assert _post(client, sid, "press", button="reject").json()["attached"] == "none"
+        assert _answer(ws, "done", command)["status"] == "done"
+        assert _answer(ws, "done", command)["status"] == "done"  # re-sent: stored once
+        other = dict(command, session=sid + 1000)
+        assert _answer(ws, "done", other)["type"] == "refused"
+        assert _answer(ws, "failed", command, reason="late")["type"] == "refused"
+
+        first = _post(client, sid, "press", button="reject", key="r").json()
+        second = _post(client, sid, "press", button="accept", key="g").json()  # a double press
+        assert first["attached"] == second["attached"] == "open"
+        assert first["step"] == second["step"] == [command["step"]["episode"], 0]
+        status = client.get(f"/admin/lab/{sid}/status.json").json()
+        assert status["robot"]["status"] == "idle" and status["step"]["feedback"] == "accept"
+
+        nxt = status["next_actions"][0]
+        assert _post(client, sid, "action", action=nxt).status_code == 200  # closes step 0
+        command2 = ws.receive_json()
+        assert command2["step"]["t"] == 1
+        late = _post(client, sid, "press", button="reject").json()  # judges step 0, closed
+        assert late["attached"] == "closed" and late["step"] == first["step"]
+        assert _answer(ws, "accepted", command)["status"] == "done"  # old step: stays done
+
+    with client.app.state.sessionmaker() as db:
+        steps = db.scalars(select(Step).where(Step.session_id == sid)).all()
+        assert [s.t for s in steps] == [0] and steps[0].human_action == key
+        assert steps[0].robot_action == command["action"]
+        assert db.scalar(select(ExplicitFeedback.accepted)
+                         .where(ExplicitFeedback.step_id == steps[0].id)) is True
+        presses = db.scalars(select(LabPress).where(LabPress.session_id == sid)
+                             .order_by(LabPress.id)).all()
+        assert [(p.button, p.attached) for p in presses] == [
+            ("accept", "none"), ("reject", "none"), ("reject", "open"), ("accept", "open"),
+            ("reject", "closed")]
+        row = db.scalar(select(LabCommand).where(LabCommand.uid == command["id"]))
+        assert (row.status, row.deliveries) == ("done", 1) and row.finished_at is not None
+    assert _refusals(client) == 2  # the other session's answer and the late failure
