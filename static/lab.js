@@ -47,7 +47,7 @@
     var data = new FormData(form);
     data.delete("csrf_token");
     if (form.hasAttribute("data-stamp-time")) { data.append("client_time", new Date().toISOString()); }
-    post(form.action, data);
+    post(form.getAttribute("action"), data);  // (form.action is the input named "action")
     if (form.querySelector("textarea")) { form.reset(); }
   });
 
