@@ -20,8 +20,9 @@ def stored(db_url: str, session_id: int) -> dict[str, Any]:
         with Session(engine) as db:
             steps = db.scalars(select(Step).where(Step.session_id == session_id)
                                .order_by(Step.id)).all()
+            ids = [s.id for s in steps]
             feedback = {f.step_id: f.accepted for f in db.scalars(
-                select(ExplicitFeedback).where(ExplicitFeedback.step_id.in_([s.id for s in steps])))}
+                select(ExplicitFeedback).where(ExplicitFeedback.step_id.in_(ids)))}
             updates = db.scalars(select(LearnerUpdate).where(
                 LearnerUpdate.session_id == session_id).order_by(LearnerUpdate.id)).all()
             order = {s.id: i for i, s in enumerate(steps)}
