@@ -72,6 +72,8 @@ class RobotSim:
         self._ws: Any = None
         self._moving: dict[str, asyncio.Task] = {}
         self._stopping = False
+        self._may_connect = asyncio.Event()
+        self._may_connect.set()
         if self.journal_path is not None and self.journal_path.exists():
             self.journal = json.loads(self.journal_path.read_text())
             self.unacked = {uid: entry["answer"] for uid, entry in self.journal.items()
@@ -80,6 +82,7 @@ class RobotSim:
     async def run(self) -> None:
         """Serve until `stop()`: reconnect after every drop (the server may be restarting)."""
         while not self._stopping:
+            await self._may_connect.wait()
             try:
                 async with websockets.connect(self.url, open_timeout=5) as ws:
                     await self._session(ws)
@@ -94,13 +97,22 @@ class RobotSim:
     def stop(self) -> None:
         """End `run()` at its next step."""
         self._stopping = True
+        self._may_connect.set()
         if self._ws is not None:
             asyncio.ensure_future(self._ws.close())
 
-    async def drop(self) -> None:
-        """Close the connection as a network fault would (tests); `run()` reconnects."""
+    async def drop(self, hold: bool = False) -> None:
+        """Close the connection as a network fault would; `run()` reconnects (after `release()`
+        when `hold`)."""
+        if hold:
+            self._may_connect.clear()
         if self._ws is not None:
             await self._ws.close()
+
+    def release(self) -> None:
+        """Let a held `run()` reconnect (on the sim's loop: asyncio events are not
+        thread-safe)."""
+        self._may_connect.set()
 
     async def _session(self, ws: Any) -> None:
         await ws.send(dumps({"type": "hello", "token": self.token,

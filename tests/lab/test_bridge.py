@@ -109,3 +109,44 @@ def test_a_step_through_the_bridge_and_the_button_rule(lab_client):
         row = db.scalar(select(LabCommand).where(LabCommand.uid == command["id"]))
         assert (row.status, row.deliveries) == ("done", 1) and row.finished_at is not None
     assert _refusals(client) == 2  # the other session's answer and the late failure
+
+
+def test_robot_sim_never_moves_twice_for_one_command_id():
+    import asyncio
+
+    from app.lab.robot_sim import RobotSim, SimOptions
+
+    command = {"type": "command", "id": "s1e1t0a1", "session": 1, "action": "WAIT",
+               "step": {"episode": 1, "t": 0, "attempt": 1}, "blocked": True}
+
+    async def deliver_three_times() -> RobotSim:
+        sim = RobotSim("ws://unused", "token", SimOptions(time_scale=0.0))
+        for _ in range(3):  # first delivery, a re-delivery while moving, one after done
+            await sim._command(dict(command))
+            await asyncio.sleep(0)
+        await asyncio.gather(*sim._moving.values())
+        await sim._command(dict(command))
+        return sim
+
+    sim = asyncio.run(deliver_three_times())
+    assert sim.executions == ["s1e1t0a1"]
+    assert sim.journal["s1e1t0a1"]["status"] == "done"
+    assert sim.unacked["s1e1t0a1"]["type"] == "done"  # re-sent until the server acks it
+
+
+def test_an_executor_silent_for_longer_than_offline_after_is_offline():
+    import time
+
+    from app.lab.hub import Connection, Hub
+
+    async def attach() -> Hub:
+        hub = Hub()
+        hub.attach(Connection("lab_b", 1, "sim", websocket=None))
+        return hub
+
+    import asyncio
+
+    hub = asyncio.run(attach())
+    assert hub.online("lab_b", 1.5)
+    hub.connection("lab_b").last_seen = time.monotonic() - 2.0
+    assert not hub.online("lab_b", 1.5) and not hub.online("other", 1.5)
