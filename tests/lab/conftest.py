@@ -77,3 +77,29 @@ def start_lab_session(client: Any, seed: int = 1) -> tuple[str, int, Bot]:
     walk_to_step(client, token, bot, page)
     with client.app.state.sessionmaker() as db:
         return token, session_id(db, token), bot
+
+
+@pytest.fixture
+def lab_live(tmp_path, _migrated_templates):
+    """A real server process on a copy of the migrated SQLite template, with the lab study, an
+    operator account and a device token (made in-process: no CLI start-up per test)."""
+    import shutil
+
+    from sqlalchemy import create_engine
+    from sqlalchemy.orm import Session
+
+    from app.admin.auth import create_user
+    from app.lab import devices
+    from tests.system import live
+
+    path = tmp_path / "lab.sqlite"
+    shutil.copyfile(_migrated_templates["sqlite"], path)
+    url = f"sqlite:///{path}"
+    with live.LiveServer(url, tmp_path / "server", studies=[LAB_STUDY]) as server:
+        engine = create_engine(url)
+        with Session(engine) as db:
+            create_user(db, OPERATOR, PASSWORD, "experimenter")
+            server.device_token = devices.issue(db, LAB_STUDY_ID, "test", "robot-sim")
+            db.commit()
+        engine.dispose()
+        yield server

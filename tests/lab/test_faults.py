@@ -20,8 +20,7 @@ from app.db.lab_models import LabCommand
 from app.db.models import Step
 from app.lab.robot_sim import RobotSim, SimOptions
 from tests.bots import Bot, start
-from tests.lab.conftest import LAB_STUDY, LAB_STUDY_ID, OPERATOR, PASSWORD, walk_to_step
-from tests.system import live
+from tests.lab.conftest import LAB_STUDY_ID, OPERATOR, PASSWORD, walk_to_step
 
 pytestmark = pytest.mark.slow
 _CSRF = re.compile(r'name="csrf_token" value="([^"]+)"')
@@ -67,22 +66,15 @@ class SimThread:
 
 
 @pytest.fixture
-def rig(tmp_path) -> Iterator[dict]:
-    from app.lab import devices
-
-    with live.sqlite_server(tmp_path, studies=[LAB_STUDY]) as server:
-        live.create_admin(server.db_url, OPERATOR, PASSWORD)
-        engine = create_engine(server.db_url)
-        with Session(engine) as db:
-            token = devices.issue(db, LAB_STUDY_ID, "test")
-            db.commit()
-        sim = SimThread(server.url.replace("http", "ws") + "/lab/ws", token,
-                        SimOptions(time_scale=1.0))
-        try:
-            yield {"server": server, "engine": engine, "sim": sim}
-        finally:
-            sim.close()
-            engine.dispose()
+def rig(lab_live) -> Iterator[dict]:
+    engine = create_engine(lab_live.db_url)
+    sim = SimThread(lab_live.url.replace("http", "ws") + "/lab/ws", lab_live.device_token,
+                    SimOptions(time_scale=1.0))
+    try:
+        yield {"server": lab_live, "engine": engine, "sim": sim}
+    finally:
+        sim.close()
+        engine.dispose()
 
 
 def _operator(base: str) -> httpx.Client:

@@ -32,30 +32,19 @@ WAIT_MS = 30_000
 
 
 @pytest.fixture
-def lab_server(tmp_path) -> Iterator[tuple[live.LiveServer, str]]:
-    """The server on the lab study, an operator account, a device token, robot-sim connected."""
-    from sqlalchemy.orm import Session
-
-    from app.lab import devices
-
-    with live.sqlite_server(tmp_path, studies=[LAB_STUDY]) as server:
-        live.create_admin(server.db_url, OPERATOR, PASSWORD)
-        engine = create_engine(server.db_url)
-        with Session(engine) as db:
-            token = devices.issue(db, LAB_STUDY_ID, "test", "robot-sim")
-            db.commit()
-        engine.dispose()
-        with (tmp_path / "sim.log").open("w") as log:
-            sim = subprocess.Popen(
-                [str(live.VENV_BIN / "implied"), "robot-sim", "--url",
-                 server.url.replace("http", "ws") + "/lab/ws", "--token", token,
-                 "--time-scale", "0.01"], cwd=tmp_path, env=live._base_env(),
-                stdout=subprocess.DEVNULL, stderr=log)
-        try:
-            yield server, token
-        finally:
-            sim.terminate()
-            sim.wait(10)
+def lab_server(lab_live, tmp_path) -> Iterator[tuple[live.LiveServer, str]]:
+    """The lab server with `implied robot-sim` connected as its robot (a real client)."""
+    with (tmp_path / "sim.log").open("w") as log:
+        sim = subprocess.Popen(
+            [str(live.VENV_BIN / "implied"), "robot-sim", "--url",
+             lab_live.url.replace("http", "ws") + "/lab/ws", "--token", lab_live.device_token,
+             "--time-scale", "0.01"], cwd=tmp_path, env=live._base_env(),
+            stdout=subprocess.DEVNULL, stderr=log)
+    try:
+        yield lab_live, lab_live.device_token
+    finally:
+        sim.terminate()
+        sim.wait(10)
 
 
 def _set_seed(db_url: str, token: str) -> None:
@@ -98,11 +87,10 @@ def _console_step(page, rng: np.random.Generator, choices: list) -> None:
     choices.append((key, last))
 
 
-def test_a_lab_session_stores_what_a_browser_session_stores(lab_server, tmp_path, db_url):
+def test_a_lab_session_stores_what_a_browser_session_stores(lab_server, tmp_path,
+                                                           _migrated_templates):
     from playwright.sync_api import expect
 
-    if "postgresql" in db_url:
-        pytest.skip("the lab server runs on SQLite; the browser twin on the same backend")
     server, _token = lab_server
     rng = np.random.default_rng(7)
     bot = Bot(np.random.default_rng(3), feedback_skip=0.0)
@@ -133,7 +121,7 @@ def test_a_lab_session_stores_what_a_browser_session_stores(lab_server, tmp_path
     lab = stored(server.db_url, sid)
     assert lab["page"] == "complete" and len(lab["steps"]) == len(choices) == 9
 
-    browser_twin = _browser_session(tmp_path, db_url, choices)
+    browser_twin = _browser_session(tmp_path, _migrated_templates["sqlite"], choices)
     assert lab["steps"] == browser_twin["steps"]
     assert lab["feedback"] == browser_twin["feedback"] == [
         None if f is None else f == "accept" for _, f in choices]
@@ -142,10 +130,13 @@ def test_a_lab_session_stores_what_a_browser_session_stores(lab_server, tmp_path
     assert lab["fitted_beta"] == browser_twin["fitted_beta"]
 
 
-def _browser_session(tmp_path: Path, db_url: str, choices: list) -> dict:
+def _browser_session(tmp_path: Path, template: str, choices: list) -> dict:
     """The same study without [lab], the same seed and choices, through the participant API."""
+    import shutil
     import warnings
 
+    db_url = f"sqlite:///{tmp_path / 'web.sqlite'}"
+    shutil.copyfile(template, tmp_path / "web.sqlite")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         from fastapi.testclient import TestClient
