@@ -51,7 +51,9 @@
     if (form.querySelector("textarea")) { form.reset(); }
   });
 
-  // The button box types a key per press: each keydown is one press, sent at once (no debounce).
+  // The button box types a key per press: each keydown is one press (no debounce), sent in the
+  // order pressed (one at a time, so a double press cannot arrive swapped).
+  var pressed = Promise.resolve();
   document.addEventListener("keydown", function (event) {
     if (event.target && (event.target.tagName === "TEXTAREA" || event.target.tagName === "INPUT")) { return; }
     var button = accept.indexOf(event.key) >= 0 ? "accept" : reject.indexOf(event.key) >= 0 ? "reject" : null;
@@ -61,7 +63,8 @@
     data.append("button", button);
     data.append("key", event.key);
     data.append("client_time", new Date(performance.timeOrigin + event.timeStamp).toISOString());
-    post(base + "/press", data);
+    pressed = pressed.then(function () { return post(base + "/press", data); })
+      .catch(function () { showError("A button press (" + event.key + ") could not be sent: is the server reachable?"); });
   });
 
   window.setInterval(refresh, 500);
