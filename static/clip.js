@@ -17,6 +17,7 @@
       var still = figure.querySelector("a") || figure.querySelector("img");
       var stillImg = figure.querySelector("img");
       var url = video.dataset.clip;
+      var loading = figure.querySelector("[data-clip-loading]");
       var replay = document.createElement("button");
       replay.type = "button";
       replay.className = "secondary replay";
@@ -24,11 +25,15 @@
       replay.hidden = true;
       video.insertAdjacentElement("afterend", replay);
 
-      if (/\.webp$/.test(url)) { animatedPicture(stillImg, url, replay); return; }
+      if (/\.webp$/.test(url)) {
+        animatedPicture(stillImg, url, replay, video.getAttribute("poster"), loading, figure);
+        return;
+      }
 
       function fallBack() {
         video.hidden = true;
         replay.hidden = true;
+        showLoading(loading, false);
         if (still) { still.hidden = false; }
         figure.classList.remove("playing-clip");
       }
@@ -42,6 +47,8 @@
       }
       video.addEventListener("error", fallBack);
       video.addEventListener("ended", function () { replay.hidden = false; });
+      video.addEventListener("waiting", function () { showLoading(loading, true); });
+      video.addEventListener("playing", function () { showLoading(loading, false); });
       replay.addEventListener("click", function () {
         replay.hidden = true;
         video.currentTime = 0;
@@ -51,28 +58,51 @@
       video.hidden = false;
       if (still) { still.hidden = true; }
       figure.classList.add("playing-clip");
-      video.src = url;  /* the poster (the After picture) shows until the clip has arrived */
-      play();
+      showLoading(loading, true);
+      video.src = url;  /* the poster (the Before picture) shows until the clip can play */
+      whenInView(figure, play);
     });
   }
 
+  /* The "Loading the step…" sign over the clip box (it overlays the box: nothing moves). */
+  function showLoading(loading, on) {
+    if (loading) { loading.hidden = !on; }
+  }
+
+  /* Run `start` once most of `element` is on screen, so a clip below the fold (a phone) does not
+     end before anyone has scrolled to it. */
+  function whenInView(element, start) {
+    if (!("IntersectionObserver" in window)) { start(); return; }
+    var observer = new IntersectionObserver(function (entries) {
+      if (entries.some(function (e) { return e.isIntersecting; })) {
+        observer.disconnect();
+        start();
+      }
+    }, {threshold: 0.6});
+    observer.observe(element);
+  }
+
   /* Where the server has no H.264 encoder the clip is an animated WebP shown in the still's place. */
-  function animatedPicture(img, url, replay) {
+  /* Until it has arrived the still shows the Before picture (`poster`), so it never jumps back. */
+  function animatedPicture(img, url, replay, poster, loading, figure) {
     if (!img) { return; }
     var still = img.src;
     var plays = 0;
     function show() {
       var next = new Image();
       next.onload = function () {
+        showLoading(loading, false);
         img.src = next.src;
         window.setTimeout(function () { replay.hidden = false; }, 2600);
       };
-      next.onerror = function () { img.src = still; replay.hidden = true; };
+      next.onerror = function () { showLoading(loading, false); img.src = still; replay.hidden = true; };
       plays += 1;
+      showLoading(loading, true);
       next.src = plays > 1 ? url + "?play=" + plays : url;
     }
     replay.addEventListener("click", function () { replay.hidden = true; show(); });
-    show();
+    if (poster) { img.src = poster; }
+    whenInView(figure, show);
   }
 
   document.addEventListener("DOMContentLoaded", function () { setup(document); });

@@ -333,12 +333,39 @@ def in_view(page, selector: str) -> list[bool]:
         " && r.height > 0 })")
 
 
-def test_pictures_and_task_panel_stay_in_view_while_the_last_label_is_given(server, context):
-    page = begin(context, server.url)
-    page.evaluate("""() => { window.__shift = 0; new PerformanceObserver(l => l.getEntries()
-        .forEach(e => { if (!e.hadRecentInput) window.__shift += e.value; }))
+def count_layout_shift(page) -> None:
+    """From the next frames on, sum every layout shift of the page in `window.__shift`, also those
+    within 500 ms of the last click (no input follows: any shift is the page's own)."""
+    page.evaluate("""async () => {
+        await new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)));
+        window.__shift = 0; const start = performance.now();
+        new PerformanceObserver(l => l.getEntries().forEach(e => {
+          if (e.startTime >= start) window.__shift += e.value; }))
         .observe({type: 'layout-shift', buffered: true}); }""")
-    go_to(page, "feedback")
+
+
+def test_pictures_and_task_panel_stay_in_view_while_the_last_label_is_given(server, context):
+    # Issue 23 item 9: the shift is counted from when the feedback page is shown, its pictures
+    # held back until then (a slow network): the swap that replaces the action page after a
+    # click is a page change, and counted as a "shift" only when the server took over 500 ms.
+    page = begin(context, server.url)
+    go_to(page, "action")
+    held: list = []
+    holding = [True]
+    page.route("**/img/**", lambda r: held.append(r) if holding[0] else r.continue_())
+    answer(page)
+    submit(page)
+    assert kind_of(page) == "feedback"
+    count_layout_shift(page)
+    for _ in range(500):  # each call lets Playwright hand over the intercepted requests
+        if len(held) >= 2:
+            break
+        page.evaluate("0")
+    assert len(held) >= 2  # both pictures were still on their way when the page was shown
+    holding[0] = False
+    for route in held:
+        route.continue_()
+    pictures_loaded(page)
     last = page.locator("fieldset.label-row").last
     last.scroll_into_view_if_needed()
     assert page.evaluate("window.scrollY") > 0  # the form is taller than the screen
@@ -346,6 +373,45 @@ def test_pictures_and_task_panel_stay_in_view_while_the_last_label_is_given(serv
     assert in_view(page, ".stage img") == [True, True]
     assert in_view(page, PANEL) == [True] * page.locator(PANEL).count()
     assert page.evaluate("window.__shift") < 0.01  # pictures reserve their box: no jumps
+
+
+@pytest.mark.parametrize("size", [(1280, 800), (1366, 768)])
+def test_do_this_is_in_view_without_scrolling_on_a_laptop(server, browser, size):
+    ctx = browser.new_context(viewport={"width": size[0], "height": size[1]},
+                              reduced_motion="reduce")
+    try:
+        page = begin(ctx, server.url)
+        for _ in range(8):  # an action page with a long list (block sorting: 7 choices at first)
+            go_to(page, "action")
+            if page.locator("form#step-form input[name=action]").count() >= 6:
+                break
+            answer(page)
+            submit(page)
+        assert page.locator("form#step-form input[name=action]").count() >= 6
+        assert page.evaluate("window.scrollY") == 0
+        assert in_view(page, "form#step-form button[type=submit]") == [True]
+    finally:
+        ctx.close()
+
+
+def test_phone_keeps_thumbnails_and_preference_in_view_while_labelling(server, browser):
+    ctx = browser.new_context(viewport=PHONE, is_mobile=True, has_touch=True,
+                              device_scale_factor=2, reduced_motion="reduce")
+    try:
+        page = begin(ctx, server.url)
+        go_to(page, "feedback")
+        page.locator("fieldset.label-row").last.scroll_into_view_if_needed()
+        assert page.evaluate("window.scrollY") > 1000  # the label cards run far below the pictures
+        assert in_view(page, "fieldset.label-row >> nth=-1") == [True]
+        assert in_view(page, "[data-strip] img") == [True, True]
+        assert in_view(page, "[data-strip-preference]") == [True]
+        words = page.locator("[data-strip-preference]").inner_text()
+        assert page.locator(f"{PANEL} [data-preference] q").inner_text() in words
+        strip = page.locator("[data-strip]").bounding_box()
+        card = page.locator("fieldset.label-row").last.bounding_box()
+        assert card["y"] >= strip["y"] + strip["height"]  # the card is not under the strip
+    finally:
+        ctx.close()
 
 
 @pytest.mark.parametrize("kind", ["action", "feedback"])
@@ -361,8 +427,11 @@ def test_phone_layout_has_no_sideways_scroll_and_44px_tap_targets(server, browse
             " return [e.name + '=' + e.value, r.width, r.height] })")
         small = [t for t in targets if t[1] < 44 or t[2] < 44]
         assert targets and small == []
+        # panel and pictures above the form; on the feedback page the pictures (the clip) first,
+        # where the page opens after "Do this" (issue 23)
+        first = [".stage", PANEL] if kind == "feedback" else [PANEL, ".stage"]
         order = page.evaluate("""s => s.map(q => document.querySelector(q))
-            .filter(e => e).map(e => e.getBoundingClientRect().top)""", [PANEL, ".stage", ".work"])
-        assert order == sorted(order)  # panel and pictures above the form
+            .filter(e => e).map(e => e.getBoundingClientRect().top)""", [*first, ".work"])
+        assert len(order) == 3 and order == sorted(order)
     finally:
         ctx.close()
