@@ -59,6 +59,7 @@
       if (still) { still.hidden = true; }
       figure.classList.add("playing-clip");
       showLoading(loading, true);
+      video.preload = "auto";  /* fetch it now, even while it waits to be scrolled into view */
       video.src = url;  /* the poster (the Before picture) shows until the clip can play */
       whenInView(figure, play);
     });

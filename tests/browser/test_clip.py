@@ -26,12 +26,22 @@ def browser() -> Iterator:
 
 
 @pytest.fixture(scope="module")
-def feedback_url(tmp_path_factory) -> Iterator[str]:
-    """A live server and a session a bot walked to its first feedback page."""
-    tmp = tmp_path_factory.mktemp("clip")
-    with live.sqlite_server(tmp) as server, httpx.Client(base_url=server.url) as client:
-        record = run_session(client, "sys_a", Bot(np.random.default_rng(2)), stop_at="feedback")
-        yield f"{server.url}/s/{record.token}"
+def server(tmp_path_factory) -> Iterator[live.LiveServer]:
+    with live.sqlite_server(tmp_path_factory.mktemp("clip")) as srv:
+        yield srv
+
+
+def walked_to(server: live.LiveServer, kind: str, seed: int) -> str:
+    """The URL of a session a bot walked to its first page of `kind`."""
+    with httpx.Client(base_url=server.url) as client:
+        record = run_session(client, "sys_a", Bot(np.random.default_rng(seed)), stop_at=kind)
+    return f"{server.url}/s/{record.token}"
+
+
+@pytest.fixture(scope="module")
+def feedback_url(server) -> str:
+    """A session a bot walked to its first feedback page."""
+    return walked_to(server, "feedback", 2)
 
 
 def test_the_clip_plays_to_the_end_and_replays(browser, feedback_url):
@@ -40,7 +50,8 @@ def test_the_clip_plays_to_the_end_and_replays(browser, feedback_url):
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(feedback_url)
     video = page.locator(VIDEO)
-    assert video.get_attribute("poster").endswith(".jpg")  # the After picture until it plays
+    # the Before picture until it plays: the clip starts there, so the picture never jumps back
+    assert video.get_attribute("poster") == page.locator(".scene img").first.get_attribute("src")
     page.wait_for_function(f"() => document.querySelector('{VIDEO}').ended", timeout=WAIT_MS)
     assert page.evaluate(f"() => document.querySelector('{VIDEO}').muted")
     assert page.evaluate(f"() => document.querySelector('{VIDEO}').duration") >= 1.4
@@ -71,3 +82,42 @@ def test_a_failed_clip_falls_back_to_the_stills_silently(browser, feedback_url):
     assert page.locator(".scene img").nth(1).is_visible()
     assert page.get_by_role("button", name="Replay the step").is_hidden()
     assert "unavailable" not in page.content() and not errors
+
+
+PLAYING = (f"() => {{ const v = document.querySelector('{VIDEO}');"
+           " return v && !v.paused && v.currentTime > 0 }}")
+CLIP_BOX = f"""() => {{ const r = document.querySelector('{VIDEO}').getBoundingClientRect();
+    return [r.top, r.bottom, innerHeight,
+            document.querySelector('[data-clip-loading]').hidden] }}"""
+
+
+def test_on_a_phone_the_clip_plays_in_view_after_do_this(browser, server):
+    """Issue 23: after "Do this" at 390x844 the page opens on the pictures, the clip plays there."""
+    ctx = browser.new_context(viewport={"width": 390, "height": 844}, is_mobile=True,
+                              has_touch=True)
+    try:
+        page = ctx.new_page()
+        page.goto(walked_to(server, "action", 3))
+        page.locator("form#step-form input[name=action]").first.check()
+        page.locator("form#step-form button[type=submit]").click()
+        page.wait_for_function(PLAYING, timeout=WAIT_MS)
+        top, bottom, height, loading_hidden = page.evaluate(CLIP_BOX)
+        assert top >= 0 and bottom <= height  # the whole clip box is on the screen
+        assert loading_hidden  # the loading sign went away once it played
+    finally:
+        ctx.close()
+
+
+def test_a_clip_below_the_fold_waits_until_it_is_scrolled_into_view(browser, feedback_url):
+    ctx = browser.new_context(viewport={"width": 390, "height": 300}, is_mobile=True)
+    try:
+        page = ctx.new_page()
+        page.goto(feedback_url)
+        page.wait_for_function(f"() => document.querySelector('{VIDEO}').readyState >= 2",
+                               timeout=WAIT_MS)  # it has arrived, yet
+        assert page.evaluate(f"() => document.querySelector('{VIDEO}').currentTime") == 0
+        assert not page.evaluate(PLAYING)  # it has not started off screen
+        page.locator(VIDEO).scroll_into_view_if_needed()
+        page.wait_for_function(PLAYING, timeout=WAIT_MS)
+    finally:
+        ctx.close()
