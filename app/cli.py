@@ -24,6 +24,7 @@ COMMANDS = {
     "domains": "app.commands.domains",
     "robot-sim": "app.commands.robot_sim",
     "lab-token": "app.commands.lab_token",
+    "check-study": "app.commands.check_study",
 }
 
 
