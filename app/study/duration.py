@@ -88,7 +88,6 @@ def simulate_counts(cfg: StudyConfig, task: TaskSpec, implication: str, seed: in
     """The steps one simulated participant plays in `task` (its episodes, the study's learner,
     step cap and `implication`), as counts of what each step's pages list."""
     from app.domains import get_domain
-    from app.learning.humans import HUMAN_PRESETS
     from app.learning.learner import LearnerConfig, initial_belief
     from app.learning.policy import PURPOSE_INITIAL_BELIEF, PURPOSE_SIMULATED_HUMAN, seed_rng
     from app.learning.simulate import complete_human_model, episode_seed, make_human, run_episode
@@ -101,8 +100,10 @@ def simulate_counts(cfg: StudyConfig, task: TaskSpec, implication: str, seed: in
     option = option or names[int(rng.integers(len(names)))]
     config = LearnerConfig.from_dict({**cfg.learning.model_dump(), "implication": implication})
     # the calibrated random-utility participant where the domain has a preset, else Boltzmann
-    model = complete_human_model(dom.NAME, None if dom.NAME in HUMAN_PRESETS else
-                                 {"model": "boltzmann"})
+    try:
+        model = complete_human_model(dom.NAME, None)
+    except ValueError:  # no preset (no 'humans' layer on the domain's plugin)
+        model = complete_human_model(dom.NAME, {"model": "boltzmann"})
     human = make_human(dom, option, rng, model, config.gamma)
     belief = initial_belief(len(dom.feature_names),
                             seed_rng(episode_seed(seed, 0, 0), PURPOSE_INITIAL_BELIEF),
