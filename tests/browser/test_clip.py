@@ -85,7 +85,7 @@ def test_a_failed_clip_falls_back_to_the_stills_silently(browser, feedback_url):
 
 
 PLAYING = (f"() => {{ const v = document.querySelector('{VIDEO}');"
-           " return v && !v.paused && v.currentTime > 0 }}")
+           " return v && !v.paused && v.currentTime > 0 }")
 CLIP_BOX = f"""() => {{ const r = document.querySelector('{VIDEO}').getBoundingClientRect();
     return [r.top, r.bottom, innerHeight,
             document.querySelector('[data-clip-loading]').hidden] }}"""
