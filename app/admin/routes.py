@@ -27,6 +27,7 @@ from app.admin.deps import (
     require_admin_role,
     secret,
 )
+from app.admin.session_length import session_length
 from app.admin.withdraw import withdraw_session
 from app.db import models as m
 from app.db.admin_models import EXCLUSION_REASONS, SessionExclusion
@@ -210,10 +211,11 @@ def study_page(request: Request, db: ReadDB, admin: AdminDep, study_id: str,
     jobs = visibility.visible_jobs(admin, db.scalars(
         select(m.ExportJob).where(m.ExportJob.study_id == study_id)
         .order_by(m.ExportJob.id.desc()).limit(5)))
-    return _page(request, "study.html", study=study, version=monitor.latest_version(db, study_id),
+    version = monitor.latest_version(db, study_id)
+    return _page(request, "study.html", study=study, version=version,
                  rows=[r for r in rows if r.matches(q)], q=q, cells=monitor.cell_counts(rows),
                  formats=("csv", "parquet", "jsonl"), named=accounts.named(db, study_id),
-                 jobs=jobs)
+                 jobs=jobs, length=session_length(db, version))
 
 
 DATA_PAGE_ROWS = 200  # rows per page of a long table on the Data page (max 1000)

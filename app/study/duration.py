@@ -199,8 +199,10 @@ def estimate(cfg: StudyConfig, rates: Rates | None = None, rollouts: int = 6,
             runs[-1].append(simulate_counts(cfg, practice, conditions[0], seed=seed + r + 7))
     fixed = _fixed_seconds(cfg, rates)
     fixed["preference"] = _preference_seconds(cfg, rates)
-    episodes = sum(t.episodes for t, _ in blocks) + (1 if cfg.practice is not None else 0)
-    fixed["summaries"] = episodes * (rates.page + rates.summary)
+    # a "Task done" page ends every block (the practice included), "Round done" the other rounds
+    ends = len(blocks) + (1 if cfg.practice is not None else 0)
+    fixed["task_done"] = ends * (rates.page + rates.summary)
+    fixed["round_done"] = sum(t.episodes - 1 for t, _ in blocks) * (rates.page + rates.summary)
 
     def session_seconds(judgment: float) -> tuple[float, float, float, float, float]:
         action = feedback = judged = steps = 0.0
@@ -272,3 +274,15 @@ def replace_task(task: TaskSpec, episodes: int) -> TaskSpec:
     """`task` with `episodes` episodes (at most its pool of initial states)."""
     return task.model_copy(update={"episodes": min(episodes, len(task.initial_states))})
 
+
+
+_DASHBOARD: dict[str, tuple[Estimate, list[str]]] = {}  # by the version's content hash
+
+
+def for_dashboard(cfg: StudyConfig, content_hash: str) -> tuple[Estimate, list[str]]:
+    """The estimate and its warnings of one study version, computed once per version (3 rollouts
+    a task: a dashboard figure, `implied check-study` runs more)."""
+    if content_hash not in _DASHBOARD:
+        est = estimate(cfg, rollouts=3)
+        _DASHBOARD[content_hash] = (est, check(cfg, est))
+    return _DASHBOARD[content_hash]
