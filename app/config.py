@@ -8,12 +8,13 @@ import tempfile
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 VAR_DIR = REPO_ROOT / "var"
-DEFAULT_DB_URL = f"sqlite:///{VAR_DIR / 'implied.sqlite'}"
+DB_FILE = "implied.sqlite"  # the default database, in var_dir (IMPLIED_VAR_DIR)
+DEFAULT_DB_URL = f"sqlite:///{VAR_DIR / DB_FILE}"
 
 
 class Settings(BaseSettings):
@@ -21,7 +22,7 @@ class Settings(BaseSettings):
 
     model_config = SettingsConfigDict(env_prefix="IMPLIED_", env_file=".env", extra="ignore")
 
-    database_url: str = DEFAULT_DB_URL
+    database_url: str = ""  # empty: SQLite at var_dir/implied.sqlite
     studies: list[Path] = Field(
         default_factory=lambda: [REPO_ROOT / "studies" / "study_a.toml"],
         description="study config files (TOML) loaded into the DB at start",
@@ -49,6 +50,13 @@ class Settings(BaseSettings):
     trusted_proxy_proto_header: str = "X-Forwarded-Proto"
     trusted_proxies: list[str] = Field(default_factory=lambda: ["127.0.0.1", "::1"])
 
+    @model_validator(mode="after")
+    def _default_database(self) -> Settings:
+        """The default SQLite database lives in `var_dir` (IMPLIED_VAR_DIR moves it too)."""
+        if not self.database_url:
+            self.database_url = f"sqlite:///{Path(self.var_dir) / DB_FILE}"
+        return self
+
     def resolved_secret_key(self) -> str:
         """The configured secret, else one generated once and kept in `var_dir/secret_key`.
 
@@ -58,10 +66,13 @@ class Settings(BaseSettings):
         """
         if self.secret_key:
             return self.secret_key
-        self.var_dir.mkdir(parents=True, exist_ok=True)
+        from app.files import private_dir, private_file
+
+        private_dir(self.var_dir)
         path = self.var_dir / "secret_key"
         if not path.exists():
             _create_once(path, secrets.token_urlsafe(48))
+        private_file(path)
         key = path.read_text().strip()
         if not key:
             raise RuntimeError(f"{path} is empty: delete it (a new key is generated) or set "
@@ -91,10 +102,16 @@ def _create_once(path: Path, text: str) -> None:
 
 
 def ensure_sqlite_dir(url: str) -> None:
-    """Create the directory of a file-backed SQLite URL so the first connect succeeds."""
+    """Create the directory (0700 when new) and the file (0600) of a file-backed SQLite URL, so
+    the first connect succeeds and nobody else can read the database (app.files)."""
+    from app.files import private_dir, private_file
+
     prefix = "sqlite:///"
     if url.startswith(prefix) and ":memory:" not in url:
-        Path(url[len(prefix) :].split("?", 1)[0]).parent.mkdir(parents=True, exist_ok=True)
+        path = Path(url[len(prefix) :].split("?", 1)[0])
+        if not path.parent.exists():
+            private_dir(path.parent)
+        private_file(path)
 
 
 @lru_cache(maxsize=1)

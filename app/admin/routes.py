@@ -576,10 +576,9 @@ def export_download(request: Request, db: ReadDB, admin: AdminDep, job_id: int) 
 @router.post("/studies/{study_id}/payments")
 def payments(db: DB, admin: PostAdminDep, study_id: str) -> Response:
     """The Payments CSV (PROLIFIC_PID, status, code, minutes, bonus): admins only, audited."""
-    import csv
     import io
 
-    from app.export import identified, tables
+    from app.export import csvsafe, identified, tables
 
     _study(db, study_id, admin)
     visibility.require_identified(admin, "the payments CSV")
@@ -587,7 +586,7 @@ def payments(db: DB, admin: PostAdminDep, study_id: str) -> Response:
     audit.record(db, admin.username, admin.role, "payments", f"study:{study_id}", rows=len(rows))
     db.commit()
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=[c.name for c in identified.PAYMENTS])
+    writer = csvsafe.dict_writer(buffer, [c.name for c in identified.PAYMENTS])
     writer.writeheader()
     writer.writerows(rows)
     return Response(buffer.getvalue(), media_type="text/csv", headers={
@@ -614,11 +613,12 @@ def audit_export(
         body = "".join(json.dumps(r) + "\n" for r in rows)
         media = "application/x-ndjson"
     else:
-        import csv
         import io
 
+        from app.export import csvsafe
+
         buffer = io.StringIO()
-        writer = csv.DictWriter(buffer, fieldnames=list(rows[0]) if rows else ["id"])
+        writer = csvsafe.dict_writer(buffer, list(rows[0]) if rows else ["id"])
         writer.writeheader()
         for r in rows:
             writer.writerow({**r, "detail": json.dumps(r["detail"])})

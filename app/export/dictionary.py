@@ -9,11 +9,11 @@ and the study versions that asked the item in that form.
 
 from __future__ import annotations
 
-import csv
 import io
 from datetime import datetime
 
 from app.db.base import Base
+from app.export import csvsafe
 from app.export.columns import Col
 
 _JSON_NOTE = "JSON (lists/objects; a JSON string in CSV and Parquet)"
@@ -88,6 +88,11 @@ def markdown(columns: dict[str, list[Col]], what: dict[str, str]) -> str:
         "`data-dictionary.csv` (with REDCap-like fields for the survey items).",
         f"Types are SQL types; {_JSON_NOTE}. Times are UTC and timezone-aware: ISO 8601 with",
         "offset (`+00:00`) in CSV and JSON Lines, `timestamp[us, tz=UTC]` in Parquet.",
+        "In CSV files a text cell that begins with `=`, `+`, `-`, `@`, a tab, a carriage return",
+        "or `'` is written with one `'` in front, so a spreadsheet shows it as text and never",
+        "runs it as a formula (OWASP, CSV injection); numbers are written as they are. Drop",
+        "that one leading `'` to get the raw value (`app.export.csvsafe.restore`); JSON Lines",
+        "and Parquet hold the raw values unchanged.",
         "",
     ]
     for name, cols in columns.items():
@@ -135,7 +140,7 @@ def rows(columns: dict[str, list[Col]]) -> list[dict[str, str]]:
 def csv_text(columns: dict[str, list[Col]]) -> str:
     """``data-dictionary.csv``: `rows` with a header (choices REDCap style: ``1, A | 2, B``)."""
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=CSV_FIELDS)
+    writer = csvsafe.dict_writer(buffer, CSV_FIELDS)
     writer.writeheader()
     writer.writerows(rows(columns))
     return buffer.getvalue()

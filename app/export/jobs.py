@@ -27,6 +27,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.base import as_utc, utcnow
 from app.db.models import ExportJob
+from app.files import private_dir
 
 log = logging.getLogger(__name__)
 ACTIVE = ("queued", "running")
@@ -134,6 +135,8 @@ def run_job(factory: sessionmaker[Session], job_id: int, var_dir: Path) -> str:
     files = base / "files"
     try:
         shutil.rmtree(base, ignore_errors=True)
+        private_dir(base.parent)  # var_dir/exports and the job's folder 0700: study data
+        private_dir(base)
         with factory() as db:
             counts = export_study(db, job.study_id, files, job.format,
                                   bool(job.options.get("exclude_excluded")),

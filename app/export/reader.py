@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from app.evaluation.traces import Trace
+from app.export import csvsafe
 from app.export.writers import MANIFEST
 
 _BOOL = {"true": True, "false": False}
@@ -46,7 +47,7 @@ def _read_table(path: Path, fmt: str, json_cols: list[str], kinds: dict[str, str
         rows = pq.read_table(path).to_pylist()
     else:
         with path.open(newline="") as fh:
-            rows = [{k: _cast(v, kinds.get(k, "str")) for k, v in r.items()}
+            rows = [{k: _cast(csvsafe.restore(v), kinds.get(k, "str")) for k, v in r.items()}
                     for r in csv.DictReader(fh)]
     for row in rows:
         for c in json_cols:

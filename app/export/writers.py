@@ -6,7 +6,6 @@ a batch of rows, not a table.
 
 from __future__ import annotations
 
-import csv
 import json
 import zipfile
 from collections.abc import Callable, Iterable, Iterator, Mapping
@@ -15,7 +14,7 @@ from itertools import islice
 from pathlib import Path
 from typing import Any
 
-from app.export import dictionary, folder
+from app.export import csvsafe, dictionary, folder
 from app.export.tables import columns, describe
 
 FORMATS = ("csv", "parquet", "jsonl")
@@ -55,10 +54,11 @@ def _counted(rows: Iterable[dict], table: str, progress: Progress | None) -> Ite
 
 def write_csv(path: Path, columns: list[str], rows: Iterable[dict], json_cols: list[str],
               kinds: dict[str, str] | None = None, progress: Progress | None = None) -> int:
-    """CSV with a header; booleans as true/false, missing as empty. Returns the row count."""
+    """CSV with a header; booleans as true/false, missing as empty, text neutralised against
+    spreadsheet formulas (app.export.csvsafe). Returns the row count."""
     count = 0
     with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=columns)
+        writer = csvsafe.dict_writer(fh, columns)
         writer.writeheader()
         for row in _counted(rows, path.stem, progress):
             writer.writerow({k: ("true" if v is True else "false" if v is False else _text(v))
@@ -156,7 +156,9 @@ def _write_all(tables: Mapping[str, Iterable[dict]] | Iterable[tuple[str, Iterab
 
 def zip_to(directory: Path, target: Path, on_file: Callable[[str], None] | None = None) -> Path:
     """Zip the export directory into `target` file by file (constant memory; web download)."""
-    partial = target.with_suffix(".part")
+    from app.files import private_file
+
+    partial = private_file(target.with_suffix(".part"))  # 0600: a zip may name participants
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
         for path in sorted(directory.iterdir()):
             if on_file:
