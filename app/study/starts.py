@@ -10,9 +10,15 @@ outcome is its own: a refused start (unknown study, wrong STUDY_ID) is returned 
 and the others go on.
 
 A recruit (study, PROLIFIC_PID) gets one session however often and however concurrently the
-study link is opened: an earlier session resumes; two starts of the same recruit in one batch
-share one session; on PostgreSQL an advisory lock per recruit (taken in key order: no deadlock
+study link is opened; on PostgreSQL an advisory lock per recruit (taken in key order: no deadlock
 between batches of two processes) serialises starts of the same recruit across transactions.
+
+A PROLIFIC_PID is no secret (participants reuse it across labs; experimenters and logs see it),
+so it never hands out a session by itself (issue 20, docs/participant_flow.md "Resuming"): the
+earlier session resumes for the browser that holds its token (the resume cookie) or, while it is
+unfinished, for a start carrying the same Prolific SESSION_ID as the start that made it (two
+starts of one recruit in a batch likewise). Any other start of that recruit is refused (409,
+`STARTED_ELSEWHERE`): neither the token nor a completion code leaves the server.
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ from typing import Any
 from uuid import uuid4
 
 from sqlalchemy import bindparam, select, text
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, aliased
 
 from app.db.admin_models import SessionExclusion
 from app.db.base import utcnow
@@ -42,6 +48,31 @@ class StartRequest:
     study_id: str
     recruitment: dict[str, str]
     label: str | None = None
+    resume_token: str | None = None  # the browser's resume cookie of this study, if any
+
+
+@dataclass(frozen=True)
+class _Earlier:
+    """A recruit's first session: what decides whether a start may resume it."""
+
+    token: str
+    active: bool
+    session_id: str | None  # the Prolific SESSION_ID of the start that made it
+
+
+STARTED_ELSEWHERE = (
+    "This study was already started with this Prolific ID in another browser or on another "
+    "device, so it cannot be opened here (your answers are safe). Please go back to the "
+    "browser where you started it, or message the researchers through Prolific (or the "
+    "contact in your invitation) if you cannot.")
+
+
+def may_resume(req: StartRequest, earlier: _Earlier) -> bool:
+    """The rule of the module docstring: the session's own browser, or the same SESSION_ID."""
+    if req.resume_token is not None and req.resume_token == earlier.token:
+        return True
+    given = req.recruitment.get("SESSION_ID")
+    return earlier.active and given is not None and given == earlier.session_id
 
 
 Outcome = tuple[str, flow.Page] | flow.FlowError  # (token, first page) or the refusal
@@ -69,12 +100,16 @@ def start_many(db: Session, requests: list[StartRequest]) -> list[Outcome]:
             req = requests[i]
             key = _recruit(req)
             if key is not None and key in tokens:
-                resumed.append(i)
+                if may_resume(req, tokens[key]):
+                    resumed.append(i)
+                else:
+                    outcomes[i] = flow.FlowError(409, STARTED_ELSEWHERE,
+                                                 {"reason": "started_elsewhere"})
                 continue
             version_id, cfg = configs[req.study_id]  # type: ignore[misc]
             sess = _new_session(version_id)
-            if key is not None:
-                tokens[key] = sess.token  # a second start of this recruit in the batch resumes
+            if key is not None:  # a second start of this recruit in the batch: the same rule
+                tokens[key] = _Earlier(sess.token, True, req.recruitment.get("SESSION_ID"))
             new.append((i, sess, cfg))
         _insert(db, [(requests[i], sess) for i, sess, _ in new])
         for i, sess, cfg in new:
@@ -84,7 +119,7 @@ def start_many(db: Session, requests: list[StartRequest]) -> list[Outcome]:
         db.rollback()
         raise
     for i in resumed:  # after the commit: a reader's transaction each (rare: links reopened)
-        token = tokens[_recruit(requests[i])]  # type: ignore[index]
+        token = tokens[_recruit(requests[i])].token  # type: ignore[index]
         outcomes[i] = (token, flow.current_page(db, token))
     return outcomes  # type: ignore[return-value]
 
@@ -130,24 +165,28 @@ _ADVISORY = text("SELECT count(pg_advisory_xact_lock(k)) FROM "
                  "(SELECT unnest(CAST(:keys AS bigint[])) AS k ORDER BY 1) AS ordered")
 
 
-def _earlier_tokens(db: Session, requests: list[StartRequest]) -> dict[tuple[str, str], str]:
-    """{(study, PID): token of the recruit's first session} for the recruits of `requests`."""
+def _earlier_tokens(db: Session, requests: list[StartRequest]
+                    ) -> dict[tuple[str, str], _Earlier]:
+    """{(study, PID): the recruit's first session} for the recruits of `requests`."""
     by_study: dict[str, set[str]] = {}
     for recruit in filter(None, map(_recruit, requests)):
         by_study.setdefault(recruit[0], set()).add(recruit[1])
-    found: dict[tuple[str, str], str] = {}
+    found: dict[tuple[str, str], _Earlier] = {}
     conn = db.connection()
     for study_id, pids in by_study.items():
         rows = conn.execute(_EARLIER, {"study": study_id, "pids": sorted(pids)})
-        for pid, token in rows:  # by session id: the first session of each recruit wins
-            found.setdefault((study_id, pid), token)
+        for pid, token, status, session_id in rows:  # by id: a recruit's first session wins
+            found.setdefault((study_id, pid), _Earlier(token, status == "active", session_id))
     return found
 
 
+_SESSION_ID = aliased(RecruitmentId)
 _EARLIER = (
-    select(RecruitmentId.value, StudySession.token)
+    select(RecruitmentId.value, StudySession.token, StudySession.status, _SESSION_ID.value)
     .join(StudySession, StudySession.participant_id == RecruitmentId.participant_id)
     .join(StudyVersion, StudyVersion.id == StudySession.study_version_id)
+    .outerjoin(_SESSION_ID, (_SESSION_ID.participant_id == RecruitmentId.participant_id)
+               & (_SESSION_ID.name == "SESSION_ID"))
     .where(StudyVersion.study_id == bindparam("study"), RecruitmentId.name == "PROLIFIC_PID",
            RecruitmentId.value.in_(bindparam("pids", expanding=True)))
     .order_by(StudySession.id)

@@ -164,7 +164,8 @@ async def start(request: Request, study_id: str) -> Response:
         return _redirect_to_session(request, token)
     try:
         token, _ = await start_queue(request.app).start(
-            StartRequest(study_id, recruitment, label), flow.start_many)
+            StartRequest(study_id, recruitment, label, _cookie_token(request, study_id)),
+            flow.start_many)
     except flow.FlowError as exc:
         return _error(request, exc.status, "The study could not start", exc.message)
     response = _redirect_to_session(request, token)

@@ -86,8 +86,9 @@ def test_expired_reservations_do_not_count(app_client):
 
 
 def test_a_concurrent_launch_is_balanced_with_one_session_per_recruit(app_client):
-    """24 recruits each open the link twice at the same moment (the starts are batched), then
-    all consent at once: one session per recruit, and the 24 cells are balanced 6/6/6/6."""
+    """24 recruits each open their link (same SESSION_ID: issue 20) twice at the same moment
+    (the starts are batched), then all consent at once: one session per recruit, and the 24
+    cells are balanced 6/6/6/6."""
     app = app_client.app
     pids = [f"5f{n:022d}" for n in range(24)]
     barrier = threading.Barrier(len(pids) * 2)
@@ -95,7 +96,8 @@ def test_a_concurrent_launch_is_balanced_with_one_session_per_recruit(app_client
 
     def open_link(pid: str) -> None:
         barrier.wait()
-        tokens[pid].append(start(app_client, "test_a", {"PROLIFIC_PID": pid})[0])
+        tokens[pid].append(start(app_client, "test_a", {"PROLIFIC_PID": pid,
+                                                        "SESSION_ID": "5e" + pid[2:]})[0])
 
     run_threads([lambda pid=pid: open_link(pid) for pid in pids for _ in range(2)])
     assert all(len(set(t)) == 1 and len(t) == 2 for t in tokens.values()), tokens
@@ -119,9 +121,10 @@ def test_a_concurrent_launch_is_balanced_with_one_session_per_recruit(app_client
 
 def test_a_batch_of_starts_answers_each_on_its_own(app_client):
     """One batch: a refused start (unknown study, wrong STUDY_ID) fails alone; the same recruit
-    twice in the batch, or again later, gets one session."""
+    twice in the batch, or again later, gets one session (with its SESSION_ID; the PID alone
+    is refused, issue 20)."""
     factory = app_client.app.state.sessionmaker
-    pid = {"PROLIFIC_PID": "5f0000000000000000000099"}
+    pid = {"PROLIFIC_PID": "5f0000000000000000000099", "SESSION_ID": "5e0000000000000000000099"}
     requests = [StartRequest("test_a", pid), StartRequest("nope", {}),
                 StartRequest("test_a", {}, "lab-1"), StartRequest("test_a", pid)]
     with factory() as db:
@@ -130,8 +133,10 @@ def test_a_batch_of_starts_answers_each_on_its_own(app_client):
     assert out[0][0] == out[3][0] and out[0][0] != out[2][0]
     assert out[0][1].kind == out[2][1].kind == "consent"
     with factory() as db:
-        again = start_many(db, [StartRequest("test_a", pid)])
+        again = start_many(db, [StartRequest("test_a", pid),
+                                StartRequest("test_a", {"PROLIFIC_PID": pid["PROLIFIC_PID"]})])
         assert again[0][0] == out[0][0]
+        assert isinstance(again[1], flow.FlowError) and again[1].status == 409
         assert db.scalar(select(func.count()).select_from(m.StudySession)) == 2
 
 

@@ -76,8 +76,10 @@ def test_the_rerun_gives_the_same_belief(app_settings):
 
 
 def test_reopening_the_study_link_with_the_same_prolific_id_resumes(app_client):
-    """A participant who closed the tab gets their own session back, not a second assignment."""
-    ids = {"PROLIFIC_PID": "5f1e2d3c4b5a697887766554", "STUDY_ID": "s1"}
+    """A participant who closed the tab gets their own session back, not a second assignment
+    (by the same Prolific SESSION_ID: the PID alone is refused, issue 20)."""
+    ids = {"PROLIFIC_PID": "5f1e2d3c4b5a697887766554", "STUDY_ID": "s1",
+           "SESSION_ID": "5f1e2d3c4b5a6978877665aa"}
     first = app_client.post("/api/v1/studies/test_a/sessions", json={"recruitment": ids})
     assert first.status_code == 201, first.text
     token = first.json()["token"]
@@ -88,6 +90,9 @@ def test_reopening_the_study_link_with_the_same_prolific_id_resumes(app_client):
     again = app_client.post("/api/v1/studies/test_a/sessions", json={"recruitment": ids})
     assert again.json()["token"] == token
     assert again.json()["page"] == moved.json()
+    bare = app_client.post("/api/v1/studies/test_a/sessions", json={"recruitment": {
+        "PROLIFIC_PID": ids["PROLIFIC_PID"], "STUDY_ID": "s1"}})
+    assert bare.status_code == 409 and token not in bare.text
     other = app_client.post("/api/v1/studies/test_a/sessions",
                             json={"recruitment": {"PROLIFIC_PID": "another"}})
     assert other.json()["token"] != token
