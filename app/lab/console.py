@@ -34,19 +34,24 @@ Text = Annotated[str, Form(max_length=2000)]
 
 
 def _lab(db: Session, admin: Any, session_id: int) -> steps.LabSession:
-    """The lab session, if this account may see its study (403 audited, 404, 409)."""
-    try:
-        lab = steps.lab_session(db, session_id)
-    except FlowError as exc:
-        raise HTTPException(exc.status, exc.message) from None
-    if not accounts.may_see(db, admin, lab.study_id):
+    """The lab session, if this account may see its study (403 audited, 404, 409); rights come
+    first, so another study's session says nothing about itself (not even its mode)."""
+    from app.db.models import StudyVersion
+
+    study_id = db.scalar(select(StudyVersion.study_id).join(
+        StudySession, StudySession.study_version_id == StudyVersion.id)
+        .where(StudySession.id == session_id))
+    if study_id is not None and not accounts.may_see(db, admin, study_id):
         db.rollback()
         with Session(db.get_bind()) as writer:
             audit.record(writer, admin.username, admin.role, "access_denied",
                          f"session:{session_id}", page="lab console")
             writer.commit()
-        raise HTTPException(403, f"you are not named on study {lab.study_id!r}")
-    return lab
+        raise HTTPException(403, f"you are not named on study {study_id!r}")
+    try:
+        return steps.lab_session(db, session_id)
+    except FlowError as exc:
+        raise HTTPException(exc.status, exc.message) from None
 
 
 # --- what the console shows -------------------------------------------------------------------
