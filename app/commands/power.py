@@ -1,9 +1,11 @@
 """``implied power``: the probability that a planned study detects a difference between two methods.
 
-Simulates S cohorts per planned size with the calibrated simulated human, fits the paper's linear
-mixed-effects model to each (`app.evaluation.power`), and prints and writes the power with a
-binomial CI: ``power.json`` (design, power per size, every trial's p-value) and ``power.svg``.
-Same arguments, same bytes, locally or on a Dask cluster.
+Simulates S cohorts per planned size with the calibrated simulated human, fits the report's
+model to each (`app.evaluation.power`), and prints and writes the power with a binomial CI, the
+contrast's SD next to the model's SE, the standardised effect and the smallest N reaching the
+target power: ``power.json`` (design, power per size, every trial) and ``power.svg``.
+``--calibrate`` runs the null check (the reference method in both arms) and says whether the
+rejection rate's CI contains α. Same arguments, same bytes, locally or on a Dask cluster.
 """
 
 from __future__ import annotations
@@ -48,12 +50,24 @@ def _two_methods(text: str) -> list[str]:
     return names
 
 
+def _domains(text: str) -> str:
+    """argparse type: one or more installed domain ids, comma-separated (the design's tasks)."""
+    names = [d.strip() for d in text.split(",") if d.strip()]
+    if not names or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"expected domains like sandwich,block_sorting, "
+                                         f"got {text!r}")
+    return ",".join(domain_arg(n) for n in names)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The design (domain, sizes, episodes, between/within, two methods, metric) and S."""
-    from app.evaluation.power import DESIGNS, REPLAY_METRICS
+    from app.evaluation.power import DESIGNS, PREFERENCES, REPLAY_METRICS
 
-    parser.add_argument("--domain", required=True, type=domain_arg,
-                        help="an installed domain id (`implied domains`)")
+    parser.formatter_class = argparse.ArgumentDefaultsHelpFormatter  # --help shows defaults
+    parser.add_argument("--domain", required=True, type=_domains,
+                        help="installed domain id(s) (`implied domains`); a between design may "
+                             "list several, comma-separated: every participant plays each task "
+                             "and the report's two-task model applies (one task: OLS)")
     parser.add_argument("--sizes", type=_sizes, default=_sizes("6,12,18"),
                         help="participants per condition to plan for (within: in all)")
     parser.add_argument("--episodes", type=_positive, default=3, help="episodes per participant")
@@ -65,8 +79,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "check whose power is the false-positive rate)")
     parser.add_argument("--metric", choices=REPLAY_METRICS, default="l2",
                         help="between designs: l2 or conflict of the online robot")
+    parser.add_argument("--preferences", choices=PREFERENCES, default="random",
+                        help="between: each participant picks a preference option at random "
+                             "(as real participants choose), or options cycle within each arm "
+                             "(balanced; the model then adds the option per task)")
     parser.add_argument("--cohorts", type=_positive, default=100, help="S cohorts per size")
-    parser.add_argument("--alpha", type=float, default=0.05)
+    parser.add_argument("--alpha", type=float, default=0.05, help="significance level")
+    parser.add_argument("--target", type=float, default=0.8,
+                        help="power to plan for: the output names the smallest N reaching it")
+    parser.add_argument("--calibrate", action="store_true",
+                        help="null check: the reference method (first of --methods) in both "
+                             "arms of a between design; reports the rejection rate and its CI")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--condition", default="mixed",
                         help="within: online condition the data were collected under "
@@ -88,15 +111,24 @@ def run(args: argparse.Namespace) -> int:
     from app.learning.learner import LearnerConfig
     from app.learning.simulate import complete_human_model, condition_of
 
-    if too_many_episodes("power", get_domain(args.domain), args.episodes):
+    if any(too_many_episodes("power", get_domain(d), args.episodes)
+           for d in args.domain.split(",")):
         return 2
+    if args.calibrate and args.design != "between":
+        print("implied power: error: --calibrate needs --design between (a within design "
+              "replays one method identically, so it has no null to check)", file=sys.stderr)
+        return 2
+    methods = (args.methods[0], args.methods[0]) if args.calibrate else tuple(args.methods)
+    domains = args.domain.split(",")
     try:
         condition_of(0, 2, args.condition)
         design = power.Design(
-            args.domain, tuple(args.sizes), tuple(args.methods), args.metric, args.design,
+            args.domain, tuple(args.sizes), methods, args.metric, args.design,
             args.episodes, args.cohorts, args.seed, args.alpha, args.condition,
-            complete_human_model(args.domain, human_overrides(args)),
-            LearnerConfig(gp_variance=args.gp_variance), args.max_steps)
+            complete_human_model(domains[0], human_overrides(args)) if len(domains) == 1
+            else human_overrides(args),  # several tasks: each completed with its own preset
+            LearnerConfig(gp_variance=args.gp_variance), args.max_steps,
+            preferences=args.preferences, target=args.target)
         with cluster(scheduler_address(args.dask_scheduler)):
             trials = run_jobs(power.jobs(design), args.n_jobs, "cohorts", not args.quiet)
     except ValueError as exc:

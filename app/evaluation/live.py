@@ -123,15 +123,22 @@ def _reference(conditions: dict[str, dict]) -> str:
 
 
 def lme(tasks: dict[str, dict], metric: str) -> dict:
-    """metric ~ 0 + task + task:condition + (1 | participant) at each task's evaluation step."""
-    rows = []  # (task, condition, participant, value)
+    """metric ~ 0 + task + task:condition + (1 | participant) at each task's evaluation step.
+
+    A condition may carry ``strata`` (one label per participant, e.g. the preference option of a
+    design that balances preferences within arm, `app.evaluation.power`): the model then adds
+    task:stratum fixed effects (first level per task as reference), the stratified analysis.
+    """
+    rows = []  # (task, condition, participant, value, stratum)
     refs = {}
     for name, task in tasks.items():
         refs[name] = _reference(task["conditions"])
         for cond_name, cond in task["conditions"].items():
-            for p, v in zip(cond["participants"], cond["values"][metric], strict=True):
+            strata = cond.get("strata") or [None] * len(cond["participants"])
+            for p, v, st in zip(cond["participants"], cond["values"][metric], strata,
+                                strict=True):
                 if np.isfinite(v):
-                    rows.append((name, cond_name, p, v))
+                    rows.append((name, cond_name, p, v, st))
     terms, cols = [], []
     names = sorted(tasks)
     for task in names:
@@ -146,6 +153,11 @@ def lme(tasks: dict[str, dict], metric: str) -> dict:
             terms.append(term)
             cols.append([1.0 if (r[0], r[1]) == (task, cond) else 0.0 for r in rows])
             contrasts[term] = (task, cond)
+    for task in names:  # the stratified design's strata (none in a recorded study)
+        levels = sorted({r[4] for r in rows if r[0] == task and r[4] is not None})
+        for level in levels[1:]:
+            terms.append(f"{task}: stratum {level}")
+            cols.append([1.0 if (r[0], r[4]) == (task, level) else 0.0 for r in rows])
     if not rows or not contrasts:
         return {"model": "", "fit": None, "contrasts": {}}
     endog, exog = np.array([r[3] for r in rows]), np.column_stack(cols)
@@ -157,6 +169,8 @@ def lme(tasks: dict[str, dict], metric: str) -> dict:
         fit = ols_fit(endog, exog, terms)
         model = (f"{metric} ~ 0 + task + task:condition, OLS (one value per participant: "
                  "no random intercept can be estimated)")
+    if any(r[4] is not None for r in rows):
+        model = model.replace("task:condition", "task:condition + task:stratum", 1)
     return {"model": model, "fit": fit, "reference": refs,
             "contrasts": {t: {"task": task, "condition": cond, **fit["terms"].get(t, {})}
                           for t, (task, cond) in contrasts.items()}}

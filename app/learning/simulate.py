@@ -75,6 +75,7 @@ class Step:
     robot_labels: dict[str, bool]
     human_labels: dict[str, bool]
     robot_blocked: bool = False
+    estimate: tuple[float, ...] = ()  # ŵ after this step's update (what the server stores live)
 
 
 @dataclass(frozen=True)
@@ -128,7 +129,8 @@ class Cohort:
                 int(p["participant"]), p["option"], tuple(p["w_true"]),
                 tuple(
                     Episode(e["initial_state"], int(e["seed"]),
-                            tuple(Step(**s) for s in e["steps"]), bool(e["completed"]),
+                            tuple(Step(**{**s, "estimate": tuple(s.get("estimate", ()))})
+                                  for s in e["steps"]), bool(e["completed"]),
                             tuple(e.get("estimate", ())))
                     for e in p["episodes"]
                 ),
@@ -201,7 +203,7 @@ def run_episode(
                     human_labels, bool(blocked))
         hist += _step_options(domain, state, step)
         belief = update(config, hist, belief, seed_rng(seed, PURPOSE_UPDATE, t), llm=llm).belief
-        steps.append(step)
+        steps.append(replace(step, estimate=tuple(float(x) for x in belief.estimate)))
         state = after
     episode = Episode(which, seed, tuple(steps), bool(domain.is_complete(state)),
                       tuple(float(x) for x in belief.estimate))

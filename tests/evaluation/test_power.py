@@ -16,28 +16,47 @@ FAST = LearnerConfig(max_iteration=20)  # few PIE iterations: the tests check th
 MODEL = complete_human_model("block_sorting", None)
 
 
-def _power(design: power.Design) -> list[dict]:
-    return power.summarise(design, [job() for job in power.jobs(design)])["power"]
+def test_the_null_check_of_the_reports_model_holds_alpha() -> None:
+    """Issue 21: both arms under the same rule differ only by chance, so the report's test
+    (one task: OLS, metric ~ condition, at the earliest completion step) rejects at α and its
+    SE matches the contrast's real spread. Grid fixed in advance: N = 8 per arm, one episode cut
+    at 3 steps, 100 cohorts (measured: 5/100, SE/SD 1.00)."""
+    design = power.Design("sandwich", (8,), ("fixed", "fixed"), "l2", "between", 1, 100, 0,
+                          config=FAST, max_steps=3)
+    result = power.summarise(design, [job() for job in power.jobs(design)])
+    (row,) = result["power"]
+    assert row["estimable"] == 100 and row["models"] == ["ols"]
+    (check,) = result["calibration"]
+    assert check["contains_alpha"] and check["ci"][0] <= 0.05 <= check["ci"][1]
+    assert 0.8 <= row["se_over_sd"] <= 1.25  # the model's SE is the spread it claims
+    assert abs(row["standardised"]) < 0.3  # no effect where there is none
 
 
-def test_same_method_twice_is_significant_about_alpha_of_the_time() -> None:
-    """Two arms learning online under the same rule differ only by chance: power = α."""
-    design = power.Design("block_sorting", (3,), ("fixed", "fixed"), "l2", "between", 2, 40, 0,
-                          human_model=MODEL, config=FAST, max_steps=2)
-    (row,) = _power(design)
-    assert row["estimable"] == 40 and row["models"] == ["lme"]
-    assert row["ci"][0] <= 0.05 <= row["ci"][1]
-    assert row["power"] <= 0.25
+def test_two_tasks_use_the_reports_mixed_model_one_row_per_task() -> None:
+    """Every participant plays both tasks: metric ~ 0 + task + task:condition + (1 | p)."""
+    design = power.Design("sandwich,block_sorting", (3,), ("fixed", "human"), "l2", "between", 1,
+                          2, 0, config=FAST, max_steps=2, preferences="balanced")
+    result = power.summarise(design, [job() for job in power.jobs(design)])
+    assert [(r["task"], r["models"]) for r in result["power"]] == [
+        ("sandwich", ["lme"]), ("block_sorting", ["lme"])]
+    assert all(len(t["tests"]) == 2 and t["tests"][0]["step"] == 1 for t in result["trials"])
+    assert "calibration" not in result and set(result["smallest_n"]) == {
+        "sandwich", "block_sorting"}
 
 
 def test_power_does_not_fall_with_n_within_its_ci() -> None:
     """The oracle's labels vs the fixed rule on accuracy (an effect that exists), N 2 vs 6."""
     design = power.Design("block_sorting", (2, 6), ("fixed", "human"), "accuracy", "within", 1,
                           8, 0, human_model=MODEL, config=FAST, max_steps=4)
-    small, large = _power(design)
+    result = power.summarise(design, [job() for job in power.jobs(design)])
+    small, large = result["power"]
     assert large["power"] >= small["ci"][0] and small["power"] <= large["ci"][1]
     assert large["power"] >= small["power"]
     assert large["mean_contrast"] > 0  # human labels agree with themselves better
+    assert large["contrast_sd"] is not None and large["mean_se"] is not None
+    reached = [r["size"] for r in result["power"] if r["power"] >= 0.8]
+    assert result["smallest_n"] == {"block_sorting": reached[0] if reached else None}
+    assert "smallest N reaching power 0.8 (block_sorting): " in power.table(result)
 
 
 def test_designs_that_cannot_be_analysed_raise() -> None:
@@ -59,6 +78,20 @@ def test_cli_writes_table_json_and_svg(tmp_path: Path, capsys) -> None:
     data = json.loads((tmp_path / "power.json").read_text())
     assert data["design"]["methods"] == ["fixed", "human"] and len(data["trials"]) == 2
     assert (tmp_path / "power.svg").read_text().lstrip().startswith("<?xml")
+    assert main([*argv, "--calibrate"]) == 0  # the reference twice: a null check
+    out = capsys.readouterr().out
+    assert "fixed vs fixed" in out and "null check N = 2 block_sorting: rejection rate" in out
+    assert main([*argv, "--design", "within", "--calibrate"]) == 2
+    assert "--calibrate needs --design between" in capsys.readouterr().err
+
+
+def test_help_shows_every_default(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["power", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    for default in ("(default: 100)", "(default: 0.05)", "(default: 0.8)", "(default: random)",
+                    "(default: 150)", "(default: within)"):
+        assert default in out, default
 
 
 @pytest.mark.parametrize("change, message", [
