@@ -118,6 +118,25 @@ def _press(factory: Any, conn: Connection, message: dict[str, Any]) -> dict[str,
     return {"type": "ack", "press": row.id, "attached": row.attached}
 
 
+def _human_action(factory: Any, conn: Connection, message: dict[str, Any]) -> dict[str, Any]:
+    """The participant's action as the lab's perception saw it (instead of the console tap)."""
+    session = message.get("session")
+    with factory() as db:
+        try:
+            lab = steps.lab_session(db, session) if isinstance(session, int) else None
+            if lab is None or lab.study_id != conn.study_id:
+                raise FlowError(403, f"session {session!r} is not of this device's study")
+            command = steps.enter_action(db, session, message.get("action"),
+                                         f"perception:device{conn.device_id}",
+                                         client_time=message.get("time"))
+        except FlowError as exc:
+            db.rollback()
+            _audit(factory, f"device:{conn.device_id}", f"session:{session}",
+                   message="human_action", reason=exc.message)
+            return {"type": "refused", "id": None, "reason": exc.message}
+    return {"type": "ack", "human_action": message.get("action"), "command": command.uid}
+
+
 async def _sender(ws: WebSocket, conn: Connection, factory: Any) -> None:
     """Deliver due commands and control messages on this connection until it closes."""
     while True:
@@ -194,10 +213,14 @@ async def _receive(ws: WebSocket, conn: Connection, factory: Any) -> None:
             await conn.send(dumps(await run_in_threadpool(_answer, factory, conn, message)))
         elif kind == "press":
             await conn.send(dumps(await run_in_threadpool(_press, factory, conn, message)))
+        elif kind == "human_action":
+            await conn.send(dumps(await run_in_threadpool(_human_action, factory, conn,
+                                                          message)))
+            conn.queue.put_nowait(WAKE)
         else:
             await conn.send(dumps({"type": "refused", "id": message.get("id"),
-                                      "reason": f"unknown type {kind!r}; allowed: ping, "
-                                                f"{', '.join(ANSWERS)}, press"}))
+                                   "reason": f"unknown type {kind!r}; allowed: ping, "
+                                             f"{', '.join(ANSWERS)}, press, human_action"}))
 
 
 def _lab_of(app: Any, study_id: str):

@@ -2,7 +2,8 @@
 
 Executor → server: ``hello`` (first; carries the device token), ``ping`` (every
 ``heartbeat_seconds``), ``accepted`` / ``done`` / ``failed`` (answers naming the command ``id``,
-its ``session`` and ``step``), ``press`` (a button on the robot side: a bridge topic).
+its ``session`` and ``step``), ``press`` (a button on the robot side: a bridge topic),
+``human_action`` (the participant's action as the lab's perception saw it, instead of the console).
 Server → executor: ``welcome``, ``command``, ``ack`` (an answer is stored: stop re-sending it),
 ``refused`` (an answer or message that was not used, with the reason), ``stop``, ``pong``.
 

@@ -150,3 +150,23 @@ def test_an_executor_silent_for_longer_than_offline_after_is_offline():
     assert hub.online("lab_b", 1.5)
     hub.connection("lab_b").last_seen = time.monotonic() - 2.0
     assert not hub.online("lab_b", 1.5) and not hub.online("other", 1.5)
+
+
+def test_perception_and_bridge_buttons_instead_of_the_console(lab_client):
+    client = lab_client
+    token, sid, _bot = start_lab_session(client)
+    key = client.get(f"{API}/sessions/{token}").json()["context"]["human_actions"][-1]["key"]
+    with client.websocket_connect("/lab/ws") as ws:
+        assert _hello(ws, client.device_token)["type"] == "welcome"
+        ws.send_json({"type": "human_action", "session": sid, "action": key})
+        replies = {m["type"]: m for m in (ws.receive_json(), ws.receive_json())}
+        command = replies["command"]
+        assert replies["ack"]["command"] == command["id"] and command["human_action"] == key
+        assert _answer(ws, "done", command)["status"] == "done"
+        ws.send_json({"type": "press", "session": sid, "button": "reject", "key": "topic"})
+        assert ws.receive_json()["attached"] == "open"
+        ws.send_json({"type": "human_action", "session": sid + 99, "action": key})
+        assert ws.receive_json()["type"] == "refused"
+    with client.app.state.sessionmaker() as db:
+        row = db.scalar(select(LabPress).where(LabPress.session_id == sid))
+        assert (row.source, row.button, row.t) == ("bridge", "reject", 0)
