@@ -9,6 +9,7 @@ done stores derived labels (as changes, `app.study.derived`), the before/after s
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing
 import threading
@@ -211,21 +212,23 @@ def wait_or_run(db: Session, session_id: int, block: int, wait_seconds: float) -
     deadline = time.monotonic() + wait_seconds
     finished = db.info.get(DONE_SIGNAL)
     while True:
-        try:
-            read_only(db)
-            pending = open_updates(db, session_id, block)
-            db.commit()
-        except BaseException:
-            db.rollback()
-            raise
-        remaining = deadline - time.monotonic()
-        if not pending or remaining <= 0:
-            break
-        # woken when this process stores an update; the timeout covers other processes
-        if finished is not None:
-            with finished:
+        # the check runs under the condition's lock, so a store that commits after it cannot
+        # notify before this thread waits (a lost wake-up cost a whole 0.25 s timeout, issue 24)
+        with finished if finished is not None else contextlib.nullcontext():
+            try:
+                read_only(db)
+                pending = open_updates(db, session_id, block)
+                db.commit()
+            except BaseException:
+                db.rollback()
+                raise
+            remaining = deadline - time.monotonic()
+            if not pending or remaining <= 0:
+                break
+            # woken when this process stores an update; the timeout covers other processes
+            if finished is not None:
                 finished.wait(min(remaining, 0.25))
-        else:
+        if finished is None:
             time.sleep(min(remaining, 0.05))
     for update_id in pending:
         run_update(db, update_id)
