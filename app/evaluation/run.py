@@ -14,7 +14,7 @@ import numpy as np
 from joblib import Parallel, delayed, effective_n_jobs
 from tqdm import tqdm
 
-from app.evaluation import live, lopo
+from app.evaluation import live, lopo, within
 from app.evaluation.curves import Curve, replay
 from app.evaluation.methods import NAMES
 from app.evaluation.parallel import in_cluster
@@ -47,6 +47,7 @@ class Evaluation:
     notes: list[str] = field(default_factory=list)  # what else a reader must know
     live: dict = field(default_factory=dict)  # section 3 on the stored beliefs (`live`)
     live_curves: list[dict] = field(default_factory=list)  # per trace, `live.trace_curves`
+    within: dict = field(default_factory=dict)  # section 5.2 within subjects (`within`)
 
     def curves_for(self, task: str, variant: str, method: str) -> list[Curve]:
         """The replays of one table cell, participants in order."""
@@ -66,6 +67,7 @@ class Evaluation:
             "tau": self.tau,
             "inconsistency": self.inconsistency,
             "live": self.live,
+            "within": self.within,
             "skipped": self.skipped,
             "notes": self.notes,
             "selections": [s.to_dict() for s in self.selections],
@@ -209,6 +211,7 @@ def evaluate(
     result.inconsistency = {task: inconsistency(ts, base) for task, ts in tasks.items()}
     if live_jobs:
         result.live = live.summarise(result.live_curves)
+        result.within = within.summarise(traces, result.live_curves, base.gamma)
     return result
 
 
