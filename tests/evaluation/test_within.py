@@ -45,7 +45,7 @@ def _within_cohort(people: int = 6):
     return out
 
 
-def test_the_within_test_sees_each_person_under_both_conditions():
+def test_the_within_test_sees_each_person_under_both_conditions(tmp_path):
     from app.learning.metrics import l2_error
 
     traces = _within_cohort()
@@ -75,6 +75,17 @@ def test_the_within_test_sees_each_person_under_both_conditions():
                                            means["fixed"]["l2"]["mean"], abs=0.05)
     assert effect["coef"] < 0 and effect["p"] < 0.05
     assert "second in order" in fit["terms"]
+    _report_shows(summary, tmp_path)
+
+
+def _report_shows(summary: dict, out) -> None:
+    from app.evaluation.report import write_report
+    from app.evaluation.run import Evaluation
+
+    html = write_report(Evaluation(methods=(), eval_steps={}, within=summary), out)["html"]
+    text = html.read_text()
+    assert "Section 5.2: within subjects" in text and "implied vs fixed" in text
+    assert "second in order" in text and "N = 6" in text
 
 
 def test_a_between_subjects_cohort_has_no_within_section():
