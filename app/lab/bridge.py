@@ -20,7 +20,7 @@ from starlette.concurrency import run_in_threadpool
 
 from app.admin import audit
 from app.db.models import StudySession, StudyVersion
-from app.lab import devices, outbox, steps
+from app.lab import devices, lsl, outbox, steps
 from app.lab.hub import POLL_SECONDS, WAKE, Connection, hub_of
 from app.lab.protocol import ANSWERS, VERSION, ProtocolError, answer_fields, dumps, parse
 from app.study.flow import FlowError
@@ -149,6 +149,8 @@ async def _sender(ws: WebSocket, conn: Connection, factory: Any) -> None:
             continue
         for payload in await run_in_threadpool(_due, factory, conn.study_id, set(conn.sent)):
             await conn.send(dumps(payload))
+            lsl.mark(ws.app, conn.study_id, "command_sent", id=payload["id"],
+                     session=payload["session"], step=payload["step"], action=payload["action"])
             conn.sent.add(payload["id"])
             await run_in_threadpool(_sent, factory, payload["id"])
 
@@ -210,13 +212,27 @@ async def _receive(ws: WebSocket, conn: Connection, factory: Any) -> None:
         if kind == "ping":
             await conn.send(dumps({"type": "pong"}))
         elif kind in ANSWERS:
-            await conn.send(dumps(await run_in_threadpool(_answer, factory, conn, message)))
+            reply = await run_in_threadpool(_answer, factory, conn, message)
+            await conn.send(dumps(reply))
+            if reply["type"] == "ack":
+                lsl.mark(ws.app, conn.study_id, kind, id=reply["id"],
+                         session=message.get("session"), step=message.get("step"),
+                         reason=message.get("reason"))
         elif kind == "press":
-            await conn.send(dumps(await run_in_threadpool(_press, factory, conn, message)))
+            reply = await run_in_threadpool(_press, factory, conn, message)
+            await conn.send(dumps(reply))
+            if reply["type"] == "ack":
+                lsl.mark(ws.app, conn.study_id, "press", session=message.get("session"),
+                         button=message.get("button"), attached=reply["attached"],
+                         source="bridge")
         elif kind == "human_action":
-            await conn.send(dumps(await run_in_threadpool(_human_action, factory, conn,
-                                                          message)))
+            reply = await run_in_threadpool(_human_action, factory, conn, message)
+            await conn.send(dumps(reply))
             conn.queue.put_nowait(WAKE)
+            if reply["type"] == "ack":
+                lsl.mark(ws.app, conn.study_id, "human_action", session=message.get("session"),
+                         action=message.get("action"), command=reply["command"],
+                         source="perception")
         else:
             await conn.send(dumps({"type": "refused", "id": message.get("id"),
                                    "reason": f"unknown type {kind!r}; allowed: ping, "

@@ -22,7 +22,7 @@ from app.admin import accounts, audit
 from app.admin.deps import DB, AdminDep, PostAdminDep, ReadDB
 from app.db.lab_models import FINAL
 from app.db.models import Episode, Event, StudySession
-from app.lab import outbox, steps
+from app.lab import lsl, outbox, steps
 from app.lab.hub import hub_of
 from app.study.flow import FlowError
 from app.study.wording import action_entry, state_text
@@ -222,6 +222,8 @@ def action(request: Request, db: DB, admin: PostAdminDep, session_id: int,
     leaves as soon as the flow has chosen it."""
     def work(lab: steps.LabSession) -> dict[str, Any]:
         command = steps.enter_action(db, session_id, action, admin.username, client_time)
+        lsl.mark(request.app, lab.study_id, "human_action", session=session_id, action=action,
+                 command=command.uid, source="console")  # before the command's own marker
         hub_of(request.app).wake(lab.study_id)
         return {"command": command.uid}
 
@@ -239,8 +241,11 @@ def undo(request: Request, db: DB, admin: PostAdminDep, session_id: int,
 @router.post("/{session_id}/close")
 def close(request: Request, db: DB, admin: PostAdminDep, session_id: int) -> Response:
     """Close the open step without a next action (the round's last step)."""
-    return _do(request, db, admin, session_id,
-               lambda lab: steps.close_step(db, session_id, admin.username))
+    def work(lab: steps.LabSession) -> None:
+        steps.close_step(db, session_id, admin.username)
+        lsl.mark(request.app, lab.study_id, "step_closed", session=session_id)
+
+    return _do(request, db, admin, session_id, work)
 
 
 @router.post("/{session_id}/press")
@@ -251,6 +256,9 @@ def press(request: Request, db: DB, admin: PostAdminDep, session_id: int,
     """One button press from the button box (typed keys read by the console page)."""
     def work(lab: steps.LabSession) -> dict[str, Any]:
         row = steps.press(db, session_id, button, "console", key=key, client_time=client_time)
+        lsl.mark(request.app, lab.study_id, "press", session=session_id, button=button,
+                 attached=row.attached, step=None if row.t is None else [row.episode_id, row.t],
+                 client_time=client_time, source="console")
         return {"press": row.id, "attached": row.attached,
                 "step": None if row.t is None else [row.episode_id, row.t]}
 
@@ -268,8 +276,11 @@ def add_note(request: Request, db: DB, admin: PostAdminDep, session_id: int,
 @router.post("/{session_id}/pause")
 def pause(request: Request, db: DB, admin: PostAdminDep, session_id: int) -> Response:
     """Pause: no next step and no command leaves until resumed."""
-    return _do(request, db, admin, session_id,
-               lambda lab: steps.set_paused(db, session_id, True, admin.username, "pause"))
+    def work(lab: steps.LabSession) -> None:
+        steps.set_paused(db, session_id, True, admin.username, "pause")
+        lsl.mark(request.app, lab.study_id, "pause", session=session_id)
+
+    return _do(request, db, admin, session_id, work)
 
 
 @router.post("/{session_id}/stop")
@@ -278,6 +289,7 @@ def stop(request: Request, db: DB, admin: PostAdminDep, session_id: int) -> Resp
     def work(lab: steps.LabSession) -> dict[str, Any]:
         steps.set_paused(db, session_id, True, admin.username, "emergency stop")
         sent = hub_of(request.app).send(lab.study_id, {"type": "stop", "session": session_id})
+        lsl.mark(request.app, lab.study_id, "stop", session=session_id, delivered=sent)
         audit.record(db, admin.username, admin.role, "lab_stop", f"session:{session_id}",
                      delivered=sent)
         db.commit()
@@ -296,6 +308,7 @@ def resume(request: Request, db: DB, admin: PostAdminDep, session_id: int,
                                  "workspace first", {"missing": ["confirm"]})
         steps.set_paused(db, session_id, False, admin.username, "resume")
         hub_of(request.app).wake(lab.study_id)
+        lsl.mark(request.app, lab.study_id, "resume", session=session_id)
 
     return _do(request, db, admin, session_id, work)
 

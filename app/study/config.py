@@ -113,6 +113,7 @@ class LabSpec(_Strict):
     reject_keys: list[str] = Field(default=["r", "ArrowDown"], min_length=1)  # red button
     heartbeat_seconds: float = Field(default=0.5, gt=0, le=5)  # the executor's ping interval
     offline_after_seconds: float = Field(default=1.5, gt=0, le=10)  # silence → "offline"
+    lsl_markers: bool = False  # each step event as a Lab Streaming Layer marker (extra [lsl])
 
     @model_validator(mode="after")
     def _keys_differ(self) -> LabSpec:
