@@ -1,7 +1,8 @@
 """Parts every domain scene shares: how an item looks, item bodies as MJCF, slot and stack layout.
 
 A scene is a *view* of a domain state (dm_control style): the static places live in the domain's
-``.xml`` file, one mocap body per item is generated from its `Look`, and a pure ``layout(state)``
+``.xml`` file, the platform inserts the standard arm rig at its ``<rig/>`` (app.domains.rig), one
+mocap body per item is generated from its `Look`, and a pure ``layout(state)``
 maps every item to a position. Nothing here imports MuJoCo; the renderer compiles the XML.
 """
 
@@ -15,6 +16,8 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 from types import MappingProxyType
+
+from app.domains.rig import expand
 
 Position = tuple[float, float, float]
 HIDDEN: Position = (0.0, -40.0, -5.0)  # behind the camera: items absent from a state
@@ -85,12 +88,16 @@ def item_body(name: str, look: Look) -> ET.Element:
     return body
 
 
+def rigged(xml_path: Path) -> ET.Element:
+    """The parsed scene file, the standard arm rig in place of its ``<rig/>`` (app.domains.rig)."""
+    return expand(ET.parse(xml_path).getroot(), xml_path.name)
+
+
 def scene_xml(xml_path: Path, looks: dict[str, Look]) -> str:
-    """The domain's static MJCF with one item body per entry of `looks` added to the worldbody."""
-    root = ET.parse(xml_path).getroot()
+    """The domain's static MJCF, the arm rig inserted, one item body per entry of `looks` added."""
+    root = rigged(xml_path)
     worldbody = root.find("worldbody")
-    if worldbody is None:
-        raise ValueError(f"{xml_path} has no <worldbody>")
+    assert worldbody is not None  # rigged() checked it
     taken = {e.get("name") for e in root.iter() if e.get("name")}
     for name in sorted(looks, key=item_sort_key):
         if name in taken:
@@ -161,7 +168,7 @@ def anchors(xml_path: Path) -> Mapping[str, Position]:
                 p = _pos(child)
                 walk(child, tuple(o + q for o, q in zip(offset, p, strict=True)))
 
-    worldbody = ET.parse(xml_path).getroot().find("worldbody")
+    worldbody = rigged(xml_path).find("worldbody")
     if worldbody is not None:
         walk(worldbody, (0.0, 0.0, 0.0))
     return MappingProxyType(found)

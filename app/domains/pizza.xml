@@ -61,61 +61,7 @@
       <site name="label_pizza" pos="0 -0.19 0.01" size="0.005" group="5"/>
     </body>
 
-    <body name="robot_arm" pos="-0.66 0.42 0">
-      <geom name="robot_base" type="cylinder" size="0.07 0.03" pos="0 0 0.03" rgba="0.25 0.27 0.3 1"/>
-      <geom name="robot_column" type="cylinder" size="0.045 0.18" pos="0 0 0.24" rgba="0.25 0.27 0.3 1"/>
-      <site name="label_robot" pos="0.02 0 0.5" size="0.005" group="5"/>
-      <body name="robot_link1" pos="0 0 0.42">
-        <joint name="robot_yaw" type="hinge" axis="0 0 1"/>
-        <geom name="robot_shoulder" type="cylinder" size="0.055 0.03" rgba="0.25 0.27 0.3 1"/>
-        <geom name="robot_link1" type="capsule" size="0.035" fromto="0 0 0 0.5074 0.3203 0" rgba="0.92 0.55 0.15 1"/>
-        <body name="robot_link2" pos="0.5074 0.3203 0">
-          <joint name="robot_elbow" type="hinge" axis="0 0 1"/>
-          <geom name="robot_elbow" type="cylinder" size="0.045 0.028" rgba="0.25 0.27 0.3 1"/>
-          <geom name="robot_link2" type="capsule" size="0.03" fromto="0 0 0 -0.1474 -0.5403 0" rgba="0.92 0.55 0.15 1"/>
-          <body name="robot_quill" pos="-0.1474 -0.5403 0">
-            <joint name="robot_lift" type="slide" axis="0 0 1"/>
-            <geom name="robot_quill" type="cylinder" size="0.016 0.13" pos="0 0 0.01" rgba="0.55 0.57 0.6 1"/>
-            <body name="robot_hand" pos="0 0 -0.12">
-              <joint name="robot_roll" type="hinge" axis="0 0 1"/>
-              <geom name="robot_wrist" type="cylinder" size="0.025 0.02" pos="0 0 0.02" rgba="0.25 0.27 0.3 1"/>
-              <geom name="robot_palm" type="box" size="0.03 0.06 0.01" rgba="0.25 0.27 0.3 1"/>
-              <site name="robot_hand_hold" pos="0 0 0" size="0.005" group="5"/>
-              <body name="robot_finger_l">
-                <joint name="robot_finger_l" type="slide" axis="0 -1 0"/>
-                <geom name="robot_finger_l" type="box" size="0.008 0.006 0.0375" pos="0 0.055 -0.0475" rgba="0.35 0.37 0.4 1"/>
-              </body>
-              <body name="robot_finger_r">
-                <joint name="robot_finger_r" type="slide" axis="0 1 0"/>
-                <geom name="robot_finger_r" type="box" size="0.008 0.006 0.0375" pos="0 -0.055 -0.0475" rgba="0.35 0.37 0.4 1"/>
-              </body>
-            </body>
-          </body>
-        </body>
-      </body>
-    </body>
-
-    <body name="human_arm" pos="0.78 0.3 0">
-      <site name="label_human" pos="-0.1 -0.02 0.4" size="0.005" group="5"/>
-      <body name="human_reach" pos="-0.56 -0.14 0.3">
-        <joint name="human_x" type="slide" axis="1 0 0"/>
-        <joint name="human_y" type="slide" axis="0 1 0"/>
-        <joint name="human_z" type="slide" axis="0 0 1"/>
-        <body name="human_tilt">
-          <joint name="human_tilt" type="hinge" axis="0.3764 -0.9265 0"/>
-          <geom name="human_sleeve" type="capsule" size="0.045" fromto="1.764 0.6384 -0.445 0.34 0.06 0" rgba="0.25 0.45 0.75 1"/>
-          <geom name="human_forearm" type="capsule" size="0.032" fromto="0.34 0.06 0 0.08 0.01 0.01" rgba="0.94 0.76 0.64 1"/>
-          <body name="human_hand" pos="0.02 0 0">
-            <joint name="human_level" type="hinge" axis="0.3764 -0.9265 0" pos="-0.02 0 0"/>
-            <geom name="human_palm" type="ellipsoid" size="0.05 0.04 0.014" rgba="0.94 0.76 0.64 1"/>
-            <geom name="human_finger1" type="capsule" size="0.009" fromto="-0.035 0.025 -0.005 -0.055 0.028 -0.03" rgba="0.94 0.76 0.64 1"/>
-            <geom name="human_finger2" type="capsule" size="0.009" fromto="-0.04 0.008 -0.005 -0.062 0.008 -0.03" rgba="0.94 0.76 0.64 1"/>
-            <geom name="human_finger3" type="capsule" size="0.009" fromto="-0.04 -0.01 -0.005 -0.06 -0.013 -0.03" rgba="0.94 0.76 0.64 1"/>
-            <geom name="human_thumb" type="capsule" size="0.01" fromto="0 -0.035 -0.005 -0.03 -0.055 -0.03" rgba="0.94 0.76 0.64 1"/>
-            <site name="human_hand_hold" pos="-0.02 0 0" size="0.005" group="5"/>
-          </body>
-        </body>
-      </body>
-    </body>
+    <!-- the standard arm rig (app/domains/rig.py): robot on the left, the human's arm on the right -->
+    <rig robot_base="-0.66 0.42" robot_rest="-0.30 0.20" human_base="0.78 0.3" human_rest="0.22 0.16 0.3"/>
   </worldbody>
 </mujoco>

@@ -51,7 +51,10 @@ def scene_module(domain: str) -> Scene:
 def scene_version(domain: str) -> str:
     """The part of every cache key that changes with the domain: rules, scene and renderer."""
     plugin = get_plugin(domain)
-    return f"{plugin.version}/{getattr(scene_module(domain), 'VERSION', '0')}/{VERSION}"
+    from app.domains.rig import RIG_VERSION
+
+    scene = getattr(scene_module(domain), "VERSION", "0")
+    return f"{plugin.version}/{scene}/rig{RIG_VERSION}/{VERSION}"
 
 
 def as_state(domain_name: str, state: State | Mapping[str, Any]) -> State:

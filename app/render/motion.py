@@ -19,6 +19,7 @@ from types import ModuleType
 
 import numpy as np
 
+from app.domains import rig
 from app.domains.base import AGENTS, Agent, State
 from app.domains.common_scene import HAND_DROP, Look, Position, anchors
 from app.domains.recipe import kind_of
@@ -40,15 +41,12 @@ HOVER_BACK = 0.08  # ... and this far back towards its base
 STAGE = 0.2  # m aside (towards its rest) where an agent waits for the other to finish
 MOVE_OVER = 0.2  # s from there to above the target
 CLEAR = 0.15  # s after the other agent's lift: its hand has moved away
-FINGER_INNER = 0.049  # finger inner face at slide 0 (the scene files: 0.055 - 0.006)
+FINGER_INNER = rig.FINGER_INNER  # finger inner face at slide 0
 FINGER_GAP = 0.001  # closed: this far outside the item
 FINGER_PRESHAPE = 0.006  # approaching: this far outside the item
 TILT_MAX, TILT_RANGE = 0.35, 0.25  # the human's arm rises up to 0.35 rad as the hand goes down
-HANDS: dict[Agent, str] = {"robot": "robot_hand", "human": "human_hand"}
-POSITION_JOINTS: dict[Agent, tuple[str, ...]] = {
-    "robot": ("robot_yaw", "robot_elbow", "robot_lift"),  # SCARA: the hold point moves by these
-    "human": ("human_x", "human_y", "human_z"),
-}
+HANDS: dict[Agent, str] = dict(rig.HANDS)  # type: ignore[arg-type]
+POSITION_JOINTS: dict[Agent, tuple[str, ...]] = dict(rig.POSITION_JOINTS)  # type: ignore[arg-type]
 
 
 def smooth(tau: float) -> float:
@@ -463,14 +461,20 @@ class ArmIK:
         self.mujoco = mujoco
         self.model = model
         self.data = mujoco.MjData(model)
-        self.site = {a: model.site(f"{HANDS[a]}_hold").id for a in AGENTS}
+        self.site = {a: model.site(rig.HOLD_SITES[a]).id for a in AGENTS}
         self.dofs = {a: [int(model.jnt_dofadr[model.joint(j).id]) for j in POSITION_JOINTS[a]]
                      for a in AGENTS}
         self.qadr = {a: [int(model.jnt_qposadr[model.joint(j).id]) for j in POSITION_JOINTS[a]]
                      for a in AGENTS}
-        self.adr = {name: int(model.jnt_qposadr[model.joint(name).id]) for name in (
-            "robot_yaw", "robot_elbow", "robot_roll", "robot_finger_l", "robot_finger_r",
-            "human_tilt", "human_level")}
+        joints = {"robot_yaw": POSITION_JOINTS["robot"][0],
+                  "robot_elbow": POSITION_JOINTS["robot"][1],
+                  "robot_roll": rig.JOINTS["robot_roll"],
+                  "robot_finger_l": rig.JOINTS["finger_l"],
+                  "robot_finger_r": rig.JOINTS["finger_r"],
+                  "human_tilt": rig.JOINTS["human_tilt"],
+                  "human_level": rig.JOINTS["human_level"]}
+        self.adr = {key: int(model.jnt_qposadr[model.joint(name).id])
+                    for key, name in joints.items()}
         mujoco.mj_kinematics(model, self.data)
         self.rest = {a: self.data.site_xpos[self.site[a]].copy() for a in AGENTS}
 

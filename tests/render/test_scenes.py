@@ -108,3 +108,36 @@ def test_an_item_named_like_a_place_is_refused(tmp_path):
     scene = scene_module("sandwich")
     with pytest.raises(ValueError, match="clashes"):
         scene_xml(scene.XML, {"storage": Look("box", (0.01, 0.01, 0.01), (1, 1, 1, 1), "x")})
+
+
+def test_the_platform_inserts_the_arm_rig_and_refuses_copies_of_it(tmp_path):
+    from app.domains.common_scene import rigged
+    from app.domains.rig import HOLD_SITES, POSITION_JOINTS
+
+    model = compiled("sandwich")
+    joints = {model.joint(k).name for k in range(model.njnt)}
+    assert {j for names in POSITION_JOINTS.values() for j in names} <= joints
+    assert "<body" not in scene_module("sandwich").XML.read_text().split("<rig", 1)[1]
+    assert set(HOLD_SITES.values()) <= set(anchors(scene_module("pizza").XML))
+    copied = tmp_path / "copied.xml"
+    copied.write_text(scene_xml(scene_module("sandwich").XML, {}))  # rig bodies written out
+    with pytest.raises(ValueError, match="defines the arm bodies itself"):
+        rigged(copied)
+    bare = tmp_path / "bare.xml"
+    bare.write_text("<mujoco><worldbody/></mujoco>")
+    with pytest.raises(ValueError, match="expected one <rig"):
+        rigged(bare)
+    far = tmp_path / "far.xml"
+    far.write_text('<mujoco><worldbody><rig robot_base="0 0" robot_rest="3 0" human_base="1 0" '
+                   'human_rest="0.5 0 0.3"/></worldbody></mujoco>')
+    with pytest.raises(ValueError, match="out of the arm's reach"):
+        rigged(far)
+
+
+def test_a_scene_version_is_part_of_every_cache_key(monkeypatch):
+    from app.render import frame_cache_key
+
+    state = initial_states("sandwich")[0]
+    key = frame_cache_key("sandwich", state, 64, 48, (), "png")
+    monkeypatch.setattr(scene_module("sandwich"), "VERSION", "2")
+    assert frame_cache_key("sandwich", state, 64, 48, (), "png") != key
