@@ -25,6 +25,7 @@ COMMANDS = {
     "robot-sim": "app.commands.robot_sim",
     "lab-token": "app.commands.lab_token",
     "check-study": "app.commands.check_study",
+    "check-domain": "app.commands.check_domain",
 }
 
 

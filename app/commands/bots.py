@@ -50,8 +50,15 @@ class Outcome:
     timings: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
 
 
-def run_bot(args: argparse.Namespace, index: int, run_id: str) -> Outcome:
-    """One session from start to its last page; never raises (a failure is an outcome)."""
+def run_bot(args: argparse.Namespace, index: int, run_id: str,
+            client: Any = None) -> Outcome:
+    """One session from start to its last page; never raises (a failure is an outcome).
+
+    `client` is an httpx.Client to use (e.g. a TestClient on an in-process app); by default one
+    is opened on ``args.url``.
+    """
+    import contextlib
+
     import httpx
     import numpy as np
 
@@ -60,7 +67,9 @@ def run_bot(args: argparse.Namespace, index: int, run_id: str) -> Outcome:
     out = Outcome(index)
     bot = Bot(np.random.default_rng([args.seed, index]), simulated=args.simulated)
     started = time.perf_counter()
-    with httpx.Client(base_url=args.url.rstrip("/"), timeout=args.timeout) as client:
+    opened = httpx.Client(base_url=args.url.rstrip("/"), timeout=args.timeout) \
+        if client is None else contextlib.nullcontext(client)
+    with opened as client:
 
         def call(name: str, method: str, url: str, **kw: Any) -> httpx.Response:
             t0 = time.perf_counter()

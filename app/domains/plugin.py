@@ -91,7 +91,7 @@ class MissingLayer(DomainError):
     """A study or command needs a layer the domain plugin does not provide."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # compared and hashed by identity
 class DomainPlugin:
     """One domain: its rules (required) and optional layers; `id` is the rules' NAME.
 
