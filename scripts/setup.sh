@@ -31,13 +31,14 @@ PY=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
-stamp_for() { echo ".venv/.installed-$( (cat pyproject.toml; echo "$1") | sha256sum | cut -c1-16)"; }
+EXAMPLE=examples/toolbox_domain  # the example domain package (issue 22): installed for the tests
+stamp_for() { echo ".venv/.installed-$( (cat pyproject.toml "$EXAMPLE/pyproject.toml"; echo "$1") | sha256sum | cut -c1-16)"; }
 stamp=$(stamp_for "$want_test")
 # An install with the test extras also serves: the plain set-up then has nothing to do.
 if [ ! -f "$stamp" ] && ! { [ "$want_test" = 0 ] && [ -f "$(stamp_for 1)" ]; }; then
   .venv/bin/python -m pip install -q --upgrade pip
   if [ "$want_test" = 1 ]; then
-    .venv/bin/python -m pip install -q -e ".[test]"
+    .venv/bin/python -m pip install -q -e ".[test]" -e "$EXAMPLE"
   else
     .venv/bin/python -m pip install -q -e .
   fi

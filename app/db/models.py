@@ -139,9 +139,11 @@ class Episode(Base):
     practice: Mapped[bool] = mapped_column(Boolean, default=False)
     domain: Mapped[str] = mapped_column(String(32))
     domain_version: Mapped[str] = mapped_column(String(32))
+    # distribution, version, behaviour / scene / words hashes, render (app.domains.fingerprint)
+    domain_fingerprint: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     initial_state_id: Mapped[str] = mapped_column(String(32))
     initial_state: Mapped[dict[str, Any]] = mapped_column(JSON)
-    true_option: Mapped[str | None] = mapped_column(String(8))
+    true_option: Mapped[str | None] = mapped_column(String(64))  # any key the domain names
     true_weights: Mapped[list[Any]] = mapped_column(JSON)
     seed: Mapped[int] = mapped_column(BigInteger)  # the block seed of seed_rng
     current_state: Mapped[dict[str, Any]] = mapped_column(JSON)

@@ -306,6 +306,14 @@ def _domain(name: str):
     return get_domain(name)
 
 
+def _fingerprint(name: str) -> dict[str, str]:
+    """The domain's fingerprint, recorded with each episode (computed once per process)."""
+    from app.domains import get_plugin
+    from app.domains.fingerprint import fingerprint
+
+    return fingerprint(get_plugin(name))
+
+
 # --- page contexts ----------------------------------------------------------------------------
 
 
@@ -890,7 +898,8 @@ def _start_episode(db, sess, cfg, option: str | None) -> None:
         session_id=sess.id, block_index=sess.block_index, episode_index=sess.episode_index,
         condition=block["condition"], implication=block["implication"],
         practice=block["practice"], domain=dom.NAME, domain_version=str(dom.VERSION),
-        initial_state_id=state_id, initial_state=dom.state_to_dict(state), true_option=option,
+        domain_fingerprint=_fingerprint(block["domain"]), initial_state_id=state_id,
+        initial_state=dom.state_to_dict(state), true_option=option,
         true_weights=[float(w) for w in weights], seed=block_seed,
         current_state=dom.state_to_dict(state),
     ))

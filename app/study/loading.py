@@ -33,6 +33,7 @@ def load_studies(db: Session, paths: Iterable[Path]) -> dict[str, StudyConfig]:
             except DomainError as error:
                 log.error("study %s (%s) refused: %s", config.id, path, error)
                 continue
+            _fingerprint_domains(config)
             store_version(db, config, source, digest, origin=str(path))
             loaded[config.id] = config
         db.commit()
@@ -89,3 +90,14 @@ def _insert_once(db: Session, row: object) -> bool:
     except IntegrityError:
         return False
     return True
+
+
+def _fingerprint_domains(config: StudyConfig) -> None:
+    """Compute the fingerprints episodes record now, not in a participant's first request."""
+    from app.domains import get_plugin
+    from app.domains.fingerprint import fingerprint
+
+    domains = {t.domain for t in config.tasks} | (
+        {config.practice.domain} if config.practice is not None else set())
+    for name in sorted(domains):
+        fingerprint(get_plugin(name))
