@@ -16,7 +16,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from app.domains import DOMAINS, get_domain
+from app.domains import get_domain
+from app.domains.paper import PAPER_DOMAINS as DOMAINS
 
 TARGET_US = 500.0
 

@@ -28,8 +28,9 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from app.domains import DOMAINS, get_domain  # noqa: E402
+from app.domains import get_domain  # noqa: E402
 from app.domains.base import State  # noqa: E402
+from app.domains.paper import PAPER_DOMAINS as DOMAINS  # noqa: E402
 from app.render import (  # noqa: E402
     CACHE,
     JPEG_QUALITY,

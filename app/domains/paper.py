@@ -22,7 +22,10 @@ from app.domains.names import DomainNames, count_text, item_name, listing
 from app.domains.plugin import DomainPlugin, Words
 from app.domains.recipe import RecipeDomain
 
-__all__ = ["BLOCK_SORTING", "PIZZA", "SANDWICH", "recipe_words", "sorting_words"]
+__all__ = ["BLOCK_SORTING", "PAPER_DOMAINS", "PIZZA", "SANDWICH", "recipe_words",
+           "sorting_words"]
+
+PAPER_DOMAINS = ("sandwich", "block_sorting", "pizza")  # the ids the paper's tests and benches use
 
 
 def recipe_rows(dom: RecipeDomain, names: DomainNames, state: Mapping[str, Any]

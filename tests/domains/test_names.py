@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.domains import DOMAINS, get_domain, get_plugin
+from app.domains import get_domain, get_plugin
 from app.domains.names import describe, held_text, item_name, place_name
+from app.domains.paper import PAPER_DOMAINS as DOMAINS
 from app.domains.paper import recipe_rows
 from app.study.panel import goal, round_summary, session_percent
 from app.study.wording import action_text, state_text

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from app.domains import DOMAINS, get_domain
+from app.domains import get_domain
+from app.domains.paper import PAPER_DOMAINS as DOMAINS
 from app.render import render_png
 from app.render.clip import (
     ClipStep,

@@ -6,8 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from app.domains import DOMAINS, get_domain
+from app.domains import get_domain
 from app.domains.common_scene import Look, anchors, scene_xml
+from app.domains.paper import PAPER_DOMAINS as DOMAINS
 from app.render.renderer import domain_items, scene_module
 
 PLACES = {  # the named place bodies issue 3 asks for

@@ -293,7 +293,7 @@ def test_random_form_posts_never_5xx(server, at_feedback, fields, keep_envelope)
 
 
 def _domain_names() -> list[str]:
-    from app.domains import DOMAINS
+    from app.domains.paper import PAPER_DOMAINS as DOMAINS
 
     return list(DOMAINS)
 
