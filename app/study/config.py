@@ -262,6 +262,7 @@ def check_study(config: StudyConfig) -> None:
 
 def _check_names(plugin: Any, initial_states: Any) -> None:
     """Every place and item kind of the initial states has a participant-facing name."""
+    from app.domains import DomainError
     from app.domains.names import kind_of
 
     names = plugin.words.names
@@ -271,7 +272,7 @@ def _check_names(plugin: Any, initial_states: Any) -> None:
         kinds = sorted({kind_of(i) for _, items in state.locations for i in items}
                        - set(names.kinds))
         if places or kinds:
-            raise ValueError(f"domain {plugin.id!r}: its words layer names no "
+            raise DomainError(f"domain {plugin.id!r}: its words layer names no "
                              f"{'place ' + ', '.join(places) if places else ''}"
                              f"{'; ' if places and kinds else ''}"
                              f"{'item kind ' + ', '.join(kinds) if kinds else ''} "
