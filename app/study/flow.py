@@ -401,7 +401,8 @@ def _ctx_condition_intro(view: _View) -> dict[str, Any]:
             Episode.session_id == view.sess.id,
             Episode.block_index == block["preference_from"]).limit(1)).one()
         context["reused_preference"] = {
-            "key": option, "text": _domain(block["domain"]).preference_descriptions[option]}
+            "key": option, "label": panel.option_label(option),
+            "text": _domain(block["domain"]).preference_descriptions[option]}
     return context
 
 
@@ -409,8 +410,8 @@ def _ctx_preference(view: _View) -> dict[str, Any]:
     block = view.plan[view.sess.block_index]
     dom = _domain(block["domain"])
     task = next(t for t in view.cfg.tasks if t.domain == block["domain"])
-    options = [{"key": k, "description": dom.preference_descriptions[k]}
-               for k in dom.preference_options]
+    options = [{"key": k, "label": panel.option_label(k),
+                "description": dom.preference_descriptions[k]} for k in dom.preference_options]
     return {"domain": block["domain"], "domain_title": task.title, "options": options}
 
 

@@ -38,11 +38,18 @@ def session_percent(plan: list[dict[str, Any]], kind: str, block_index: int,
     return min(100, math.floor(100 * done / total))
 
 
+def option_label(key: str) -> str:
+    """The option's key as participants see it before its words ("A"), or "" for a key that is
+    an identifier ("heavy_first"): option keys need not be letters (issue 22)."""
+    return key if len(key) <= 2 and key.isalnum() else ""
+
+
 def task_panel(dom: Any, state: dict[str, Any], *, title: str, option: str | None,
                practice_text: str, reused: bool) -> dict[str, Any]:
     """The panel's goal and preference for an episode of `dom` in `state`."""
     if option is not None:
-        preference = {"key": option, "text": dom.preference_descriptions[option],
+        preference = {"key": option, "label": option_label(option),
+                      "text": dom.preference_descriptions[option],
                       "reused": reused}
     else:
         preference = {"key": None, "text": practice_text, "reused": False} if practice_text \

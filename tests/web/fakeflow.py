@@ -26,7 +26,8 @@ def panel(recipe: bool = True) -> dict[str, Any]:
                 "done": 4, "total": 9, "progress": "In a bin", "unit": "blocks",
                 "preference_heading": "your sorting rule"}
     return {"title": "Making a sandwich", "goal": goal,
-            "preference": {"key": "A", "text": "Bread before cheese", "reused": False},
+            "preference": {"key": "A", "label": "A", "text": "Bread before cheese",
+                           "reused": False},
             "instructions": INSTRUCTIONS}
 
 
@@ -72,7 +73,7 @@ def contexts(study_b: bool = False) -> dict[str, dict[str, Any]]:
         "demographics": {"fields": FIELDS},
         "instructions": dict(INSTRUCTIONS),
         "preference": {"domain": "sandwich", "domain_title": "sandwich making",
-                       "options": [{"key": k, "description": f"Option {k} words"}
+                       "options": [{"key": k, "label": k, "description": f"Option {k} words"}
                                    for k in "ABCDEF"]},
         "action": {"domain": "sandwich", "state_text": "Storage: ham, cheese.",
                    "image_url": "/s/t/img/1_0.jpg",
