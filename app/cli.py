@@ -26,6 +26,7 @@ COMMANDS = {
     "lab-token": "app.commands.lab_token",
     "check-study": "app.commands.check_study",
     "check-domain": "app.commands.check_domain",
+    "new-domain": "app.commands.new_domain",
 }
 
 

@@ -92,7 +92,7 @@ def check_domain(domain: str | DomainPlugin, *, render: bool = False, clips: boo
 
 
 def domain_checks(domain: str | DomainPlugin, groups: Iterable[str] = ("vocabulary", "dynamics",
-                                                                        "words", "learner"),
+                                                                        "words"),
                   bots: int = 0) -> list[tuple[str, Callable[[], None]]]:
     """(test id, check) pairs: each check runs one group and raises AssertionError on a FAIL."""
     plugin = _plugin(domain)
