@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 from sqlalchemy.orm import Session
@@ -20,9 +21,15 @@ def export_study(db: Session, study_id: str, out: Path, fmt: str, exclude_exclud
     for it nor shows up half in it. `db` must not be inside a transaction.
     """
     snapshot(db)
+    extra = None
+    if identified:  # the Prolific bulk lists (approve, review, bonus) beside the tables
+        from app.export.identified import write_lists
+
+        extra = partial(write_lists, db, tables.session_ids(db, study_id, exclude_excluded))
     try:
         return writers.write_export(
             tables.stream(db, study_id, exclude_excluded, derived, identified=identified), out,
-            fmt, study_id, exclude_excluded, progress, derived=derived, identified=identified)
+            fmt, study_id, exclude_excluded, progress, extra, derived=derived,
+            identified=identified)
     finally:
         db.rollback()  # ends the read-only snapshot

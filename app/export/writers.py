@@ -113,17 +113,24 @@ _WRITERS = {"csv": write_csv, "parquet": write_parquet, "jsonl": write_jsonl}
 
 def write_export(tables: Mapping[str, Iterable[dict]] | Iterable[tuple[str, Iterable[dict]]],
                  out: Path, fmt: str, study_id: str, exclude_excluded: bool,
-                 progress: Progress | None = None, **options: Any) -> dict[str, int]:
+                 progress: Progress | None = None, extra: Callable[[Path], list[str]] | None = None,
+                 **options: Any) -> dict[str, int]:
     """Write every table (streamed, one batch in memory) plus the dictionary and manifest.
 
     `tables` is a mapping or the (name, rows) pairs of `tables.stream`; returns rows per table.
-    `options` (e.g. derived="final") are recorded in the manifest. `out` must be new, empty or
-    an earlier export's folder (`folder.staged`): the export appears there whole or not at all.
+    `options` (e.g. derived="final") are recorded in the manifest; `extra` writes more files
+    into the folder and names them (the manifest lists them). `out` must be new, empty or an
+    earlier export's folder (`folder.staged`): the export appears there whole or not at all.
     """
     if fmt not in FORMATS:
         raise ValueError(f"unknown format {fmt!r}; valid: {', '.join(FORMATS)}")
     with folder.staged(Path(out)) as work:
-        return _write_all(tables, work, fmt, study_id, exclude_excluded, progress, options)
+        counts = _write_all(tables, work, fmt, study_id, exclude_excluded, progress, options)
+        if extra is not None:
+            manifest = json.loads((work / MANIFEST).read_text())
+            manifest["files"] = sorted([*manifest["files"], *extra(work)])
+            (work / MANIFEST).write_text(json.dumps(manifest, indent=1))
+        return counts
 
 
 def _write_all(tables: Mapping[str, Iterable[dict]] | Iterable[tuple[str, Iterable[dict]]],

@@ -55,6 +55,7 @@ def test_sessions_table_shows_and_finds_pid_and_code_and_identified_data_is_for_
     pay = client.post("/admin/studies/test_a/payments", data={"csrf_token": token})
     assert pay.status_code == 200 and pay.headers["content-type"].startswith("text/csv")
     lines = pay.text.splitlines()
-    assert lines[0] == "PROLIFIC_PID,session_id,status,completion_code,started_at,finished_at," \
+    assert lines[0] == "PROLIFIC_PID,session_id,status,completion_code,excluded," \
+                       "exclusion_reason,exclusion_note,decision,started_at,finished_at," \
                        "minutes,bonus,currency"
     assert len(lines) == 3 and all(pid in pay.text for pid in PIDS)

@@ -22,6 +22,7 @@ from tests.conftest import SERVER_STUDIES, TestClient, make_settings
 from tests.export.conftest import wait_for_updates
 
 PID, SESSION = "5f00000000000000000000a1", "sess000000a1"
+LISTS = ["prolific-approve.txt", "prolific-bonus.csv"]  # the review list is empty: no PID
 PROLIFIC = '\n[prolific]\ncompletion_code = "PCODE1"\nstudy_id = "PSTUDY42"\n' \
            '\n[prolific.bonus]\nfixed = 0.5\n'
 
@@ -114,7 +115,7 @@ def test_every_format_and_kind_reads_back_from_cli_and_dashboard(study, fmt, ide
         if identified:
             assert back["payments"][0]["PROLIFIC_PID"] == PID
             assert back["payments"][0]["finished_at"].tzinfo is not None  # a time, not text
-            assert _pid_files(out) == sorted([f"recruitment.{fmt}", f"payments.{fmt}"])
+            assert _pid_files(out) == sorted([f"recruitment.{fmt}", f"payments.{fmt}", *LISTS])
         else:
             assert _pid_files(out) == []
     newest = client.get("/admin/studies/test_p").text.split("/admin/exports/")[1]
@@ -127,7 +128,7 @@ def test_a_deidentified_export_where_an_identified_one_was_holds_no_pid(study, t
     url, _ = study
     out = tmp_path / "out"
     assert _cli(url, out, "csv", True) == 0
-    assert _pid_files(out) == ["payments.csv", "recruitment.csv"]
+    assert _pid_files(out) == sorted(["payments.csv", "recruitment.csv", *LISTS])
     assert _cli(url, out, "parquet", False) == 0
     assert _pid_files(out) == []
     assert not (out / "recruitment.csv").exists() and not (out / "payments.csv").exists()
@@ -173,3 +174,45 @@ def test_a_failed_export_leaves_nothing_logs_its_traceback_and_is_audited(
     assert all("disk on fire" in e.detail["error"] for e in failed)
     assert failed[1].role == "admin" and failed[1].detail["job"] == job.id
     assert caplog.text.count("Traceback") == 2
+
+
+def test_payments_leave_bots_out_and_send_the_excluded_to_review(study, tmp_path):
+    """Issue 21 item 5: the payments table and Prolific's bulk lists (approve, review, bonus)."""
+    from app.db.admin_models import SessionExclusion
+    from app.db.models import StudySession
+    from app.export import identified
+    from tests.bots import start
+
+    url, client = study
+    start(client, "test_p", label="bot:pay-0")  # a bot: no one to pay
+
+    def rows():
+        with client.app.state.sessionmaker() as db:
+            return list(identified.payments_rows(db, tables.session_ids(db, "test_p")))
+
+    (row,) = rows()
+    assert (row["PROLIFIC_PID"], row["decision"], row["excluded"], row["bonus"]) == (
+        PID, "approve", False, 0.5)
+    assert identified.prolific_lists([row]) == {"prolific-approve.txt": f"{PID}\n",
+                                                "prolific-review.txt": "",
+                                                "prolific-bonus.csv": f"{PID},0.50\n"}
+    with client.app.state.sessionmaker() as db:
+        sid = db.scalar(select(StudySession.id).order_by(StudySession.id).limit(1))
+        db.add(SessionExclusion(session_id=sid, reason="inattentive", note="failed 2 checks",
+                                excluded_by="alice"))
+        db.commit()
+    try:
+        assert _cli(url, tmp_path / "out", "csv", True) == 0
+        out = tmp_path / "out"
+        assert (out / "prolific-approve.txt").read_text() == ""
+        assert (out / "prolific-review.txt").read_text() == f"{PID}\n"
+        assert (out / "prolific-bonus.csv").read_text() == ""
+        (paid,) = read_export(out)["payments"]
+        assert (paid["decision"], paid["excluded"], paid["exclusion_reason"], paid["bonus"]) == (
+            "review", True, "inattentive", 0.0)
+        manifest = json.loads((out / "manifest.json").read_text())
+        assert set(identified.LISTS) <= set(manifest["files"])
+    finally:
+        with client.app.state.sessionmaker() as db:
+            db.query(SessionExclusion).filter_by(session_id=sid).delete()
+            db.commit()
