@@ -169,6 +169,11 @@ class StudyConfig(_Strict):
     label_unchosen: bool = True
     # "mark the rest …" buttons on label lists: off by default, a bulk answer may bias labels
     label_shortcuts: bool = False
+    # the welcome page's text (blank lines separate paragraphs); empty: a generic one (issue 23)
+    welcome_text: str = ""
+    # lab sessions: a "Participant number" box on the welcome page, stored as the participant's
+    # label, which the de-identified export includes: off unless a lab needs it (issue 23)
+    participant_number: bool = False
     feedback_optional: bool = False
     motion: bool = True  # feedback pages play the step as a short clip (issue 15); false: stills
     max_steps: int = Field(default=60, ge=1)  # safety cut-off of one episode

@@ -155,6 +155,8 @@ async def start(request: Request, study_id: str) -> Response:
     try:
         fields = await read_fields(request)
         recruitment, label = parse_start(fields)
+        if not getattr(open_studies(request)[study_id], "participant_number", False):
+            label = None  # no box on the page: nothing typed may reach the export (issue 23)
     except FormProblem as exc:
         return _error(request, exc.status, "This form could not be used", exc.message)
     except ValueError as exc:

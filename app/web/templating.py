@@ -19,8 +19,10 @@ _BLANK_LINE = re.compile(r"\r?\n[ \t]*\r?\n")
 
 
 def paragraphs(text: str | None) -> list[str]:
-    """Plain text split at blank lines into non-empty paragraphs (consent, instructions)."""
-    return [part.strip() for part in _BLANK_LINE.split(text or "") if part.strip()]
+    """Plain text split at blank lines into non-empty paragraphs (consent, instructions); the
+    study file's line breaks inside a paragraph become spaces, so the text reflows to the page
+    or dialog width (issue 23)."""
+    return [" ".join(part.split()) for part in _BLANK_LINE.split(text or "") if part.strip()]
 
 
 def build_environment(directory: Path = TEMPLATE_DIR) -> jinja2.Environment:
@@ -33,6 +35,13 @@ def build_environment(directory: Path = TEMPLATE_DIR) -> jinja2.Environment:
 def root_path(request: Request) -> dict[str, Any]:
     """`root_path` for links and assets, so the app also works mounted under a prefix."""
     return {"root_path": request.scope.get("root_path", "").rstrip("/")}
+
+
+def preference_notes(domain: str, options: list[dict[str, Any]]) -> list[str]:
+    """`preference_notes(domain, options)`: what the options' words mean (app.study.glossary)."""
+    from app.study.glossary import preference_notes as notes
+
+    return notes(domain, [o["description"] for o in options])
 
 
 def clip_format() -> str:
@@ -61,3 +70,4 @@ def picture_size(request: Request) -> dict[str, Any]:
 
 templates = Jinja2Templates(env=build_environment(), context_processors=[root_path, picture_size])
 templates.env.globals["clip_format"] = clip_format
+templates.env.globals["preference_notes"] = preference_notes

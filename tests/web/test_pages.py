@@ -66,6 +66,14 @@ def test_demographics_fields_by_name_and_type(client, fake_flow):
     assert by_name["comments"].type == "text"
 
 
+def test_preference_page_defines_its_words_before_the_options(client, fake_flow):
+    page = goto(fake_flow, "preference")
+    page.context["options"][0]["description"] = "Bread before cheese before meat"
+    html = client.get(URL).text
+    assert html.index("data-preference-notes") < html.index('name="option"')
+    assert "“Bread before cheese” means every bread item goes on the sandwich" in html
+
+
 def test_preference_offers_the_six_options(client, fake_flow):
     goto(fake_flow, "preference")
     html = client.get(URL).text
@@ -303,11 +311,30 @@ def test_landing_lists_open_studies_or_goes_to_the_default(fake_flow):
         assert response.headers["location"] == "/start/other?PROLIFIC_PID=abc"
 
 
-def test_start_form_without_recruitment_asks_for_a_label(client, fake_flow):
-    response = client.post("/start/demo", data={"label": " P07 "})
-    assert response.status_code == 303
-    assert fake_flow.started == [("demo", {}, "P07")]
+def test_participant_number_box_only_when_the_study_turns_it_on(client, fake_flow):
+    """Issue 23 item 6: a number typed on the welcome page is stored as the label, which the
+    de-identified export includes, so there is no box (and nothing stored) unless asked for."""
+    study = client.app.state.studies["demo"]
+    assert 'name="label"' not in client.get("/start/demo").text
+    assert client.post("/start/demo", data={"label": "PID-5f1a2b"}).status_code == 303
+    assert fake_flow.started == [("demo", {}, None)]  # typed anyway: not stored
+    client.cookies.clear()  # a new browser
+    study.participant_number = True
+    try:
+        assert 'name="label"' in client.get("/start/demo").text
+        fake_flow.started.clear()
+        assert client.post("/start/demo", data={"label": " P07 "}).status_code == 303
+        assert fake_flow.started == [("demo", {}, "P07")]
+    finally:
+        study.participant_number = False
     assert client.post("/start/demo", data={"PROLIFIC_PID": "<x>"}).status_code == 422
+
+
+def test_paragraphs_reflow_the_study_files_line_breaks():
+    from app.web.templating import paragraphs
+
+    text = "One line\n  broken here.\n\nSecond\r\nparagraph.\n \n"
+    assert paragraphs(text) == ["One line broken here.", "Second paragraph."]
 
 
 def test_progress_names_the_practice_and_counts_steps_from_one(client, fake_flow):
