@@ -189,6 +189,7 @@
     dialog.setAttribute("aria-labelledby", "zoom-title");
     dialog.innerHTML = '<div class="zoom-bar"><h2 id="zoom-title"></h2>' +
       '<button type="button" class="secondary" data-zoom-close>Close</button></div>' +
+      '<p class="zoom-pan hint">Drag or swipe sideways to see the whole table.</p>' +
       '<div class="zoom-frame"><img alt=""></div>';
     dialog.querySelector("[data-zoom-close]").addEventListener("click", function () {
       dialog.close();
@@ -247,12 +248,38 @@
     var heading = main.querySelector("h1");
     if (live && heading) {
       var where = document.querySelector(".progress-text");
-      var text = heading.textContent.replace(/\s+/g, " ").trim();
+      var text = spokenText(heading);
       if (where) { text += ". " + where.textContent.replace(/\s+/g, " ").trim(); }
       live.textContent = "";
       window.setTimeout(function () { live.textContent = text; }, 50);
     }
   }
+
+  /* An element's words as a screen reader says them: without its aria-hidden parts (the a/b/c/d
+     badges), so the announcement is "What do you do next?", not "aWhat do you do next?". */
+  function spokenText(element) {
+    var copy = element.cloneNode(true);
+    copy.querySelectorAll("[aria-hidden=true]").forEach(function (e) { e.remove(); });
+    return copy.textContent.replace(/\s+/g, " ").trim();
+  }
+
+  /* --- a label left out: the browser's check stops at its radio; show the whole card instead --- */
+  document.addEventListener("invalid", function (event) {
+    var row = event.target.closest && event.target.closest("fieldset.label-row, fieldset.field");
+    var form = event.target.form;
+    if (!row || !form || form.dataset.invalidShown) { return; }
+    form.dataset.invalidShown = "1";  /* the first one only: the browser reports it */
+    window.setTimeout(function () { delete form.dataset.invalidShown; }, 0);
+    form.querySelectorAll(".label-row.unanswered").forEach(function (r) {
+      r.classList.remove("unanswered");
+    });
+    row.classList.add("unanswered");
+    row.scrollIntoView({block: "center"});
+  }, true);
+  document.addEventListener("change", function (event) {
+    var row = event.target.closest && event.target.closest(".unanswered");
+    if (row) { row.classList.remove("unanswered"); }
+  });
 
   /* Follow the completion redirect also when the page arrived by an htmx swap (no <head> refresh). */
   function scheduleRedirect(root) {

@@ -4,6 +4,7 @@ readable pictures, the layout on a desktop and a phone, keyboard use and focus a
 from __future__ import annotations
 
 import contextlib
+import re
 from collections.abc import Iterator
 
 import pytest
@@ -275,6 +276,8 @@ def test_keyboard_only_feedback_page_and_focus_on_the_new_heading(server, contex
     page.wait_for_function("h => document.getElementById('announcer').textContent.includes(h)",
                            arg=heading.split()[-1], timeout=WAIT_MS)
     assert live_text.get_attribute("aria-live") == "polite"
+    said = page.evaluate("document.getElementById('announcer').textContent")
+    assert re.match(r"[abcd][A-Z]", said) is None, said  # no badge letter glued to the heading
 
 
 def test_every_control_has_a_label_and_accept_reject_are_not_colour_only(server, context):
@@ -433,5 +436,48 @@ def test_phone_layout_has_no_sideways_scroll_and_44px_tap_targets(server, browse
         order = page.evaluate("""s => s.map(q => document.querySelector(q))
             .filter(e => e).map(e => e.getBoundingClientRect().top)""", [*first, ".work"])
         assert len(order) == 3 and order == sorted(order)
+    finally:
+        ctx.close()
+
+
+def phone_context(browser):
+    return browser.new_context(viewport=PHONE, is_mobile=True, has_touch=True,
+                               device_scale_factor=2, reduced_motion="reduce")
+
+
+def test_a_label_left_out_shows_its_whole_card_highlighted(server, browser):
+    ctx = phone_context(browser)
+    try:
+        page = begin(ctx, server.url)
+        go_to(page, "feedback")
+        answer(page)
+        rows = page.locator("fieldset.label-row")
+        middle = rows.nth(rows.count() // 2)
+        for radio in middle.locator("input[type=radio]").all():  # answer all but this one
+            radio.evaluate("e => { e.checked = false; }")
+        page.evaluate("() => window.scrollTo(0, 0)")
+        page.locator("form#step-form button[type=submit]").click()
+        assert "unanswered" in middle.get_attribute("class")
+        assert in_view(page, "fieldset.label-row.unanswered") == [True]  # question and pair
+        strip = page.locator("[data-strip]").bounding_box()
+        assert middle.bounding_box()["y"] >= strip["y"] + strip["height"]  # not under the strip
+        middle.locator("input[value=accept]").check()
+        assert "unanswered" not in middle.get_attribute("class")
+    finally:
+        ctx.close()
+
+
+def test_a_1_to_7_scale_is_one_row_of_44px_boxes_on_a_phone(server, browser):
+    ctx = phone_context(browser)
+    try:
+        page = begin(ctx, server.url)
+        go_to(page, "demographics")
+        boxes = page.locator(".choices.scale").first.locator("label.choice").evaluate_all(
+            "els => els.map(e => { const r = e.getBoundingClientRect();"
+            " return [r.top, r.width, r.height] })")
+        assert len(boxes) == 7
+        assert len({round(top) for top, _, _ in boxes}) == 1  # one line
+        assert min(w for _, w, _ in boxes) >= 44 and min(h for _, _, h in boxes) >= 44
+        assert page.evaluate("document.documentElement.scrollWidth") <= PHONE["width"]
     finally:
         ctx.close()
