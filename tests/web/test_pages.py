@@ -288,11 +288,11 @@ def test_start_form_carries_recruitment_ids_and_creates_on_post_only(client, fak
     page = client.get(f"/start/demo?{query}")
     assert page.status_code == 200 and fake_flow.started == []
     form = parse_form(page.text)
-    assert form.hidden() == {"PROLIFIC_PID": "5f1a2b3c4d5e6f7a8b9c0d1e", "STUDY_ID": "st1",
-                             "SESSION_ID": "se1"}
+    ids = {"PROLIFIC_PID": "5f1a2b3c4d5e6f7a8b9c0d1e", "STUDY_ID": "st1", "SESSION_ID": "se1"}
+    assert form.hidden() == {**ids, "begin": "1"}
     response = client.post("/start/demo", data=form.defaults())
     assert response.status_code == 303 and response.headers["location"] == URL
-    assert fake_flow.started == [("demo", form.hidden(), None)]
+    assert fake_flow.started == [("demo", ids, None)]
     assert client.get("/start/nope").status_code == 404
     assert client.post("/start/nope", data={"label": "P1"}).status_code == 404
     assert "Demo study" in page.text
