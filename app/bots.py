@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from app.study.registry import PAGE_KINDS
+
 
 class Bot:
     """Answers every page kind; `feedback_skip` is the chance to give no optional feedback."""
@@ -26,32 +28,27 @@ class Bot:
         self._quiz_wrong: dict[str, set[str]] = {}
 
     def answer(self, page: dict[str, Any]) -> dict[str, Any]:
-        """The payload for `page` (kinds of the server contract)."""
-        kind, ctx = page["kind"], page["context"]
-        if kind == "consent":
-            return {"consent": True}
-        if kind in ("demographics", "post_study", "comparison"):
-            return {f["name"]: self._field(f) for f in ctx["fields"]}
-        if kind == "preference":
-            self.option = str(self.rng.choice([o["key"] for o in ctx["options"]]))
-            self._human = None
-            return {"option": self.option}
-        if kind == "quiz":
-            return {"answer": self._quiz(ctx)}
-        if kind == "action":
-            return {"action": self._action(ctx), "client_time": "2026-01-01T00:00:00+00:00"}
-        if kind == "feedback":
-            return self._feedback(ctx)
-        return {}
+        """The payload for `page`: what its page kind's bot answers (a notice's is empty)."""
+        kind = PAGE_KINDS.get(page["kind"])
+        if kind is None or kind.bot is None:
+            return {}
+        return kind.bot(self, page["context"])
 
-    def _quiz(self, ctx: dict[str, Any]) -> str:
+    def prefer(self, options: list[str]) -> str:
+        """A preference option, drawn at random (the simulated human then follows it)."""
+        self.option = str(self.rng.choice(options))
+        self._human = None
+        return self.option
+
+    def quiz(self, ctx: dict[str, Any]) -> str:
         """The first choice not yet answered wrongly (a participant who learns from the hint)."""
         tried = self._quiz_wrong.setdefault(ctx["question"], set())
         if ctx.get("wrong_answer"):
             tried.add(ctx["wrong_answer"])
         return next(c for c in ctx["choices"] if c not in tried)
 
-    def _field(self, spec: dict[str, Any]) -> Any:
+    def field(self, spec: dict[str, Any]) -> Any:
+        """An answer to one survey field: a listed choice, a number in range, or text."""
         if spec["type"] == "select":
             return str(self.rng.choice(spec["choices"]))
         if spec["type"] == "number":
@@ -71,14 +68,16 @@ class Bot:
             self._human = BoltzmannHuman(dom, option, self.rng, beta=2.0)
         return self._human
 
-    def _action(self, ctx: dict[str, Any]) -> str:
+    def action(self, ctx: dict[str, Any]) -> str:
+        """The human's action key: the simulated human's choice, else a random legal one."""
         if self.simulated:
             human = self.human(ctx["domain"])
             self._state = human.domain.state_from_dict(ctx["state"])
             return human.choose(self._state)
         return str(self.rng.choice([a["key"] for a in ctx["human_actions"]]))
 
-    def _feedback(self, ctx: dict[str, Any]) -> dict[str, Any]:
+    def feedback(self, ctx: dict[str, Any]) -> dict[str, Any]:
+        """The feedback payload: judgement of the robot's action and labels of the unchosen."""
         robot_keys = [a["key"] for a in ctx["robot_unchosen"]]
         human_keys = [a["key"] for a in ctx["human_unchosen"]]
         if self.simulated:

@@ -17,7 +17,7 @@ from sqlalchemy import text
 from app.config import REPO_ROOT, Settings
 from app.db.engine import READ_ONLY, make_engine, make_sessionmaker
 from app.study.beliefs import OptionsCache
-from app.study.flow import FlowError
+from app.study.errors import FlowError
 from app.study.loading import load_studies
 from app.study.updates import DONE_SIGNAL, UpdateWorker
 from app.web import api, images

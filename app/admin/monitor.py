@@ -15,6 +15,7 @@ from sqlalchemy.orm import Session
 from app.db import models as m
 from app.db.admin_models import SessionExclusion
 from app.db.base import as_utc, utcnow
+from app.study.refs import render_ref
 
 STALLED_AFTER = timedelta(minutes=5)  # active, nothing submitted for this long
 ABANDONED_AFTER = timedelta(minutes=90)  # = the default reservation_minutes (a study sets its own)
@@ -244,8 +245,6 @@ def live_stamp(db: Session, sess: m.StudySession) -> str:
 
 def pending_step(db: Session, sess: m.StudySession) -> dict[str, Any] | None:
     """The step awaiting feedback: its episode, the render after it and both chosen actions."""
-    from app.study.flow import render_ref
-
     p = sess.pending
     if not p:
         return None
@@ -258,8 +257,6 @@ def pending_step(db: Session, sess: m.StudySession) -> dict[str, Any] | None:
 
 def current_render(db: Session, sess: m.StudySession) -> str | None:
     """The reference of the state the participant sees now (the active episode's state)."""
-    from app.study.flow import render_ref
-
     ep = db.scalars(select(m.Episode).where(
         m.Episode.session_id == sess.id, m.Episode.block_index == sess.block_index,
         m.Episode.episode_index == sess.episode_index)).first()

@@ -15,7 +15,7 @@ def session_length(db: Session, version: m.StudyVersion | None) -> dict[str, Any
     if version is None:
         return None
     from app.study import duration, page_times
-    from app.study.flow import study_config
+    from app.study.sessions import study_config
 
     cfg = study_config(version)
     est, warnings = duration.for_dashboard(cfg, version.content_hash)

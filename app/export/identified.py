@@ -22,6 +22,7 @@ from app.db.base import as_utc, utcnow
 from app.export.columns import UTC
 from app.export.tables import Col, Rows, _plain
 from app.study.config import StudyConfig
+from app.study.sessions import study_config
 
 RECRUITMENT = [
     Col("session_id", "stable id of the session", "sessions.id"),
@@ -92,8 +93,6 @@ def decision(status: str, excluded: bool) -> str:
 
 
 def _sessions(db: Session, ids: list[int]):
-    from app.study.flow import study_config
-
     ids_by_participant: dict[str, dict[str, str]] = {}
     query = (select(m.StudySession, m.Participant, m.StudyVersion)
              .join(m.Participant, m.Participant.id == m.StudySession.participant_id)

@@ -31,6 +31,7 @@ from app.lab import outbox
 from app.study import flow
 from app.study.config import StudyConfig
 from app.study.flow import FlowError
+from app.study.sessions import session_config
 
 CORRECTIONS = ("as_intended", "no_effect")  # what really happened after a failed robot action
 MAX_NOTE = 2000
@@ -51,7 +52,7 @@ def lab_session(db: Session, session_id: int) -> LabSession:
     sess = db.get(StudySession, session_id)
     if sess is None:
         raise FlowError(404, f"unknown session {session_id}")
-    cfg = flow.session_config(db, sess)
+    cfg = session_config(db, sess)
     if cfg.lab is None:
         raise FlowError(409, f"session {session_id}'s study {cfg.id!r} is not in lab mode; "
                              "add a [lab] section to its study file")

@@ -17,7 +17,8 @@ from sqlalchemy.orm import Session
 from app.db.engine import read_only
 from app.db.models import Episode, Step, StudySession
 from app.domains import get_domain
-from app.study.flow import FlowError, session_by_token
+from app.study.errors import FlowError
+from app.study.sessions import session_by_token
 
 _REF = re.compile(r"^e(\d{1,12})([tm])(\d{1,6})$")
 _CLIP_REF = re.compile(r"^e(\d{1,12})t(\d{1,6})$")  # the clip of the step that led to state t

@@ -1,78 +1,10 @@
-"""What the task panel and the round summaries say (issue 11): goal, preference, where one is.
+"""The task panel's words and the session's progress under their first module name.
 
-Pure functions of a domain, a stored state dict and the plan, so the page contexts (app.study.flow)
-stay small and the wording is tested without a database.
+The words live in app.study.task_panel, the progress rule in app.study.progress (it reads the
+page kinds' registry, which the step pages' panel words must not import).
 """
 
-from __future__ import annotations
+from app.study.progress import session_percent
+from app.study.task_panel import goal, option_label, round_summary, task_panel
 
-import math
-from typing import Any
-
-from app.domains.plugin import Words
-
-# Pages before the first task and after the last: the bar's fixed ends.
-_BEFORE = frozenset({"consent", "demographics", "instructions", "quiz"})
-_AFTER = frozenset({"comparison", "post_study", "complete"})
-_ROUND_OVER = frozenset({"round_done", "task_done"})
-
-
-def session_percent(plan: list[dict[str, Any]], kind: str, block_index: int,
-                    episode_index: int, steps_done: int, max_steps: int) -> int:
-    """Progress over the whole session in whole percent; it never goes down as pages advance.
-
-    Every round (episode) of every block is one equal share; inside a round the share fills by
-    steps done over the step cap (the true length is unknown in advance), and the rest of it is
-    added when the round ends. Pages before the first round are 0, the final surveys 100.
-    """
-    total = sum(len(b["initial_states"]) for b in plan) or 1
-    if kind in _BEFORE:
-        return 0
-    if kind in _AFTER:
-        return 100
-    done = float(sum(len(b["initial_states"]) for b in plan[:block_index]) + episode_index)
-    if kind in _ROUND_OVER:
-        done += 1
-    elif kind in ("action", "feedback"):
-        done += min(steps_done / max(max_steps, 1), 0.99)
-    return min(100, math.floor(100 * done / total))
-
-
-def option_label(key: str) -> str:
-    """The option's key as participants see it before its words ("A"), or "" for a key that is
-    an identifier ("heavy_first"): option keys need not be letters (issue 22)."""
-    return key if len(key) <= 2 and key.isalnum() else ""
-
-
-def task_panel(dom: Any, state: dict[str, Any], *, title: str, option: str | None,
-               practice_text: str, reused: bool) -> dict[str, Any]:
-    """The panel's goal and preference for an episode of `dom` in `state`."""
-    if option is not None:
-        preference = {"key": option, "label": option_label(option),
-                      "text": dom.preference_descriptions[option],
-                      "reused": reused}
-    else:
-        preference = {"key": None, "text": practice_text, "reused": False} if practice_text \
-            else None
-    return {"title": title, "goal": goal(dom, state, preference), "preference": preference}
-
-
-def goal(dom: Any, state: dict[str, Any], preference: dict[str, Any] | None) -> dict[str, Any]:
-    """The domain's goal words for `state` (its plugin's words layer) plus the panel's heading."""
-    words = _words(dom)
-    rule = preference["text"] if preference else ""
-    return {**words.goal(state, rule), "preference_heading": words.preference_heading}
-
-
-def round_summary(dom: Any, state: dict[str, Any], *, number: int, steps: int, cut_off: bool,
-                  max_steps: int) -> dict[str, Any]:
-    """What one finished round made, how many steps it took, whether the step cap ended it."""
-    return {"number": number, "steps": steps, "cut_off": cut_off, "max_steps": max_steps,
-            "made": _words(dom).summary(state)}
-
-
-def _words(dom: Any) -> Words:
-    """The words layer of `dom`'s plugin (studies are refused at load without one)."""
-    from app.domains import get_plugin
-
-    return get_plugin(dom.NAME).require("words", why="the task panel's goal").words
+__all__ = ["goal", "option_label", "round_summary", "session_percent", "task_panel"]

@@ -37,8 +37,14 @@ from sqlalchemy.orm import Session, aliased
 from app.db.admin_models import SessionExclusion
 from app.db.base import utcnow
 from app.db.models import Event, Participant, RecruitmentId, StudySession, StudyVersion
-from app.study import completion, flow
+from app.study import completion
+from app.study.assignment import BOT_LABEL
 from app.study.config import StudyConfig
+from app.study.current import current_page, first_page
+from app.study.errors import FlowError
+from app.study.kinds import Page
+from app.study.sessions import latest_config
+from app.study.validation import check_recruitment
 
 
 @dataclass(frozen=True)
@@ -75,7 +81,7 @@ def may_resume(req: StartRequest, earlier: _Earlier) -> bool:
     return earlier.active and given is not None and given == earlier.session_id
 
 
-Outcome = tuple[str, flow.Page] | flow.FlowError  # (token, first page) or the refusal
+Outcome = tuple[str, Page] | FlowError  # (token, first page) or the refusal
 
 
 def start_many(db: Session, requests: list[StartRequest]) -> list[Outcome]:
@@ -84,13 +90,13 @@ def start_many(db: Session, requests: list[StartRequest]) -> list[Outcome]:
     Raises (after a rollback) only on a database error, which then concerns the whole batch."""
     outcomes: list[Outcome | None] = [None] * len(requests)
     try:
-        configs: dict[str, tuple[int, StudyConfig] | flow.FlowError] = {}
+        configs: dict[str, tuple[int, StudyConfig] | FlowError] = {}
         valid: list[int] = []
         for i, req in enumerate(requests):
             try:
                 _check(db, req, configs)
                 valid.append(i)
-            except flow.FlowError as exc:
+            except FlowError as exc:
                 outcomes[i] = exc
         _lock_recruits(db, [requests[i] for i in valid])
         tokens = _earlier_tokens(db, [requests[i] for i in valid])
@@ -103,7 +109,7 @@ def start_many(db: Session, requests: list[StartRequest]) -> list[Outcome]:
                 if may_resume(req, tokens[key]):
                     resumed.append(i)
                 else:
-                    outcomes[i] = flow.FlowError(409, STARTED_ELSEWHERE,
+                    outcomes[i] = FlowError(409, STARTED_ELSEWHERE,
                                                  {"reason": "started_elsewhere"})
                 continue
             version_id, cfg = configs[req.study_id]  # type: ignore[misc]
@@ -113,32 +119,32 @@ def start_many(db: Session, requests: list[StartRequest]) -> list[Outcome]:
             new.append((i, sess, cfg))
         _insert(db, [(requests[i], sess) for i, sess, _ in new])
         for i, sess, cfg in new:
-            outcomes[i] = (sess.token, flow.first_page(db, sess, cfg))
+            outcomes[i] = (sess.token, first_page(db, sess, cfg))
         db.commit()
     except BaseException:
         db.rollback()
         raise
     for i in resumed:  # after the commit: a reader's transaction each (rare: links reopened)
         token = tokens[_recruit(requests[i])].token  # type: ignore[index]
-        outcomes[i] = (token, flow.current_page(db, token))
+        outcomes[i] = (token, current_page(db, token))
     return outcomes  # type: ignore[return-value]
 
 
 def _check(db: Session, req: StartRequest,
-           configs: dict[str, tuple[int, StudyConfig] | flow.FlowError]) -> None:
+           configs: dict[str, tuple[int, StudyConfig] | FlowError]) -> None:
     """FlowError unless `req` may start (its study's latest version is put in `configs`)."""
-    flow.check_recruitment(req.recruitment, req.label)
+    check_recruitment(req.recruitment, req.label)
     if req.study_id not in configs:
         try:
-            configs[req.study_id] = flow.latest_config(db, req.study_id)
-        except flow.FlowError as exc:
+            configs[req.study_id] = latest_config(db, req.study_id)
+        except FlowError as exc:
             configs[req.study_id] = exc
     found = configs[req.study_id]
-    if isinstance(found, flow.FlowError):
+    if isinstance(found, FlowError):
         raise found
     wrong_study = completion.check_study_id(found[1], req.recruitment)
     if wrong_study:
-        raise flow.FlowError(422, wrong_study, {"invalid": ["STUDY_ID"]})
+        raise FlowError(422, wrong_study, {"invalid": ["STUDY_ID"]})
 
 
 def _recruit(req: StartRequest) -> tuple[str, str] | None:
@@ -224,7 +230,7 @@ def _insert(db: Session, rows: list[tuple[StartRequest, StudySession]]) -> None:
         sess.id = session_ids[sess.token]
     bots = [{"session_id": s.id, "reason": "bot", "note": f"started by implied bots ({r.label})",
              "excluded_by": "implied bots", "at": s.started_at}
-            for r, s in rows if r.label and r.label.startswith(flow.BOT_LABEL)]
+            for r, s in rows if r.label and r.label.startswith(BOT_LABEL)]
     if bots:
         conn.execute(_INSERT_EXCLUSION, bots)
 

@@ -15,6 +15,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.study import flow, starts
+from app.study.registry import PAGE_KINDS
 from app.study.starts import StartRequest
 from app.web.deps import SessionDep
 from app.web.images import prefetch_pending_clip
@@ -161,7 +162,7 @@ def _prefetch(request: Request, token: str) -> None:
 def _submit(db: Any, token: str, body: SubmitIn, request: Request) -> PageOut | JSONResponse:
     try:
         page = page_out(flow.submit(db, token, body.position, body.kind, body.payload))
-        if body.kind == "action":  # committed: render the step's clip now (docs/rendering.md)
+        if PAGE_KINDS[body.kind].makes_clip:  # committed: render its clip now (docs/rendering.md)
             _prefetch(request, token)
         return page
     except flow.StaleSubmission as exc:

@@ -10,7 +10,7 @@ from fastapi import APIRouter, Path, Request
 from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
-from app.study.flow import FlowError
+from app.study.errors import FlowError
 from app.study.images import clip_step, image_state
 
 router = APIRouter(include_in_schema=False)
@@ -156,13 +156,13 @@ def _prefetched(task) -> None:
 def pending_clip(db, token: str):
     """The clip lookup of the session's pending step (None when motion is off or none pends)."""
     from app.db.engine import read_only
-    from app.study import flow
-    from app.study.flow import render_ref
+    from app.study.refs import render_ref
+    from app.study.sessions import session_by_token, session_config
 
     read_only(db)
     try:
-        sess = flow.session_by_token(db, token)
-        pending, motion = sess.pending, flow.session_config(db, sess).motion
+        sess = session_by_token(db, token)
+        pending, motion = sess.pending, session_config(db, sess).motion
         db.commit()
     except BaseException:
         db.rollback()

@@ -21,8 +21,9 @@ from starlette.exceptions import HTTPException
 from starlette.formparsers import MultiPartException
 
 from app.study import flow
-from app.study.flow import RECRUITMENT_KEYS
+from app.study.registry import PAGE_KINDS
 from app.study.starts import StartRequest
+from app.study.validation import RECRUITMENT_KEYS
 from app.web import forms
 from app.web.deps import SessionDep
 from app.web.images import prefetch_pending_clip
@@ -46,25 +47,6 @@ STALE_NOTICE = (
     "so the answer you just sent was not stored; below is the page you are on now, with what "
     "was stored first."
 )
-
-TEMPLATE_OF_KIND = {
-    "consent": "consent.html",
-    "demographics": "demographics.html",
-    "instructions": "instructions.html",
-    "practice_intro": "instructions.html",
-    "condition_intro": "instructions.html",
-    "preference": "preference.html",
-    "action": "action.html",
-    "feedback": "feedback.html",
-    "post_study": "survey.html",
-    "comparison": "survey.html",
-    "complete": "complete.html",
-    "quiz": "quiz.html",
-    "round_done": "summary.html",
-    "task_done": "summary.html",
-    "screened_out": "screened_out.html",
-}
-
 
 class FormProblem(Exception):
     """A request body the page cannot read (too big, wrong type, malformed): `status` says which."""
@@ -281,8 +263,8 @@ async def answer(request: Request, token: str, db: SessionDep) -> Response:
             request, token, page, error=_participant_text(exc), detail=exc.detail,
             submitted=fields, status=exc.status,
         )  # fmt: skip
-    if kind == "action":  # both actions are known now: the step's clip renders while the
-        prefetch_pending_clip(request.app, token)  # participant's browser follows the redirect
+    if PAGE_KINDS[kind].makes_clip:  # both actions are known now: the step's clip renders
+        prefetch_pending_clip(request.app, token)  # while the browser follows the redirect
     return _redirect_to_session(request, token)
 
 
@@ -298,12 +280,13 @@ def render_page(
     status: int = 200,
 ) -> Response:
     """The template of `page.kind` with its context, an optional error and the answers to keep."""
-    template = TEMPLATE_OF_KIND.get(page.kind)
-    if template is None:
+    kind = PAGE_KINDS.get(page.kind)
+    if kind is None:
         return _error(request, 500, "Something went wrong", "This page cannot be shown.")
     missing = missing_names(detail or {})
     context = {
         "page": page,
+        "kind": kind,
         "c": page.context,
         "post_url": _url(request, f"/s/{token}"),
         "error": error,
@@ -312,7 +295,7 @@ def render_page(
         "missing_names": set(missing),
         "submitted": dict(submitted or {}),
     }
-    response = templates.TemplateResponse(request, template, context, status_code=status)
+    response = templates.TemplateResponse(request, kind.template, context, status_code=status)
     return _private(response)
 
 

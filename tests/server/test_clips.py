@@ -115,7 +115,7 @@ def test_clip_size_keeps_the_shape_and_even_sides():
 def test_the_blocked_clip_ends_on_the_state_the_flow_stored(small_client, gl, monkeypatch):
     """The robot reaches for the block the human takes: it withdraws; the clip's last frame is
     the picture of the stored state (which the After picture and the next step show)."""
-    from app.study import flow
+    from app.study import beliefs
 
     def same_as_human(dom, state, *args, **kwargs):
         humans = [a.key for a in dom.feasible_actions(state, "human")]
@@ -123,7 +123,7 @@ def test_the_blocked_clip_ends_on_the_state_the_flow_stored(small_client, gl, mo
         wanted = next((k for k in humans if k.startswith("PICK") and k in keys), keys[-1])
         return {"key": wanted, "keys": keys, "probs": [1.0 / len(keys)] * len(keys)}
 
-    monkeypatch.setattr(flow.beliefs, "robot_choice", same_as_human)
+    monkeypatch.setattr(beliefs, "robot_choice", same_as_human)
     bot = Bot(np.random.default_rng(5))
     token, page = start(small_client, "test_a")
     for _ in range(400):
