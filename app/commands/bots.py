@@ -19,7 +19,6 @@ from typing import Any
 
 HELP = "pilot a running server with scripted participants through the JSON API"
 API = "/api/v1"
-END_PAGES = ("complete", "screened_out")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -63,7 +62,9 @@ def run_bot(args: argparse.Namespace, index: int, run_id: str,
     import numpy as np
 
     from app.bots import Bot
+    from app.study.registry import PAGE_KINDS
 
+    end_pages = {name for name, kind in PAGE_KINDS.items() if kind.submit is None}
     out = Outcome(index)
     bot = Bot(np.random.default_rng([args.seed, index]), simulated=args.simulated)
     started = time.perf_counter()
@@ -83,7 +84,7 @@ def run_bot(args: argparse.Namespace, index: int, run_id: str,
             data = call("start session", "POST", f"{API}/studies/{args.study}/sessions",
                         json={"recruitment": {}, "label": f"bot:{run_id}-{index}"}).json()
             token, page = data["token"], data["page"]
-            while page["kind"] not in END_PAGES:
+            while page["kind"] not in end_pages:
                 if out.pages >= args.max_pages:
                     raise RuntimeError(f"not finished after {args.max_pages} pages")
                 if not args.no_images:
