@@ -7,10 +7,10 @@ it is open to every experimenter; once one is named, only the named ones (and ad
 
 from __future__ import annotations
 
-from sqlalchemy import delete, select, update
+from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
-from app.admin.auth import Admin, create_user
+from app.admin.auth import Admin, create_user, revoke_logins
 from app.db.admin_models import AdminSession, AdminUser, StudyExperimenter
 from app.db.base import utcnow
 
@@ -21,14 +21,6 @@ def user_by_name(db: Session, username: str) -> AdminUser:
     if user is None:
         raise KeyError(f"no account {username!r}")
     return user
-
-
-def revoke_logins(db: Session, user_id: int) -> int:
-    """End every open login of an account; returns how many (the caller commits)."""
-    result = db.execute(update(AdminSession)
-                        .where(AdminSession.user_id == user_id, AdminSession.revoked_at.is_(None))
-                        .values(revoked_at=utcnow()).execution_options(synchronize_session=False))
-    return int(result.rowcount or 0)
 
 
 def set_active(db: Session, username: str, active: bool) -> AdminUser:

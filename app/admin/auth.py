@@ -14,7 +14,7 @@ from argon2 import PasswordHasher
 from argon2.exceptions import InvalidHashError, VerificationError
 from itsdangerous import BadSignature, URLSafeTimedSerializer
 from pydantic_settings import BaseSettings, SettingsConfigDict
-from sqlalchemy import select
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
 from app.db.admin_models import ROLES, AdminSession, AdminUser
@@ -74,6 +74,14 @@ def needs_rehash(password_hash: str) -> bool:
         return False
 
 
+def revoke_logins(db: Session, user_id: int) -> int:
+    """End every open login of an account; returns how many (the caller commits)."""
+    result = db.execute(update(AdminSession)
+                        .where(AdminSession.user_id == user_id, AdminSession.revoked_at.is_(None))
+                        .values(revoked_at=utcnow()).execution_options(synchronize_session=False))
+    return int(result.rowcount or 0)
+
+
 def create_user(db: Session, username: str, password: str, role: str = "admin") -> AdminUser:
     """Add (or reset the password and role of) an account; a reset ends its old logins."""
     if role not in ROLES:
@@ -85,8 +93,6 @@ def create_user(db: Session, username: str, password: str, role: str = "admin") 
         user = AdminUser(username=username, password_hash="", role=role)
         db.add(user)
     else:
-        from app.admin.accounts import revoke_logins
-
         revoke_logins(db, user.id)
     user.password_hash, user.role, user.active = hash_password(password), role, True
     db.flush()
