@@ -32,7 +32,7 @@ M                      ``LearnerConfig.mc_samples`` (None = 32-node Gauss–Herm
 """
 
 from app.learning.evidence import Options, options_for
-from app.learning.implication import get_implication, register
+from app.learning.implications import get_implication, register
 from app.learning.learner import Belief, LearnerConfig, UpdateResult, initial_belief, update
 from app.learning.policy import greedy_action, robot_policy, sample_action, seed_rng
 

@@ -2,12 +2,12 @@
 
 Every model has one signature, ``label(history, config, rng, llm=None) -> (labels, info)``, with one
 dict {unchosen key: accepted?} per `Options` ({} for a set without direct evidence) and a JSON-able
-`info`. Select a model with `get_implication(name)`; `register(name, fn)` adds one.
+`info`. The registry (app.learning.implications, whose names this module re-exports) selects a model
+by name; this module registers the built-in ones.
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -17,6 +17,13 @@ import numpy as np
 from app.learning import sharing
 from app.learning.evidence import Options
 from app.learning.gp import LinearGPClassifier, zscore_fit
+from app.learning.implications import (
+    LLM_NAMES,
+    ImplicationModel,
+    get_implication,
+    implication_names,
+    register,
+)
 
 __all__ = [
     "Labels",
@@ -35,33 +42,6 @@ __all__ = [
 ]
 
 Labels = list[dict[str, bool]]
-ImplicationModel = Callable[..., tuple[Labels, dict[str, Any]]]
-LLM_NAMES = ("llm", "llm_h", "llm_b", "llm_hb")  # registered by importing app.learning.llm
-
-_REGISTRY: dict[str, ImplicationModel] = {}
-
-
-def register(name: str, fn: ImplicationModel) -> ImplicationModel:
-    """Make `fn` selectable as `name` (re-registering a name replaces it)."""
-    _REGISTRY[name] = fn
-    return fn
-
-
-def implication_names() -> tuple[str, ...]:
-    """Every selectable name, the lazily registered LLM models included."""
-    return tuple(dict.fromkeys([*_REGISTRY, *LLM_NAMES]))
-
-
-def get_implication(name: str) -> ImplicationModel:
-    """The model registered as `name`; the LLM models are imported on first use."""
-    if name not in _REGISTRY and name in LLM_NAMES:
-        try:
-            importlib.import_module("app.learning.llm")
-        except ImportError as exc:
-            raise ValueError(f"implication {name!r} needs app.learning.llm: {exc}") from exc
-    if name not in _REGISTRY:
-        raise ValueError(f"unknown implication {name!r}; valid: {', '.join(implication_names())}")
-    return _REGISTRY[name]
 
 
 def _fixed_one(o: Options) -> dict[str, bool]:

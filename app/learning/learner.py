@@ -12,7 +12,7 @@ import numpy as np
 
 from app.learning import pie, sharing
 from app.learning.evidence import Options
-from app.learning.implication import get_implication
+from app.learning.implications import get_implication
 
 __all__ = [
     "GP_SCOPES", "GP_VARIANCES", "LearnerConfig", "Belief", "UpdateResult", "initial_belief",

@@ -24,7 +24,8 @@ import numpy as np
 
 from app.domains.recipe import kind_of
 from app.learning.evidence import Options
-from app.learning.implication import fixed_labels, register
+from app.learning.implication import fixed_labels
+from app.learning.implications import register
 from app.learning.prompts import (
     VARIANTS,
     PromptStep,

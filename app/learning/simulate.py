@@ -28,7 +28,7 @@ from app.learning.humans import (
     human_model,
     make_human,
 )
-from app.learning.implication import implication_names
+from app.learning.implications import implication_names
 from app.learning.learner import Belief, LearnerConfig, initial_belief, update
 from app.learning.policy import (
     PURPOSE_INITIAL_BELIEF,

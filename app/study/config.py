@@ -246,7 +246,7 @@ def check_domains(config: StudyConfig) -> None:
 
 def check_learning(config: StudyConfig) -> None:
     """Fail at load, not inside a participant's request, on learner values the learner refuses."""
-    from app.learning.implication import LLM_NAMES, get_implication
+    from app.learning.implications import LLM_NAMES, get_implication
     from app.learning.learner import LearnerConfig
 
     for condition in config.conditions:
