@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Mapping
 from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import datetime
 from typing import Any
 
 import numpy as np
@@ -16,9 +15,12 @@ from app.db import models as m
 from app.db.admin_models import SessionExclusion
 from app.db.base import as_utc, utcnow
 from app.study.refs import render_ref
-
-STALLED_AFTER = timedelta(minutes=5)  # active, nothing submitted for this long
-ABANDONED_AFTER = timedelta(minutes=90)  # = the default reservation_minutes (a study sets its own)
+from app.study.status import (  # noqa: F401 - ABANDONED_AFTER: the dashboard's name for it
+    ABANDONED_AFTER,
+    reservation_seconds,
+    session_status,
+    stalled,
+)
 
 
 @dataclass(frozen=True)
@@ -74,28 +76,6 @@ def studies(db: Session) -> list[dict[str, Any]]:
             for study in db.scalars(select(m.Study).order_by(m.Study.id))]
 
 
-def session_status(stored: str, idle_seconds: float, reservation: float | None = None) -> str:
-    """active | completed | abandoned: an active session idle past the reservation (seconds; its
-    study's reservation_minutes, default 90) is abandoned, as it then holds no cell."""
-    limit = ABANDONED_AFTER.total_seconds() if reservation is None else reservation
-    if stored == "active" and idle_seconds > limit:
-        return "abandoned"
-    return stored
-
-
-def reservation_seconds(db: Session, study_id: str | None = None) -> dict[int, float]:
-    """{version id: its config's reservation_minutes in seconds} (of one study, or all)."""
-    query = select(m.StudyVersion.id, m.StudyVersion.config)
-    if study_id is not None:
-        query = query.where(m.StudyVersion.study_id == study_id)
-    return {vid: reservation_of(cfg) for vid, cfg in db.execute(query)}
-
-
-def reservation_of(config: Mapping[str, Any]) -> float:
-    """A study version's reservation window in seconds, from its stored config JSON."""
-    return 60.0 * float(config.get("reservation_minutes", ABANDONED_AFTER.total_seconds() / 60))
-
-
 def session_rows(db: Session, study_id: str, now: datetime | None = None) -> list[SessionRow]:
     """The sessions table of one study, newest first."""
     now = now or utcnow()
@@ -130,7 +110,7 @@ def session_rows(db: Session, study_id: str, now: datetime | None = None) -> lis
             task_order=", ".join(a.task_order) if a else "–", page_kind=s.page_kind,
             block=s.block_index, episode=s.episode_index, step=int(steps.get(s.id, 0) or 0),
             seconds_idle=idle, last_activity=as_utc(s.last_activity),
-            stalled=status == "active" and idle > STALLED_AFTER.total_seconds(),
+            stalled=stalled(status, idle),
             status=status, excluded=x.reason if x else None, pid=pids.get(p.id),
             completion_code=s.completion_code,
         ))
@@ -211,7 +191,7 @@ def f1_series(db: Session, session_id: int, block: int, config: Any) -> dict[str
     from dataclasses import replace
 
     from app.learning import metrics
-    from app.learning.implication import get_implication
+    from app.learning.implications import get_implication
     from app.study.beliefs import history
 
     options, _ = history(db, session_id, block)
