@@ -16,6 +16,7 @@ from sqlalchemy.orm import Session
 
 from app.db import models as m
 from app.db.base import as_utc
+from app.export.long import quiz_rows
 
 SURVEYS = ("demographics", "post_study", "comparison")  # StudyConfig fields of FieldSpec lists
 QUIZ = "quiz"  # StudyConfig field of the comprehension-check items
@@ -81,6 +82,4 @@ def session_answers(db: Session, session_id: int, config: dict[str, Any]) -> dic
                  for k, v in answers.items() if k not in known]
         if rows:
             surveys[survey] = rows
-    from app.export.tables import quiz_rows  # tables registers this module: import lazily
-
     return {"surveys": surveys, "quiz": list(quiz_rows(db, [session_id]))}

@@ -19,10 +19,11 @@ from sqlalchemy.orm import Session
 from app.db import models as m
 from app.db.admin_models import SessionExclusion
 from app.db.base import as_utc, utcnow
-from app.export.columns import UTC
-from app.export.tables import Col, Rows, _plain
+from app.export.columns import UTC, Col
+from app.export.rows import Rows, plain
 from app.study.config import StudyConfig
 from app.study.sessions import study_config
+from app.study.status import session_status
 
 RECRUITMENT = [
     Col("session_id", "stable id of the session", "sessions.id"),
@@ -62,8 +63,6 @@ PAYMENTS = [
 def status_of(sess: m.StudySession, now: datetime, reservation_minutes: float) -> str:
     """The stored status, with an active session idle past its study's reservation window as
     abandoned (the dashboard's rule)."""
-    from app.admin.monitor import session_status
-
     return session_status(sess.status, (now - as_utc(sess.last_activity)).total_seconds(),
                           60.0 * reservation_minutes)
 
@@ -135,8 +134,8 @@ def payments_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
         yield {"PROLIFIC_PID": rec.get("PROLIFIC_PID"), "session_id": s.id, "status": status,
                "completion_code": s.completion_code, "excluded": x is not None,
                "exclusion_reason": x.reason if x else None, "exclusion_note": x.note if x else None,
-               "decision": decision(status, x is not None), "started_at": _plain(s.started_at),
-               "finished_at": _plain(s.completed_at or s.last_activity), "minutes": spent,
+               "decision": decision(status, x is not None), "started_at": plain(s.started_at),
+               "finished_at": plain(s.completed_at or s.last_activity), "minutes": spent,
                "bonus": 0.0 if x is not None and due is not None else due,
                "currency": rule.currency if rule else None}
 

@@ -21,6 +21,7 @@ from sqlalchemy.orm import Session
 from app.db import models as m
 from app.export.answers import QUIZ, questions_rows
 from app.export.columns import Col
+from app.export.long import SESSIONS, episodes_rows, quiz_rows, sessions_rows, surveys_rows
 
 SESSION_FIELDS = ("session_id", "participant_id", "participant_label", "study_id",
                   "study_version_id", "status", "completion_code", "cell", "conditions",
@@ -51,8 +52,6 @@ BLOCK = [  # (suffix, meaning, kind, unit)
 
 
 def _session_cols() -> list[Col]:
-    from app.export.tables import SESSIONS  # tables registers this module: import lazily
-
     by_name = {c.name: c for c in SESSIONS}
     return [by_name[n] for n in SESSION_FIELDS]
 
@@ -102,15 +101,11 @@ def columns(questions: list[dict[str, Any]], episodes: list[dict[str, Any]]) -> 
 
 def columns_for(db: Session, ids: list[int]) -> list[Col]:
     """`columns` of the sessions `ids` (what an export of them holds)."""
-    from app.export.tables import episodes_rows
-
     return columns(list(questions_rows(db, ids)), list(episodes_rows(db, ids)))
 
 
 def rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     """One row per session, columns as `columns` gives them for the same sessions."""
-    from app.export.tables import episodes_rows, quiz_rows, sessions_rows, surveys_rows
-
     episodes = list(episodes_rows(db, ids))
     cols = columns(list(questions_rows(db, ids)), episodes)
     blocks = _blocks(db, ids, episodes)

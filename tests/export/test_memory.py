@@ -62,9 +62,9 @@ def _measure(urls: list[str], out: Path) -> None:
     """In a fresh interpreter: a warm-up export, then each URL's peak and counts, as JSON."""
     import pyarrow.parquet  # noqa: F401  (imported before measuring)
 
-    from app.export import tables, writers
+    from app.export import rows, writers
 
-    tables.BATCH = writers.BATCH = 100
+    rows.BATCH = writers.BATCH = 100
     _peak(urls[0], out / "warm", "parquet")  # first-use imports and caches
     print(json.dumps([_peak(url, out / str(i), "parquet") for i, url in enumerate(urls)]))
 
