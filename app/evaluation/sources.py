@@ -54,7 +54,7 @@ EVALUATED_TABLES = ("sessions", "episodes", "steps", "explicit_feedback", "label
 
 def _loaded(data: dict[str, list[dict[str, Any]]], include_excluded: bool,
             include_incomplete: bool) -> Loaded:
-    from app.export.reader import left_out, traces_from_tables
+    from app.evaluation.from_tables import left_out, traces_from_tables
 
     traces = traces_from_tables(data, include_excluded=include_excluded,
                                 include_incomplete=include_incomplete)

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from app.evaluation.curves import replay
+from app.evaluation.from_tables import traces_from_tables
 from app.export import dictionary, tables, writers
-from app.export.reader import read_export, traces_from_tables
+from app.export.reader import read_export
 from app.learning.learner import LearnerConfig
 from tests.export.conftest import bot_study
 
