@@ -8,6 +8,7 @@ a circle. A module may import its own area and the areas on lower floors only.
 from __future__ import annotations
 
 import ast
+import functools
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -18,6 +19,7 @@ FLOORS = ("config", "domains", "learning", "db", "render", "study", "bots", "exp
           "evaluation", "admin", "main", "commands", "cli")
 
 
+@functools.cache
 def modules() -> dict[str, Path]:
     """{dotted name: file} of every module under app/ (a package is its __init__)."""
     found = {}
@@ -49,6 +51,7 @@ def imported(name: str, path: Path, known: dict[str, Path]) -> Iterator[str]:
             yield node.args[0].value
 
 
+@functools.cache
 def graph() -> dict[str, set[str]]:
     """{module: the app modules it imports} (a module's own package is not an import of it)."""
     known = modules()
