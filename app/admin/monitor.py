@@ -14,6 +14,7 @@ from sqlalchemy.orm import Session
 from app.db import models as m
 from app.db.admin_models import SessionExclusion
 from app.db.base import as_utc, utcnow
+from app.study.pending import pending_of
 from app.study.refs import render_ref
 from app.study.status import (  # noqa: F401 - ABANDONED_AFTER: the dashboard's name for it
     ABANDONED_AFTER,
@@ -225,14 +226,14 @@ def live_stamp(db: Session, sess: m.StudySession) -> str:
 
 def pending_step(db: Session, sess: m.StudySession) -> dict[str, Any] | None:
     """The step awaiting feedback: its episode, the render after it and both chosen actions."""
-    p = sess.pending
-    if not p:
+    p = pending_of(sess)
+    if p is None:
         return None
-    ep = db.get(m.Episode, p["episode_id"])
-    return {"episode": ep, "t": p["t"], "human_action": p["human_action"],
-            "robot_action": p["robot_action"], "robot_blocked": p["robot_blocked"],
-            "before_ref": render_ref(p["episode_id"], p["t"]),
-            "after_ref": render_ref(p["episode_id"], p["t"] + 1)}
+    ep = db.get(m.Episode, p.episode_id)
+    return {"episode": ep, "t": p.t, "human_action": p.human_action,
+            "robot_action": p.robot_action, "robot_blocked": p.robot_blocked,
+            "before_ref": render_ref(p.episode_id, p.t),
+            "after_ref": render_ref(p.episode_id, p.t + 1)}
 
 
 def current_render(db: Session, sess: m.StudySession) -> str | None:

@@ -18,6 +18,7 @@ from app.db.engine import read_only
 from app.db.models import Episode, Step, StudySession
 from app.domains import get_domain
 from app.study.errors import FlowError
+from app.study.pending import pending_of
 from app.study.sessions import session_by_token
 
 _REF = re.compile(r"^e(\d{1,12})([tm])(\d{1,6})$")
@@ -109,10 +110,9 @@ def _step_into(db: Session, sess: Any, episode_id: int, t: int):
     before, after = _state_before(db, sess, ep, t - 1), _moves_of(db, sess, ep, t - 1)
     if before is None or after is None:
         return None
-    pending = sess.pending
-    if pending and pending["episode_id"] == ep.id and t == pending["t"] + 1:
-        step = {"state_before": ep.current_state, **{k: pending[k] for k in (
-            "state_after", "robot_action", "human_action", "robot_blocked")}}
+    pending = pending_of(sess)
+    if pending and pending.is_step(ep.id, t - 1):
+        step = {"state_before": ep.current_state, **pending.moves()}
     else:
         row = db.scalars(select(Step).where(Step.episode_id == ep.id, Step.t == t - 1)).first()
         if row is None:
@@ -125,9 +125,9 @@ def _step_into(db: Session, sess: Any, episode_id: int, t: int):
 
 def _state_before(db: Session, sess: Any, ep: Episode, t: int):
     """(state before step t, no marks): the current state, the pending after, or a step's."""
-    pending = sess.pending
-    if pending and pending["episode_id"] == ep.id and t == pending["t"] + 1:
-        return pending["state_after"], ()
+    pending = pending_of(sess)
+    if pending and pending.is_step(ep.id, t - 1):
+        return pending.state_after, ()
     if t > ep.steps_done:
         return None
     if t == ep.steps_done:
@@ -140,9 +140,9 @@ def _state_before(db: Session, sess: Any, ep: Episode, t: int):
 
 def _moves_of(db: Session, sess: Any, ep: Episode, t: int):
     """(state after step t, the marks of step t's moves): pending or stored step t."""
-    pending = sess.pending
-    if pending and pending["episode_id"] == ep.id and t == pending["t"]:
-        return pending["state_after"], marks(ep.domain, ep.current_state, pending)
+    pending = pending_of(sess)
+    if pending and pending.is_step(ep.id, t):
+        return pending.state_after, marks(ep.domain, ep.current_state, pending.moves())
     step = _step(db, ep, t) if t < ep.steps_done else None
     if step is None:
         return None

@@ -156,17 +156,18 @@ def _prefetched(task) -> None:
 def pending_clip(db, token: str):
     """The clip lookup of the session's pending step (None when motion is off or none pends)."""
     from app.db.engine import read_only
+    from app.study.pending import pending_of
     from app.study.refs import render_ref
     from app.study.sessions import session_by_token, session_config
 
     read_only(db)
     try:
         sess = session_by_token(db, token)
-        pending, motion = sess.pending, session_config(db, sess).motion
+        pending, motion = pending_of(sess), session_config(db, sess).motion
         db.commit()
     except BaseException:
         db.rollback()
         raise
     if not pending or not motion:
         return None
-    return clip_step(db, token, render_ref(pending["episode_id"], pending["t"] + 1))
+    return clip_step(db, token, render_ref(pending.episode_id, pending.t + 1))

@@ -18,6 +18,7 @@ from app.study import beliefs, task_panel, updates
 from app.study.errors import FlowError
 from app.study.forms import no_fields, parse_feedback, required_choice, with_client_time
 from app.study.kinds import PageKind
+from app.study.pending import PendingStep, pending_of
 from app.study.refs import clip_url, image_url, moves_image_url, render_ref
 from app.study.sessions import View, current_episode, plan_of, session_by_token
 from app.study.transitions import block_step, end_round, enter_block, start_episode
@@ -40,12 +41,6 @@ def panel(view: View, state: dict[str, Any]) -> dict[str, Any]:
     content["instructions"] = {"title": view.cfg.instructions_title,
                                "text": view.cfg.instructions_text}
     return content
-
-
-def unchosen(pending: dict, agent: str) -> list[str]:
-    """The keys `agent` could have chosen in the pending step but did not."""
-    chosen = pending[f"{agent}_action"]
-    return [k for k in pending[f"{agent}_feasible"] if k != chosen]
 
 
 # --- preference ----------------------------------------------------------------------------------
@@ -130,16 +125,16 @@ def _submit_action(db, sess, cfg, payload):
     robot = beliefs.robot_choice(dom, state, beliefs.learner_config(cfg, sess, block), belief,
                                  ep.seed, n)
     new_state, blocked = dom.step_outcome(state, robot["key"], key)
-    sess.pending = {
-        "episode_id": ep.id, "t": ep.steps_done, "n": n,
-        "human_action": key, "human_feasible": human_keys,
-        "robot_action": robot["key"], "robot_feasible": robot["keys"],
-        "robot_probs": robot["probs"], "robot_blocked": bool(blocked),
-        "estimate": [float(x) for x in belief.estimate],
-        "state_after": dom.state_to_dict(new_state),
-        "client_time_action": client_time(payload),
-        "server_time_action": utcnow().isoformat(),
-    }
+    sess.pending = PendingStep(
+        episode_id=ep.id, t=ep.steps_done, n=n,
+        human_action=key, human_feasible=human_keys,
+        robot_action=robot["key"], robot_feasible=robot["keys"],
+        robot_probs=robot["probs"], robot_blocked=bool(blocked),
+        estimate=[float(x) for x in belief.estimate],
+        state_after=dom.state_to_dict(new_state),
+        client_time_action=client_time(payload),
+        server_time_action=utcnow().isoformat(),
+    ).to_json()
     sess.page_kind = "feedback"
 
 
@@ -156,22 +151,21 @@ def _action_bot(bot: Any, ctx: dict[str, Any]) -> dict[str, Any]:
 
 
 def _feedback_context(view: View) -> dict[str, Any]:
-    p, cfg = view.sess.pending, view.cfg
+    p, cfg = pending_of(view.sess), view.cfg
     domain = view.episode.domain
     return {
-        "domain": domain, "state_after": p["state_after"],
-        "before_image_url": image_url(view.sess.token, p["episode_id"], p["t"]),
-        "after_image_url": moves_image_url(view.sess.token, p["episode_id"], p["t"]),
-        "clip_url": (clip_url(view.sess.token, p["episode_id"], p["t"] + 1) if cfg.motion
-                     else None),
+        "domain": domain, "state_after": p.state_after,
+        "before_image_url": image_url(view.sess.token, p.episode_id, p.t),
+        "after_image_url": moves_image_url(view.sess.token, p.episode_id, p.t),
+        "clip_url": clip_url(view.sess.token, p.episode_id, p.t + 1) if cfg.motion else None,
         "state_text_before": state_text(domain, view.episode.current_state),
-        "state_text_after": state_text(domain, p["state_after"]),
-        "human_action": action_entry(domain, p["human_action"]),
-        "robot_action": action_entry(domain, p["robot_action"]),
-        "robot_blocked": p["robot_blocked"],
-        "robot_unchosen": [action_entry(domain, k) for k in unchosen(p, "robot")],
-        "human_unchosen": [action_entry(domain, k) for k in unchosen(p, "human")],
-        "panel": panel(view, p["state_after"]),
+        "state_text_after": state_text(domain, p.state_after),
+        "human_action": action_entry(domain, p.human_action),
+        "robot_action": action_entry(domain, p.robot_action),
+        "robot_blocked": p.robot_blocked,
+        "robot_unchosen": [action_entry(domain, k) for k in p.unchosen("robot")],
+        "human_unchosen": [action_entry(domain, k) for k in p.unchosen("human")],
+        "panel": panel(view, p.state_after),
         "label_unchosen": cfg.label_unchosen,
         "label_shortcuts": cfg.label_shortcuts,
         "feedback_optional": cfg.feedback_optional,
@@ -180,21 +174,21 @@ def _feedback_context(view: View) -> dict[str, Any]:
 
 def _submit_feedback(db, sess, cfg, payload):
     only_keys(payload, {"feedback", "robot_labels", "human_labels", "client_time"})
-    p = sess.pending
+    p = pending_of(sess)
     accepted = _explicit(payload.get("feedback"), cfg.feedback_optional)
-    labels = {agent: _labels(payload.get(f"{agent}_labels"), unchosen(p, agent),
+    labels = {agent: _labels(payload.get(f"{agent}_labels"), p.unchosen(agent),
                              cfg.label_unchosen, agent)
               for agent in ("robot", "human")}
-    ep = db.get(Episode, p["episode_id"])
+    ep = db.get(Episode, p.episode_id)
     step = Step(
-        episode_id=ep.id, session_id=sess.id, t=p["t"], n=p["n"],
-        state_before=ep.current_state, robot_feasible=p["robot_feasible"],
-        human_feasible=p["human_feasible"], robot_action=p["robot_action"],
-        human_action=p["human_action"], robot_probs=p["robot_probs"],
-        robot_blocked=p["robot_blocked"], state_after=p["state_after"],
-        render_ref=render_ref(ep.id, p["t"] + 1), belief_estimate=p["estimate"],
-        client_time_action=p["client_time_action"], client_time_feedback=client_time(payload),
-        server_time_action=datetime.fromisoformat(p["server_time_action"]),
+        episode_id=ep.id, session_id=sess.id, t=p.t, n=p.n,
+        state_before=ep.current_state, robot_feasible=p.robot_feasible,
+        human_feasible=p.human_feasible, robot_action=p.robot_action,
+        human_action=p.human_action, robot_probs=p.robot_probs,
+        robot_blocked=p.robot_blocked, state_after=p.state_after,
+        render_ref=render_ref(ep.id, p.t + 1), belief_estimate=p.estimate,
+        client_time_action=p.client_time_action, client_time_feedback=client_time(payload),
+        server_time_action=datetime.fromisoformat(p.server_time_action),
         server_time_feedback=utcnow(),
     )
     db.add(step)
@@ -210,7 +204,7 @@ def _submit_feedback(db, sess, cfg, payload):
     db.add(update)
     db.flush()
     updates.announce(db, update.id)
-    ep.current_state = p["state_after"]
+    ep.current_state = p.state_after
     ep.steps_done += 1
     sess.pending = None
     dom = get_domain(ep.domain)
