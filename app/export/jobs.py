@@ -160,15 +160,16 @@ def run_job(factory: sessionmaker[Session], job_id: int, var_dir: Path) -> str:
 
 
 def _audit_failure(factory: sessionmaker[Session], job: ExportJob, error: str) -> None:
-    """The audit entry of a failed job, in the requester's name and role."""
-    from app.admin import audit
-    from app.db.admin_models import AdminUser
+    """The audit entry of a failed job, in the requester's name and role (an AuditEntry row,
+    as app.admin.audit.record writes it: the export process sits below the admin layer)."""
+    from app.db.admin_models import AdminUser, AuditEntry
 
     with factory() as db:
         role = db.scalar(select(AdminUser.role).where(AdminUser.username == job.requested_by))
-        audit.record(db, job.requested_by, role or "unknown", "export_failed",
-                     f"study:{job.study_id}", format=job.format, job=job.id, error=error,
-                     **job.options)
+        db.add(AuditEntry(actor=job.requested_by, role=role or "unknown", action="export_failed",
+                          target=f"study:{job.study_id}", detail={
+                              "format": job.format, "job": job.id, "error": error,
+                              **job.options}))
         db.commit()
 
 
