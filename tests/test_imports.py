@@ -16,7 +16,7 @@ APP = Path(__file__).resolve().parents[1] / "app"
 
 # app's areas from the lowest floor up: concepts below, mechanism above (docs/architecture.md)
 FLOORS = ("config", "domains", "learning", "db", "render", "study", "bots", "export", "web",
-          "evaluation", "admin", "main", "commands", "cli")
+          "evaluation", "admin", "lab", "main", "commands", "cli")
 
 
 @functools.cache
