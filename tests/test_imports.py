@@ -14,9 +14,12 @@ from pathlib import Path
 
 APP = Path(__file__).resolve().parents[1] / "app"
 
-# app's areas from the lowest floor up: concepts below, mechanism above (docs/architecture.md)
-FLOORS = ("config", "domains", "learning", "db", "render", "study", "bots", "export", "web",
-          "evaluation", "admin", "lab", "main", "commands", "cli")
+# app's areas from the lowest floor up (concepts below, mechanism above); areas of one floor may
+# import each other (a circle between their modules is still refused)
+FLOORS = (("files",), ("config",), ("domains",), ("learning",), ("db",), ("render",), ("study",),
+          ("bots",), ("export",), ("web",), ("evaluation",), ("admin",), ("lab",), ("main",),
+          ("commands", "conformance", "scaffold"), ("cli",))
+FLOOR = {area: i for i, floor in enumerate(FLOORS) for area in floor}
 
 
 @functools.cache
@@ -109,15 +112,14 @@ def test_app_has_no_import_circles():
 
 
 def test_every_area_has_a_floor():
-    unknown = sorted({area(m) for m in modules() if m != "app"} - set(FLOORS))
+    unknown = sorted({area(m) for m in modules() if m != "app"} - set(FLOOR))
     assert not unknown, f"give {unknown} a floor in tests/test_imports.py FLOORS"
 
 
 def upward(edges: dict[str, set[str]]) -> list[str]:
     """The imports from an area to one on a higher floor ("a -> b")."""
-    floor = {name: i for i, name in enumerate(FLOORS)}
     return sorted(f"{a} -> {b}" for a, targets in edges.items() if a != "app" for b in targets
-                  if floor.get(area(b), -1) > floor.get(area(a), len(FLOORS)))
+                  if FLOOR.get(area(b), -1) > FLOOR.get(area(a), len(FLOORS)))
 
 
 def test_no_import_runs_up_a_floor():
