@@ -156,11 +156,13 @@ def upload_config(
 
     from pydantic import ValidationError
 
+    from app.study import limits
     from app.study.config import check_study, parse_study
     from app.study.loading import store_version
 
     require_admin_role(admin)
     try:
+        limits.parse_toml(source)  # bounded in size and nesting (issue 20)
         config = parse_study(source)
         check_study(config)
     except (ValidationError, ValueError, ImportError) as exc:  # tomllib errors are ValueErrors

@@ -146,6 +146,9 @@ class ProlificSpec(_Strict):
     completion_redirect: str | None = Field(default=None, pattern=r"^https?://")
     screen_out_code: str | None = Field(default=None, pattern=_CODE)  # consent refused
     study_id: str | None = Field(default=None, max_length=200)  # the expected STUDY_ID
+    # PROLIFIC_PID / STUDY_ID / SESSION_ID must match (default: Prolific's 24 hex characters,
+    # app.study.limits); another panel's ids need their own pattern here
+    id_pattern: str | None = Field(default=None, max_length=200)
     bonus: BonusRule | None = None
 
 

@@ -37,7 +37,7 @@ from sqlalchemy.orm import Session, aliased
 from app.db.admin_models import SessionExclusion
 from app.db.base import utcnow
 from app.db.models import Event, Participant, RecruitmentId, StudySession, StudyVersion
-from app.study import completion
+from app.study import completion, limits
 from app.study.assignment import BOT_LABEL
 from app.study.config import StudyConfig
 from app.study.current import current_page, first_page
@@ -142,6 +142,7 @@ def _check(db: Session, req: StartRequest,
     found = configs[req.study_id]
     if isinstance(found, FlowError):
         raise found
+    limits.check_start(found[1], req.recruitment, req.label)  # 422 naming the field
     wrong_study = completion.check_study_id(found[1], req.recruitment)
     if wrong_study:
         raise FlowError(422, wrong_study, {"invalid": ["STUDY_ID"]})

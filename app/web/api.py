@@ -14,7 +14,7 @@ from fastapi import APIRouter, Header, Path, Request
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.study import flow, starts
+from app.study import flow, limits, starts
 from app.study.registry import PAGE_KINDS
 from app.study.starts import StartRequest
 from app.web.deps import SessionDep
@@ -161,6 +161,7 @@ def _prefetch(request: Request, token: str) -> None:
 
 def _submit(db: Any, token: str, body: SubmitIn, request: Request) -> PageOut | JSONResponse:
     try:
+        limits.check_payload(body.payload)  # 422 naming a field no database can store
         page = page_out(flow.submit(db, token, body.position, body.kind, body.payload))
         if PAGE_KINDS[body.kind].makes_clip:  # committed: render its clip now (docs/rendering.md)
             _prefetch(request, token)

@@ -20,7 +20,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException
 from starlette.formparsers import MultiPartException
 
-from app.study import flow
+from app.study import flow, limits
 from app.study.registry import PAGE_KINDS
 from app.study.starts import StartRequest
 from app.study.validation import RECRUITMENT_KEYS
@@ -114,6 +114,12 @@ async def start_form(request: Request, study_id: str) -> Response:
     token = await _resumable_token(request, study_id, recruitment_query(request))
     if token is not None:  # Back to the welcome page, or the link opened again: carry on
         return _redirect_to_session(request, token)
+    malformed = limits.recruitment_problem(study, recruitment_query(request))
+    if malformed:  # refused here, not after "Begin" (issue 20)
+        return _error(request, 422, "This study link is not complete",
+                      f"The link that brought you here is damaged ({malformed[1]}). Please open "
+                      "the study again from the page where you found it (for Prolific: your "
+                      "Prolific study page), or write to the researchers if it keeps happening.")
     context = {"study": study, "recruitment": recruitment_query(request),
                "post_url": _url(request, f"/start/{study_id}")}
     return _private(templates.TemplateResponse(request, "start.html", context))
@@ -254,6 +260,7 @@ async def answer(request: Request, token: str, db: SessionDep) -> Response:
             request, token, page, error=str(exc), detail=detail, submitted=fields, status=422
         )
     try:
+        limits.check_payload(payload)  # 422 naming a field no database can store
         await _in_thread(flow.apply, db, token, position, kind, payload)  # then redirect
     except flow.StaleSubmission:
         return _stale(request, token)

@@ -21,9 +21,9 @@ from tests.bots import Bot, run_session
 from tests.conftest import SERVER_STUDIES, TestClient, make_settings
 from tests.export.conftest import wait_for_updates
 
-PID, SESSION = "5f00000000000000000000a1", "sess000000a1"
+PID, SESSION = "5f00000000000000000000a1", "5e00000000000000000000a1"
 LISTS = ["prolific-approve.txt", "prolific-bonus.csv"]  # the review list is empty: no PID
-PROLIFIC = '\n[prolific]\ncompletion_code = "PCODE1"\nstudy_id = "PSTUDY42"\n' \
+PROLIFIC = '\n[prolific]\ncompletion_code = "PCODE1"\nstudy_id = "5fc0ffee0000000000000042"\n' \
            '\n[prolific.bonus]\nfixed = 0.5\n'
 
 
@@ -45,7 +45,8 @@ def study(tmp_path_factory):
             create_user(db, "alice", PASSWORD, "admin")
             db.commit()
         run_session(client, "test_p", Bot(np.random.default_rng(3)),
-                    {"PROLIFIC_PID": PID, "STUDY_ID": "PSTUDY42", "SESSION_ID": SESSION})
+                    {"PROLIFIC_PID": PID, "STUDY_ID": "5fc0ffee0000000000000042",
+                     "SESSION_ID": SESSION})
         wait_for_updates(client)
         login(client)
         yield url, client

@@ -19,7 +19,7 @@ PROLIFIC = """
 [prolific]
 completion_code = "PCODE1"
 screen_out_code = "NOCONS1"
-study_id = "PSTUDY42"
+study_id = "5fc0ffee0000000000000042"
 
 [prolific.bonus]
 fixed = 0.5
@@ -48,7 +48,8 @@ def client(db_url, tmp_path):
 
 
 def _ids(n: int) -> dict[str, str]:
-    return {"PROLIFIC_PID": f"5f{n:022d}", "STUDY_ID": "PSTUDY42", "SESSION_ID": f"sess{n:08d}x"}
+    return {"PROLIFIC_PID": f"5f{n:022d}", "STUDY_ID": "5fc0ffee0000000000000042",
+            "SESSION_ID": f"5e{n:022d}"}
 
 
 def _count(client, model) -> int:
@@ -95,13 +96,13 @@ def test_a_refused_consent_gets_the_screen_out_code_and_stores_nothing_else(clie
 
 def test_a_wrong_or_missing_study_id_is_refused_with_a_message(client):
     wrong = client.post(f"{API}/studies/test_p/sessions",
-                        json={"recruitment": {**_ids(4), "STUDY_ID": "OTHER"}})
+                        json={"recruitment": {**_ids(4), "STUDY_ID": "5fc0ffee00000000000000ff"}})
     assert wrong.status_code == 422
     assert "another Prolific study" in wrong.json()["detail"]
     missing = client.post(f"{API}/studies/test_p/sessions",
                           json={"recruitment": {"PROLIFIC_PID": "5f0000000000000000000004"}})
     assert missing.status_code == 422 and "STUDY_ID missing" in missing.json()["detail"]
-    page = client.post("/start/test_p", data={**_ids(4), "STUDY_ID": "OTHER"})
+    page = client.post("/start/test_p", data={**_ids(4), "STUDY_ID": "5fc0ffee00000000000000ff"})
     assert page.status_code == 422 and "another Prolific study" in page.text
     assert _count(client, m.StudySession) == 0 and _count(client, m.Participant) == 0
     pilot = client.post(f"{API}/studies/test_p/sessions", json={"recruitment": {}})
@@ -144,7 +145,7 @@ def test_default_export_holds_no_recruitment_id_and_the_identified_one_joins_the
     joined = {r["PROLIFIC_PID"]: int(r["session_id"]) for r in rows}
     assert joined == {_ids(n)["PROLIFIC_PID"]: by_token[rec.token]
                       for n, rec in zip((5, 6), records, strict=True)}
-    assert {r["STUDY_ID"] for r in rows} == {"PSTUDY42"}
+    assert {r["STUDY_ID"] for r in rows} == {"5fc0ffee0000000000000042"}
     payments = _csv(out / "payments.csv")
     assert [p["PROLIFIC_PID"] for p in payments] == [_ids(5)["PROLIFIC_PID"],
                                                       _ids(6)["PROLIFIC_PID"]]
