@@ -84,10 +84,13 @@ def revoke_logins(db: Session, user_id: int) -> int:
 
 def create_user(db: Session, username: str, password: str, role: str = "admin") -> AdminUser:
     """Add (or reset the password and role of) an account; a reset ends its old logins."""
+    from app.admin.passwords import password_problem, username_problem
+
     if role not in ROLES:
         raise ValueError(f"unknown role {role!r}; valid: {', '.join(ROLES)}")
-    if len(password) < 8:
-        raise ValueError("password must have at least 8 characters")
+    problem = username_problem(username) or password_problem(password, username)
+    if problem:
+        raise ValueError(problem)
     user = db.scalar(select(AdminUser).where(AdminUser.username == username))
     if user is None:
         user = AdminUser(username=username, password_hash="", role=role)

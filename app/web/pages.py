@@ -25,6 +25,7 @@ from app.study.registry import PAGE_KINDS
 from app.study.starts import StartRequest
 from app.study.validation import RECRUITMENT_KEYS
 from app.web import forms
+from app.web.client import is_https
 from app.web.deps import SessionDep
 from app.web.images import prefetch_pending_clip
 from app.web.start_queue import start_queue
@@ -161,7 +162,7 @@ async def start(request: Request, study_id: str) -> Response:
     response = _redirect_to_session(request, token)
     response.set_cookie(_resume_cookie(study_id), token, max_age=RESUME_SECONDS,
                         path=_url(request, "/"), httponly=True, samesite="lax",
-                        secure=request.url.scheme == "https")
+                        secure=is_https(request))  # directly or via the trusted proxy
     return response
 
 

@@ -1,0 +1,54 @@
+"""Privacy defaults: account names and passwords, Secure cookies behind a TLS proxy."""
+
+from __future__ import annotations
+
+import pytest
+
+from app.admin.passwords import password_problem, username_problem
+from tests.web.htmlform import parse_form
+
+
+@pytest.mark.parametrize("password", ["12345678", " " * 12, "short", "123456789012",
+                                      "Password1234", "aaaaaaaaaaaaaaa", "alice-the-admin"])
+def test_weak_passwords_are_refused_with_what_is_allowed(password):
+    problem = password_problem(password, "alice-the-admin")
+    assert problem and ("characters" in problem or "common" in problem or "blank" in problem
+                        or "username" in problem)
+
+
+def test_a_long_uncommon_password_and_valid_usernames_pass():
+    assert password_problem("correct horse battery", "alice") is None
+    assert username_problem("alice.b@lab-1") is None
+    for bad in ("", " ", "a b", "x" * 65, "<b>", "=cmd"):
+        assert username_problem(bad), bad
+
+
+def test_the_cli_refuses_an_empty_username(monkeypatch, tmp_path, capsys):
+    import io
+
+    from app.cli import main
+
+    monkeypatch.setattr("sys.stdin", io.StringIO("correct horse battery\n"))
+    assert main(["create-admin", "--username", "", "--password-stdin", "--url",
+                 f"sqlite:///{tmp_path / 'x.sqlite'}"]) == 2
+    assert "username" in capsys.readouterr().err
+
+
+def test_cookies_are_secure_behind_a_trusted_tls_proxy(app_client):
+    settings = app_client.app.state.settings
+    app_client.app.state.settings = settings.model_copy(
+        update={"trusted_proxy_header": "X-Forwarded-For",
+                "trusted_proxies": ["testclient"]})  # the TestClient's peer name
+    try:
+        https = {"X-Forwarded-For": "203.0.113.9", "X-Forwarded-Proto": "https"}
+        form = parse_form(app_client.get("/start/test_a").text)
+        started = app_client.post(form.action, data=form.defaults(), headers=https,
+                                  follow_redirects=False)
+        assert started.status_code == 303
+        assert "secure" in started.headers["set-cookie"].lower()
+        login = app_client.get("/admin/login", headers=https)
+        assert "secure" in login.headers["set-cookie"].lower()
+        plain = app_client.get("/admin/login")
+        assert "secure" not in plain.headers["set-cookie"].lower()
+    finally:
+        app_client.app.state.settings = settings
