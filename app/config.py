@@ -49,6 +49,11 @@ class Settings(BaseSettings):
     trusted_proxy_header: str | None = None  # e.g. "X-Forwarded-For" (its right-most entry)
     trusted_proxy_proto_header: str = "X-Forwarded-Proto"
     trusted_proxies: list[str] = Field(default_factory=lambda: ["127.0.0.1", "::1"])
+    # session starts (app.web.start_limits; 0 = no limit): a launch fits, a loop does not
+    start_burst_per_address: int = 30
+    starts_per_minute_per_address: float = 30.0
+    start_burst_per_study: int = 300
+    starts_per_second_per_study: float = 10.0
 
     @model_validator(mode="after")
     def _default_database(self) -> Settings:

@@ -81,6 +81,8 @@ def start_server(workdir: Path, port: int, pool: int, update_workers: int,
     env = {**os.environ, "IMPLIED_DATABASE_URL": url, "IMPLIED_VAR_DIR": str(workdir),
            "IMPLIED_STUDIES": json.dumps([str(study)]),
            "IMPLIED_RENDER_POOL_SIZE": str(pool), "IMPLIED_UPDATE_WORKERS": str(update_workers),
+           "IMPLIED_START_BURST_PER_ADDRESS": "0",  # all participants come from 127.0.0.1
+           "IMPLIED_START_BURST_PER_STUDY": "0",  # (bench/start_flood.py measures the limits)
            "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     py = sys.executable
     subprocess.run([py, "-m", "app.cli", "migrate", "--url", url], check=True, env=env, cwd=ROOT,

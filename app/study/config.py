@@ -186,6 +186,7 @@ class StudyConfig(_Strict):
     completion_code: str | None = None  # a fixed code (Prolific); None = one per session
     completion_redirect: str | None = None  # may contain {code}
     prolific: ProlificSpec | None = None  # takes precedence over the two fields above
+    require_recruitment: bool = False  # true: a start needs a valid PROLIFIC_PID (issue 20)
     practice: PracticeSpec | None = None
     learning: LearningSpec = LearningSpec()
     lab: LabSpec | None = None  # present: lab mode (robot, operator console, buttons)

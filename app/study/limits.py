@@ -93,6 +93,11 @@ def check_start(config: Any, recruitment: dict[str, str], label: str | None) -> 
     found = recruitment_problem(config, recruitment)
     if found:
         raise FlowError(422, found[1], {"invalid": [found[0]]})
+    if getattr(config, "require_recruitment", False) and "PROLIFIC_PID" not in recruitment:
+        raise FlowError(422, "this study starts only from its recruitment link (PROLIFIC_PID "
+                             "missing)", {"missing": ["PROLIFIC_PID"]},
+                        say="Please open this study from its recruitment link (for Prolific: "
+                            "your Prolific study page).")
     check_text("label", label)
 
 

@@ -10,15 +10,17 @@ import logging
 from typing import Annotated, Any
 
 from anyio import from_thread
-from fastapi import APIRouter, Header, Path, Request
+from fastapi import APIRouter, Header, HTTPException, Path, Request
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.study import flow, limits, starts
 from app.study.registry import PAGE_KINDS
 from app.study.starts import StartRequest
+from app.web.client import client_address
 from app.web.deps import SessionDep
 from app.web.images import prefetch_pending_clip
+from app.web.start_limits import start_limits
 from app.web.start_queue import start_queue
 
 router = APIRouter(prefix="/api/v1", tags=["participant"])
@@ -115,6 +117,10 @@ async def start(study_id: Annotated[str, Path(max_length=64)], body: StartIn,
 
     The starts that arrive together are made in one transaction (app.web.start_queue): at a
     launch hundreds arrive at once, and one transaction each queued them for the write lock."""
+    wait = start_limits(request.app).check(study_id, client_address(request))
+    if wait:
+        raise HTTPException(429, f"too many starts from this address or for this study; "
+                                 f"try again in {wait} s", headers={"Retry-After": str(wait)})
     recruitment = body.recruitment.model_dump(exclude_none=True)
     token, page = await start_queue(request.app).start(
         StartRequest(study_id, recruitment, body.label), starts.start_many)

@@ -21,8 +21,9 @@ def _peer(request: Request) -> str | None:
 
 def _via_trusted_proxy(request: Request) -> bool:
     """Whether the forwarded headers of this request may be believed."""
-    settings = _settings(request)
-    return bool(settings.trusted_proxy_header) and _peer(request) in settings.trusted_proxies
+    settings = _settings(request)  # (a test's stand-in settings may lack them: no proxy)
+    return bool(getattr(settings, "trusted_proxy_header", None)) and \
+        _peer(request) in getattr(settings, "trusted_proxies", ())
 
 
 def client_address(request: Request) -> str | None:

@@ -25,9 +25,10 @@ from app.study.registry import PAGE_KINDS
 from app.study.starts import StartRequest
 from app.study.validation import RECRUITMENT_KEYS
 from app.web import forms
-from app.web.client import is_https
+from app.web.client import client_address, is_https
 from app.web.deps import SessionDep
 from app.web.images import prefetch_pending_clip
+from app.web.start_limits import start_limits
 from app.web.start_queue import start_queue
 from app.web.templating import templates
 
@@ -116,6 +117,9 @@ async def start_form(request: Request, study_id: str) -> Response:
     if token is not None:  # Back to the welcome page, or the link opened again: carry on
         return _redirect_to_session(request, token)
     malformed = limits.recruitment_problem(study, recruitment_query(request))
+    if not malformed and getattr(study, "require_recruitment", False) and \
+            "PROLIFIC_PID" not in recruitment_query(request):
+        malformed = ("PROLIFIC_PID", "it has no PROLIFIC_PID")
     if malformed:  # refused here, not after "Begin" (issue 20)
         return _error(request, 422, "This study link is not complete",
                       f"The link that brought you here is damaged ({malformed[1]}). Please open "
@@ -153,6 +157,12 @@ async def start(request: Request, study_id: str) -> Response:
     token = await _resumable_token(request, study_id, recruitment)
     if token is not None:  # a second "Begin" from this browser: never a second session
         return _redirect_to_session(request, token)
+    wait = start_limits(request.app).check(study_id, client_address(request))
+    if wait:
+        response = _error(request, 429, "Too many people are starting right now",
+                          f"Please wait {wait} seconds and press Begin again.")
+        response.headers["Retry-After"] = str(wait)
+        return response
     try:
         token, _ = await start_queue(request.app).start(
             StartRequest(study_id, recruitment, label, _cookie_token(request, study_id)),

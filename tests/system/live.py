@@ -111,6 +111,10 @@ class LiveServer:
             "IMPLIED_RENDER_HEIGHT": "240",
             "IMPLIED_VAR_DIR": str(self.workdir / "var"),
             "IMPLIED_PUBLIC_BASE_URL": self.url,
+            # every simulated participant comes from 127.0.0.1: no start limits unless a test
+            # (bench/start_flood.py) turns them on
+            "IMPLIED_START_BURST_PER_ADDRESS": "0",
+            "IMPLIED_START_BURST_PER_STUDY": "0",
         })
         env.update(self.extra_env)
         return env
