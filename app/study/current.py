@@ -18,6 +18,8 @@ def page_of(view: View) -> Page:
     sess = view.sess
     kind = kind_of(sess.page_kind)
     context = {"study_title": view.cfg.title, "progress": progress(view, kind)}
+    if view.cfg.lab is not None:
+        context["lab"] = True  # the step pages are the operator console's (app.lab)
     context.update(kind.context(view))
     return Page(sess.page_kind, sess.position, context)
 

@@ -313,7 +313,10 @@ def render_page(
         "missing_names": set(missing),
         "submitted": dict(submitted or {}),
     }
-    response = templates.TemplateResponse(request, kind.template, context, status_code=status)
+    template = kind.template
+    if page.context.get("lab") and kind.in_lab_by_operator:
+        template = "lab_step.html"  # lab mode: the operator console records the step
+    response = templates.TemplateResponse(request, template, context, status_code=status)
     return _private(response)
 
 

@@ -57,6 +57,9 @@ def test_a_step_through_the_bridge_and_the_button_rule(lab_client):
     page = client.get(f"{API}/sessions/{token}").json()
     own = submit(client, token, page, bot.answer(page))  # lab mode: the console records steps
     assert own.status_code == 409 and "operator console" in own.json()["detail"]
+    screen = client.get(f"/s/{token}")  # the participant's own screen during the steps
+    assert screen.status_code == 200 and "Work with the robot" in screen.text
+    assert 'id="step-form"' not in screen.text
 
     assert _post(client, sid, "press", button="accept", key="g").json()["attached"] == "none"
     with client.websocket_connect("/lab/ws") as ws:
