@@ -24,6 +24,7 @@ COMMANDS = {
     "domains": "app.commands.domains",
     "robot-sim": "app.commands.robot_sim",
     "lab-token": "app.commands.lab_token",
+    "ros-bridge": "app.commands.ros_bridge",
     "check-study": "app.commands.check_study",
     "check-domain": "app.commands.check_domain",
     "new-domain": "app.commands.new_domain",

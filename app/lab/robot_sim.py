@@ -154,6 +154,7 @@ class RobotSim:
             for uid, task in list(self._moving.items()):
                 if self.journal[uid]["session"] == message.get("session"):
                     task.cancel()
+            await self.on_stop(message.get("session"))
 
     async def _command(self, command: dict[str, Any]) -> None:
         uid = command["id"]
@@ -171,13 +172,22 @@ class RobotSim:
         await self._send({"type": "accepted", **ref})
         self._moving[uid] = asyncio.create_task(self._execute(command, ref))
 
+    async def perform(self, command: dict[str, Any]) -> str | None:
+        """Carry out one command; None when done, else the failure's reason (the one method a
+        real executor replaces: app.lab.rosbridge hands it to ROS)."""
+        seconds = 0.0 if command.get("blocked") else clip_seconds(command)
+        await asyncio.sleep(self.options.latency + seconds * self.options.time_scale)
+        return "simulated grasp failure" if self._rng.random() < self.options.failure_rate \
+            else None
+
+    async def on_stop(self, session: int) -> None:
+        """The operator's emergency stop reached this executor (after the moving are cancelled)."""
+
     async def _execute(self, command: dict[str, Any], ref: dict[str, Any]) -> None:
         uid = ref["id"]
         try:
-            seconds = 0.0 if command.get("blocked") else clip_seconds(command)
-            await asyncio.sleep(self.options.latency + seconds * self.options.time_scale)
-            failed = self._rng.random() < self.options.failure_rate
-            answer = ({"type": "failed", **ref, "reason": "simulated grasp failure"} if failed
+            reason = await self.perform(command)
+            answer = ({"type": "failed", **ref, "reason": reason} if reason
                       else {"type": "done", **ref})
         except asyncio.CancelledError:
             answer = {"type": "failed", **ref, "reason": "stopped by the operator"}
