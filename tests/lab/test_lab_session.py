@@ -4,6 +4,7 @@ presses); what it stored equals a browser session's on the same choices and seed
 
 from __future__ import annotations
 
+import re
 import subprocess
 from collections.abc import Iterator
 from pathlib import Path
@@ -77,6 +78,9 @@ def _console_step(page, rng: np.random.Generator, choices: list) -> None:
     previous = live.get_attribute("data-command")
     page.locator(f'#lab-live button.lab-action[data-key="{key}"]').click()
     expect(live).not_to_have_attribute("data-command", previous, timeout=WAIT_MS)
+    # (between closing the old step and sending the new command the part shows no command)
+    expect(live).to_have_attribute("data-command", re.compile(r"^s\d+e\d+t\d+a\d+$"),
+                                   timeout=WAIT_MS)
     expect(live).to_have_attribute("data-robot", "idle", timeout=WAIT_MS)
     typed = [[], ["g"], ["r"], ["r", "g"]][int(rng.integers(4))]  # "r g": a double press
     for k in typed:
