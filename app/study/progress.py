@@ -26,8 +26,11 @@ def progress(view: View, kind: PageKind) -> dict[str, int]:
     block = plan[min(sess.block_index, len(plan) - 1)]
     task_no = sum(1 for b in plan[: block["index"] + 1] if not b["practice"])
     step = view.episode.steps_done if kind.stage == "step" else 0
+    # within subjects the step pages name the method ("Method 1"), the comparison's answers
+    method = (block.get("condition_number") or 0) if (
+        view.cfg.design == "within" and not block["practice"]) else 0
     return {"task": task_no, "tasks": len(tasks), "episode": sess.episode_index + 1,
-            "episodes": len(block["initial_states"]), "step": step,
+            "episodes": len(block["initial_states"]), "step": step, "method": method,
             "max_steps": view.cfg.max_steps,
             "percent": session_percent(plan, kind.name, sess.block_index, sess.episode_index,
                                        step, view.cfg.max_steps)}

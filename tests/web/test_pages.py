@@ -407,7 +407,12 @@ def test_a_forced_wait_is_explained_and_preselected(client, fake_flow):
         "forced_wait": True})
     html = client.get(URL).text
     assert 'id="forced-wait"' in html and "waiting is your only choice" in html
+    assert "You will still be asked about the robot's action" in html  # Study A: required
     assert re.search(r'value="WAIT" required\s+checked', html)
+    fake_flow.pages[fake_flow.index].context["feedback_optional"] = True  # Study B (issue 23)
+    optional = client.get(URL).text
+    assert "You can still tell the robot what you think of its action" in optional
+    assert "You will still be asked" not in optional
     assert post(client, {**envelope(page), "action": "WAIT"}).status_code == 303
     assert fake_flow.submitted[-1][2] == {"action": "WAIT"}
 

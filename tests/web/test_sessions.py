@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from urllib.parse import urlencode
 
@@ -23,6 +24,7 @@ class Walk:
     url: str = ""
     sent: list[dict[str, str]] = field(default_factory=list)
     final_html: str = ""
+    pages: list[tuple[str, str]] = field(default_factory=list)  # (kind, HTML) as answered
 
     def of_kind(self, *kinds: str) -> list[dict[str, str]]:
         return [s for s in self.sent if s["kind"] in kinds]
@@ -58,6 +60,7 @@ def walk(client, study_id: str, seed: int = 0, max_pages: int = 500) -> Walk:
         assert response.status_code == 200, (data["kind"], response.text[:2000])
         assert 'role="alert"' not in response.text, (data["kind"], response.text[:2000])
         record.sent.append(data)
+        record.pages.append((data["kind"], html))
         html = response.text
     raise AssertionError("no completion page")
 
@@ -129,6 +132,20 @@ def test_study_b_session_through_html_forms(app_client):
                            .join(m.StudySession, m.StudySession.id == m.Step.session_id)
                            .where(m.StudySession.token == token))
     assert stored == explicit
+    # issue 23: every step page of a part names its method; the comparison says what each was
+    part, seen = 0, {0: set(), 1: set(), 2: set()}
+    for kind, html in record.pages:
+        part += kind == "condition_intro"
+        if kind in ("action", "feedback"):
+            progress = html.split('<p class="progress-text">', 1)[1].split("</p>", 1)[0]
+            seen[part].add(re.search(r"Method \d|$", progress).group())
+    assert seen == {0: {""}, 1: {"Method 1"}, 2: {"Method 2"}}
+    comparison = dict(record.pages)["comparison"]
+    said = " ".join(re.sub(r"<[^>]+>", "", comparison.split("data-methods", 1)[1]).split())
+    assert said.startswith("> Method 1 is how the robot learned in part 1: round 1 after the "
+                           "practice. Method 2 is how the robot learned in part 2: round 2 after")
+    waits = [h for k, h in record.pages if k == "action" and 'id="forced-wait"' in h]
+    assert all("You can still tell the robot" in h for h in waits)
 
 
 def advance_to(client, html: str, kind: str, rng: np.random.Generator) -> tuple[str, Form]:

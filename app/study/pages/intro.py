@@ -111,7 +111,11 @@ def _submit_condition_intro(db, sess, cfg, payload):
 
 def _survey_context(name: str):
     def build(view: View) -> dict[str, Any]:
-        return {"fields": fields(getattr(view.cfg, name))}
+        context: dict[str, Any] = {"fields": fields(getattr(view.cfg, name))}
+        if name == "comparison":  # what "Method 1" / "Method 2" were (issue 23)
+            context["methods"] = methods(view.plan)
+            context["after_practice"] = any(b["practice"] for b in view.plan)
+        return context
 
     return build
 
@@ -125,6 +129,21 @@ def _submit_survey(db, sess, cfg, payload):
         sess.page_kind = "post_study"
     else:
         completion.complete(db, sess, cfg)
+
+
+def methods(plan: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per method in the order experienced: its number, its rounds and the first one's number."""
+    out: dict[int, dict[str, Any]] = {}
+    done = 0
+    for block in plan:
+        if block["practice"]:
+            continue
+        n = block.get("condition_number") or 0
+        rounds = len(block["initial_states"])
+        entry = out.setdefault(n, {"number": n, "rounds": 0, "first": done + 1})
+        entry["rounds"] += rounds
+        done += rounds
+    return [out[n] for n in sorted(out)]
 
 
 def _survey(name: str) -> PageKind:

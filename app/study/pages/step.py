@@ -89,6 +89,7 @@ def _action_context(view: View) -> dict[str, Any]:
         "image_url": image_url(view.sess.token, ep.id, ep.steps_done),
         "human_actions": actions,
         "forced_wait": [a["key"] for a in actions] == ["WAIT"],  # the only choice is Wait
+        "feedback_optional": view.cfg.feedback_optional,  # the forced-wait note's last words
         "panel": panel(view, ep.current_state),
     }
 
