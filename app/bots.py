@@ -63,7 +63,8 @@ class Bot:
 
         if self._human is None or domain != self._human.domain.NAME:
             dom = get_domain(domain)
-            option = self.option if self.option in dom.preference_options else "A"
+            option = self.option if self.option in dom.preference_options else next(
+                iter(dom.preference_options))  # options need not be named A-F
             # β = 2: a brisk participant (server tests need sessions, not a calibrated human)
             self._human = BoltzmannHuman(dom, option, self.rng, beta=2.0)
         return self._human

@@ -32,8 +32,8 @@ def cells(config: StudyConfig) -> list[tuple[tuple[str, ...], tuple[str, ...]]]:
         condition_orders = [(n,) for n in names]
     else:
         condition_orders = list(permutations(names))
-    domains = tuple(t.domain for t in config.tasks)
-    task_orders = list(permutations(domains)) if config.counterbalance_tasks else [domains]
+    keys = tuple(t.key for t in config.tasks)  # a task's id, else its domain (issue 22)
+    task_orders = list(permutations(keys)) if config.counterbalance_tasks else [keys]
     return [(c, t) for c in condition_orders for t in task_orders]
 
 
@@ -82,29 +82,36 @@ def build_plan(config: StudyConfig, cell: tuple, rng: np.random.Generator) -> li
     (recipes) are used under every condition, as the paper's Study B does.
     """
     condition_order, task_order = cell
-    tasks = {t.domain: t for t in config.tasks}
+    tasks = {t.key: t for t in config.tasks}
     states = {}
-    for domain in task_order:
-        task = tasks[domain]
+    for key in task_order:
+        task = tasks[key]
         pool = list(task.initial_states)
         if task.shuffle_states:
             pool = [pool[i] for i in rng.permutation(len(pool))]
-        states[domain] = pool[: task.episodes]
+        states[key] = pool[: task.episodes]
     blocks: list[dict[str, Any]] = []
     if config.practice is not None:
         blocks.append(_block(len(blocks), "practice", "fixed", config.practice.domain,
                              [config.practice.initial_state], practice=True))
-    seen_domains: dict[str, int] = {}
+    seen: dict[str, int] = {}
     for ci, condition in enumerate(condition_order):
         implication = config.condition(condition).implication
-        for ti, domain in enumerate(task_order):
-            block = _block(len(blocks), condition, implication, domain, states[domain])
+        for ti, key in enumerate(task_order):
+            block = _block(len(blocks), condition, implication, tasks[key].domain, states[key])
+            block["task"] = key
             block["condition_intro"] = config.design == "within" and ti == 0
             block["condition_number"] = ci + 1
-            block["preference_from"] = seen_domains.get(domain)
-            seen_domains.setdefault(domain, block["index"])
+            block["preference_from"] = seen.get(key)  # the same task under the next condition
+            seen.setdefault(key, block["index"])
             blocks.append(block)
     return blocks
+
+
+def block_task(config: StudyConfig, block: dict[str, Any]) -> Any:
+    """The TaskSpec a plan block plays (plans made before tasks had keys name the domain)."""
+    key = block.get("task", block["domain"])
+    return next((t for t in config.tasks if t.key == key), None)
 
 
 def _block(index: int, condition: str, implication: str, domain: str, states: list[str],

@@ -67,6 +67,14 @@ class TaskSpec(_Strict):
     episodes: int = Field(ge=1)
     initial_states: list[str]  # the pool, drawn without replacement per participant
     shuffle_states: bool = True
+    # the task's own id: needed when two tasks play the same domain (default: the domain)
+    id: str | None = Field(default=None, pattern=r"^[A-Za-z0-9_\-]{1,32}$")
+    options: list[str] | None = None  # the preference options offered (default: all)
+
+    @property
+    def key(self) -> str:
+        """What plans, cells and pages name the task by: its id, else its domain."""
+        return self.id or self.domain
 
 
 class PracticeSpec(_Strict):
@@ -200,7 +208,12 @@ class StudyConfig(_Strict):
             raise ValueError("a within-subjects design needs at least two conditions")
         for task in self.tasks:
             if task.episodes > len(task.initial_states):
-                raise ValueError(f"task {task.domain}: more episodes than initial states")
+                raise ValueError(f"task {task.key}: more episodes than initial states")
+        keys = [t.key for t in self.tasks]
+        twice = sorted({k for k in keys if keys.count(k) > 1})
+        if twice:
+            raise ValueError(f"tasks {twice} appear twice: give each task of one domain its own "
+                             "id (id = \"...\")")
         if self.lab is not None and (self.label_unchosen or not self.feedback_optional):
             raise ValueError("lab mode: buttons are pressed when the participant wants, so set "
                              "feedback_optional = true and label_unchosen = false")
@@ -235,7 +248,12 @@ def check_domains(config: StudyConfig) -> None:
         dom = plugin.rules
         unknown = [s for s in task.initial_states if s not in _state_ids(dom)]
         if unknown:
-            raise ValueError(f"task {task.domain}: unknown initial states {unknown}")
+            raise ValueError(f"task {task.key}: unknown initial states {unknown}")
+        if task.options is not None:
+            bad = sorted(set(task.options) - set(dom.preference_options))
+            if bad or len(set(task.options)) < 2:
+                raise ValueError(f"task {task.key}: options {task.options} must name at least "
+                                 f"two of {list(dom.preference_options)}")
         _check_names(plugin, task.initial_states)
     if config.practice is not None:
         plugin = get_plugin(config.practice.domain).require(*SERVING_LAYERS,

@@ -14,7 +14,7 @@ from app.db.base import utcnow
 from app.db.engine import read_only
 from app.db.models import Episode, ExplicitFeedback, LearnerUpdate, Step, UnchosenLabel
 from app.domains import get_domain
-from app.study import beliefs, task_panel, updates
+from app.study import assignment, beliefs, task_panel, updates
 from app.study.errors import FlowError
 from app.study.forms import no_fields, parse_feedback, required_choice, with_client_time
 from app.study.kinds import PageKind
@@ -32,7 +32,8 @@ BOT_ACTION_TIME = "2026-01-01T00:00:00+00:00"
 def panel(view: View, state: dict[str, Any]) -> dict[str, Any]:
     """The task panel's content for the current episode in `state` (app.study.task_panel)."""
     ep, block = view.episode, view.plan[view.sess.block_index]
-    title = next((t.title for t in view.cfg.tasks if t.domain == ep.domain), ep.domain)
+    task = assignment.block_task(view.cfg, view.plan[ep.block_index])
+    title = task.title if task is not None else ep.domain
     practice_text = view.cfg.practice.preference_text if view.cfg.practice else ""
     content = task_panel.task_panel(
         get_domain(ep.domain), state, title=view.cfg.practice.title if ep.practice else title,
@@ -49,16 +50,22 @@ def panel(view: View, state: dict[str, Any]) -> dict[str, Any]:
 def _preference_context(view: View) -> dict[str, Any]:
     block = view.plan[view.sess.block_index]
     dom = get_domain(block["domain"])
-    task = next(t for t in view.cfg.tasks if t.domain == block["domain"])
+    task = assignment.block_task(view.cfg, block)
     options = [{"key": k, "label": task_panel.option_label(k),
-                "description": dom.preference_descriptions[k]} for k in dom.preference_options]
+                "description": dom.preference_descriptions[k]} for k in offered(task, dom)]
     return {"domain": block["domain"], "domain_title": task.title, "options": options}
+
+
+def offered(task: Any, dom: Any) -> list[str]:
+    """The preference options a task offers: its own list, else all of its domain's."""
+    return list(task.options) if task is not None and task.options else list(
+        dom.preference_options)
 
 
 def _submit_preference(db, sess, cfg, payload):
     only_keys(payload, {"option"})
     block = plan_of(db, sess)[sess.block_index]
-    options = list(get_domain(block["domain"]).preference_options)
+    options = offered(assignment.block_task(cfg, block), get_domain(block["domain"]))
     option = payload.get("option")
     if option not in options:
         raise FlowError(422, f"unknown option {option!r}; choose one of {options}",
