@@ -81,6 +81,31 @@ def _loaded(args: argparse.Namespace):
     return loaded
 
 
+def _warn_fingerprints(args: argparse.Namespace) -> None:
+    """Say on stderr when an installed domain differs from the one the data were recorded with
+    (the export manifest's fingerprints, or the episodes' in the database)."""
+    import json
+
+    from app.domains.fingerprint import warnings_for
+
+    if args.export:
+        manifest = Path(args.export) / "manifest.json"
+        recorded = json.loads(manifest.read_text()).get("domains", {}) if manifest.is_file() else {}
+    else:
+        from app.config import Settings
+        from app.db.engine import make_engine, make_sessionmaker
+        from app.export.study import recorded_domains
+
+        engine = make_engine(args.url or Settings().database_url)
+        try:
+            with make_sessionmaker(engine)() as db:
+                recorded = recorded_domains(db, args.study)
+        finally:
+            engine.dispose()
+    for line in warnings_for(recorded):
+        print(f"evaluate: warning: {line}", file=sys.stderr)
+
+
 def _cohort(loaded, traces, include_incomplete: bool) -> dict:
     """N per task, and every session or trace left out with why (the report states them)."""
     from app.evaluation.traces import by_task
@@ -135,6 +160,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         loaded = _loaded(args)
+        _warn_fingerprints(args)
         traces = [t for t in loaded.traces if any(o.human_labels for o in t.history)]
         llm = _llm(args.methods)
         base = _base_config(traces, args.set)

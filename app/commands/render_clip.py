@@ -56,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
                 return 2
             row = rows[args.step - 1]
             found = stored_clip_step(db, args.session, row.episode_id, row.t + 1)
+            episode = db.get(models.Episode, row.episode_id)
+            _warn_fingerprint(episode.domain, episode.domain_fingerprint)
     finally:
         engine.dispose()
     if found is None:
@@ -64,6 +66,14 @@ def run(args: argparse.Namespace) -> int:
         return 2
     domain, step, before, after = found
     return _write(args, domain, step, before, after, fmt)
+
+
+def _warn_fingerprint(domain: str, recorded: dict | None) -> None:
+    """Say on stderr when the installed domain is not the one the step was recorded with."""
+    from app.domains.fingerprint import warnings_for
+
+    for line in warnings_for({domain: [recorded] if recorded else []}):
+        print(f"render-clip: warning: {line}", file=sys.stderr)
 
 
 def _write(args: argparse.Namespace, domain: str, step: dict, before: tuple, after: tuple,

@@ -21,7 +21,7 @@ import numpy as np
 from app.domains.plugin import DomainPlugin
 from app.domains.rollouts import rollouts
 
-__all__ = ["FINGERPRINT_KEYS", "compare", "fingerprint"]
+__all__ = ["FINGERPRINT_KEYS", "compare", "fingerprint", "warnings_for"]
 
 log = logging.getLogger(__name__)
 FINGERPRINT_KEYS = ("behaviour", "scene", "words")
@@ -109,3 +109,23 @@ def compare(recorded: dict[str, Any] | None, plugin: DomainPlugin) -> list[str]:
     keys = ("version", "distribution_version", *FINGERPRINT_KEYS, "render")
     return [f"{k}: recorded {recorded.get(k)!r}, installed {now[k]!r}"
             for k in keys if k in recorded and recorded.get(k) != now[k]]
+
+
+def warnings_for(recorded: dict[str, list[dict[str, Any]]]) -> list[str]:
+    """One line per recorded domain fingerprint the installed domain no longer matches."""
+    from app.domains import DomainError, get_plugin
+
+    lines = []
+    for domain, prints in sorted(recorded.items()):
+        try:
+            plugin = get_plugin(domain)
+        except DomainError as error:
+            lines.append(f"domain {domain!r} of the recorded data: {str(error).splitlines()[0]}")
+            continue
+        for recorded_print in prints:
+            diff = compare(recorded_print, plugin)
+            if diff:
+                lines.append(f"domain {domain!r} differs from the one the data were recorded "
+                             f"with ({'; '.join(diff)})")
+    return lines
+

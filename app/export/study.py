@@ -8,7 +8,24 @@ from pathlib import Path
 from sqlalchemy.orm import Session
 
 from app.db.engine import snapshot
+from app.db.models import Episode, StudySession, StudyVersion
 from app.export import tables, writers
+
+
+def recorded_domains(db: Session, study_id: str) -> dict[str, list[dict]]:
+    """Per domain, every distinct fingerprint its episodes recorded (the export manifest's)."""
+    from sqlalchemy import select
+
+    rows = db.execute(select(Episode.domain, Episode.domain_fingerprint)
+                      .join(StudySession, StudySession.id == Episode.session_id)
+                      .join(StudyVersion, StudyVersion.id == StudySession.study_version_id)
+                      .where(StudyVersion.study_id == study_id))
+    found: dict[str, list[dict]] = {}
+    for domain, fingerprint in rows:
+        seen = found.setdefault(domain, [])
+        if fingerprint is not None and fingerprint not in seen:
+            seen.append(fingerprint)
+    return found
 
 
 def export_study(db: Session, study_id: str, out: Path, fmt: str, exclude_excluded: bool = False,
@@ -30,6 +47,6 @@ def export_study(db: Session, study_id: str, out: Path, fmt: str, exclude_exclud
         return writers.write_export(
             tables.stream(db, study_id, exclude_excluded, derived, identified=identified), out,
             fmt, study_id, exclude_excluded, progress, extra, derived=derived,
-            identified=identified)
+            identified=identified, domains=recorded_domains(db, study_id))
     finally:
         db.rollback()  # ends the read-only snapshot

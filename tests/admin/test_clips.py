@@ -83,3 +83,17 @@ def test_render_clip_refuses_what_it_cannot_do(client, tmp_path, capsys):
         main(["render-clip", "--session", str(sid), "--step", "1", "--out", "x.mp4",
               "--size", "big"])
     assert not (tmp_path / "x.mp4").exists()
+
+
+def test_render_clip_warns_when_the_installed_domain_is_not_the_recorded_one(capsys):
+    from app.commands.render_clip import _warn_fingerprint
+    from app.domains import get_plugin
+    from app.domains.fingerprint import fingerprint
+
+    recorded = dict(fingerprint(get_plugin("block_sorting")))
+    _warn_fingerprint("block_sorting", recorded)
+    _warn_fingerprint("block_sorting", None)  # recorded before fingerprints: nothing to say
+    assert capsys.readouterr().err == ""
+    _warn_fingerprint("block_sorting", {**recorded, "scene": "0000"})
+    assert "render-clip: warning: domain 'block_sorting' differs from the one the data were " \
+           "recorded with (scene: recorded '0000'" in capsys.readouterr().err

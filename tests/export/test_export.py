@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import numpy as np
@@ -283,3 +284,41 @@ def test_export_on_each_backend_has_utc_times_and_the_wide_table(db_url, tmp_pat
     writers.write_export(data, tmp_path / "out", "parquet", "test_a", False)
     back = read_export(tmp_path / "out")
     assert back["sessions"][0]["started_at"] == session["started_at"]
+
+
+def test_episodes_and_the_manifest_record_the_domains_fingerprints(exported, tmp_path, capsys):
+    from dataclasses import replace
+
+    from app.commands.evaluate import _warn_fingerprints
+    from app.domains import get_plugin, use_registry
+    from app.domains.fingerprint import fingerprint
+    from app.domains.registry import Registration, Registry
+    from app.export.study import export_study
+
+    _, data, sessionmaker = exported
+    installed = {d: fingerprint(get_plugin(d)) for d in ("sandwich", "block_sorting")}
+    assert {r["domain"]: r["domain_fingerprint"] for r in data["episodes"]} == installed
+    with sessionmaker() as db:
+        export_study(db, "test_a", tmp_path / "out", "csv")
+    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert manifest["domains"] == {d: [f] for d, f in installed.items()}
+    args = argparse.Namespace(export=tmp_path / "out", study=None, url=None)
+    _warn_fingerprints(args)
+    assert capsys.readouterr().err == ""  # the installed domains are the recorded ones
+    global CHANGED
+    plugin = get_plugin("sandwich")
+    CHANGED = replace(plugin, words=replace(plugin.words, preference_heading="changed"))
+    previous = use_registry(Registry([
+        Registration("sandwich", f"{__name__}:CHANGED", "implied-study", "0.1.0"),
+        Registration("block_sorting", "app.domains.paper:BLOCK_SORTING", "implied-study",
+                     "0.1.0")]))
+    try:
+        _warn_fingerprints(args)
+    finally:
+        use_registry(previous)
+    err = capsys.readouterr().err
+    assert "evaluate: warning: domain 'sandwich' differs from the one the data were recorded " \
+           "with (words: recorded" in err and "block_sorting" not in err
+
+
+CHANGED = None
