@@ -177,8 +177,12 @@ def _schema(result: dict[str, Any], cohort: Any, stats: dict[str, Any]) -> dict[
     keep = (*SUMMARY_METRICS, *(f"{name}_curve" for name in F1_NAMES))
     methods = {m: {k: v[k] for k in keep} for m, v in result["methods"].items()}
     learner = {**cohort.config, "implication": cohort.condition}  # per participant: conditions
+    from app.domains import get_plugin
+    from app.domains.fingerprint import fingerprint
+
     provenance = {"seed": cohort.seed, "episodes": len(cohort.participants[0].episodes),
-                  "human_model": cohort.human_model, "learner": learner}
+                  "human_model": cohort.human_model, "learner": learner,
+                  "domain_fingerprint": fingerprint(get_plugin(cohort.domain))}
     return {**{k: result[k] for k in ("domain", "participants", "eval_step")}, "methods": methods,
             **provenance, "human_stats": stats, "conditions": cohort.conditions()}
 

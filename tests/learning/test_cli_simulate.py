@@ -25,6 +25,7 @@ def test_writes_the_schema_and_reruns_byte_identically(tmp_path: Path, capsys) -
                          "human_stats", "conditions"}
     assert data["human_model"]["model"] == "random_utility"
     assert data["learner"]["implication"] == "mixed"
+    assert data["domain_fingerprint"]["distribution"] == "implied-study"  # what produced it
     assert data["conditions"] == {"fixed": 1, "human": 1}
     stats = data["human_stats"]
     assert set(stats) == {"timestep_inconsistency", "label_inconsistency", "implicit",
