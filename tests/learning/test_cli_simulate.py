@@ -22,6 +22,7 @@ def test_writes_the_schema_and_reruns_byte_identically(tmp_path: Path, capsys) -
     data = json.loads(first.read_text())
     assert set(data) == {"domain", "participants", "eval_step", "methods",
                          "seed", "episodes", "human_model", "learner",  # + what produced it
+                         "domain_fingerprint",
                          "human_stats", "conditions"}
     assert data["human_model"]["model"] == "random_utility"
     assert data["learner"]["implication"] == "mixed"
