@@ -54,8 +54,8 @@ def _domains(text: str) -> str:
     """argparse type: one or more installed domain ids, comma-separated (the design's tasks)."""
     names = [d.strip() for d in text.split(",") if d.strip()]
     if not names or len(set(names)) != len(names):
-        raise argparse.ArgumentTypeError(f"expected domains like sandwich,block_sorting, "
-                                         f"got {text!r}")
+        raise argparse.ArgumentTypeError("expected installed domain ids, comma-separated and "
+                                         f"each once (`implied domains`), got {text!r}")
     return ",".join(domain_arg(n) for n in names)
 
 

@@ -6,6 +6,7 @@ platform's pyproject.toml (``sandwich = "app.domains.paper:SANDWICH"``).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from typing import Any
 
@@ -59,7 +60,24 @@ def recipe_words(dom: RecipeDomain, names: DomainNames) -> Words:
         made = ", ".join(item_name(dom.NAME, i) for i in state.get(product, [])) or "nothing"
         return f"The {product} has: {made}."
 
-    return Words(names, goal, summary)
+    def notes(text: str) -> list[str]:
+        if "workspace" not in text:
+            return []
+        word = "workspace/on-pizza area" if "workspace/on-pizza area" in text else "workspace"
+        shared, shelf = names.places["workspace"].name, names.places["storage"].name
+        return [f"“The {word}” is {shared} between {shelf} and you: the robot puts "
+                "ingredients there and you take them from there; it holds at most four."]
+
+    return Words(names, goal, summary, preference_notes=notes)
+
+
+def _sorting_notes(text: str) -> list[str]:
+    """What "to red" / "to green" in the sorting options mean."""
+    if not re.search(r"\bto (red|green)\b", text):
+        return []
+    return ["“To red” means into the red bin, “to green” into the green bin; the robot "
+            "reaches only the red bin, you only the green one, the middle area is shared. "
+            "“All other blocks either”: either bin is fine for the blocks not named."]
 
 
 def sorting_words(names: DomainNames) -> Words:
@@ -78,7 +96,8 @@ def sorting_words(names: DomainNames) -> Words:
                         f"{listing(block_sorting.DOMAIN.NAME, tuple(state.get(b, [])))}."
                         for b in bins)
 
-    return Words(names, goal, summary, preference_heading="your sorting rule")
+    return Words(names, goal, summary, preference_heading="your sorting rule",
+                 preference_notes=_sorting_notes)
 
 
 SANDWICH = DomainPlugin(

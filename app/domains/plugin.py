@@ -40,6 +40,9 @@ class Words:
     goal: GoalWords
     summary: Callable[[Mapping[str, Any]], str]
     preference_heading: str = ""
+    # the options' words joined -> one-sentence definitions of the places they name (the
+    # preference page's glossary, app.study.glossary); None: only the generic ones
+    preference_notes: Callable[[str], list[str]] | None = None
 
 
 class Scene(Protocol):

@@ -20,16 +20,16 @@ def preference_notes(domain: str, descriptions: list[str]) -> list[str]:
         product = _product(domain)
         notes.append(f"“{first} before {then}” means every {first.lower()} item goes on "
                      f"{product} before the first {then} item does, not just one of them.")
-    if "workspace" in text:
-        word = "workspace/on-pizza area" if "workspace/on-pizza area" in text else "workspace"
-        shared, shelf = place_name(domain, "workspace").name, place_name(domain, "storage").name
-        notes.append(f"“The {word}” is {shared} between {shelf} and you: the robot puts "
-                     "ingredients there and you take them from there; it holds at most four.")
-    if re.search(r"\bto (red|green)\b", text):
-        notes.append("“To red” means into the red bin, “to green” into the green bin; the robot "
-                     "reaches only the red bin, you only the green one, the middle area is shared. "
-                     "“All other blocks either”: either bin is fine for the blocks not named.")
+    words = _words(domain)
+    if words is not None and words.preference_notes is not None:
+        notes += words.preference_notes(text)  # the domain's own places (its words layer)
     return notes
+
+
+def _words(domain: str):
+    from app.domains import get_plugin
+
+    return get_plugin(domain).words
 
 
 def _product(domain: str) -> str:
