@@ -27,6 +27,7 @@ from app.admin.deps import (
     require_admin_role,
     secret,
 )
+from app.admin.paging import page_of
 from app.admin.session_length import session_length
 from app.admin.withdraw import withdraw_session
 from app.db import models as m
@@ -206,7 +207,8 @@ def _check_rights(db: Session, admin: auth.Admin, study_id: str, **detail: Any) 
 
 @router.get("/studies/{study_id}", response_class=HTMLResponse)
 def study_page(request: Request, db: ReadDB, admin: AdminDep, study_id: str,
-               q: Annotated[str, Query(max_length=200)] = "") -> HTMLResponse:
+               q: Annotated[str, Query(max_length=200)] = "",
+               offset: Annotated[int, Query(ge=0, le=10**9)] = 0) -> HTMLResponse:
     """One study: config, cell balance, the live sessions table (searchable)."""
     study = _study(db, study_id, admin)
     rows = visibility.session_rows(admin, monitor.session_rows(db, study_id))
@@ -215,7 +217,8 @@ def study_page(request: Request, db: ReadDB, admin: AdminDep, study_id: str,
         .order_by(m.ExportJob.id.desc()).limit(5)))
     version = monitor.latest_version(db, study_id)
     return _page(request, "study.html", study=study, version=version,
-                 rows=[r for r in rows if r.matches(q)], q=q, cells=monitor.cell_counts(rows),
+                 paged=page_of([r for r in rows if r.matches(q)], offset), q=q,
+                 cells=monitor.cell_counts(rows),
                  formats=("csv", "parquet", "jsonl"), named=accounts.named(db, study_id),
                  jobs=jobs, length=session_length(db, version))
 
@@ -271,12 +274,14 @@ def data_table_page(
 
 @router.get("/studies/{study_id}/sessions", response_class=HTMLResponse)
 def sessions_partial(request: Request, db: ReadDB, admin: AdminDep, study_id: str,
-                     q: Annotated[str, Query(max_length=200)] = "") -> HTMLResponse:
+                     q: Annotated[str, Query(max_length=200)] = "",
+                     offset: Annotated[int, Query(ge=0, le=10**9)] = 0) -> HTMLResponse:
     """The sessions table and cell counts alone (htmx refresh every few seconds)."""
     _study(db, study_id, admin)
     rows = visibility.session_rows(admin, monitor.session_rows(db, study_id))
     return _page(request, "_sessions.html", study_id=study_id, q=q,
-                 rows=[r for r in rows if r.matches(q)], cells=monitor.cell_counts(rows))
+                 paged=page_of([r for r in rows if r.matches(q)], offset),
+                 cells=monitor.cell_counts(rows))
 
 
 def _session(db: Session, session_id: int, admin: auth.Admin) -> m.StudySession:

@@ -57,3 +57,18 @@ def test_require_recruitment_refuses_a_start_without_a_pid(app_client):
     studies["test_a"] = studies["test_a"].model_copy(update={"require_recruitment": True})
     page = app_client.get("/start/test_a")
     assert page.status_code == 422 and "PROLIFIC_PID" in page.text
+
+
+def test_the_sessions_table_is_paginated_so_a_flood_cannot_bloat_it(client):
+    from app.study.starts import StartRequest, start_many
+    from tests.admin.conftest import login
+
+    with client.app.state.sessionmaker() as db:
+        start_many(db, [StartRequest("test_a", {}) for _ in range(105)])
+    assert login(client, "alice").status_code == 303
+    first = client.get("/admin/studies/test_a").text
+    assert "Sessions (105)" in first and first.count('<tr class="session') == 100
+    assert "Showing 1–100 of 105" in first and "offset=100" in first
+    rest = client.get("/admin/studies/test_a/sessions", params={"offset": 100}).text
+    assert rest.count('<tr class="session') == 5 and "Newer" in rest and "Older" not in rest
+    assert "offset=100" in rest  # the htmx refresh stays on this page
