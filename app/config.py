@@ -49,6 +49,8 @@ class Settings(BaseSettings):
     trusted_proxy_header: str | None = None  # e.g. "X-Forwarded-For" (its right-most entry)
     trusted_proxy_proto_header: str = "X-Forwarded-Proto"
     trusted_proxies: list[str] = Field(default_factory=lambda: ["127.0.0.1", "::1"])
+    access_log_client_addresses: bool = False  # off: "-" instead of the client's address
+    access_log_query_strings: bool = False  # off: paths only (the study link carries the PID)
     # session starts (app.web.start_limits; 0 = no limit): a launch fits, a loop does not
     start_burst_per_address: int = 30
     starts_per_minute_per_address: float = 30.0

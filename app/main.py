@@ -21,6 +21,7 @@ from app.study.errors import FlowError
 from app.study.loading import load_studies
 from app.study.updates import DONE_SIGNAL, UpdateWorker
 from app.web import api, images
+from app.web.access_log import AccessPrivacy
 from app.web.middleware import (
     BodyLimitMiddleware,
     SecurityHeadersMiddleware,
@@ -43,6 +44,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         TokenRedactor.install()
+        AccessPrivacy.install(settings.access_log_client_addresses,
+                              settings.access_log_query_strings)
         with factory() as db:
             app.state.studies = load_studies(db, settings.studies)
         _warm_imports()

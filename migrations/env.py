@@ -51,8 +51,23 @@ def run_migrations_online() -> None:
 def _run(connection, sqlite: bool) -> None:
     context.configure(connection=connection, target_metadata=Base.metadata,
                       render_as_batch=sqlite, compare_type=True)
-    with context.begin_transaction():
-        context.run_migrations()
+    if not sqlite:
+        with context.begin_transaction():
+            context.run_migrations()
+        return
+    # SQLite's batch mode rebuilds a table (copy, DROP, rename); with foreign keys on, the DROP
+    # of a table other rows point at fails. SQLite's documented procedure: foreign keys off
+    # outside the transaction, rebuild, then check every reference (sqlite.org/lang_altertable).
+    raw = connection.connection.driver_connection
+    raw.execute("PRAGMA foreign_keys=OFF")
+    try:
+        with context.begin_transaction():
+            context.run_migrations()
+        broken = raw.execute("PRAGMA foreign_key_check").fetchall()
+        if broken:
+            raise RuntimeError(f"foreign keys broken by the migration: {broken[:5]}")
+    finally:
+        raw.execute("PRAGMA foreign_keys=ON")
 
 
 if context.is_offline_mode():

@@ -73,6 +73,7 @@ class StudySession(Base):
     """One participant's run through one study version; owns the position (oTree style)."""
 
     __tablename__ = "sessions"
+    __table_args__ = {"sqlite_autoincrement": True}  # a withdrawn session's id is never reused
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     token: Mapped[str] = mapped_column(String(64), unique=True)
     participant_id: Mapped[str] = mapped_column(ForeignKey("participants.id"), index=True)
@@ -129,7 +130,8 @@ class Episode(Base):
     """One task episode: domain (+VERSION), initial state, the participant's true option, seed."""
 
     __tablename__ = "episodes"
-    __table_args__ = (UniqueConstraint("session_id", "block_index", "episode_index"),)
+    __table_args__ = (UniqueConstraint("session_id", "block_index", "episode_index"),
+                      {"sqlite_autoincrement": True})  # ids name images: never reused
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     session_id: Mapped[int] = mapped_column(ForeignKey("sessions.id"), index=True)
     block_index: Mapped[int] = mapped_column(Integer)
@@ -157,7 +159,7 @@ class Step(Base):
     """One joint step: state before, both feasible sets and choices, robot probs, state after."""
 
     __tablename__ = "steps"
-    __table_args__ = (UniqueConstraint("episode_id", "t"),)
+    __table_args__ = (UniqueConstraint("episode_id", "t"), {"sqlite_autoincrement": True})
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     episode_id: Mapped[int] = mapped_column(ForeignKey("episodes.id"), index=True)
     session_id: Mapped[int] = mapped_column(ForeignKey("sessions.id"), index=True)

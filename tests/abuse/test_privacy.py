@@ -52,3 +52,45 @@ def test_cookies_are_secure_behind_a_trusted_tls_proxy(app_client):
         assert "secure" not in plain.headers["set-cookie"].lower()
     finally:
         app_client.app.state.settings = settings
+
+
+def _access_line(flt) -> str:
+    import logging
+
+    record = logging.LogRecord("uvicorn.access", logging.INFO, "", 0, '%s - "%s %s HTTP/%s" %d',
+                               ("203.0.113.5:5555", "GET",
+                                "/start/study_a?PROLIFIC_PID=5f0123456789abcdef012345", "1.1",
+                                200), None)
+    flt.filter(record)
+    return record.getMessage()
+
+
+def test_the_access_log_holds_no_address_or_recruitment_id_unless_turned_on(app_client):
+    import logging
+
+    from app.web.access_log import AccessPrivacy
+
+    installed = [f for f in logging.getLogger("uvicorn.access").filters
+                 if isinstance(f, AccessPrivacy)]
+    assert len(installed) == 1  # the app's lifespan put it there, defaults off
+    line = _access_line(installed[0])
+    assert line == '- - "GET /start/study_a HTTP/1.1" 200'
+    loud = _access_line(AccessPrivacy(addresses=True, queries=True))
+    assert "203.0.113.5" in loud and "PROLIFIC_PID=5f0123456789abcdef012345" in loud
+
+
+def test_a_withdrawn_sessions_id_is_never_given_to_a_new_participant(app_client):
+    from sqlalchemy import select
+
+    from app.admin.withdraw import withdraw_session
+    from app.db.models import StudySession
+    from app.study.starts import StartRequest, start_many
+
+    factory = app_client.app.state.sessionmaker
+    with factory() as db:
+        start_many(db, [StartRequest("test_a", {}) for _ in range(2)])
+        newest = db.scalar(select(StudySession.id).order_by(StudySession.id.desc()))
+        withdraw_session(db, newest)
+        db.commit()
+        start_many(db, [StartRequest("test_a", {})])
+        assert db.scalar(select(StudySession.id).order_by(StudySession.id.desc())) > newest
