@@ -66,6 +66,14 @@ def test_a_completed_session_redirects_with_the_configured_code(client):
     assert f'url={COMPLETE}PCODE1"' in html and "PCODE1" in html
 
 
+def test_a_session_without_a_prolific_pid_is_not_sent_to_prolific(client):
+    """Issue 23: a lab pilot (no recruitment ids) gets its code, and no link to Prolific."""
+    record = run_session(client, "test_p", Bot(np.random.default_rng(4)), {})
+    ctx = record.final["context"]
+    assert ctx["completion_code"] == "PCODE1" and ctx["redirect_url"] is None
+    assert COMPLETE not in client.get(f"/s/{record.token}").text
+
+
 def test_a_refused_consent_gets_the_screen_out_code_and_stores_nothing_else(client):
     start = client.post("/start/test_p", data={**_ids(2)}, follow_redirects=False)
     assert start.status_code == 303
