@@ -207,3 +207,12 @@ def test_concurrent_requests_for_a_still_share_one_render_and_variants_share_the
     assert len(renders) == 1 and joined == tagged
     assert tagged == encode_frame("pizza", state, 160, 120, tags, "png", "table")
     assert plain == encode_frame("pizza", state, 160, 120, (), "png", "table") != tagged
+
+
+def test_a_scene_that_fails_in_warm_up_is_logged_and_the_others_still_warm(caplog):
+    from app.render.pool import _init_worker
+    from app.render.renderer import scene_renderer
+
+    _init_worker(("no_such_domain", "block_sorting"), 0)  # in this process: must not raise
+    assert "the scene of domain 'no_such_domain' does not compile" in caplog.text
+    assert scene_renderer("block_sorting").domain == "block_sorting"  # warmed after the failure
