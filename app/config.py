@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import secrets
 import tempfile
-from functools import lru_cache
 from pathlib import Path
 
 from pydantic import Field, model_validator
@@ -42,7 +41,6 @@ class Settings(BaseSettings):
     llm_model: str = "gemini-3.0-flash"
     llm_api_key: str | None = None
     llm_timeout: float = 30.0
-    public_base_url: str = "http://127.0.0.1:8000"
     var_dir: Path = VAR_DIR
     # The client address and scheme come from these headers only when the direct peer is one of
     # `trusted_proxies` (app.web.client); unset, the peer address is the client.
@@ -120,8 +118,3 @@ def ensure_sqlite_dir(url: str) -> None:
             private_dir(path.parent)
         private_file(path)
 
-
-@lru_cache(maxsize=1)
-def get_settings() -> Settings:
-    """The process's settings, read from the environment on first use."""
-    return Settings()

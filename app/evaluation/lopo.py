@@ -262,11 +262,3 @@ def select(
 ) -> Selection:
     """Choose `method`'s hyperparameters for `held_out` from the other participants only."""
     return select_folds([held_out], traces, [replace(base, implication=method)], seed)[0][0]
-
-
-def select_all(
-    method: str, traces: list[Trace], base: LearnerConfig, seed: int = 0
-) -> list[Selection]:
-    """`select` for every participant of one task in turn (one job: the traces travel once)."""
-    return select_folds([t.participant for t in traces], traces,
-                        [replace(base, implication=method)], seed)[0]

@@ -80,18 +80,6 @@ def database(db: Any, study_id: str, include_excluded: bool = False,
     return _loaded(data, include_excluded, include_incomplete)
 
 
-def from_export(directory: Path, include_excluded: bool = False,
-                include_incomplete: bool = False) -> list[Trace]:
-    """`export`'s traces."""
-    return export(directory, include_excluded, include_incomplete).traces
-
-
-def from_database(db: Any, study_id: str, include_excluded: bool = False,
-                  include_incomplete: bool = False) -> list[Trace]:
-    """`database`'s traces."""
-    return database(db, study_id, include_excluded, include_incomplete).traces
-
-
 def with_goals(traces: list[Trace], tables: dict[str, list[dict[str, Any]]]) -> list[Trace]:
     """Each trace with the LLM prompts' goal text of its recorded episodes, in block order."""
     from dataclasses import replace

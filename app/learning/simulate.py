@@ -22,7 +22,6 @@ import numpy as np
 
 from app.learning.evidence import Options, action_arrays, options_for, step_evidence
 from app.learning.humans import (
-    BOLTZMANN_DEFAULTS,
     BoltzmannHuman,
     SimulatedHuman,
     human_model,
@@ -42,7 +41,6 @@ from app.learning.policy import (
 
 __all__ = [
     "CONDITIONS",
-    "HUMAN_DEFAULTS",
     "BoltzmannHuman",
     "Cohort",
     "SimulatedHuman",
@@ -58,7 +56,6 @@ __all__ = [
     "simulate_participant",
 ]
 
-HUMAN_DEFAULTS = BOLTZMANN_DEFAULTS  # the former model's defaults, kept for old callers
 CONDITIONS = ("mixed", "human", "fixed")
 MAX_STEPS = 150  # an episode that has not completed by then is cut (recorded as not completed)
 

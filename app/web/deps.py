@@ -26,5 +26,3 @@ def get_read_db(request: Request) -> Iterator[Session]:
         read_only(db)
         yield db
 
-
-ReadSessionDep = Annotated[Session, Depends(get_read_db)]
