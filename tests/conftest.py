@@ -123,16 +123,12 @@ def db_url(request, tmp_path, _migrated_templates) -> Iterator[str]:
 
 
 def available_test_studies() -> list[Path]:
-    """The short test studies whose domains exist (all of them once every domain has landed)."""
+    """The short test studies, each checked: one whose domain does not load fails the run."""
     from app.study.config import check_domains, load_study_file
 
-    found = []
-    for path in sorted(SERVER_STUDIES.glob("*.toml")):
-        try:
-            check_domains(load_study_file(path)[0])
-        except (ImportError, ValueError):
-            continue
-        found.append(path)
+    found = sorted(SERVER_STUDIES.glob("*.toml"))
+    for path in found:
+        check_domains(load_study_file(path)[0])
     return found
 
 

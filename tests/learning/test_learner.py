@@ -133,10 +133,7 @@ def test_update_over_a_toy_rollout_learns(implication: str) -> None:
 def test_update_over_a_real_domain_rollout(name: str) -> None:
     from app.domains import get_domain
 
-    try:
-        domain = get_domain(name)
-    except ImportError:
-        pytest.skip(f"domain {name} not written yet")
+    domain = get_domain(name)
     config = LearnerConfig(implication="implied")
     w_true = next(iter(domain.preference_options.values()))
     which = domain.initial_state_ids[0]
