@@ -6,14 +6,14 @@ and never waits for or blocks a writer. On PostgreSQL readers are plain reads; `
 a long reader (an export, an evaluation) see one consistent REPEATABLE READ snapshot.
 
 With SQLite, pysqlite's own deferred ``BEGIN`` lets two writers both read and then fail to upgrade
-("database is locked", 380 of 600 transactions in the issue's measurement despite a busy timeout).
-SQLAlchemy's documented pysqlite recipe disables the driver's transaction handling and emits BEGIN
-itself; we emit ``BEGIN IMMEDIATE`` so a writer takes the lock up front and waits in busy_timeout.
+("database is locked" despite a busy timeout). SQLAlchemy's documented pysqlite recipe disables the
+driver's transaction handling and emits BEGIN itself; we emit ``BEGIN IMMEDIATE`` so a writer takes
+the lock up front and waits in busy_timeout.
 
 Within one process, writers first queue on a Python lock (`_WriteQueue`): SQLite's busy handler
-polls with sleeps of up to 100 ms, so forty threads contending for the write lock each lost
-most of their time asleep while it was free (200 session starts at once: p95 360 ms in threads
-for 2 ms of work each). Other processes still meet in busy_timeout.
+polls with sleeps of up to 100 ms, so threads contending for the write lock would sleep while it
+is free. Other processes still meet in busy_timeout. The measurements behind both: docs/server.md,
+"Why the code is shaped so".
 """
 
 from __future__ import annotations

@@ -2,10 +2,10 @@
 
 `pie.refine` runs this loop up to `max_iteration` times per update and per sample, on products
 of (N·A, d) by d with d ~ 10: numpy's per-call cost is most of the time there, so the loop is
-compiled with numba (5.4x less CPU than the vectorised numpy loop on 168 recorded refines of
-three sandwich replays, `bench/learning.py`). Each sample's path is independent of the others',
-as in `pie._ascend` (the numpy reference the tests compare with): the same iterations and
-w within 1e-12. f⁺'s log-sum-exp is shifted by its own maximum, so no f⁺ sum underflows.
+compiled with numba (how much it saves: docs/learning_core.md, "Performance"). Each sample's
+path is independent of the others', as in `pie._ascend` (the numpy reference the tests compare
+with): the same iterations and w within 1e-12. f⁺'s log-sum-exp is shifted by its own maximum,
+so no f⁺ sum underflows.
 
 Compiled on first use and cached next to this file (`cache=True`); `nogil` lets the server's
 update threads run it in parallel.

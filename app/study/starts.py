@@ -1,9 +1,9 @@
 """Session starts in batches: one transaction and a few multi-row inserts for many starts.
 
 At a study's launch hundreds of starts arrive within a second. One start is a handful of short
-statements, but each start was its own transaction, so on SQLite the starts queued one by one for
-the write lock (and on both databases each paid its own BEGIN/COMMIT and statement overheads):
-200 starts at once took ~1 s at the server, p95. `start_many` makes the starts that are waiting
+statements; as a transaction each, the starts would queue one by one for SQLite's write lock (and
+on both databases each pay its own BEGIN/COMMIT and statement overheads; docs/server.md, "Why the
+code is shaped so"). `start_many` makes the starts that are waiting
 at the same moment in one transaction (a group commit, app.web.start_queue collects them), with
 one INSERT per table for all of them (on PostgreSQL one statement for all tables). Each start's
 outcome is its own: a refused start (unknown study, wrong STUDY_ID) is returned as its FlowError

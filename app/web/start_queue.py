@@ -4,12 +4,8 @@ One batch is in flight at a time per process; the starts that arrive meanwhile w
 the next batch. An idle server starts a session at once (a batch of one), a launch's burst in a
 few transactions instead of hundreds queueing for the write lock one by one. A database error
 fails no start that could have succeeded alone: the batch is then retried one start at a time.
-
-At a launch the loop first takes in the burst, and the task that picks the next batch runs only
-after that (traced: 200 starts entered within 33 ms, the second batch began at 174 ms). Batches of
-200 instead of 50 (one transaction after the intake, not four) and a thread of its own picking the
-batches were both tried and measured no better (docs/server.md, "re-measured"): the thread's
-transactions lost the GIL to the busy loop at every statement.
+How the batch size and the task that picks batches were chosen: docs/server.md, "Why the code is
+shaped so".
 """
 
 from __future__ import annotations
