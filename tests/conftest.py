@@ -25,6 +25,14 @@ SERVER_STUDIES = Path(__file__).parent / "server" / "studies"
 _counter = itertools.count()
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Tests that render with MuJoCo (tests/render/, any test using a `gl` fixture: pictures
+    and clips) are marked `render`, so the fast tier (scripts/test.sh --fast) can leave them out."""
+    for item in items:
+        if "gl" in getattr(item, "fixturenames", ()) or item.nodeid.startswith("tests/render/"):
+            item.add_marker(pytest.mark.render)
+
+
 def _postgres_admin_url() -> str | None:
     return os.environ.get("IMPLIED_TEST_POSTGRES_URL")
 
