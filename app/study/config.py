@@ -9,6 +9,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from app.learning.learner import LearnerConfig
+
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -89,28 +91,32 @@ class PracticeSpec(_Strict):
     fit_beta: bool = True
 
 
-class LearningSpec(_Strict):
-    """The appendix's preference-learning parameter table (+ the choices spec-notes leave open)."""
+_LEARNER = LearnerConfig()  # its defaults: the appendix parameter table and spec-notes
 
-    learning_rate: float = 1e-4
-    weight_samples: int = 10
-    max_iteration: int = 1000
-    convergence_threshold: float = 1e-3
-    beta_R: float = 1.0
-    beta_exp: float = 1.0
-    beta_imp: float = 1.0
-    gamma: float = 5.0
-    criterion: str = "step"
-    warm_start: bool = True
-    tau: float = 0.5
-    signal_variance: float = 1.0
-    bias_variance: float = 0.2
-    knn_k: int = 5
-    mc_samples: int | None = None
-    use_explicit: bool = True
-    use_implicit: bool = True
-    gp_variance: Literal["bernoulli", "latent"] = "bernoulli"  # v in λ = 1 − 4v (appendix)
-    gp_scope: Literal["pooled", "collaborator"] = "pooled"  # GP on all of D or per c
+
+class LearningSpec(_Strict):
+    """The appendix's preference-learning parameter table a study file may set; the numbers are
+    written once, as LearnerConfig's defaults (app.learning.learner)."""
+
+    learning_rate: float = _LEARNER.learning_rate
+    weight_samples: int = _LEARNER.weight_samples
+    max_iteration: int = _LEARNER.max_iteration
+    convergence_threshold: float = _LEARNER.convergence_threshold
+    beta_R: float = _LEARNER.beta_R
+    beta_exp: float = _LEARNER.beta_exp
+    beta_imp: float = _LEARNER.beta_imp
+    gamma: float = _LEARNER.gamma
+    criterion: str = _LEARNER.criterion
+    warm_start: bool = _LEARNER.warm_start
+    tau: float = _LEARNER.tau
+    signal_variance: float = _LEARNER.signal_variance
+    bias_variance: float = _LEARNER.bias_variance
+    knn_k: int = _LEARNER.knn_k
+    mc_samples: int | None = _LEARNER.mc_samples
+    use_explicit: bool = _LEARNER.use_explicit
+    use_implicit: bool = _LEARNER.use_implicit
+    gp_variance: Literal["bernoulli", "latent"] = _LEARNER.gp_variance  # v in λ = 1 − 4v
+    gp_scope: Literal["pooled", "collaborator"] = _LEARNER.gp_scope  # GP on all of D or per c
 
 
 class LabSpec(_Strict):
@@ -269,7 +275,6 @@ def check_domains(config: StudyConfig) -> None:
 def check_learning(config: StudyConfig) -> None:
     """Fail at load, not inside a participant's request, on learner values the learner refuses."""
     from app.learning.implications import LLM_NAMES, get_implication
-    from app.learning.learner import LearnerConfig
 
     for condition in config.conditions:
         if condition.implication in LLM_NAMES:
