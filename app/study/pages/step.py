@@ -10,6 +10,7 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from app.config import Settings
 from app.db.base import utcnow
 from app.db.engine import read_only
 from app.db.models import Episode, ExplicitFeedback, LearnerUpdate, Step, UnchosenLabel
@@ -26,6 +27,8 @@ from app.study.validation import client_time, only_keys
 from app.study.wording import action_entry, state_text
 
 _LABELS_SAY = "Please answer every question about the other actions."
+# the bound when the session was not made by create_app (which puts the setting in its info)
+UPDATE_WAIT_SECONDS: float = Settings.model_fields["update_wait_seconds"].default
 BOT_ACTION_TIME = "2026-01-01T00:00:00+00:00"
 
 
@@ -107,7 +110,7 @@ def await_previous_update(db: Session, token: str) -> None:
         read_only(db)
         sess = session_by_token(db, token)
         sess_id, block = sess.id, sess.block_index
-        wait = db.info.get("update_wait_seconds", 5.0)
+        wait = db.info.get("update_wait_seconds", UPDATE_WAIT_SECONDS)
         db.commit()
     except BaseException:
         db.rollback()
