@@ -33,8 +33,15 @@ log = logging.getLogger(__name__)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
-    """A FastAPI app on `settings` (default: the environment); DB must be migrated to head."""
-    settings = settings or Settings()
+    """A FastAPI app on `settings` (default: the environment); DB must be migrated to head.
+
+    As a server's factory (no `settings`: uvicorn --factory, gunicorn), a study file with a
+    mistake ends the start with its one-line message (exit 4, gunicorn's "app failed to load")
+    instead of a traceback per worker.
+    """
+    if settings is None:
+        settings = Settings()
+        _exit_on_bad_study_files(settings.studies)
     engine = make_engine(settings.database_url)
     factory = make_sessionmaker(engine)
     factory.configure(info={"update_wait_seconds": settings.update_wait_seconds,
@@ -100,6 +107,21 @@ async def _healthz(request: Request) -> JSONResponse:
     body = {"status": "ok" if all(v == "ok" for v in body.values()) else "error", **body,
             "gl": _gl_info(request.app)}
     return JSONResponse(body, status_code=200 if body["status"] == "ok" else 503)
+
+
+def _exit_on_bad_study_files(paths) -> None:  # noqa: ANN001
+    """Stop the server's start with one line when a study file cannot be read or validated."""
+    import sys
+
+    from app.study.config import load_study_file
+    from app.study.file_errors import StudyFileError
+
+    for path in paths:
+        try:
+            load_study_file(path)
+        except (StudyFileError, OSError) as error:
+            print(f"implied: study file refused: {error}", file=sys.stderr, flush=True)
+            raise SystemExit(4) from None
 
 
 def _gl_info(app: FastAPI) -> dict[str, object]:

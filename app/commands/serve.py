@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 HELP = "serve the study (migrates the embedded SQLite database to head first)"
@@ -33,7 +34,11 @@ def run(args: argparse.Namespace) -> int:
         upgrade(settings.database_url)
     base = f"http://{args.host}:{args.port}"
     for path in settings.studies:
-        config = load_study_file(path)[0]
+        try:
+            config = load_study_file(path)[0]
+        except (ValueError, OSError) as error:  # StudyFileError: file, line, key, did you mean
+            print(f"implied serve: {error}", file=sys.stderr)
+            return 2
         print(f"participant URL for {config.id}: {base}/start/{config.id}", flush=True)
     uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level=args.log_level,
                 proxy_headers=False)

@@ -230,15 +230,23 @@ class StudyConfig(_Strict):
         return next(c for c in self.conditions if c.name == name)
 
 
-def parse_study(text: str) -> StudyConfig:
-    """Validate TOML `text` as a StudyConfig (pydantic ValidationError on bad fields)."""
-    return StudyConfig.model_validate(tomllib.loads(text))
+def parse_study(text: str, origin: str = "study file") -> StudyConfig:
+    """Validate TOML `text` as a StudyConfig; a mistake raises one `StudyFileError` naming
+    `origin`, the line, the key and a "did you mean" (a ValueError)."""
+    from pydantic import ValidationError
+
+    from app.study.file_errors import explain
+
+    try:
+        return StudyConfig.model_validate(tomllib.loads(text))
+    except (ValidationError, tomllib.TOMLDecodeError) as error:
+        raise explain(error, text, origin, StudyConfig) from None
 
 
 def load_study_file(path: Path) -> tuple[StudyConfig, str, str]:
     """(config, source text, sha256 of the text) of the study file at `path`."""
     text = Path(path).read_text(encoding="utf-8")
-    return parse_study(text), text, hashlib.sha256(text.encode()).hexdigest()
+    return parse_study(text, str(path)), text, hashlib.sha256(text.encode()).hexdigest()
 
 
 # What serving participants needs of a domain plugin (app.domains.plugin): words and a scene.

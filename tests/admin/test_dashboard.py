@@ -199,6 +199,11 @@ def test_config_upload_stores_a_new_version_and_is_audited(client):
     token = csrf_of(client)
     bad = client.post("/admin/studies/upload", data={"source": "id = [", "csrf_token": token})
     assert bad.status_code == 422 and "config rejected" in bad.text
+    typo = client.post("/admin/studies/upload", data={  # the key, its line, a did-you-mean
+        "source": changed.replace("max_steps =", "max_step =", 1), "csrf_token": token})
+    assert typo.status_code == 422
+    assert "key max_step: &#39;max_step&#39; is not a setting here; did you mean " \
+           "&#39;max_steps&#39;?" in typo.text
     r = client.post("/admin/studies/upload", data={"source": changed, "csrf_token": token},
                     follow_redirects=False)
     assert r.status_code == 303 and r.headers["location"] == "/admin/studies/test_a"

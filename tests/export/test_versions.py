@@ -100,6 +100,9 @@ def test_evaluate_refuses_to_pool_changed_versions_unless_asked(two_versions, tm
     args = ["evaluate", "--study", "test_v", "--url", url, "--methods", "human",
             "--horizon", "eval", "--variants", "both", "--taus", "", "--n-jobs", "1", "--quiet",
             "--set", "max_iteration=20", "--out", str(tmp_path / "report")]
+    typo = [a if a != "test_v" else "test_vv" for a in args]
+    assert main(typo) == 2
+    assert "unknown study 'test_vv'; did you mean 'test_v'?" in capsys.readouterr().err
     assert main(args) == 2
     err = capsys.readouterr().err
     assert "analysed settings differ" in err and "changed: post_study" in err
