@@ -19,6 +19,7 @@ from app.db.admin_models import SessionExclusion
 from app.export import answers, wide
 from app.export.columns import Col, Described
 from app.export.identified import IDENTIFIED_TABLES
+from app.export.lab import LAB_COMMANDS, LAB_PRESSES, lab_commands_rows, lab_presses_rows
 from app.export.long import (
     ACTIONS,
     BELIEFS,
@@ -83,6 +84,10 @@ TABLES: dict[str, tuple[list[Col], Rows, str]] = {
     "timings": (TIMINGS, timings_rows, "client and server time per decision"),
     "quiz_attempts": (QUIZ, quiz_rows, "comprehension-check answers after the instructions"),
     "events": (EVENTS, events_rows, "append-only session event log"),
+    "lab_commands": (LAB_COMMANDS, lab_commands_rows,
+                     "lab mode: robot commands (the outbox) and their outcomes"),
+    "lab_presses": (LAB_PRESSES, lab_presses_rows,
+                    "lab mode: every feedback button press and the step it judged"),
     "study_versions": (STUDY_VERSIONS, answers.versions_rows,
                        "the study files (config versions) the sessions ran"),
     "questions": (QUESTIONS, answers.questions_rows,

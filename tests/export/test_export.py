@@ -39,7 +39,7 @@ def test_every_table_has_rows_and_its_documented_columns(exported):
     assert set(data) == set(tables.TABLES)
     for name, rows in data.items():
         cols = [c.name for c in tables.columns(name, data)]
-        assert rows, name
+        assert rows or name in ("lab_commands", "lab_presses"), name  # (lab mode's: tests/lab)
         assert all(list(r) == cols for r in rows), name
     assert len(data["sessions"]) == 2
     offered = {(r["step_id"], r["agent"]) for r in data["actions_offered"] if r["chosen"]}

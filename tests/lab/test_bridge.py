@@ -112,6 +112,15 @@ def test_a_step_through_the_bridge_and_the_button_rule(lab_client):
         row = db.scalar(select(LabCommand).where(LabCommand.uid == command["id"]))
         assert (row.status, row.deliveries) == ("done", 1) and row.finished_at is not None
     assert _refusals(client) == 2  # the other session's answer and the late failure
+    with client.app.state.sessionmaker() as db:
+        from app.export import tables
+
+        exported = {name: list(rows) for name, rows in tables.stream(
+            db, "lab_b", names=["lab_commands", "lab_presses"])}
+    assert [c["uid"] for c in exported["lab_commands"]] == [command["id"], command2["id"]]
+    assert exported["lab_commands"][0]["status"] == "done"
+    assert [(p["button"], p["attached"]) for p in exported["lab_presses"]] == [
+        (p.button, p.attached) for p in presses]
 
 
 def test_robot_sim_never_moves_twice_for_one_command_id():
