@@ -157,8 +157,12 @@ def test_participant_input_echoed_in_error_messages_is_escaped(client):
 
 
 def test_free_text_comes_back_escaped_on_admin_pages(admin_server, client):
-    """Labels, recruitment ids and survey answers with HTML/JS show as text on every admin page."""
-    token, page = _start(client, {"PROLIFIC_PID": XSS["PROLIFIC_PID"]}, XSS["label"])
+    """Labels and survey answers with HTML/JS show as text on every admin page; a recruitment id
+    with HTML is refused at the start (issue 20: ids have a safe shape)."""
+    refused = client.post(f"{API}/studies/{live.TINY_STUDY_ID}/sessions",
+                          json={"recruitment": {"PROLIFIC_PID": XSS["PROLIFIC_PID"]}})
+    assert refused.status_code == 422 and "PROLIFIC_PID" in refused.text
+    token, page = _start(client, {"PROLIFIC_PID": "5f00000000000000000000e1"}, XSS["label"])
     _walk(client, token, page, "complete", seed=3, answers={"comments": XSS["comments"]})
     with httpx.Client(base_url=admin_server.url, timeout=30) as admin:
         assert login(admin, ADMIN, PASSWORD).status_code == 303
