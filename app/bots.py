@@ -1,17 +1,24 @@
 """Scripted participants (oTree-style bots): a payload for every page kind of the JSON API.
 
 ``Bot.answer(page)`` is a pure choice of payload for a page (random, or a SimulatedHuman's choices
-when ``simulated=True``). ``implied bots`` drives them against a running server over HTTP;
-``tests/bots.py`` drives them through a test client.
+when ``simulated=True``). `run_bot` walks one whole session with a bot over HTTP (``implied bots``
+against a running server, the conformance kit on an in-process app); ``tests/bots.py`` drives
+them through a test client.
 """
 
 from __future__ import annotations
 
+import argparse
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from app.study.registry import PAGE_KINDS
+
+API = "/api/v1"
 
 
 class Bot:
@@ -96,3 +103,71 @@ class Bot:
             robot, own = {}, {}
         return {"feedback": feedback, "robot_labels": robot, "human_labels": own,
                 "client_time": "2026-01-01T00:00:01+00:00"}
+
+
+@dataclass
+class Outcome:
+    """What one bot session did: pass/fail, pages, its code, per-page timings (ms)."""
+
+    index: int
+    ok: bool = False
+    pages: int = 0
+    seconds: float = 0.0
+    final: str = ""
+    code: str | None = None
+    error: str = ""
+    timings: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+
+
+def run_bot(args: argparse.Namespace, index: int, run_id: str,
+            client: Any = None) -> Outcome:
+    """One session from start to its last page; never raises (a failure is an outcome).
+
+    `client` is an httpx.Client to use (e.g. a TestClient on an in-process app); by default one
+    is opened on ``args.url``.
+    """
+    import contextlib
+
+    import httpx
+
+    end_pages = {name for name, kind in PAGE_KINDS.items() if kind.submit is None}
+    out = Outcome(index)
+    bot = Bot(np.random.default_rng([args.seed, index]), simulated=args.simulated)
+    started = time.perf_counter()
+    opened = httpx.Client(base_url=args.url.rstrip("/"), timeout=args.timeout) \
+        if client is None else contextlib.nullcontext(client)
+    with opened as client:
+
+        def call(name: str, method: str, url: str, **kw: Any) -> httpx.Response:
+            t0 = time.perf_counter()
+            response = client.request(method, url, **kw)
+            out.timings[name].append((time.perf_counter() - t0) * 1000)
+            if response.status_code >= 400:
+                raise RuntimeError(f"{name}: HTTP {response.status_code} {response.text[:300]}")
+            return response
+
+        try:
+            data = call("start session", "POST", f"{API}/studies/{args.study}/sessions",
+                        json={"recruitment": {}, "label": f"bot:{run_id}-{index}"}).json()
+            token, page = data["token"], data["page"]
+            while page["kind"] not in end_pages:
+                if out.pages >= args.max_pages:
+                    raise RuntimeError(f"not finished after {args.max_pages} pages")
+                if not args.no_images:
+                    for key in ("image_url", "before_image_url", "after_image_url"):
+                        if key in page["context"]:
+                            call("image", "GET", page["context"][key])
+                body = {"position": page["position"], "kind": page["kind"],
+                        "payload": bot.answer(page)}
+                page = call(page["kind"], "POST", f"{API}/sessions/{token}/submit",
+                            json=body).json()
+                out.pages += 1
+            out.final = page["kind"]
+            out.code = page["context"].get("completion_code")
+            out.ok = page["kind"] == "complete"
+            if not out.ok:
+                out.error = f"ended on {page['kind']}"
+        except (httpx.HTTPError, RuntimeError, KeyError, ValueError) as exc:
+            out.error = f"{type(exc).__name__}: {exc}"
+    out.seconds = time.perf_counter() - started
+    return out

@@ -18,7 +18,7 @@ APP = Path(__file__).resolve().parents[1] / "app"
 # import each other (a circle between their modules is still refused)
 FLOORS = (("files",), ("config",), ("domains",), ("learning",), ("db",), ("render",), ("study",),
           ("bots",), ("export",), ("web",), ("evaluation",), ("admin",), ("lab",), ("main",),
-          ("commands", "conformance", "scaffold"), ("cli",))
+          ("conformance",), ("commands", "scaffold"), ("cli",))
 FLOOR = {area: i for i, floor in enumerate(FLOORS) for area in floor}
 
 

@@ -11,14 +11,14 @@ from __future__ import annotations
 import argparse
 import secrets
 import sys
-import time
 from collections import defaultdict
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from app.bots import Outcome
 
 HELP = "pilot a running server with scripted participants through the JSON API"
-API = "/api/v1"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,78 +33,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-pages", type=int, default=2000, help="give up after this many")
     parser.add_argument("--timeout", type=float, default=60.0, help="per request, seconds")
     parser.add_argument("--no-images", action="store_true", help="do not fetch the images")
-
-
-@dataclass
-class Outcome:
-    """What one bot session did: pass/fail, pages, its code, per-page timings (ms)."""
-
-    index: int
-    ok: bool = False
-    pages: int = 0
-    seconds: float = 0.0
-    final: str = ""
-    code: str | None = None
-    error: str = ""
-    timings: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
-
-
-def run_bot(args: argparse.Namespace, index: int, run_id: str,
-            client: Any = None) -> Outcome:
-    """One session from start to its last page; never raises (a failure is an outcome).
-
-    `client` is an httpx.Client to use (e.g. a TestClient on an in-process app); by default one
-    is opened on ``args.url``.
-    """
-    import contextlib
-
-    import httpx
-    import numpy as np
-
-    from app.bots import Bot
-    from app.study.registry import PAGE_KINDS
-
-    end_pages = {name for name, kind in PAGE_KINDS.items() if kind.submit is None}
-    out = Outcome(index)
-    bot = Bot(np.random.default_rng([args.seed, index]), simulated=args.simulated)
-    started = time.perf_counter()
-    opened = httpx.Client(base_url=args.url.rstrip("/"), timeout=args.timeout) \
-        if client is None else contextlib.nullcontext(client)
-    with opened as client:
-
-        def call(name: str, method: str, url: str, **kw: Any) -> httpx.Response:
-            t0 = time.perf_counter()
-            response = client.request(method, url, **kw)
-            out.timings[name].append((time.perf_counter() - t0) * 1000)
-            if response.status_code >= 400:
-                raise RuntimeError(f"{name}: HTTP {response.status_code} {response.text[:300]}")
-            return response
-
-        try:
-            data = call("start session", "POST", f"{API}/studies/{args.study}/sessions",
-                        json={"recruitment": {}, "label": f"bot:{run_id}-{index}"}).json()
-            token, page = data["token"], data["page"]
-            while page["kind"] not in end_pages:
-                if out.pages >= args.max_pages:
-                    raise RuntimeError(f"not finished after {args.max_pages} pages")
-                if not args.no_images:
-                    for key in ("image_url", "before_image_url", "after_image_url"):
-                        if key in page["context"]:
-                            call("image", "GET", page["context"][key])
-                body = {"position": page["position"], "kind": page["kind"],
-                        "payload": bot.answer(page)}
-                page = call(page["kind"], "POST", f"{API}/sessions/{token}/submit",
-                            json=body).json()
-                out.pages += 1
-            out.final = page["kind"]
-            out.code = page["context"].get("completion_code")
-            out.ok = page["kind"] == "complete"
-            if not out.ok:
-                out.error = f"ended on {page['kind']}"
-        except (httpx.HTTPError, RuntimeError, KeyError, ValueError) as exc:
-            out.error = f"{type(exc).__name__}: {exc}"
-    out.seconds = time.perf_counter() - started
-    return out
 
 
 def _pct(values: list[float], q: float) -> float:
@@ -139,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
     if args.n < 1 or args.concurrency < 1:
         print("bots: -n and --concurrency must be at least 1", file=sys.stderr)
         return 2
+    from app.bots import run_bot  # the study layer loads when bots run, not when the CLI starts
+
     run_id = secrets.token_hex(3)
     print(f"bots: {args.n} sessions of {args.study!r} on {args.url} (run {run_id}, "
           f"label bot:{run_id}-<i>: excluded from analysis)")

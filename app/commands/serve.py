@@ -22,9 +22,9 @@ def run(args: argparse.Namespace) -> int:
     """Migrate SQLite if it is the embedded store, print the participant URL, serve."""
     import uvicorn
 
-    from app.commands.migrate import upgrade
     from app.config import Settings
     from app.db.engine import is_sqlite
+    from app.db.schema import upgrade
     from app.main import create_app
     from app.study.config import load_study_file
 

@@ -100,9 +100,9 @@ def _walk(plugin: DomainPlugin, bots: int) -> str | None:
         warnings.simplefilter("ignore")
         from fastapi.testclient import TestClient
 
-    from app.commands.bots import run_bot
-    from app.commands.migrate import upgrade
+    from app.bots import run_bot
     from app.config import Settings
+    from app.db.schema import upgrade
     from app.main import create_app
 
     with tempfile.TemporaryDirectory(prefix="check-domain-") as tmp:
