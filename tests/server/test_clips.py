@@ -75,7 +75,8 @@ def test_the_feedback_clip_runs_from_the_before_to_the_after_picture(small_clien
     assert small_client.get(f"/s/{record.token}/clip/{episode}t0.mp4").status_code == 404
     assert small_client.get(f"/s/{record.token}/clip/{ref}.gif").status_code in (404, 422)
     html = small_client.get(f"/s/{record.token}").text
-    assert "<video" in html and "data-clip" in html and f'poster="{ctx["before_image_url"]}"' in html
+    assert "<video" in html and "data-clip" in html
+    assert f'poster="{ctx["before_image_url"]}"' in html
 
 
 def test_the_served_clip_is_made_at_clip_size_and_matches_the_stills_made_at_that_size(
