@@ -26,6 +26,8 @@ from app.export.rows import batched, column_rows, plain
 from app.study import derived as derived_store
 from app.study.status import reservation_of, session_status
 
+WEIGHTS = "feature weights, in the order of the features table (per domain)"
+
 DERIVED_MODES = ("final", "all")
 
 
@@ -44,8 +46,9 @@ SESSIONS = [
     Col("seed", "session seed; block b uses seed + b", "sessions.seed"),
     Col("participant_label", "label given at session start (e.g. a bot or pilot marker)",
         "participants.label"),
-    Col("status", "active | completed | abandoned: active and idle longer than the 90-minute "
-        "reservation window when exported (the dashboard's rule)", kind="str"),
+    Col("status", "active | completed | screened_out (refused consent) | abandoned (active and "
+        "idle longer than the study's reservation window when exported, the dashboard's rule)",
+        kind="str"),
     Col("stored_status", "status as stored: active | completed", "sessions.status"),
     Col("completion_code", "code shown at completion (the study's fixed code or a random one)",
         "sessions.completion_code"),
@@ -117,7 +120,7 @@ EPISODES = [
     Col("true_option", "preference option the participant chose (A-F in the paper's domains)",
         "episodes.true_option"),
     Col("true_weights", "unit weight vector of that option", "episodes.true_weights",
-        "feature weights"),
+        WEIGHTS),
     Col("seed", "block seed of seed_rng", "episodes.seed"),
     Col("status", "active | complete | cutoff", "episodes.status"),
     Col("steps_done", "steps taken", "episodes.steps_done", "steps"),
@@ -138,7 +141,7 @@ STEPS = [
     Col("human_action", "participant's chosen action key", "steps.human_action"),
     Col("robot_blocked", "robot action was a no-op (collision)", "steps.robot_blocked"),
     Col("render_ref", "reference of the rendered after-image", "steps.render_ref"),
-    Col("belief_estimate", "ŵ the robot acted on", "steps.belief_estimate", "feature weights"),
+    Col("belief_estimate", "ŵ the robot acted on", "steps.belief_estimate", WEIGHTS),
 ]
 
 
@@ -209,7 +212,9 @@ LABELS = [
     Col("session_id", "session", "steps.session_id"),
     Col("agent", "whose unchosen action: robot | human", "unchosen_labels.agent"),
     Col("action_key", "the unchosen feasible action", "unchosen_labels.action_key"),
-    Col("accepted", "participant's implication label", "unchosen_labels.accepted"),
+    Col("accepted", "the participant's answer for this action they did not take: true = it "
+        "would also have been fine (accepted), false = it would not (rejected)",
+        "unchosen_labels.accepted"),
 ]
 
 
@@ -231,7 +236,11 @@ DERIVED = [
     Col("model", "implication model", "learner_updates.implication"),
     Col("agent", "robot | human", "derived_labels.agent"),
     Col("action_key", "the unchosen action", "derived_labels.action_key"),
-    Col("accepted", "derived label", kind="bool"),
+    Col("accepted", "derived label: true = counted as accepted evidence, false = rejected",
+        kind="bool"),
+    Col("final", "true on the row to use: the label as of the block's last update (one per "
+        "unchosen action); false rows are the history (the label as of an earlier update)",
+        kind="bool"),
 ]
 
 
@@ -248,7 +257,8 @@ def derived_rows(db: Session, ids: list[int], which: str = "final") -> Iterator[
             if which == "all" or last or key[0] == u["step_id"]:
                 yield {"update_id": u["update_id"], "update_step_id": u["step_id"],
                        "step_id": key[0], "session_id": u["session_id"], "model": u["model"],
-                       "agent": key[1], "action_key": key[2], "accepted": labels[key]}
+                       "agent": key[1], "action_key": key[2], "accepted": labels[key],
+                       "final": bool(last)}
 
 
 UPDATES = [
@@ -272,9 +282,9 @@ BELIEFS = [
     Col("update_id", "update it belongs to (empty for the initial belief)",
         "belief_snapshots.update_id"),
     Col("phase", "initial | before | after", "belief_snapshots.phase"),
-    Col("samples", "k unit-norm weight samples", "belief_snapshots.samples", "feature weights"),
+    Col("samples", "k unit-norm weight samples", "belief_snapshots.samples", WEIGHTS),
     Col("estimate", "ŵ, normalised mean of the samples", "belief_snapshots.estimate",
-        "feature weights"),
+        WEIGHTS),
     Col("iterations", "gradient iterations per sample", "belief_snapshots.iterations",
         "iterations"),
     Col("seed", "block seed", "belief_snapshots.seed"),

@@ -18,6 +18,7 @@ from app.db import models as m
 from app.db.admin_models import SessionExclusion
 from app.export import answers, wide
 from app.export.columns import Col, Described
+from app.export.features import FEATURES, features_rows
 from app.export.identified import IDENTIFIED_TABLES
 from app.export.lab import LAB_COMMANDS, LAB_PRESSES, lab_commands_rows, lab_presses_rows
 from app.export.long import (
@@ -88,6 +89,8 @@ TABLES: dict[str, tuple[list[Col], Rows, str]] = {
                      "lab mode: robot commands (the outbox) and their outcomes"),
     "lab_presses": (LAB_PRESSES, lab_presses_rows,
                     "lab mode: every feedback button press and the step it judged"),
+    "features": (FEATURES, features_rows,
+                 "the feature names of the weight vectors, in vector order, per domain"),
     "study_versions": (STUDY_VERSIONS, answers.versions_rows,
                        "the study files (config versions) the sessions ran"),
     "questions": (QUESTIONS, answers.questions_rows,

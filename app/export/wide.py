@@ -83,8 +83,17 @@ def answer_columns(questions: list[dict[str, Any]]) -> list[Col]:
             cols.append(Col(
                 f"{name}.v{versions[0]}" if len(by_spec) > 1 else name,
                 f"answer to: {same[0]['wording']} ({label}{', '.join(map(str, versions))})",
-                kind="str", question={**same[0], "versions": versions}))
+                kind="float" if same[0]["type"] == "number" else "str",
+                question={**same[0], "versions": versions}))
     return cols
+
+
+def _number(text: Any) -> float | None:
+    """A number question's answer (stored as submitted text) as a number; None when blank."""
+    try:
+        return None if text in (None, "") else float(text)
+    except (TypeError, ValueError):
+        return None
 
 
 def _answer_column(cols: list[Col]) -> dict[tuple[str, int], str]:
@@ -117,6 +126,7 @@ def rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     for q in quiz_rows(db, ids):
         quiz[q["session_id"]].append(bool(q["correct"]))
     where = _answer_column(cols)
+    numbers = [c for c in cols if c.question and c.kind == "float"]
     for s in sessions_rows(db, ids):
         sid = s["session_id"]
         end = s["completed_at"] or s["last_activity"]
@@ -128,6 +138,7 @@ def rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
             row |= {f"block{b + 1}.{k}": v for k, v in values.items()}
         version = s["study_version_id"]
         row |= {where.get((key, version), key): value for key, value in answers[sid].items()}
+        row |= {c.name: _number(row.get(c.name)) for c in numbers}
         yield {c.name: row.get(c.name) for c in cols}
 
 

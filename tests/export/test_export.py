@@ -164,8 +164,11 @@ def test_sessions_carry_label_code_and_the_wide_table_their_answers(exported):
     assert all(s["status"] == "completed" and s["completion_code"] for s in sessions.values())
     wide = {w["session_id"]: w for w in data["participants_wide"]}
     assert set(wide) == set(sessions)
-    for a in data["surveys"]:
-        assert wide[a["session_id"]][f"{a['survey']}.{a['question']}"] == a["value"]
+    kinds = {(q["survey"], q["question"]): q["type"] for q in data["questions"]}
+    for a in data["surveys"]:  # number questions as numbers (issue 21), the rest as given
+        number = kinds.get((a["survey"], a["question"])) == "number"
+        want = float(a["value"]) if number and a["value"] else a["value"]
+        assert wide[a["session_id"]][f"{a['survey']}.{a['question']}"] == want
     one = wide[1]
     assert (one["quiz.attempts"], one["quiz.wrong"]) == (2, 1)  # the bots err once
     assert one["block1.domain"] in ("sandwich", "block_sorting")

@@ -217,3 +217,32 @@ def test_payments_leave_bots_out_and_send_the_excluded_to_review(study, tmp_path
         with client.app.state.sessionmaker() as db:
             db.query(SessionExclusion).filter_by(session_id=sid).delete()
             db.commit()
+
+
+def test_an_analyst_reads_vectors_labels_and_numbers_without_the_code(study):
+    """Issue 21 item 8: feature names per domain, one final derived label per unchosen action,
+    number answers as numbers, the statuses and label meanings in plain words."""
+    from collections import Counter
+
+    from app.export import dictionary
+
+    _, client = study
+    data = _expected(client, False)
+    names = {(f["domain"], f["index"]): f["feature"] for f in data["features"]}
+    for e in data["episodes"]:
+        width = len(e["true_weights"])
+        assert [names[(e["domain"], i)] for i in range(width)]  # every weight is named
+        assert (e["domain"], width) not in names
+    finals = Counter((d["step_id"], d["agent"], d["action_key"], d["model"])
+                     for d in data["derived_labels"] if d["final"])
+    every = {(d["step_id"], d["agent"], d["action_key"], d["model"])
+             for d in data["derived_labels"]}
+    assert set(finals) == every and set(finals.values()) == {1}
+    (row,) = [r for r in data["participants_wide"] if r["participant_label"] is None]
+    assert isinstance(row["demographics.age"], float)
+    cols = {c.name: c for c in tables.columns("participants_wide", data)}
+    assert dictionary.column_kind(cols["demographics.age"]) == "float"
+    sessions = {c.name: c.meaning for c in tables.columns("sessions")}
+    assert "screened_out" in sessions["status"]
+    assert "would also have been fine" in {c.name: c.meaning for c in
+                                           tables.columns("labels")}["accepted"]
