@@ -8,12 +8,15 @@ identified one was must not keep its recruitment ids).
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import tempfile
 import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from app.files import DIR_MODE, FILE_MODE
 
 MANIFEST = "manifest.json"
 DICTIONARY_FILES = ("data-dictionary.md", "data-dictionary.csv")
@@ -75,8 +78,19 @@ def staged(out: Path) -> Iterator[Path]:
         raise
 
 
+def _private(work: Path) -> None:
+    """The export folder 0700 and every file in it 0600, folders below it 0700 (issue 20: an
+    export holds every answer, identified ones PROLIFIC_PIDs; the umask's 0644 let any local
+    account read a CLI export as it already could not read the zips)."""
+    os.chmod(work, DIR_MODE)
+    for path in work.rglob("*"):
+        if not path.is_symlink():
+            os.chmod(path, DIR_MODE if path.is_dir() else FILE_MODE)
+
+
 def _swap(work: Path, out: Path) -> None:
     """Move the finished export to `out` (an earlier export there is removed after the move)."""
+    _private(work)
     check_target(out)  # again: something may have been put there while the export ran
     if not out.exists():
         work.rename(out)

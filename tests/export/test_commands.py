@@ -44,6 +44,10 @@ def test_export_then_evaluate_writes_the_report(study_db, tmp_path, capsys):
     assert main(["export", "--study", "test_a", "--format", "csv", "--out", str(out),
                  "--url", study_db]) == 0
     assert (out / "data-dictionary.md").exists() and (out / "labels.csv").exists()
+    # issue 20: the CLI's export folder 0700 and its files 0600, like the server's zips
+    assert out.stat().st_mode & 0o777 == 0o700
+    modes = {p.name: p.stat().st_mode & 0o777 for p in out.iterdir()}
+    assert modes and set(modes.values()) == {0o600}, modes
     assert main(["export", "--study", "nope", "--out", str(out), "--url", study_db]) == 2
     report = tmp_path / "report"
     args = ["evaluate", "--export", str(out), "--methods", "fixed,implied,human",
