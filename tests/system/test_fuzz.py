@@ -4,6 +4,7 @@ hand-made hostile requests. Every one is answered 4xx (never 5xx) and stores not
 
 from __future__ import annotations
 
+import copy
 import itertools
 import json
 import os
@@ -19,6 +20,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.db import models
+from app.study.registry import PAGE_KINDS
 from tests.bots import API, Bot
 from tests.system import live
 from tests.system.checks import engine_for
@@ -134,15 +136,17 @@ STORED = [models.Participant, models.StudySession, models.Consent, models.Demogr
           models.SurveyAnswer, models.Event, models.Episode]
 
 
-def row_counts(db_url: str) -> dict[str, int]:
-    """Rows in every participant-data table."""
-    engine = engine_for(db_url)
+def row_counts(db_url: str, engine=None) -> dict[str, int]:
+    """Rows in every participant-data table (through `engine` when given, else a new one)."""
+    own = engine is None
+    engine = engine_for(db_url) if own else engine
     try:
         with Session(engine) as db:
             return {m.__tablename__: db.scalar(select(func.count()).select_from(m))
                     for m in STORED}
     finally:
-        engine.dispose()
+        if own:
+            engine.dispose()
 
 
 @pytest.fixture
@@ -348,3 +352,159 @@ def test_state_from_dict_accepts_or_says_why(name):
         assert dom.state_from_dict(dom.state_to_dict(state)) == state
 
     check()
+
+
+# --- hypothesis: payloads shaped per page kind, hostile values, real sessions at that kind ------
+# Issue 20: "schemathesis with a payload strategy per page kind (not a free-form object)". The
+# schema's payload is a free-form object, so the schemathesis run above rarely reaches a kind's
+# own checks. Here each kind of the registry (app.study.registry) gets payloads of its own shape,
+# taken from what its bot answers on a real page (every key the page's form sends), then edited:
+# a value in a right key replaced by a hostile one (huge ints, NaN, lone surrogates, NUL, long
+# text, wrong types, deep nesting), keys dropped, keys added. Sent to a session standing at that
+# kind: never 5xx, and a refused submission stores nothing and leaves the session where it was.
+
+REFUSED: dict[str, set] = __import__("collections").defaultdict(set)
+KIND_EXAMPLES = int(os.environ.get("IMPLIED_FUZZ_KIND_EXAMPLES", "12"))
+
+_deep: object = 1
+for _ in range(12):
+    _deep = {"x": [_deep]}
+
+_hostile_values = st.one_of(
+    st.sampled_from([10**400, 2**53 + 1, -(2**53) - 1, float("nan"), float("inf"),
+                     float("-inf"), -0.0, 1e308, "\ud800", "a\udfffb", "\x00", "ok\x00",
+                     "x" * 20_000, "", " ", "NaN", "1e309", "<script>alert(1)</script>",
+                     "'; drop table sessions; --", _deep, [], {}, None, True, False, 0, -1, 1.5]),
+    st.integers(min_value=-(10**30), max_value=10**30), st.floats(),
+    st.text(max_size=30), st.lists(st.integers() | st.text(max_size=4), max_size=3),
+    st.dictionaries(st.text(max_size=6), st.integers() | st.booleans(), max_size=3),
+).map(copy.deepcopy)  # never the shared `_deep` itself: a later edit may write into it
+
+
+def _paths(value: object, prefix: tuple = ()) -> list[tuple]:
+    """Every key path in a payload (dicts two levels down: the label maps' action keys)."""
+    out = []
+    if isinstance(value, dict) and len(prefix) < 2:
+        for key, item in value.items():
+            out.append((*prefix, key))
+            out += _paths(item, (*prefix, key))
+    return out
+
+
+@st.composite
+def _kind_payload(draw, template: dict) -> dict:
+    """`template` (a valid payload of one kind) with 1-3 hostile edits."""
+    payload = json.loads(json.dumps(template))
+    for _ in range(draw(st.integers(1, 3))):
+        paths = _paths(payload)
+        # choices drawn the same way whatever the template (a replacement session's page may
+        # offer other actions): hypothesis needs the draws to be independent of outside state
+        edit = draw(st.sampled_from(["value", "value", "drop", "extra"]))
+        pick = draw(st.integers(0, 2**16))
+        if edit == "extra" or not paths:
+            parent = payload
+            if paths and draw(st.booleans()):
+                inner = _get(payload, paths[pick % len(paths)])
+                parent = inner if isinstance(inner, dict) else payload
+            parent[draw(st.text(max_size=8) | st.sampled_from(["\ud800", "\x00", "x" * 300]))] = \
+                draw(_hostile_values)
+            continue
+        path = paths[pick % len(paths)]
+        parent = _get(payload, path[:-1])
+        if not isinstance(parent, dict) or path[-1] not in parent:
+            continue
+        if edit == "drop":
+            del parent[path[-1]]
+        else:
+            parent[path[-1]] = draw(_hostile_values)
+    return payload
+
+
+def _get(value: object, path: tuple) -> object:
+    for key in path:
+        value = value.get(key) if isinstance(value, dict) else None
+    return value
+
+
+def _walk_to(client: httpx.Client, kind: str, seed: int) -> tuple[str, dict, dict] | None:
+    """A new session walked by a bot to its first `kind` page: (token, page, the bot's answer)."""
+    import numpy as np
+
+    token, page = _start(client)
+    bot = Bot(np.random.default_rng(seed))
+    for _ in range(200):
+        if page["kind"] == kind:
+            return token, page, bot.answer(page)
+        if page["kind"] not in PAGE_KINDS or PAGE_KINDS[page["kind"]].submit is None:
+            return None
+        response = _submit(client, token, page, bot.answer(page))
+        assert response.status_code == 200, (page["kind"], response.text[:300])
+        page = response.json()
+    return None
+
+
+def _send(client: httpx.Client, token: str, page: dict, payload: dict) -> httpx.Response:
+    """POST the submission as JSON the way a hostile client may (NaN, lone surrogates kept)."""
+    body = json.dumps({"position": page["position"], "kind": page["kind"], "payload": payload})
+    return client.post(f"{API}/sessions/{token}/submit", content=body,
+                       headers={"content-type": "application/json"})
+
+
+def test_kind_shaped_hostile_payloads_never_5xx(server):
+    """Every page kind a bot meets on its way through the study, in the flow's order: payloads of
+    that kind's shape with hostile values, sent to the session standing at it; then the bot's own
+    answer moves the session on (one walk for all kinds keeps the cost small)."""
+    seeds = itertools.count(100)
+    statuses: dict[str, Counter] = {}
+    with httpx.Client(base_url=server.url, timeout=60) as client:
+        token, page = _start(client)
+        bot = Bot(__import__("numpy").random.default_rng(next(seeds)))
+        while PAGE_KINDS[page["kind"]].submit is not None:
+            kind = page["kind"]
+            if kind not in statuses:
+                statuses[kind] = Counter()
+                token, page = _fuzz_kind(server, client, token, page, bot.answer(page),
+                                         statuses[kind], seeds)
+            response = _submit(client, token, page, bot.answer(page))
+            assert response.status_code == 200, (page["kind"], response.text[:300])
+            page = response.json()
+    print(f"\nkind-shaped payloads, statuses per kind: "
+          f"{ {k: dict(v) for k, v in statuses.items()} }")
+    expected = {"consent", "demographics", "quiz", "instructions", "preference", "action",
+                "feedback", "task_done", "post_study"}
+    assert expected <= set(statuses), sorted(statuses)
+    print({k: sorted(v)[:6] for k, v in REFUSED.items()})
+
+
+def _fuzz_kind(server, client: httpx.Client, token: str, page: dict, template: dict,
+               statuses: Counter, seeds) -> tuple[str, dict]:
+    """KIND_EXAMPLES hostile payloads of `page`'s kind; returns the session (and page) now at
+    that kind (a new one walked there when an edited payload was accepted)."""
+    kind = page["kind"]
+    state = {"at": (token, page, template)}
+    engine = engine_for(server.db_url)
+
+    @settings(max_examples=KIND_EXAMPLES, deadline=None, database=None,
+              suppress_health_check=list(HealthCheck))
+    @given(data=st.data())
+    def check(data):
+        token, page, template = state["at"]
+        payload = data.draw(_kind_payload(template), label="payload")
+        before = row_counts(server.db_url, engine)
+        response = _send(client, token, page, payload)
+        statuses[response.status_code] += 1
+        if response.status_code == 422:
+            REFUSED[kind].add(response.json().get("detail", "")[:60])
+        assert response.status_code < 500, (kind, payload, response.text[:500])
+        if response.status_code >= 400:
+            assert row_counts(server.db_url, engine) == before, (kind, payload)
+            now = client.get(f"{API}/sessions/{token}").json()
+            assert (now["kind"], now["position"]) == (kind, page["position"]), payload
+        else:  # accepted (an edit the page tolerates): a fresh session for the next example
+            state["at"] = _walk_to(client, kind, next(seeds))
+
+    try:
+        check()
+    finally:
+        engine.dispose()
+    return state["at"][0], state["at"][1]
