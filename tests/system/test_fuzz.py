@@ -8,6 +8,7 @@ import copy
 import itertools
 import json
 import os
+import urllib.parse
 from collections import Counter
 
 import httpx
@@ -20,6 +21,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.db import models
+from app.study.forms import LABEL_PREFIXES
 from app.study.registry import PAGE_KINDS
 from tests.bots import API, Bot
 from tests.system import live
@@ -503,8 +505,55 @@ def _fuzz_kind(server, client: httpx.Client, token: str, page: dict, template: d
         else:  # accepted (an edit the page tolerates): a fresh session for the next example
             state["at"] = _walk_to(client, kind, next(seeds))
 
+    @settings(max_examples=max(1, KIND_EXAMPLES // 2), deadline=None, database=None,
+              suppress_health_check=list(HealthCheck))
+    @given(data=st.data())
+    def check_form(data):
+        """The same kind's HTML form fields (names from its payload) with hostile raw values."""
+        token, page, template = state["at"]
+        names = _form_names(template)
+        fields = [(b"position", str(page["position"]).encode()), (b"kind", kind.encode())]
+        for i in range(len(names) + 1):
+            choice = data.draw(st.sampled_from(["hostile", "hostile", "drop"]))
+            name = names[i].encode() if i < len(names) else data.draw(_raw_form_values)
+            if choice == "hostile":
+                fields.append((urllib.parse.quote_from_bytes(name).encode(),
+                               data.draw(_raw_form_values)))
+        body = b"&".join(k + b"=" + v for k, v in fields)
+        before = row_counts(server.db_url, engine)
+        response = client.post(f"/s/{token}", content=body, follow_redirects=False,
+                               headers={"content-type": "application/x-www-form-urlencoded"})
+        statuses[f"form {response.status_code}"] += 1
+        assert response.status_code < 500, (kind, body[:300], response.text[:500])
+        if response.status_code == 303:
+            state["at"] = _walk_to(client, kind, next(seeds))
+        else:
+            assert row_counts(server.db_url, engine) == before, (kind, body[:300])
+            now = client.get(f"{API}/sessions/{token}").json()
+            assert (now["kind"], now["position"]) == (kind, page["position"]), body[:300]
+
     try:
         check()
+        check_form()
     finally:
         engine.dispose()
     return state["at"][0], state["at"][1]
+
+
+_FORM_PREFIX = {payload_key: prefix for prefix, payload_key in LABEL_PREFIXES.items()}
+# percent-encoded raw bytes: NUL, a lone surrogate's and invalid UTF-8, huge and odd numbers
+_raw_form_values = st.sampled_from(
+    [b"%00", b"a%00b", b"%ED%A0%80", b"%FF%FE", b"x" * 20_000, b"1e309", b"NaN", b"-inf",
+     b"-1", b"9" * 400, b"", b"yes", b"on", b"accept", b"reject", b"%3Cscript%3E"]) | \
+    st.text(max_size=20).map(lambda t: urllib.parse.quote(t).encode())
+
+
+def _form_names(template: dict) -> list[str]:
+    """The form field names a kind's page sends for its payload (label maps: one per action)."""
+    names = []
+    for key, value in template.items():
+        if isinstance(value, dict) and key in _FORM_PREFIX:
+            names += [_FORM_PREFIX[key] + sub for sub in value]
+        else:
+            names.append(key)
+    return names
