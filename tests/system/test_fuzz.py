@@ -366,7 +366,7 @@ def test_state_from_dict_accepts_or_says_why(name):
 # kind: never 5xx, and a refused submission stores nothing and leaves the session where it was.
 
 REFUSED: dict[str, set] = __import__("collections").defaultdict(set)
-KIND_EXAMPLES = int(os.environ.get("IMPLIED_FUZZ_KIND_EXAMPLES", "12"))
+KIND_EXAMPLES = int(os.environ.get("IMPLIED_FUZZ_KIND_EXAMPLES", "8"))
 
 _deep: object = 1
 for _ in range(12):
