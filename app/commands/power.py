@@ -23,6 +23,7 @@ from app.commands.simulate import (
     human_overrides,
     method_list,
     too_many_episodes,
+    warn_preset,
 )
 
 HELP = "power analysis: how often a planned study would detect a difference between two methods"
@@ -118,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
         print("implied power: error: --calibrate needs --design between (a within design "
               "replays one method identically, so it has no null to check)", file=sys.stderr)
         return 2
+    warn_preset("power", args.domain.split(","), human_overrides(args))
     methods = (args.methods[0], args.methods[0]) if args.calibrate else tuple(args.methods)
     domains = args.domain.split(",")
     try:

@@ -223,6 +223,16 @@ def too_many_episodes(command: str, domain: Any, episodes: int) -> bool:
     return True
 
 
+def warn_preset(command: str, domains: Sequence[str], given: dict[str, Any]) -> None:
+    """On stderr: each domain whose installed behaviour is not the one its preset was fitted on."""
+    from app.learning.humans import preset_warning
+
+    for name in domains:
+        line = preset_warning(name, given)
+        if line:
+            print(f"implied {command}: {line}", file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     """Simulate, replay, print the table, write the JSON; 2 on arguments the domain rejects."""
     from app.domains import get_domain
@@ -234,6 +244,7 @@ def run(args: argparse.Namespace) -> int:
     domain = get_domain(args.domain)
     if too_many_episodes("simulate", domain, args.episodes):
         return 2
+    warn_preset("simulate", [args.domain], human_overrides(args))
     progress = not args.quiet
     try:
         llm = llm_client(args.methods)

@@ -386,4 +386,5 @@ HUMANS = HumanPresets(
     calibration_targets=MappingProxyType({
         "timestep_inconsistency": 0.41, "label_inconsistency": 0.22,
         "robot_rejection_rate": 0.30}),
+    calibrated_on="037c5ed1507275fb",  # recorded 2026-12-23 (fitted before fingerprints)
 )

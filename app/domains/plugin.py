@@ -70,6 +70,9 @@ class HumanPresets:
 
     random_utility: Mapping[str, float]
     calibration_targets: Mapping[str, float] = field(default_factory=dict)  # may be empty
+    # the behaviour fingerprint (app.domains.fingerprint) of the domain the preset was calibrated
+    # on; `implied simulate` / `power` warn when the installed domain's differs ("": not recorded)
+    calibrated_on: str = ""
 
 
 @dataclass(frozen=True)

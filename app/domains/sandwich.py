@@ -187,4 +187,5 @@ HUMANS = HumanPresets(
         "timestep_inconsistency": 0.27, "label_inconsistency": 0.21,
         "implicit_timestep_inconsistency": 0.04, "implicit_label_inconsistency": 0.03,
         "robot_rejection_rate": 0.30}),
+    calibrated_on="7476bb2e285caa8a",  # recorded 2026-12-23 (fitted before fingerprints)
 )

@@ -23,6 +23,7 @@ robot rejection rate); see docs/learning_sim.md. `BoltzmannHuman` is the former 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -39,6 +40,7 @@ __all__ = [
     "decide",
     "draw_noise",
     "calibration_targets",
+    "preset_warning",
     "human_model",
     "human_presets",
     "make_human",
@@ -70,6 +72,32 @@ def calibration_targets(domain_name: str) -> dict[str, float]:
 
     humans = get_plugin(domain_name).humans
     return dict(humans.calibration_targets) if humans is not None else {}
+
+
+def preset_warning(domain_name: str, given: Mapping[str, Any] | None = None) -> str | None:
+    """Why the domain's preset may not fit the installed domain (None: it does, or is unused).
+
+    A preset records the behaviour fingerprint it was calibrated on (`HumanPresets.calibrated_on`);
+    when the installed domain's behaviour differs, the preset's figures may no longer hold.
+    `given` is the human model asked for (`{"model": ..., parameter: value}`): the Boltzmann
+    model and a fully specified random-utility model do not use the preset.
+    """
+    from app.domains import get_plugin
+    from app.domains.fingerprint import fingerprint
+
+    given = dict(given or {})
+    if given.pop("model", "random_utility") != "random_utility" or \
+            set(RANDOM_UTILITY_PARAMS) <= set(given):
+        return None
+    plugin = get_plugin(domain_name)
+    if plugin.humans is None or not plugin.humans.calibrated_on:
+        return None
+    installed = fingerprint(plugin)["behaviour"]
+    if installed == plugin.humans.calibrated_on:
+        return None
+    return (f"warning: the simulated participant was calibrated on another version of domain "
+            f"{domain_name!r} (behaviour fingerprint {plugin.humans.calibrated_on}, installed "
+            f"{installed}); its preset may no longer reproduce its calibration targets")
 
 
 # The former model (until 2026-12-18): Boltzmann acting, an independent noisy judge. β = 0.5 was
