@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterator
 import numpy as np
 
 from app.conformance.report import FAIL, PASS, WARN, Finding
-from app.domains.base import Domain, State
+from app.domains.base import AGENTS, Domain, State, hands_of
 from app.domains.rollouts import (
     GREEDY_BOUND,
     MAX_STEPS,
@@ -125,6 +125,7 @@ def check_dynamics(rules: Domain, runs: list[Rollout], runs_again: list[Rollout]
     """Along the rollouts: JSON round trip, conservation, purity, WAIT, refusals, determinism."""
     g = "dynamics"
     declared = tuple(getattr(rules, "locations", ()) or ())
+    hands = hands_of(rules)
 
     def round_trip() -> str | None:
         for run, state in _states(runs):
@@ -234,6 +235,36 @@ def check_dynamics(rules: Domain, runs: list[Rollout], runs_again: list[Rollout]
                        f"declared {sorted(want)}"
         return None
 
+    def hands_declared() -> str | None:
+        if set(hands) != set(AGENTS):
+            return f"hands {dict(hands)}: expected one location for 'robot' and one for 'human'"
+        if hands["robot"] == hands["human"]:
+            return f"both agents' hands are the location {hands['robot']!r}"
+        known = declared or tuple(loc for loc, _ in runs[0].steps[0][0].locations)
+        missing = sorted(set(hands.values()) - set(known))
+        if missing:
+            return f"hands {missing} are not among the locations {list(known)}"
+        return None
+
+    def into_hands() -> str | None:
+        # an item enters an agent's hand only by that agent's own move, or by the other agent's
+        # move naming that hand (a handover); a joint WAIT moves nothing
+        for run in runs:
+            for (state, r, h), (after, _, _) in zip(run.steps, run.steps[1:], strict=False):
+                acts = {"robot": r or "WAIT", "human": h or "WAIT"}
+                for agent, hand in hands.items():
+                    new = Counter(after.items(hand)) - Counter(state.items(hand))
+                    other = acts["human" if agent == "robot" else "robot"]
+                    if new and acts[agent] == "WAIT" and hand not in other.split():
+                        return f"{run.label}: {sorted(new)} entered the {agent}'s hand " \
+                               f"{hand!r} on ({r}, {h}) in {show(rules, state)}"
+        for run in firsts:
+            for state, _, _ in run.steps[::4]:
+                if not rules.is_complete(state) and \
+                        rules.step(state, "WAIT", "WAIT").locations != state.locations:
+                    return f"a joint WAIT moved items in {show(rules, state)}"
+        return None
+
     def greedy() -> str | None:
         for run in runs:
             if run.seed is None and not rules.is_complete(run.steps[-1][0]):
@@ -250,4 +281,6 @@ def check_dynamics(rules: Domain, runs: list[Rollout], runs_again: list[Rollout]
                    refusals)
     yield _finding(g, "the same seed gives the same trace", determinism)
     yield _finding(g, "items move only between declared locations", places)
+    yield _finding(g, "the hands (rules.hands) are two of the declared locations", hands_declared)
+    yield _finding(g, "items enter a hand only through the agents' own moves", into_hands)
     yield _finding(g, "the goal-greedy pair completes every initial state", greedy, warn=True)

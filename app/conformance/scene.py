@@ -9,7 +9,7 @@ import numpy as np
 
 from app.conformance.report import SKIP, Finding
 from app.conformance.rules import Rollout, _finding, show
-from app.domains.base import State
+from app.domains.base import State, hands_of
 from app.domains.plugin import DomainPlugin
 
 __all__ = ["check_motion", "check_scene"]
@@ -137,6 +137,7 @@ def check_motion(plugin: DomainPlugin, runs: list[Rollout]) -> Iterator[Finding]
     from app.study.images import marks
 
     domain, scene = plugin.id, plugin.scene
+    hands = hands_of(plugin.rules)
     steps = _clip_steps(plugin, runs)
     renderer = in_render_thread(lambda: scene_renderer(domain))
 
@@ -144,9 +145,9 @@ def check_motion(plugin: DomainPlugin, runs: list[Rollout]) -> Iterator[Finding]
         step = ClipStep.of(data)
         before, after = step.states(domain)
         plan = plan_step(scene, renderer.looks, before, after, step.robot_action,
-                         step.human_action, step.robot_blocked)
+                         step.human_action, step.robot_blocked, hands)
         ik = renderer.ik
-        q = ik.rest_qpos(rest_slide(before, renderer.looks))
+        q = ik.rest_qpos(rest_slide(before, renderer.looks, hands["robot"]))
         out = []
         for t in plan.times(FPS):
             q, holds = ik.pose(q, plan, t)

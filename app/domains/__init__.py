@@ -8,13 +8,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from app.domains.base import AGENTS, WAIT, Action, Agent, Domain, State
+from app.domains.base import AGENTS, DEFAULT_HANDS, WAIT, Action, Agent, Domain, State, hands_of
 from app.domains.plugin import DomainPlugin, MissingLayer
 from app.domains.registry import DomainError, Registry
 
-__all__ = ["AGENTS", "DOMAINS", "WAIT", "Action", "Agent", "Domain", "DomainError",
+__all__ = ["AGENTS", "DEFAULT_HANDS", "DOMAINS", "WAIT", "Action", "Agent", "Domain", "DomainError",
            "DomainPlugin", "MissingLayer", "State", "domain_ids", "get_domain", "get_plugin",
-           "registry", "use_registry"]
+           "hands_of", "registry", "use_registry"]
 
 _registry: Registry | None = None
 

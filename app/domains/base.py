@@ -4,12 +4,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, Literal, Protocol
 
 import numpy as np
 
 Agent = Literal["robot", "human"]
 AGENTS: tuple[Agent, Agent] = ("robot", "human")
+# Where each agent's hand is, unless the rules declare ``hands`` (the paper's domains, the example)
+DEFAULT_HANDS: Mapping[Agent, str] = MappingProxyType(
+    {"robot": "robot_hand", "human": "human_hand"})
 
 
 @dataclass(frozen=True, order=True)
@@ -95,6 +99,14 @@ class Domain(Protocol):
     def step_outcome(
         self, state: State, robot_action: Action | str, human_action: Action | str
     ) -> tuple[State, bool]: ...
+    # optional: ``locations`` (every place, hands included) and ``hands`` ({agent: location};
+    # default DEFAULT_HANDS); read them with `hands_of`
+
+
+def hands_of(rules: Any) -> dict[Agent, str]:
+    """The location each agent's hand is in `rules`: its declared ``hands``, else DEFAULT_HANDS."""
+    declared = getattr(rules, "hands", None)
+    return dict(declared) if declared else dict(DEFAULT_HANDS)
 
 
 def check_agent(agent: str) -> Agent:

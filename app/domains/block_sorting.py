@@ -248,6 +248,8 @@ class BlockSorting:
     feature_names = FEATURE_NAMES
     preference_descriptions: Mapping[str, str] = MappingProxyType(_DESCRIPTIONS)
     initial_state_ids = tuple(_INITIAL)
+    locations = LOCATIONS
+    hands: Mapping[Agent, str] = MappingProxyType(HANDS)
 
     def __init__(self) -> None:
         options = {k: unit([s.get(f, 0) for f in FEATURE_NAMES]) for k, s in _OPTION_SIGNS.items()}

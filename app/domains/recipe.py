@@ -146,6 +146,8 @@ class RecipeDomain:
         self.feature_names = spec.feature_names
         self.preference_descriptions: Mapping[str, str] = MappingProxyType(dict(spec.descriptions))
         self.initial_state_ids = tuple(spec.recipes)
+        self.locations = tuple(spec.locations)
+        self.hands: Mapping[Agent, str] = MappingProxyType(dict(HANDS))
         self.preference_options: Mapping[str, np.ndarray] = MappingProxyType(
             {k: self.weights(signs) for k, signs in spec.option_signs.items()}
         )

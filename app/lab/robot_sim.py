@@ -39,7 +39,7 @@ class SimOptions:
 
 def clip_seconds(command: dict[str, Any]) -> float:
     """The duration of the step's motion clip (both agents, as the participant's page plays it)."""
-    from app.domains import get_domain
+    from app.domains import get_domain, hands_of
     from app.render import scene_module
     from app.render.motion import plan_step
     from app.render.renderer import domain_items
@@ -50,7 +50,8 @@ def clip_seconds(command: dict[str, Any]) -> float:
     before = dom.state_from_dict(command["state_before"])
     after = dom.state_from_dict(command["state_after"])
     plan = plan_step(scene, looks, before, after, command["action"],
-                     command.get("human_action", "WAIT"), bool(command.get("blocked")))
+                     command.get("human_action", "WAIT"), bool(command.get("blocked")),
+                     hands_of(dom))
     return float(plan.duration)
 
 

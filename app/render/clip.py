@@ -103,7 +103,7 @@ def clip_frames(domain: str, step: ClipStep, width: int, height: int, fps: int |
     renderer = scene_renderer(domain)
     before, after = step.states(domain)
     plan = plan_step(renderer.scene, renderer.looks, before, after, step.robot_action,
-                     step.human_action, step.robot_blocked)
+                     step.human_action, step.robot_blocked, renderer.hands)
     q = renderer.rest_qpos(before)
     rows = view_rows(domain, height, view)
     moving = list(dict.fromkeys([h.item for h in plan.hands.values() if h.item]

@@ -45,6 +45,8 @@ FINGER_INNER = rig.FINGER_INNER  # finger inner face at slide 0
 FINGER_GAP = 0.001  # closed: this far outside the item
 FINGER_PRESHAPE = 0.006  # approaching: this far outside the item
 TILT_MAX, TILT_RANGE = 0.35, 0.25  # the human's arm rises up to 0.35 rad as the hand goes down
+# the state locations of the hands unless a domain's rules declare their own (base.hands_of);
+# the rig's hold sites (rig.HOLD_SITES) are named after the agents, whatever the domain calls them
 HANDS: dict[Agent, str] = dict(rig.HANDS)  # type: ignore[arg-type]
 POSITION_JOINTS: dict[Agent, tuple[str, ...]] = dict(rig.POSITION_JOINTS)  # type: ignore[arg-type]
 
@@ -213,27 +215,35 @@ def slide_for(look: Look | None, angle: float, gap: float) -> float:
     return max(0.0, FINGER_INNER - half - gap)
 
 
-def rest_slide(state: State, looks: Mapping[str, Look]) -> float:
-    """Robot finger slide at rest: closed on the held item, else open (stills and clips agree)."""
-    held = state.items(HANDS["robot"])
+def rest_slide(state: State, looks: Mapping[str, Look], hand: str = HANDS["robot"]) -> float:
+    """Robot finger slide at rest: closed on the held item, else open (stills and clips agree).
+
+    `hand` is the robot's hand location in the domain's states (`hands_of(rules)["robot"]`).
+    """
+    held = state.items(hand)
     return slide_for(looks[held[0]], 0.0, FINGER_GAP) if held else 0.0
 
 
 def plan_step(scene: ModuleType, looks: Mapping[str, Look], before: State, after: State,
-              robot_action: str, human_action: str, blocked: bool) -> StepPlan:
-    """The motion of one joint step of `scene`'s domain (both agents at once)."""
+              robot_action: str, human_action: str, blocked: bool,
+              hand_locations: Mapping[Agent, str] | None = None) -> StepPlan:
+    """The motion of one joint step of `scene`'s domain (both agents at once).
+
+    `hand_locations`: which state location is whose hand (`hands_of(rules)`; default HANDS).
+    """
+    at = dict(hand_locations or HANDS)
     places = anchors(scene.XML)
     pos_before, pos_after = scene.layout(before), scene.layout(after)
     tallest = max(2 * look.size[2] for look in looks.values())
     floor = _tops({**pos_before, **pos_after}, looks) + CLEARANCE
-    both = all(before.items(h) != after.items(h) for h in HANDS.values())
+    both = all(before.items(h) != after.items(h) for h in at.values())
     hands: dict[Agent, HandPath] = {}
     for agent in AGENTS:
         # when both move items, the robot travels one layer (item and hand) above the human
         layer = tallest + HAND_DROP + CLEARANCE if both and agent == "robot" else 0.0
-        rest = places[f"{HANDS[agent]}_hold"]
+        rest = places[rig.HOLD_SITES[agent]]
         travel_z = max(floor, rest[2] - HAND_DROP) + layer
-        entered, left = _moved(before, after, HANDS[agent])
+        entered, left = _moved(before, after, at[agent])
         if entered is not None:
             hands[agent] = _pick(agent, rest, entered, before.where(entered), pos_before,
                                  looks, travel_z)
@@ -242,10 +252,10 @@ def plan_step(scene: ModuleType, looks: Mapping[str, Look], before: State, after
                                 travel_z)
         elif agent == "robot" and blocked:
             hands[agent] = _feint(scene, rest, robot_action, before, after, pos_before, looks,
-                                  travel_z)
+                                  travel_z, at)
         else:
-            hands[agent] = _idle(agent, rest, rest_slide(before, looks) if agent == "robot"
-                                 else 0.0)
+            hands[agent] = _idle(agent, rest, rest_slide(before, looks, at["robot"])
+                                 if agent == "robot" else 0.0)
     _take_turns(hands)
     settling = _settling(before, after, pos_before, pos_after, hands, looks)
     _wait_for_place(hands, settling, before)
@@ -321,10 +331,10 @@ def _put(agent: Agent, rest: Position, item: str, target: str,
 
 def _feint(scene: ModuleType, rest: Position, robot_action: str, before: State, after: State,
            pos_before: Mapping[str, Position], looks: Mapping[str, Look],
-           travel_z: float) -> HandPath:
+           travel_z: float, at: Mapping[Agent, str]) -> HandPath:
     """The blocked robot: towards its target, stop short above it, withdraw (as it began)."""
-    aim, look = _feint_target(scene, robot_action, before, after, pos_before, looks)
-    held = before.items(HANDS["robot"])
+    aim, look = _feint_target(scene, robot_action, before, after, pos_before, looks, at)
+    held = before.items(at["robot"])
     carried = held[0] if held else None
     carried_look = looks[carried] if carried else None
     back = np.asarray(rest[:2]) - np.asarray(aim[:2])  # towards the robot's own side
@@ -333,7 +343,7 @@ def _feint(scene: ModuleType, rest: Position, robot_action: str, before: State, 
     extra = 2 * carried_look.size[2] if carried_look else 0.0
     high = max(target[2] + HOVER, travel_z + HAND_DROP + extra)
     hover = (target[0] + back[0], target[1] + back[1], high)
-    slide = rest_slide(before, looks)
+    slide = rest_slide(before, looks, at["robot"])
     t0, t1 = LEAD, LEAD + APPROACH + DESCEND  # arrives while the human grasps
     t2 = t1 + GRIP + 0.1
     segs = [Segment(t0, t1, rest, hover, slide, slide if carried else 0.02),
@@ -345,20 +355,20 @@ def _feint(scene: ModuleType, rest: Position, robot_action: str, before: State, 
 
 def _feint_target(scene: ModuleType, robot_action: str, before: State, after: State,
                   pos_before: Mapping[str, Position],
-                  looks: Mapping[str, Look]) -> tuple[Position, Look]:
+                  looks: Mapping[str, Look], at: Mapping[Agent, str]) -> tuple[Position, Look]:
     """Where the blocked robot aimed: the item it wanted, or the place it wanted to put into."""
     parts = robot_action.split()
     if len(parts) != 3:
         raise ValueError(f"blocked robot action {robot_action!r}: expected 'VERB item place'")
     verb, name, place = parts
     if verb == "PICK":
-        taken, _ = _moved(before, after, HANDS["human"])
+        taken, _ = _moved(before, after, at["human"])
         if taken is not None and (taken == name or kind_of(taken) == name):
             return pos_before[taken], looks[taken]
         candidates = [i for i in before.items(place) if i == name or kind_of(i) == name]
         item = candidates[0] if candidates else next(iter(pos_before))
         return pos_before[item], looks[item]
-    held = before.items(HANDS["robot"])
+    held = before.items(at["robot"])
     if not held:
         raise ValueError(f"blocked {robot_action!r} with an empty robot hand")
     wanted = scene.layout(before.move(held[0], place))[held[0]]

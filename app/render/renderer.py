@@ -22,7 +22,7 @@ from typing import TypeVar
 
 import numpy as np
 
-from app.domains import get_domain
+from app.domains import get_domain, hands_of
 from app.domains.base import State
 from app.domains.common_scene import HIDDEN, Look, Position, all_items, scene_xml
 from app.render import scene_module
@@ -126,7 +126,12 @@ class SceneRenderer:
         """Both arms at rest, the robot's fingers closed on what it holds in `state`."""
         from app.render.motion import rest_slide
 
-        return self.ik.rest_qpos(rest_slide(state, self.looks))
+        return self.ik.rest_qpos(rest_slide(state, self.looks, self.hands["robot"]))
+
+    @property
+    def hands(self) -> dict[str, str]:
+        """Which location of the domain's states is whose hand (the rules' `hands`)."""
+        return hands_of(get_domain(self.domain))
 
     def place(self, positions: dict[str, Position], qpos: np.ndarray) -> None:
         """Put every item body at its position (absent items out of view) and the arms at qpos."""

@@ -72,6 +72,46 @@ def test_a_move_into_an_unknown_place_is_one_check_domain_failure():
     assert "'floor'" in failed["items move only between declared locations"]
 
 
+class _Handed(_Stray):
+    """Toolbox rules that declare a robot hand the states do not have."""
+
+    hands = {"robot": "gripper", "human": "human_hand"}
+
+    def step_outcome(self, state, robot, human):
+        return self._rules.step_outcome(state, robot, human)
+
+
+class _Snatch(_Stray):
+    """Toolbox rules whose robot gets a bench tool into its hand while it WAITs."""
+
+    def step_outcome(self, state, robot, human):
+        after, blocked = self._rules.step_outcome(state, robot, human)
+        if str(robot) == "WAIT" and after.items("bench") and not after.items("robot_hand"):
+            after = after.move(after.items("bench")[0], "robot_hand")
+        return after, blocked
+
+
+def test_hands_are_declared_locations_entered_only_by_the_agents_moves():
+    from app.conformance.rules import check_dynamics, rollouts
+    from app.domains import DEFAULT_HANDS, hands_of
+
+    assert hands_of(toolbox().rules) == dict(DEFAULT_HANDS)  # the example declares the default
+    assert hands_of(object()) == dict(DEFAULT_HANDS)  # rules that declare none: the convention
+    hands = "the hands (rules.hands) are two of the declared locations"
+    entered = "items enter a hand only through the agents' own moves"
+    good = toolbox().rules
+    runs = rollouts(good, seeds=(0,))
+    passed = {f.check for f in check_dynamics(good, runs, runs) if f.status == "PASS"}
+    assert {hands, entered} <= passed
+    rules = _Handed(good)
+    failed = {f.check: f.detail for f in check_dynamics(rules, runs, runs) if f.status == FAIL}
+    assert "'gripper'" in failed[hands]
+    rules = _Snatch(good)
+    runs = rollouts(rules, seeds=(0,))
+    failed = {f.check: f.detail for f in check_dynamics(rules, runs, runs) if f.status == FAIL}
+    assert "robot's hand 'robot_hand' on (WAIT," in failed[entered]
+
+
 def test_a_changed_reward_changes_the_behaviour_fingerprint_only():
     from app.domains.fingerprint import compare, fingerprint
 

@@ -81,7 +81,8 @@ class Toolbox:
     NAME = "toolbox"
     VERSION = "1"
     feature_names = FEATURE_NAMES
-    locations = LOCATIONS
+    locations = LOCATIONS  # every place an item can be, hands included
+    hands: Mapping[Agent, str] = MappingProxyType(HANDS)  # which location is whose hand
     initial_state_ids = tuple(_INITIAL)
     preference_descriptions: Mapping[str, str] = MappingProxyType(_DESCRIPTIONS)
 
