@@ -224,3 +224,36 @@ def test_frames_redrawn_in_boxes_equal_frames_drawn_whole(domain, monkeypatch):
         differ = (np.asarray(a) != np.asarray(b)).any(axis=2)
         assert differ.sum() <= 20, differ.sum()
     assert np.array_equal(np.asarray(boxed[-1]), np.asarray(whole[-1]))
+
+
+@pytest.mark.parametrize("kind", ["robot_pick", "human_put", "blocked"])
+def test_the_plan_reads_the_hands_from_the_domain_not_their_names(kind):
+    """Hands called 'gripper' / 'palm' (rules.hands): the same plan as the default names."""
+    from types import SimpleNamespace
+
+    from app.domains.base import State
+    from app.render.motion import plan_step, rest_slide
+    from app.render.renderer import domain_items, scene_module
+
+    domain = "block_sorting"
+    names = {"robot_hand": "gripper", "human_hand": "palm"}
+    back = {v: k for k, v in names.items()}
+
+    def renamed(state, table):
+        return State(tuple((table.get(loc, loc), items) for loc, items in state.locations),
+                     state.recipe, state.name)
+
+    step, _ = example(domain, kind)
+    real = scene_module(domain)
+    scene = SimpleNamespace(XML=real.XML, layout=lambda s: real.layout(renamed(s, back)))
+    looks = {i: real.look(i) for i in domain_items(domain)}
+    before, after = step.states(domain)
+    plain = plan_step(real, looks, before, after, step.robot_action, step.human_action,
+                      step.robot_blocked)
+    named = plan_step(scene, looks, renamed(before, names), renamed(after, names),
+                      step.robot_action, step.human_action, step.robot_blocked,
+                      {"robot": "gripper", "human": "palm"})
+    assert named.duration == plain.duration
+    assert {a: (h.kind, h.item) for a, h in named.hands.items()} == \
+        {a: (h.kind, h.item) for a, h in plain.hands.items()}
+    assert rest_slide(renamed(before, names), looks, "gripper") == rest_slide(before, looks)
