@@ -248,6 +248,8 @@ class BlockSorting:
     feature_names = FEATURE_NAMES
     preference_descriptions: Mapping[str, str] = MappingProxyType(_DESCRIPTIONS)
     initial_state_ids = tuple(_INITIAL)
+    locations = LOCATIONS
+    hands: Mapping[Agent, str] = MappingProxyType(HANDS)
 
     def __init__(self) -> None:
         options = {k: unit([s.get(f, 0) for f in FEATURE_NAMES]) for k, s in _OPTION_SIGNS.items()}
@@ -386,4 +388,5 @@ HUMANS = HumanPresets(
     calibration_targets=MappingProxyType({
         "timestep_inconsistency": 0.41, "label_inconsistency": 0.22,
         "robot_rejection_rate": 0.30}),
+    calibrated_on="037c5ed1507275fb",  # recorded 2026-12-23 (fitted before fingerprints)
 )
