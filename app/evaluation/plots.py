@@ -82,3 +82,48 @@ def metric_over_time(
         paths.append(path)
     plt.close(fig)
     return paths
+
+
+def per_trial(trials: dict[str, dict], names: dict[str, str], title: str, out_stem: Path
+              ) -> list[Path]:
+    """Section 5.2 per trial: live L2 error and the rational rate at each trial's earliest
+    completion step, per condition (bars: mean ± SE over participants; N under each bar)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    conditions = list(trials)
+    numbers = sorted({int(k) for t in trials.values() for k in t})
+    fig, axes = plt.subplots(1, 2, figsize=(6.4, 3.0), dpi=120)
+    width = 0.8 / max(len(conditions), 1)
+    for ax, metric, label in ((axes[0], "l2", "L2 error (live belief) ↓"),
+                              (axes[1], "rational", "rational robot actions ↑")):
+        for i, condition in enumerate(conditions):
+            cells = [trials[condition].get(str(k)) or {} for k in numbers]
+            mean = [np.nan if (c.get(metric) or {}).get("mean") is None
+                    else c[metric]["mean"] for c in cells]
+            se = [0.0 if not np.isfinite((c.get(metric) or {}).get("se") or np.nan)
+                  else c[metric]["se"] for c in cells]
+            x = np.arange(len(numbers)) + (i - (len(conditions) - 1) / 2) * width
+            implication = next((c.get("implication") for c in cells if c), condition)
+            ax.bar(x, mean, width, yerr=se, capsize=3, label=names.get(condition, condition),
+                   color=COLOURS.get(implication or ""), alpha=0.85)
+            for xi, c in zip(x, cells, strict=True):
+                n = (c.get(metric) or {}).get("n", 0)
+                ax.annotate(f"N={n}", (xi, 0), xytext=(0, 2), textcoords="offset points",
+                            ha="center", va="bottom", fontsize=6)
+        ax.set_xticks(np.arange(len(numbers)), [f"trial {k}" for k in numbers])
+        ax.set_ylabel(label)
+    axes[1].set_ylim(0, 1.05)
+    axes[0].legend(fontsize=7, frameon=False)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    out_stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for ext in ("png", "svg"):
+        path = out_stem.with_suffix(f".{ext}")
+        fig.savefig(path)
+        paths.append(path)
+    plt.close(fig)
+    return paths

@@ -10,7 +10,7 @@ import numpy as np
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
 from app.evaluation.methods import NAMES
-from app.evaluation.plots import metric_over_time
+from app.evaluation.plots import metric_over_time, per_trial
 from app.evaluation.run import Evaluation
 
 TEMPLATES = Path(__file__).parent / "templates"
@@ -158,6 +158,19 @@ def write_live_plots(result: Evaluation, out: Path) -> list[Path]:
     return paths
 
 
+def write_within_plots(result: Evaluation, out: Path) -> dict[str, str]:
+    """Section 5.2 per trial: one figure per task (L2 and rational rate per condition, trial)."""
+    paths = {}
+    for task, t in ((result.within or {}).get("tasks") or {}).items():
+        if not t.get("trials"):
+            continue
+        names = {c: LIVE_NAMES.get(t["conditions"][c]["implication"], c) for c in t["trials"]}
+        stem = out / "plots" / f"within_trials_{task}"
+        per_trial(t["trials"], names, f"{task}: per trial (N = {t['n']})", stem)
+        paths[task] = stem.with_suffix(".svg").relative_to(out).as_posix()
+    return paths
+
+
 def write_report(result: Evaluation, out: Path) -> dict[str, Path]:
     """Write report.json, plots and report.html into `out`; returns their paths."""
     out.mkdir(parents=True, exist_ok=True)
@@ -166,6 +179,7 @@ def write_report(result: Evaluation, out: Path) -> dict[str, Path]:
     json_path.write_text(json.dumps(data, indent=1))
     plots = write_plots(result, out)
     live_plots = write_live_plots(result, out)
+    within_plots = write_within_plots(result, out)
     env = Environment(
         loader=FileSystemLoader(TEMPLATES), autoescape=select_autoescape(default=True)
     )
@@ -184,6 +198,7 @@ def write_report(result: Evaluation, out: Path) -> dict[str, Path]:
         fits=fits(data),
         plots=[p.relative_to(out).as_posix() for p in plots if p.suffix == ".svg"],
         live_plots=[p.relative_to(out).as_posix() for p in live_plots if p.suffix == ".svg"],
+        within_plots=within_plots,
     )
     html_path = out / "report.html"
     html_path.write_text(html)

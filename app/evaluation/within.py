@@ -15,6 +15,13 @@ Test (the paper's "linear mixed-effects analyses"), per task and metric:
 metric ~ 1 + condition + order + (1 | participant), REML; condition treatment-coded against
 Fixed-Rule, order = 1 for the condition played second (counterbalancing as a covariate). Only
 participants with a value under every condition enter the test; the others are listed.
+
+Per trial (Study B: two pizzas per condition, the same recipes under both conditions): a block's
+trials are its episodes in order (a trial starts where the within-episode step `Options.t` falls
+back). Per task, condition and trial k, over the same participants: the live L2 error at trial
+k's earliest completion step (the shortest trial k among the task's blocks, counted from the
+trial's first step) and the rational rate of the robot's actions in trial k up to that step,
+mean ± SE with N (`summarise(...)["tasks"][task]["trials"]`, the report's per-trial figure).
 """
 
 from __future__ import annotations
@@ -36,10 +43,10 @@ def base_participant(trace: Trace) -> str:
     return trace.participant.split("/b")[0]
 
 
-def rational_rate(trace: Trace, upto: int, gamma: float) -> float:
-    """Share of robot steps ≤ `upto` whose action maximises R_goal + γ w_true·φ_R."""
+def rational_rate(trace: Trace, upto: int, gamma: float, since: int = 0) -> float:
+    """Share of robot steps in `since`..`upto` whose action maximises R_goal + γ w_true·φ_R."""
     robot = [(o, n) for o, n in zip(trace.history, trace.steps, strict=True)
-             if o.collaborator == "robot" and n <= upto]
+             if o.collaborator == "robot" and since <= n <= upto]
     if not robot:
         return float("nan")
     hits = [(o.r_goal + gamma * o.phi @ trace.w_true)[o.chosen] >=
@@ -78,6 +85,69 @@ def rows_of(traces: list[Trace], live_curves: list[dict], gamma: float) -> list[
     return rows
 
 
+def trial_spans(trace: Trace) -> list[tuple[int, int]]:
+    """The block's trials (episodes) in order as (first, last) task-level steps: a new trial
+    starts where the within-episode step index falls back."""
+    spans: list[list[int]] = []
+    previous = None
+    for o, n in zip(trace.history, trace.steps, strict=True):
+        if previous is None or o.t < previous:
+            spans.append([n, n])
+        spans[-1][1] = max(spans[-1][1], n)
+        previous = o.t
+    return [(a, b) for a, b in spans]
+
+
+def trial_rows(traces: list[Trace], live_curves: list[dict], gamma: float) -> list[dict]:
+    """One row per (participant, task, condition, trial): the live L2 at the trial's earliest
+    completion step (within the trial) and the rational rate of its robot actions up to it."""
+    curves = {(c["participant"], c["task"]): c for c in live_curves}
+    live = [t for t in traces if (t.participant, t.task) in curves]
+    shortest: dict[tuple[str, int], int] = {}
+    for t in live:
+        for k, (first, last) in enumerate(trial_spans(t)):
+            key = (t.task, k)
+            shortest[key] = min(shortest.get(key, last - first), last - first)
+    rows = []
+    for t in live:
+        curve = curves[(t.participant, t.task)]
+        cfg_gamma = float((t.live.get("config") or {}).get("gamma", gamma))
+        for k, (first, _last) in enumerate(trial_spans(t)):
+            local = shortest[(t.task, k)]
+            step = first + local
+            rows.append({
+                "participant": base_participant(t), "task": t.task, "condition": t.condition,
+                "implication": curve["implication"], "trial": k + 1, "eval_step": local,
+                "l2": float(curve["l2"][step]) if step < len(curve["l2"]) else float("nan"),
+                "rational": rational_rate(t, step, cfg_gamma, since=first),
+            })
+    return rows
+
+
+TRIAL_METRICS = ("l2", "rational")
+
+
+def trial_summary(rows: list[dict], people: list[str]) -> dict:
+    """Per condition and trial, over `people`: the trial's eval step, N and mean ± SE."""
+    out: dict = {}
+    for r in rows:
+        if r["participant"] not in people:
+            continue
+        cell = out.setdefault(r["condition"], {}).setdefault(str(r["trial"]), {
+            "trial": r["trial"], "implication": r["implication"], "eval_step": r["eval_step"],
+            "values": {m: [] for m in TRIAL_METRICS}})
+        for m in TRIAL_METRICS:
+            cell["values"][m].append(r[m])
+    for trials in out.values():
+        for cell in trials.values():
+            values = cell.pop("values")
+            for m in TRIAL_METRICS:
+                finite = [v for v in values[m] if np.isfinite(v)]
+                cell[m] = {**dict(zip(("mean", "se"), mean_se(finite), strict=True)),
+                           "n": len(finite)}
+    return {c: dict(sorted(t.items(), key=lambda kv: int(kv[0]))) for c, t in sorted(out.items())}
+
+
 def is_within(rows: list[dict]) -> bool:
     """Whether some participant has rows under two conditions of one task."""
     seen: dict[tuple[str, str], set[str]] = defaultdict(set)
@@ -108,6 +178,7 @@ def summarise(traces: list[Trace], live_curves: list[dict], gamma: float) -> dic
     rows = rows_of(traces, live_curves, gamma)
     if not is_within(rows):
         return {}
+    per_trial = trial_rows(traces, live_curves, gamma)
     out: dict = {"metrics": list(METRICS), "tasks": {}}
     for task in sorted({r["task"] for r in rows}):
         task_rows = [r for r in rows if r["task"] == task]
@@ -129,5 +200,7 @@ def summarise(traces: list[Trace], live_curves: list[dict], gamma: float) -> dic
                 for m in METRICS}} for c in conditions},
             "tests": {m: test(used, m, reference) for m in METRICS},
             "rows": used,
+            "trials": trial_summary([r for r in per_trial if r["task"] == task], complete),
+            "trial_metrics": list(TRIAL_METRICS),
         }
     return out

@@ -3,6 +3,7 @@ covariate and a participant random intercept; the metrics checked by hand on sma
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -33,7 +34,7 @@ def _within_cohort(people: int = 6):
     """Each person twice (blocks 1 and 2, order counterbalanced); IMPLIED's beliefs near w_true."""
     rng = np.random.default_rng(3)
     out = []
-    for i, t in enumerate(cohort(people, episodes=("1",), max_steps=4)):
+    for i, t in enumerate(cohort(people, episodes=("1", "2"), max_steps=3)):  # two trials
         first = ("implied", "fixed")[i % 2]
         for block, condition in ((1, first), (2, "fixed" if first == "implied" else "implied")):
             noise = 0.05 if condition == "implied" else 1.0
@@ -75,7 +76,29 @@ def test_the_within_test_sees_each_person_under_both_conditions(tmp_path):
                                            means["fixed"]["l2"]["mean"], abs=0.05)
     assert effect["coef"] < 0 and effect["p"] < 0.05
     assert "second in order" in fit["terms"]
+    _per_trial(traces, curves, task)
     _report_shows(summary, tmp_path)
+
+
+def _per_trial(traces, curves, task: dict) -> None:
+    """Trials are the episodes; each trial's L2 at its own earliest completion step, by hand."""
+    from app.learning.metrics import l2_error
+
+    spans = {t.participant: within.trial_spans(t) for t in traces}
+    assert all(len(s) == 2 and s[0][0] == 0 and s[1][0] == s[0][1] + 1 for s in spans.values())
+    for condition in ("implied", "fixed"):
+        cells = task["trials"][condition]
+        assert list(cells) == ["1", "2"]
+        for k, cell in cells.items():
+            assert cell["l2"]["n"] == 6 and cell["rational"]["n"] <= 6
+            local = min(s[int(k) - 1][1] - s[int(k) - 1][0] for s in spans.values())
+            assert cell["eval_step"] == local
+            ts = [t for t in traces if t.condition == condition]
+            hand = [l2_error(np.asarray(t.live["estimates"][spans[t.participant][int(k) - 1][0]
+                                                            + local]), t.w_true) for t in ts]
+            assert cell["l2"]["mean"] == pytest.approx(np.mean(hand))
+            assert 0.0 <= cell["rational"]["mean"] <= 1.0
+    assert task["trials"]["implied"]["2"]["l2"]["mean"] < task["trials"]["fixed"]["2"]["l2"]["mean"]
 
 
 def _report_shows(summary: dict, out) -> None:
@@ -86,6 +109,11 @@ def _report_shows(summary: dict, out) -> None:
     text = html.read_text()
     assert "Section 5.2: within subjects" in text and "implied vs fixed" in text
     assert "second in order" in text and "N = 6" in text
+    assert "Per trial" in text and "pizza 1 and" in text and "within_trials_block_sorting.svg" in text
+    svg = out / "plots" / "within_trials_block_sorting.svg"
+    assert svg.read_text().lstrip().startswith("<?xml") and "trial 2" in svg.read_text()
+    report = json.loads((out / "report.json").read_text())
+    assert report["within"]["tasks"]["block_sorting"]["trials"]["fixed"]["1"]["l2"]["n"] == 6
 
 
 def test_a_between_subjects_cohort_has_no_within_section():
