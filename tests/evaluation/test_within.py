@@ -109,7 +109,8 @@ def _report_shows(summary: dict, out) -> None:
     text = html.read_text()
     assert "Section 5.2: within subjects" in text and "implied vs fixed" in text
     assert "second in order" in text and "N = 6" in text
-    assert "Per trial" in text and "pizza 1 and" in text and "within_trials_block_sorting.svg" in text
+    assert "Per trial" in text and "pizza 1 and" in text
+    assert "within_trials_block_sorting.svg" in text
     svg = out / "plots" / "within_trials_block_sorting.svg"
     assert svg.read_text().lstrip().startswith("<?xml") and "trial 2" in svg.read_text()
     report = json.loads((out / "report.json").read_text())
