@@ -5,6 +5,9 @@ times `time_scale`), after `latency` seconds, and fails with probability `failur
 (seeded). It follows the protocol's at-most-once rule (app.lab.protocol): the ids it has started
 are kept in a journal (in memory, and in `journal_path` when given, so a restart of the sim also
 never moves twice); answers are re-sent after every reconnect until the server acknowledges them.
+With `render_dir` (`--render DIR`) it also renders each command it executes, headless, as the
+step's motion clip (app.render.clip.encode_clip in the process's render thread, while the motion
+plays): DIR/<command id>.mp4, or .webp where no H.264 encoder exists.
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ class SimOptions:
     time_scale: float = 1.0  # 0.01 plays a 2 s clip in 20 ms (tests)
     seed: int = 0
     executor: str = "robot-sim"
+    render_dir: Path | None = None  # write each executed command's motion clip here
+    render_size: tuple[int, int] = (640, 480)  # the pages' clip size (app.render.clip)
 
 
 def clip_seconds(command: dict[str, Any]) -> float:
@@ -54,6 +59,26 @@ def clip_seconds(command: dict[str, Any]) -> float:
     return float(plan.duration)
 
 
+def render_clip(command: dict[str, Any], out_dir: Path, size: tuple[int, int]) -> Path:
+    """Render and write the command's motion clip (both agents, as the participant's page plays
+    it) with the project's clip renderer; returns the file. Runs in the GL thread it is called
+    from (`app.render.renderer.submit_to_render_thread`)."""
+    from app.render.clip import ClipStep, clip_format, clip_size, encode_clip
+
+    fmt = clip_format()
+    step = ClipStep(dict(command["state_before"]), dict(command["state_after"]),
+                    str(command["action"]), str(command.get("human_action", "WAIT")),
+                    bool(command.get("blocked")))
+    width, height = clip_size(*size)
+    data = encode_clip(command["domain"], step, width, height, fmt=fmt)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"{command['id']}.{fmt}"
+    tmp = path.with_suffix(".part")
+    tmp.write_bytes(data)
+    tmp.replace(path)
+    return path
+
+
 @dataclass
 class RobotSim:
     """One simulated executor; `run()` connects (and reconnects) until `stop()`."""
@@ -65,6 +90,7 @@ class RobotSim:
     journal: dict[str, dict[str, Any]] = field(default_factory=dict)  # id → outcome
     unacked: dict[str, dict[str, Any]] = field(default_factory=dict)  # id → answer frame
     executions: list[str] = field(default_factory=list)  # ids moved, in order
+    clips: list[Path] = field(default_factory=list)  # clips written (render_dir), in order
     connected: asyncio.Event = field(default_factory=asyncio.Event)
 
     def __post_init__(self) -> None:
@@ -185,6 +211,7 @@ class RobotSim:
 
     async def _execute(self, command: dict[str, Any], ref: dict[str, Any]) -> None:
         uid = ref["id"]
+        clip = self._render(command)
         try:
             reason = await self.perform(command)
             answer = ({"type": "failed", **ref, "reason": reason} if reason
@@ -197,6 +224,20 @@ class RobotSim:
         self._save()
         self.unacked[uid] = answer
         await self._send(answer)
+        if clip is not None:  # the clip never holds back the answer
+            try:
+                self.clips.append(await asyncio.wrap_future(clip))
+            except Exception:  # a render failure must not stop the executor
+                log.exception("robot-sim: rendering the clip of %s failed", uid)
+
+    def _render(self, command: dict[str, Any]) -> Any:
+        """Start rendering the command's clip in the render thread (None without render_dir)."""
+        if self.options.render_dir is None:
+            return None
+        from app.render.renderer import submit_to_render_thread
+
+        return submit_to_render_thread(lambda: render_clip(command, self.options.render_dir,
+                                                           self.options.render_size))
 
     async def _send(self, message: dict[str, Any]) -> None:
         """Send if connected; an unsent answer stays in `unacked` for the next connection."""

@@ -146,6 +146,61 @@ def test_robot_sim_never_moves_twice_for_one_command_id():
     assert sim.unacked["s1e1t0a1"]["type"] == "done"  # re-sent until the server acks it
 
 
+def test_robot_sim_render_writes_the_clip_of_each_command_it_executes(tmp_path):
+    """`implied robot-sim --render DIR`: one command, one clip (the project's clip renderer),
+    written once although the command is delivered twice."""
+    import argparse
+    import asyncio
+    import os
+
+    import pytest
+
+    from app.commands import robot_sim as command_line
+    from app.domains import get_domain
+    from app.lab.robot_sim import RobotSim, SimOptions
+    from app.render.clip import clip_format, decode_frames
+    from app.render.probe import render_status
+
+    if (status := render_status()) != "ok":
+        if os.environ.get("CI") or os.environ.get("IMPLIED_REQUIRE_GL"):
+            pytest.fail(f"no headless GL backend on CI: {status}")
+        pytest.skip(f"no headless GL backend: {status}")
+    parser = argparse.ArgumentParser()
+    command_line.add_arguments(parser)
+    args = parser.parse_args(["--url", "ws://x", "--token", "t", "--render", str(tmp_path),
+                              "--render-size", "160x120"])
+    assert args.render == tmp_path and command_line.render_size(args.render_size) == (160, 120)
+    with pytest.raises(SystemExit):
+        command_line.render_size("160")
+    dom = get_domain("block_sorting")
+    state = dom.initial_state("2")
+    key = f"PICK {state.items('mid')[0]} mid"
+    after, blocked = dom.step_outcome(state, key, "WAIT")
+    command = {"type": "command", "id": "s1e1t0a1", "session": 1, "action": key,
+               "human_action": "WAIT", "blocked": blocked, "domain": "block_sorting",
+               "step": {"episode": 1, "t": 0, "attempt": 1},
+               "state_before": dom.state_to_dict(state), "state_after": dom.state_to_dict(after)}
+
+    async def execute() -> RobotSim:
+        sim = RobotSim("ws://unused", "token", SimOptions(time_scale=0.0, render_dir=tmp_path,
+                                                          render_size=(160, 120)))
+        for _ in range(2):
+            await sim._command(dict(command))
+        while sim._moving:
+            await asyncio.gather(*sim._moving.values())
+        return sim
+
+    sim = asyncio.run(execute())
+    fmt = clip_format()
+    assert sim.clips == [tmp_path / f"s1e1t0a1.{fmt}"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f"s1e1t0a1.{fmt}"]
+    data = sim.clips[0].read_bytes()
+    assert data[4:8] == b"ftyp" if fmt == "mp4" else data[:4] == b"RIFF"
+    frames = decode_frames(data)
+    assert len(frames) > 2 and frames[0].shape == (120, 160, 3)
+    assert sim.journal["s1e1t0a1"]["status"] == "done"
+
+
 def test_an_executor_silent_for_longer_than_offline_after_is_offline():
     import time
 
