@@ -74,14 +74,7 @@ def metric_over_time(
     ax.set_title(title)
     ax.legend(fontsize=7, frameon=False)
     fig.tight_layout()
-    out_stem.parent.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for ext in ("png", "svg"):
-        path = out_stem.with_suffix(f".{ext}")
-        fig.savefig(path)
-        paths.append(path)
-    plt.close(fig)
-    return paths
+    return _save(fig, out_stem)
 
 
 def per_trial(trials: dict[str, dict], names: dict[str, str], title: str, out_stem: Path
@@ -119,6 +112,13 @@ def per_trial(trials: dict[str, dict], names: dict[str, str], title: str, out_st
     axes[0].legend(fontsize=7, frameon=False)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
+    return _save(fig, out_stem)
+
+
+def _save(fig, out_stem: Path) -> list[Path]:
+    """Write the figure as PNG (the HTML report) and SVG (papers), then free it."""
+    import matplotlib.pyplot as plt
+
     out_stem.parent.mkdir(parents=True, exist_ok=True)
     paths = []
     for ext in ("png", "svg"):

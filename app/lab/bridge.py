@@ -100,14 +100,19 @@ def _answer(factory: Any, conn: Connection, message: dict[str, Any]) -> dict[str
     return {"type": "ack", "id": uid, "status": status}
 
 
+def _check_own(db: Session, conn: Connection, session: object) -> None:
+    """Refuse (403) a message about a session that is not a lab session of this device's study."""
+    lab = steps.lab_session(db, session) if isinstance(session, int) else None
+    if lab is None or lab.study_id != conn.study_id:
+        raise FlowError(403, f"session {session!r} is not of this device's study")
+
+
 def _press(factory: Any, conn: Connection, message: dict[str, Any]) -> dict[str, Any]:
     """A button press published by the lab's side of the bridge."""
     session = message.get("session")
     with factory() as db:
         try:
-            lab = steps.lab_session(db, session) if isinstance(session, int) else None
-            if lab is None or lab.study_id != conn.study_id:
-                raise FlowError(403, f"session {session!r} is not of this device's study")
+            _check_own(db, conn, session)
             row = steps.press(db, session, message.get("button"), "bridge",
                               key=message.get("key"), client_time=message.get("time"))
         except FlowError as exc:
@@ -123,9 +128,7 @@ def _human_action(factory: Any, conn: Connection, message: dict[str, Any]) -> di
     session = message.get("session")
     with factory() as db:
         try:
-            lab = steps.lab_session(db, session) if isinstance(session, int) else None
-            if lab is None or lab.study_id != conn.study_id:
-                raise FlowError(403, f"session {session!r} is not of this device's study")
+            _check_own(db, conn, session)
             command = steps.enter_action(db, session, message.get("action"),
                                          f"perception:device{conn.device_id}",
                                          client_time=message.get("time"))
