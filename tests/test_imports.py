@@ -1,8 +1,8 @@
 """The house has floors and no circles: app/'s imports, read from its source, run only downwards.
 
 Every import counts (at module level, inside functions, under TYPE_CHECKING, and
-``importlib.import_module("app....")`` with a literal name): a circle hidden in a function is still
-a circle. A module may import its own area and the areas on lower floors only.
+``importlib.import_module("app....")`` or ``__import__`` with a literal name): a circle hidden in
+a function is still a circle. A module may import its own area and the areas on lower floors only.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ APP = Path(__file__).resolve().parents[1] / "app"
 
 # app's areas from the lowest floor up (concepts below, mechanism above); areas of one floor may
 # import each other (a circle between their modules is still refused)
-FLOORS = (("files",), ("config",), ("domains",), ("learning",), ("db",), ("render",), ("study",),
-          ("bots",), ("export",), ("web",), ("evaluation",), ("admin",), ("lab",), ("main",),
-          ("conformance",), ("commands", "scaffold"), ("cli",))
+FLOORS = (("files", "render_version"), ("config",), ("domains",), ("learning",), ("db",),
+          ("render",), ("study",), ("bots",), ("export",), ("web",), ("evaluation",), ("admin",),
+          ("lab",), ("main",), ("conformance",), ("commands", "scaffold"), ("cli",))
 FLOOR = {area: i for i, floor in enumerate(FLOORS) for area in floor}
 
 
@@ -49,7 +49,7 @@ def imported(name: str, path: Path, known: dict[str, Path]) -> Iterator[str]:
                 sub = f"{base}.{alias.name}"
                 yield sub if sub in known else base
         elif (isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(
-                node.func, "id", None)) == "import_module" and node.args
+                node.func, "id", None)) in ("import_module", "__import__") and node.args
                 and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)):
             yield node.args[0].value
 

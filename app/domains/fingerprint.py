@@ -87,11 +87,7 @@ def words(plugin: DomainPlugin) -> str:
 def fingerprint(plugin: DomainPlugin) -> dict[str, str]:
     """Distribution, version and the three fingerprints of `plugin` (computed once a process)."""
     from app.domains.rig import RIG_VERSION
-
-    try:
-        render = __import__("app.render", fromlist=["VERSION"]).VERSION
-    except ImportError:  # pragma: no cover - the renderer's package is part of the platform
-        render = ""
+    from app.render_version import VERSION as render
     return {
         "domain": plugin.id, "version": plugin.version,
         "distribution": plugin.distribution or "unpackaged",

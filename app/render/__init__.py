@@ -19,6 +19,7 @@ from app.domains import get_domain, get_plugin
 from app.domains.base import State
 from app.domains.plugin import Scene
 from app.render.cache import RenderCache, frame_key
+from app.render_version import VERSION  # in every cache key (bump: see there)
 
 __all__ = [
     "CACHE",
@@ -35,7 +36,6 @@ __all__ = [
     "scene_version",
 ]
 
-VERSION = "3"  # bump when the overlay or the rig change (a domain bumps its scene's own VERSION)
 FORMATS = ("png", "jpeg")
 VIEWS = ("full", "table")
 JPEG_QUALITY = 85
