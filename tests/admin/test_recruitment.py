@@ -8,7 +8,7 @@ import zipfile
 
 import numpy as np
 
-from tests.admin.conftest import csrf_of, finished_export, login
+from tests.admin.conftest import csrf_of, finished_export, login, session_id_of
 from tests.bots import Bot, run_session
 
 PIDS = ("5fAAAA000000000000000001", "5fBBBB000000000000000002")
@@ -59,3 +59,34 @@ def test_sessions_table_shows_and_finds_pid_and_code_and_identified_data_is_for_
                        "exclusion_reason,exclusion_note,decision,started_at,finished_at," \
                        "minutes,bonus,currency"
     assert len(lines) == 3 and all(pid in pay.text for pid in PIDS)
+
+
+def test_payments_button_offers_the_prolific_lists_to_admins_only(client):
+    records = [run_session(client, "test_a", Bot(np.random.default_rng(i)),
+                           {"PROLIFIC_PID": pid}) for i, pid in enumerate(PIDS)]
+    sid = session_id_of(client, records[1].token)
+    login(client, "eve")
+    token = csrf_of(client)
+    assert client.post("/admin/studies/test_a/payments",
+                       data={"csrf_token": token, "list": "approve"}).status_code == 403
+    client.cookies.clear()
+    login(client, "alice")
+    token = csrf_of(client)
+    study = client.get("/admin/studies/test_a").text
+    assert all(f'<option value="{v}">' in study for v in ("csv", "approve", "review", "bonus"))
+    client.post(f"/admin/sessions/{sid}/exclude",
+                data={"csrf_token": token, "reason": "inattentive", "note": "straight-lined"})
+
+    def download(name: str):
+        return client.post("/admin/studies/test_a/payments", data={"csrf_token": token,
+                                                                    "list": name})
+
+    approve, review = download("approve"), download("review")
+    assert approve.status_code == 200 and approve.text == f"{PIDS[0]}\n"
+    assert 'filename="test_a-prolific-approve.txt"' in approve.headers["content-disposition"]
+    assert review.text == f"{PIDS[1]}\n"
+    bonus = download("bonus")
+    assert bonus.status_code == 200 and PIDS[1] not in bonus.text
+    assert all(line.startswith(f"{PIDS[0]},") for line in bonus.text.splitlines())
+    bad = download("reject")
+    assert bad.status_code == 422 and "approve" in bad.text

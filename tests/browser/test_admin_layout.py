@@ -1,7 +1,7 @@
 """The dashboard at a laptop's 1280x900 in Debian's chromium: the sessions table fits the window
-(no horizontal scroll, every column shown), a session without a completion code shows a dash with
-a text for screen readers (not an empty code box), and the live part of the session page is a
-section with its own heading."""
+(no horizontal scroll, every column shown), the export and payments controls keep one line each,
+a session without a completion code shows a dash with a text for screen readers (not an empty code
+box), and the live part of the session page is a section with its own heading."""
 
 from __future__ import annotations
 
@@ -55,6 +55,11 @@ def test_sessions_table_fits_a_laptop_window_and_live_part_has_a_heading(browser
         assert right <= page.evaluate("document.documentElement.clientWidth")
         assert table.evaluate("t => t.scrollWidth <= t.parentElement.clientWidth")
         assert table.locator("tr.session").count() == 3
+        for row in page.locator(".export-fields").all():  # each row of export controls: one line
+            boxes = row.evaluate("r => [...r.children].map(c => {"
+                                 "const b = c.getBoundingClientRect(); return [b.top, b.bottom]})")
+            assert max(t for t, _ in boxes) < min(b for _, b in boxes), \
+                f"export controls wrap: {row.inner_text()!r}"
 
         codes = table.locator("td.completion")
         shown = [c.locator("code").inner_text().strip() for c in codes.all()

@@ -118,21 +118,43 @@ def export_download(request: Request, db: ReadDB, admin: AdminDep, job_id: int) 
                         headers=NO_STORE)
 
 
+# What the study page's Payments button offers: the full table, or one of the lists Prolific's
+# bulk tools take (app.export.identified.LISTS), as {form value: (file name, description)}.
+PAYMENT_DOWNLOADS = {
+    "csv": ("payments.csv", "Payments CSV (every column)"),
+    "approve": ("prolific-approve.txt", "Prolific approve list (PIDs)"),
+    "review": ("prolific-review.txt", "Prolific review list (excluded PIDs)"),
+    "bonus": ("prolific-bonus.csv", "Prolific bonus list (PID,amount)"),
+}
+
+
 @router.post("/studies/{study_id}/payments")
-def payments(db: DB, admin: PostAdminDep, study_id: str) -> Response:
-    """The Payments CSV (PROLIFIC_PID, status, code, minutes, bonus): admins only, audited."""
+def payments(db: DB, admin: PostAdminDep, study_id: str,
+             list_: Annotated[str, Form(alias="list", max_length=8)] = "csv") -> Response:
+    """The Payments CSV (PROLIFIC_PID, status, code, exclusion, decision, minutes, bonus) or one
+    of the Prolific approve / review / bonus lists: admins only, audited."""
     import io
 
     from app.export import csvsafe, identified, tables
 
     study_of(db, study_id, admin)
-    visibility.require_identified(admin, "the payments CSV")
+    visibility.require_identified(admin, "the payments CSV and the Prolific lists")
+    if list_ not in PAYMENT_DOWNLOADS:
+        raise HTTPException(422, f"unknown payments list {list_!r}; "
+                                 f"valid: {', '.join(PAYMENT_DOWNLOADS)}")
     rows = list(identified.payments_rows(db, tables.session_ids(db, study_id)))
-    audit.record(db, admin.username, admin.role, "payments", f"study:{study_id}", rows=len(rows))
+    audit.record(db, admin.username, admin.role, "payments", f"study:{study_id}", rows=len(rows),
+                 list=list_)
     db.commit()
-    buffer = io.StringIO()
-    writer = csvsafe.dict_writer(buffer, [c.name for c in identified.PAYMENTS])
-    writer.writeheader()
-    writer.writerows(rows)
-    return Response(buffer.getvalue(), media_type="text/csv", headers={
-        **NO_STORE, "Content-Disposition": f'attachment; filename="{study_id}-payments.csv"'})
+    name = PAYMENT_DOWNLOADS[list_][0]
+    if list_ == "csv":
+        buffer = io.StringIO()
+        writer = csvsafe.dict_writer(buffer, [c.name for c in identified.PAYMENTS])
+        writer.writeheader()
+        writer.writerows(rows)
+        body, media = buffer.getvalue(), "text/csv"
+    else:
+        body = identified.prolific_lists(rows)[name]
+        media = "text/csv" if name.endswith(".csv") else "text/plain"
+    return Response(body, media_type=media, headers={
+        **NO_STORE, "Content-Disposition": f'attachment; filename="{study_id}-{name}"'})

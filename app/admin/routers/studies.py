@@ -22,6 +22,7 @@ from app.admin.deps import (
 from app.admin.paging import page_of
 from app.admin.rendering import NO_STORE, page, see_other
 from app.admin.routers import admin_router
+from app.admin.routers.exports import PAYMENT_DOWNLOADS
 from app.admin.session_length import session_length
 from app.db import models as m
 from app.export import data_view
@@ -89,7 +90,8 @@ def study_page(request: Request, db: ReadDB, admin: AdminDep, study_id: str,
                  paged=page_of([r for r in rows if r.matches(q)], offset), q=q,
                  cells=monitor.cell_counts(rows),
                  formats=("csv", "parquet", "jsonl"), named=accounts.named(db, study_id),
-                 jobs=jobs, length=session_length(db, version))
+                 jobs=jobs, length=session_length(db, version),
+                 payment_lists=PAYMENT_DOWNLOADS if visibility.sees_identified(admin) else {})
 
 
 DATA_PAGE_ROWS = 200  # rows per page of a long table on the Data page (max 1000)
