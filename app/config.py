@@ -33,6 +33,12 @@ class Settings(BaseSettings):
     render_clip_parts: int | None = None  # parts an MP4 clip is split into (None: 2 per worker)
     render_width: int = 1280  # the whole frame; the pages show its table rows (1280x701)
     render_height: int = 960
+    # a clip request waits at most this long (then 503: the page keeps its stills; the render
+    # goes on into the cache), so no page waits on a queue of clips (issue 26)
+    clip_wait_seconds: float = 3.0
+    # rendered stills and clips on disk under var_dir/media, shared by every process and
+    # participant (app/render/store.py); 0 keeps them in each process's memory only
+    media_cache_bytes: int = 2 * 2**30
     max_body_bytes: int = 64 * 1024
     update_workers: int = 4  # threads claiming pending updates (they mostly wait on I/O)
     update_processes: int = 2  # spawned processes computing them (0 = in the worker thread)

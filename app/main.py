@@ -56,7 +56,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         with factory() as db:
             app.state.studies = load_studies(db, settings.studies)
         _warm_imports()
-        app.state.render_pool = _start_render_pool(settings, _used_domains(app.state.studies))
+        app.state.render_pool = _start_render_pool(settings, _used_domains(app.state.studies),
+                                                   app.state.media_cache)
         worker = UpdateWorker(factory, settings.update_workers,
                               processes=settings.update_processes)
         worker.start()
@@ -79,6 +80,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.sessionmaker = factory
     app.state.studies = {}
     app.state.render_pool = None
+    app.state.media_cache = _media_cache(settings)
     app.add_middleware(SecurityHeadersMiddleware)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(ServerTimingMiddleware)
@@ -214,14 +216,27 @@ def _used_domains(studies: dict) -> tuple[str, ...]:
     return tuple(sorted(used))
 
 
-def _start_render_pool(settings: Settings, warm: tuple[str, ...] = ()):
-    """A started render pool of the configured size, or None (images render in threads)."""
+def _media_cache(settings: Settings):
+    """The app's cache of rendered stills and clips: memory in front of the var dir's shared
+    store (every process on that var dir serves what any of them rendered)."""
+    from app.render.cache import RenderCache
+    from app.render.store import MediaStore
+
+    if settings.media_cache_bytes <= 0:
+        return RenderCache()
+    return RenderCache(store=MediaStore(Path(settings.var_dir) / "media",
+                                        settings.media_cache_bytes))
+
+
+def _start_render_pool(settings: Settings, warm: tuple[str, ...] = (), cache=None):  # noqa: ANN001
+    """A started render pool of the configured size, or None (images render in this process's
+    render thread, through `app.web.images.media_pool`)."""
     if settings.render_pool_size <= 0:
         return None
     from app.render.pool import RenderPool
 
     pool = RenderPool(settings.render_pool_size, nice=settings.render_nice,
-                      clip_parts=settings.render_clip_parts, warm=warm)
+                      clip_parts=settings.render_clip_parts, warm=warm, cache=cache)
     pool.start()
     return pool
 

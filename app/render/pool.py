@@ -20,6 +20,7 @@ import multiprocessing
 import os
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -118,6 +119,11 @@ class _Dispatcher:
         self._dispatch()
         return outer
 
+    @property
+    def waiting(self) -> int:
+        """Jobs not yet handed to a worker."""
+        return len(self._queue)
+
     def fail_waiting(self, error: BaseException) -> None:
         """Fail every job not yet handed to a worker (the pool is closing)."""
         with self._lock:
@@ -162,6 +168,10 @@ class ClipBusy(RuntimeError):
     """More clips wait than the pool can render soon: the page shows its stills instead."""
 
 
+class ClipLate(ClipBusy):
+    """The clip was not ready within the request's wait bound (it renders on, for the cache)."""
+
+
 class RenderPool:
     """`size` spawned render processes behind an async API; started and stopped explicitly."""
 
@@ -185,7 +195,10 @@ class RenderPool:
         # clips waiting or rendering beyond this are refused (ClipBusy) rather than queued for
         # ever: under overload participants get the stills and the request path stays fast
         self.clip_backlog = 2 * max(1, size) if clip_backlog is None else clip_backlog
-        self.clips_refused = 0
+        self.clips_refused = 0  # refused at once: the backlog was full
+        self.clips_late = 0  # not ready within a request's wait bound
+        self.asked: Counter[str] = Counter()  # stills / clips requested (hits, joins, renders)
+        self.rendered: Counter[str] = Counter()  # stills / clips this pool actually drew
         self._clip_gates: WeakKeyDictionary[asyncio.AbstractEventLoop, asyncio.Semaphore] = (
             WeakKeyDictionary())
         self._clips: dict[tuple[Any, ...], asyncio.Future[bytes]] = {}
@@ -247,6 +260,7 @@ class RenderPool:
         wanted = [as_highlight(h) for h in highlights]
         parsed = as_state(domain, state)
         keys = [frame_cache_key(domain, parsed, width, height, h, fmt, view) for h in wanted]
+        self.asked["still"] += len(keys)
         loop = asyncio.get_running_loop()
         found: dict[tuple[Any, ...], bytes | asyncio.Future[bytes]] = {}
         missing = []
@@ -292,6 +306,7 @@ class RenderPool:
             if not isinstance(exc, Exception):
                 raise
             return
+        self.rendered["still"] += len(missing)
         for (key, _, future), frame in zip(missing, frames, strict=True):
             self.cache.put(key, frame)
             future.set_result(frame)
@@ -302,9 +317,13 @@ class RenderPool:
 
     async def clip(self, domain: str, step: ClipStep, width: int = 640, height: int = 480,
                    highlight_before: Sequence[str] = (), highlight_after: Sequence[str] = (),
-                   fmt: str = "mp4", fps: int | None = None, view: str = "full") -> bytes:
+                   fmt: str = "mp4", fps: int | None = None, view: str = "full",
+                   wait: float | None = None) -> bytes:
         """The encoded motion clip of `step`: cached, or joined while another request renders it,
-        or rendered now: an MP4 in `clip_parts` workers at once, its parts remuxed."""
+        or rendered now: an MP4 in `clip_parts` workers at once, its parts remuxed.
+
+        ClipBusy when the backlog is full; ClipLate when `wait` seconds pass first (the render
+        goes on and fills the cache: a replay finds it)."""
         from app.render.motion import FPS
 
         fps = fps or FPS
@@ -312,6 +331,7 @@ class RenderPool:
             highlight_after)
         key = clip_cache_key(domain, step, width, height, fps, highlight_before,
                              highlight_after, fmt, view)
+        self.asked["clip"] += 1
         cached = self.cache.get(key)
         if cached is not None:
             return cached
@@ -326,7 +346,13 @@ class RenderPool:
             running = asyncio.ensure_future(self._render_clip(key, args))
             self._clips[key] = running
             running.add_done_callback(lambda done: self._forget(key, done))
-        return await asyncio.shield(running)
+        if wait is None:
+            return await asyncio.shield(running)
+        try:
+            return await asyncio.wait_for(asyncio.shield(running), max(wait, 0.0))
+        except TimeoutError as exc:
+            self.clips_late += 1
+            raise ClipLate(f"the clip was not ready within {wait:g} s") from exc
 
     def _forget(self, key: tuple[Any, ...], done: asyncio.Future[bytes]) -> None:
         if self._clips.get(key) is done:
@@ -353,6 +379,7 @@ class RenderPool:
                 parts = await asyncio.gather(*(self._submit((*args, (k, n)), _clip_job)
                                                for k in range(n)))
                 clip = await asyncio.to_thread(join_mp4, parts)
+        self.rendered["clip"] += 1
         self.cache.put(key, clip)
         return clip
 
@@ -376,6 +403,15 @@ class RenderPool:
                     executor.shutdown(wait=False, cancel_futures=True)
                     self._executor = self._spawn()
         raise AssertionError("unreachable")
+
+    def load(self) -> dict[str, int]:
+        """What the pool holds now and has done since it started (the dashboard's render card)."""
+        return {"workers": self.size, "busy": self._dispatcher.busy,
+                "jobs_waiting": self._dispatcher.waiting, "clips_open": len(self._clips),
+                "clip_backlog": self.clip_backlog, "clips_refused": self.clips_refused,
+                "clips_late": self.clips_late,
+                "stills_asked": self.asked["still"], "stills_rendered": self.rendered["still"],
+                "clips_asked": self.asked["clip"], "clips_rendered": self.rendered["clip"]}
 
     async def worker_info(self) -> dict[str, str]:
         """pid and GL details of one worker (of this process when size is 0)."""

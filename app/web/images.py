@@ -21,15 +21,11 @@ VIEW = "table"  # the pages show the table, not the empty wall above and floor b
 
 async def render(request: Request, domain: str, state: dict, highlight: tuple) -> bytes:
     """JPEG bytes of the table view (a crop of a render_width x render_height frame), from the
-    app's render pool, or in a worker thread when there is none."""
+    app's shared media cache or its render pool (this process's render thread when none)."""
     settings = request.app.state.settings
     size = (settings.render_width, settings.render_height)
-    pool = getattr(request.app.state, "render_pool", None)
-    if pool is not None:
-        return await pool.render(domain, state, size[0], size[1], highlight, "jpeg", VIEW)
-    from app.render import render_jpeg
-
-    return await run_in_threadpool(render_jpeg, domain, state, size[0], size[1], highlight, VIEW)
+    return await media_pool(request.app).render(domain, state, size[0], size[1], highlight,
+                                                "jpeg", VIEW)
 
 
 @router.get("/s/{token}/img/{ref}.jpg")
@@ -51,28 +47,30 @@ async def jpeg_response(request: Request, domain: str, state: dict, highlight: t
     return Response(body, media_type="image/jpeg", headers=IMMUTABLE)
 
 
-def clip_pool(app: Any):
-    """The app's render pool, or an in-process one (size 0) made on first use."""
+def media_pool(app: Any):
+    """The app's render pool, or an in-process one (size 0) made on first use; both on the
+    app's shared media cache."""
     pool = getattr(app.state, "render_pool", None)
     if pool is None:
-        pool = getattr(app.state, "clip_pool", None)
+        pool = getattr(app.state, "media_pool", None)
         if pool is None:
             from app.render.pool import RenderPool
 
-            pool = app.state.clip_pool = RenderPool(size=0)
+            pool = app.state.media_pool = RenderPool(
+                size=0, cache=getattr(app.state, "media_cache", None))
     return pool
 
 
 async def clip_bytes(app: Any, domain: str, step: dict, highlights: tuple[tuple, tuple],
-                     fmt: str) -> bytes:
+                     fmt: str, wait: float | None = None) -> bytes:
     """The clip of `step` at `clip_size` of the server's picture size (the browser scales it to
-    the picture's box), from the pool (cached, joined or new)."""
+    the picture's box), from the pool (cached, joined or new; ClipLate after `wait` s)."""
     from app.render.clip import ClipStep, clip_size
 
     settings = app.state.settings
     width, height = clip_size(settings.render_width, settings.render_height)
-    return await clip_pool(app).clip(domain, ClipStep.of(step), width, height, highlights[0],
-                                     highlights[1], fmt, view=VIEW)
+    return await media_pool(app).clip(domain, ClipStep.of(step), width, height, highlights[0],
+                                      highlights[1], fmt, view=VIEW, wait=wait)
 
 
 def clip_response(body: bytes, fmt: str) -> Response:
@@ -92,18 +90,33 @@ async def step_clip(request: Request, token: Annotated[str, Path(max_length=64)]
         with request.app.state.sessionmaker() as db:
             return clip_step(db, token, ref)
 
-    from app.render.pool import ClipBusy
+    from app.render.pool import ClipBusy, ClipLate
 
     domain, step, before, after = await run_in_threadpool(lookup)
     try:
-        body = await clip_bytes(request.app, domain, step, (before, after), fmt)
-    except ClipBusy as exc:  # overloaded: the stills show the step, the request path stays fast
-        raise FlowError(503, "Too many clips are being made; the pictures show the step.",
+        body = await clip_bytes(request.app, domain, step, (before, after), fmt,
+                                wait=request.app.state.settings.clip_wait_seconds)
+    except ClipBusy as exc:  # overloaded or late: the stills show the step, no page waits
+        raise FlowError(503, "This clip is not ready yet; the pictures show the step."
+                        if isinstance(exc, ClipLate) else
+                        "Too many clips are being made; the pictures show the step.",
                         {"retry": False}) from exc
     except Exception as exc:  # the page falls back to the stills; the log says why
         log.warning("clip %s of a session failed: %r", ref, exc)
         raise FlowError(503, "This clip cannot be shown; the pictures show the step.") from exc
     return clip_response(body, fmt)
+
+
+def render_load(app: Any) -> dict[str, Any]:
+    """This process's render pool now and since it started, and its share of media served
+    without drawing (the dashboard's render card: a box running hot shows here)."""
+    load = media_pool(app).load()
+    asked = load["stills_asked"] + load["clips_asked"]
+    drawn = load["stills_rendered"] + load["clips_rendered"]
+    load["reused"] = (asked - drawn) / asked if asked else None
+    load["shared_store"] = getattr(getattr(app.state, "media_cache", None), "store",
+                                   None) is not None
+    return load
 
 
 def prefetch_pending_clip(app: Any, token: str) -> None:

@@ -152,11 +152,11 @@ def test_a_clip_that_cannot_render_is_a_503_the_page_hides(small_client, monkeyp
         raise RuntimeError("no GL context")
 
     from app.render.cache import RenderCache
-    from app.web.images import clip_pool
+    from app.web.images import media_pool
 
     monkeypatch.setattr("app.render.pool._clip_job", broken)
     # an empty cache: another test in this process may have rendered the same (seeded) step
-    monkeypatch.setattr(clip_pool(small_client.app), "cache", RenderCache())
+    monkeypatch.setattr(media_pool(small_client.app), "cache", RenderCache())
     record = run_session(small_client, "test_a", Bot(np.random.default_rng(4)),
                          stop_at="feedback")
     response = small_client.get(record.final["context"]["clip_url"] + ".mp4")

@@ -32,8 +32,11 @@ router = admin_router()
 
 @router.get("/", response_class=HTMLResponse)
 def dashboard(request: Request, db: ReadDB, admin: AdminDep) -> HTMLResponse:
-    """Studies, their configs and status."""
-    return page(request, "index.html", studies=_visible(db, admin))
+    """Studies, their configs and status; this process's render load."""
+    from app.web.images import render_load
+
+    return page(request, "index.html", studies=_visible(db, admin),
+                render_load=render_load(request.app))
 
 
 def _visible(db: Session, admin: auth.Admin) -> list[dict[str, Any]]:
