@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -198,5 +197,4 @@ async def run_plan(plan: Plan, queue, stop) -> None:  # noqa: ANN001 (multiproce
 
 def client_main(plan: Plan, queue, stop) -> None:  # noqa: ANN001
     """Entry point of a spawned client process."""
-    os.environ.setdefault("PYTHONHASHSEED", "0")
     asyncio.run(run_plan(plan, queue, stop))
