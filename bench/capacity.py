@@ -142,7 +142,7 @@ def server_env(args: argparse.Namespace, media: Path | None) -> dict[str, str]:
     workers = 1 if args.backend == "sqlite" else args.workers
     env = {"IMPLIED_RENDER_POOL_SIZE": str(max(1, -(-args.pool // workers))),
            "IMPLIED_RENDER_WIDTH": "1280", "IMPLIED_RENDER_HEIGHT": "960",
-           "IMPLIED_UPDATE_WORKERS": "4",
+           "IMPLIED_UPDATE_WORKERS": "4", "IMPLIED_CLIP_WAIT_SECONDS": str(args.clip_wait),
            "IMPLIED_UPDATE_PROCESSES": str(args.update_processes if workers == 1 else 1),
            "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     if media is not None:
@@ -348,6 +348,8 @@ def main() -> None:
     parser.add_argument("--client-procs", type=int, default=2)
     parser.add_argument("--pool", type=int, default=2, help="render workers in all")
     parser.add_argument("--update-processes", type=int, default=2)
+    parser.add_argument("--clip-wait", type=float, default=3.0,
+                        help="the server's CLIP_WAIT_SECONDS (its default)")
     parser.add_argument("--p95", type=float, default=300.0)
     parser.add_argument("--clips-served", type=float, default=0.9)
     parser.add_argument("--seed", type=int, default=1)

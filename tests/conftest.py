@@ -150,6 +150,7 @@ def make_settings(db_url: str, tmp_path: Path, studies: list[Path] | None = None
         render_pool_size=0, var_dir=tmp_path / "var", secret_key="test-secret",
         update_wait_seconds=5.0, update_processes=0,
         start_burst_per_address=0, start_burst_per_study=0,  # one test client starts them all
+        clip_wait_seconds=600.0,  # a loaded machine renders slowly (the bound has its own test)
     )
     values.update(overrides)
     return Settings(_env_file=None, **values)

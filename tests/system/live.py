@@ -115,6 +115,7 @@ class LiveServer:
             # (bench/start_flood.py) turns them on
             "IMPLIED_START_BURST_PER_ADDRESS": "0",
             "IMPLIED_START_BURST_PER_STUDY": "0",
+            "IMPLIED_CLIP_WAIT_SECONDS": "600",  # a loaded test machine renders clips slowly
         })
         env.update(self.extra_env)
         return env
