@@ -1,8 +1,15 @@
-"""Fit the random-utility human's per-domain presets to the paper's behaviour statistics only.
+"""Fit a simulated judge's per-domain presets to the paper's behaviour statistics only.
 
-Targets (each domain plugin's `humans.calibration_targets`): timestep / label inconsistency of
-the participants' labels against the fixed rule (overall; sandwich also implicit-only) and a robot
-rejection rate of 0.30. Never L2, never a method comparison (issue 14).
+Targets (each domain plugin's `humans.calibration_targets`, or a lab's own pilot statistics with
+`--targets FILE`, as `implied evaluate --targets-out` writes them): timestep / label inconsistency
+of the participants' labels against the fixed rule (overall; sandwich also implicit-only) and a
+robot rejection rate of 0.30. Never L2, never a method comparison (issue 14).
+
+`--human-model random_utility` (default) fits the random-utility judge's seven parameters;
+`mixture` (issue 25) fits them jointly with the Beta(rho_a, rho_b) of each participant's
+rule-following probability ρ: every participant of the recorded steps draws its ρ by inverse CDF
+of a fixed uniform per noise replicate (`humans.draw_rho`), so the loss stays a function of a, b
+under common random numbers.
 
 Method, per domain and round: simulate Study A cohorts (mixed condition, 6 participants × 3
 episodes) on the fitting seeds with the current parameters and keep every visited state with the
@@ -19,7 +26,7 @@ breaks the fixed rule on the robot's other actions, and the parameters at a boun
     nice -n 5 .venv/bin/python bench/calibrate.py [--domains sandwich,block_sorting]
         [--seeds 101,102,103,104] [--holdout 7,8,9] [--holdout-participants 18]
         [--holdout-episodes 3] [--rounds 3] [--participants 6] [--replicates 16] [--restarts 2]
-        [--no-fit]
+        [--human-model random_utility|mixture] [--targets FILE] [--no-fit]
 
 Prints fitted vs target and the preset rows to paste into the domain's `HUMANS` preset.
 """
@@ -27,6 +34,7 @@ Prints fitted vs target and the preset rows to paste into the domain's `HUMANS` 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -40,18 +48,23 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from app.domains import get_domain  # noqa: E402
 from app.learning.evidence import match_key  # noqa: E402
 from app.learning.humans import (  # noqa: E402
+    PARAMS,
     calibration_targets,
     decide,
     draw_noise,
+    draw_rho,
     human_presets,
+    uncalibrated_defaults,
 )
 from app.learning.simulate import (  # noqa: E402
     human_stats,
     simulate_cohort,
 )
 
-FITTED = ("beta", "judge_noise", "own_margin", "perception_noise", "button_margin", "alt_margin",
-          "lapse")
+FITTED = PARAMS["random_utility"]
+STATISTICS = ("timestep_inconsistency", "label_inconsistency", "implicit_timestep_inconsistency",
+              "implicit_label_inconsistency", "robot_rejection_rate")
+MIXTURE_START = {"rho_a": 1.0, "rho_b": 3.0}  # ρ's Beta when no mixture preset exists: mean 1/4
 REPLICATES = 16
 PRIOR_WEIGHT = 1e-3
 LAPSE_MAX = 0.5  # lapse = LAPSE_MAX * sigmoid(x): a coin flip on every label at most half the time
@@ -97,7 +110,7 @@ def statistics(steps: dict[str, np.ndarray], noise: list[dict], params: dict) ->
     sums: dict[str, list[np.ndarray]] = {}
     alt_r = np.isfinite(r_r) & (np.arange(r_r.shape[1]) != robot[:, None])
     for draws in noise:
-        out = decide(r_h, r_r, robot, draws, params)
+        out = decided(steps, draws, params)
         alt_h = np.isfinite(r_h) & (np.arange(r_h.shape[1]) != out["chosen"][:, None])
         bad_h = out["own"] & alt_h  # the fixed rule rejects every unchosen own action
         bad_r = (out["robot_labels"] == out["button"][:, None]) & alt_r  # fixed: not button
@@ -126,6 +139,23 @@ def statistics(steps: dict[str, np.ndarray], noise: list[dict], params: dict) ->
     }
 
 
+def decided(steps: dict[str, np.ndarray], draws: dict, params: dict) -> dict[str, np.ndarray]:
+    """`humans.decide` on the recorded steps; a mixture draw also gives each participant its ρ
+    from its uniform (``rho_u``) and the current Beta."""
+    if "follow" in draws:
+        rho = draw_rho(draws["rho_u"], params["rho_a"], params["rho_b"])[steps["who"]]
+        params = {**params, "rho": rho}
+    return decide(steps["r_h"], steps["r_r"], steps["robot"], draws, params)
+
+
+def noise_draws(rng: np.random.Generator, steps: dict[str, np.ndarray], mixture: bool) -> dict:
+    """One replicate of standard draws for every recorded step (and ρ uniforms per participant)."""
+    draws = draw_noise(rng, steps["r_h"].shape, steps["r_r"].shape, mixture)
+    if mixture:
+        draws["rho_u"] = rng.random(int(steps["who"].max()) + 1)
+    return draws
+
+
 def fit(steps: dict[str, np.ndarray], targets: dict[str, float], start: dict, seed: int,
         replicates: int = REPLICATES, restarts: int = 2,
         maxfev: int = 1500) -> tuple[dict[str, float], dict[str, float]]:
@@ -135,17 +165,18 @@ def fit(steps: dict[str, np.ndarray], targets: dict[str, float], start: dict, se
 
     Returns the fitted parameters and their statistics on the recorded steps (in-sample)."""
     rng = np.random.default_rng(seed)
-    noise = [draw_noise(rng, steps["r_h"].shape, steps["r_r"].shape) for _ in range(replicates)]
-    x0 = to_x(start)
+    names = fitted_names(start)
+    noise = [noise_draws(rng, steps, "rho_a" in start) for _ in range(replicates)]
+    x0 = to_x(start, names)
 
     def loss(x: np.ndarray) -> float:
-        stats = statistics(steps, noise, {**start, **of_x(x)})
+        stats = statistics(steps, noise, {**start, **of_x(x, names)})
         return objective(stats, targets) + PRIOR_WEIGHT * float(np.sum((x - x0) ** 2))
 
     best = min((minimize(loss, x, method="Nelder-Mead",
                          options={"maxfev": maxfev, "xatol": 1e-3, "fatol": 1e-7})
                 for x in [x0, *starts_around(x0, restarts, rng)]), key=lambda r: r.fun)
-    fitted = {**start, **{k: round(v, 3) for k, v in of_x(best.x).items()}}
+    fitted = {**start, **{k: round(v, 3) for k, v in of_x(best.x, names).items()}}
     print("  " + structure(steps, noise, fitted), flush=True)
     return fitted, statistics(steps, noise, fitted)
 
@@ -157,12 +188,12 @@ def structure(steps: dict[str, np.ndarray], noise: list[dict], params: dict) -> 
     alt_r = np.isfinite(r_r) & (np.arange(r_r.shape[1]) != robot[:, None])
     rejected = broken = 0
     for draws in noise:
-        out = decide(steps["r_h"], r_r, robot, draws, params)
+        out = decided(steps, draws, params)
         reject = ~out["button"]
         bad = ((out["robot_labels"] == out["button"][:, None]) & alt_r).any(1)
         rejected += int(reject.sum())
         broken += int((bad & reject).sum())
-    low = [k for k in FITTED if params[k] < 0.01]
+    low = [k for k in fitted_names(params) if params[k] < 0.01]
     return (f"P(robot labels break the fixed rule | reject) = {broken / max(rejected, 1):.3f}; "
             f"parameters at their lower bound (< 0.01): {', '.join(low) or 'none'}"
             + ("; lapse at its upper bound" if params["lapse"] > 0.99 * LAPSE_MAX else ""))
@@ -175,18 +206,22 @@ def objective(stats: dict[str, float], targets: dict[str, float]) -> float:
     return float(np.abs(miss).max() + np.sum(miss ** 2))
 
 
-def to_x(params: dict[str, float]) -> np.ndarray:
+def fitted_names(params: dict) -> tuple[str, ...]:
+    """The parameters a fit moves: the random-utility seven, plus ρ's Beta for the mixture."""
+    return PARAMS["mixture" if "rho_a" in params else "random_utility"]
+
+
+def to_x(params: dict[str, float], names: tuple[str, ...] = FITTED) -> np.ndarray:
     """Unconstrained coordinates: log of every parameter, logit of lapse / LAPSE_MAX."""
     lapse = min(max(params.get("lapse", 0.0), LAPSE_START), LAPSE_MAX * 0.99) / LAPSE_MAX
-    return np.array([np.log(max(params[k], 1e-3)) for k in FITTED[:-1]]
-                    + [np.log(lapse / (1.0 - lapse))])
+    return np.array([np.log(lapse / (1.0 - lapse)) if k == "lapse" else
+                     np.log(max(params[k], 1e-3)) for k in names])
 
 
-def of_x(x: np.ndarray) -> dict[str, float]:
+def of_x(x: np.ndarray, names: tuple[str, ...] = FITTED) -> dict[str, float]:
     """Inverse of `to_x`."""
-    out = dict(zip(FITTED[:-1], np.exp(x[:-1]).tolist(), strict=True))
-    out["lapse"] = float(LAPSE_MAX / (1.0 + np.exp(-x[-1])))
-    return out
+    return {k: float(LAPSE_MAX / (1.0 + np.exp(-v))) if k == "lapse" else float(np.exp(v))
+            for k, v in zip(names, x, strict=True)}
 
 
 def starts_around(x0: np.ndarray, n: int, rng: np.random.Generator) -> list[np.ndarray]:
@@ -197,7 +232,7 @@ def starts_around(x0: np.ndarray, n: int, rng: np.random.Generator) -> list[np.n
 def simulate(domain: Any, params: dict, seeds: list[int], participants: int,
              episodes: int = 3) -> list[Any]:
     """Study A cohorts (mixed condition) of `seeds` with these parameters."""
-    model = {"model": "random_utility", **params}
+    model = {"model": "mixture" if "rho_a" in params else "random_utility", **params}
     return [simulate_cohort(domain, participants, episodes, seed=s, human_model=model)
             for s in seeds]
 
@@ -215,7 +250,7 @@ def flat_stats(domain: Any, cohort: Any) -> dict[str, dict]:
 
 
 def held_out(domain: Any, params: dict, targets: dict[str, float], seeds: list[int],
-             participants: int, episodes: int) -> None:
+             participants: int, episodes: int) -> list[dict[str, dict]]:
     """Full simulations on seeds no fit used: per-seed cohort means, their mean and SD."""
     rows = [flat_stats(domain, c) for c in simulate(domain, params, seeds, participants,
                                                     episodes)]
@@ -230,6 +265,52 @@ def held_out(domain: Any, params: dict, targets: dict[str, float], seeds: list[i
         sd = f"{values.std(ddof=1):.3f}" if len(values) > 1 else "—"
         print(f"{key:<34}{'—' if target is None else f'{target:.2f}':>8}"
               + "".join(f"{v:8.3f}" for v in values) + f"{values.mean():8.3f}{sd:>7}{worst:>12}")
+    return rows
+
+
+def load_targets(path: Path, domains: list[str]) -> dict[str, dict[str, float]]:
+    """A lab's targets file (`implied evaluate --targets-out`): per domain, statistic -> value.
+
+    ValueError saying what is wrong: not JSON, a domain missing, an unknown statistic, a value
+    outside [0, 1]."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"targets file {path}: {exc}") from None
+    per_domain = data.get("domains") if isinstance(data, dict) else None
+    if not isinstance(per_domain, dict):
+        raise ValueError(f"targets file {path}: expected {{\"domains\": {{domain: {{statistic: "
+                         "value}}}}}} (implied evaluate --targets-out)")
+    out = {}
+    for name in domains:
+        given = per_domain.get(name)
+        if not isinstance(given, dict) or not given:
+            raise ValueError(f"targets file {path} has no targets for domain {name!r} "
+                             f"(it has: {', '.join(per_domain) or 'none'})")
+        unknown = set(given) - set(STATISTICS)
+        if unknown:
+            raise ValueError(f"targets file {path}, {name}: unknown statistic(s) "
+                             f"{sorted(unknown)}; valid: {', '.join(STATISTICS)}")
+        bad = [k for k, v in given.items()
+               if not isinstance(v, int | float) or not 0.0 <= float(v) <= 1.0]
+        if bad:
+            raise ValueError(f"targets file {path}, {name}: {bad} must be numbers in [0, 1]")
+        out[name] = {k: float(v) for k, v in given.items()}
+    return out
+
+
+def start_params(name: str, kind: str) -> dict[str, float]:
+    """Where a fit starts: the domain's preset of `kind`; a mixture without one starts from the
+    random-utility preset and ρ ~ Beta(1, 3); a domain without presets from the defaults."""
+    try:
+        return human_presets(name, kind)
+    except ValueError:
+        pass
+    try:
+        base = human_presets(name, "random_utility")
+    except ValueError:
+        return uncalibrated_defaults(kind)
+    return {**base, **MIXTURE_START} if kind == "mixture" else base
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -245,23 +326,36 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--participants", type=int, default=6)
     parser.add_argument("--replicates", type=int, default=REPLICATES)
     parser.add_argument("--restarts", type=int, default=2)
+    parser.add_argument("--human-model", choices=tuple(PARAMS), default="random_utility",
+                        help="the judge to fit (mixture: also ρ's Beta)")
+    parser.add_argument("--targets", type=Path,
+                        help="a lab's own targets (implied evaluate --targets-out) instead of "
+                             "the domain's paper targets")
     parser.add_argument("--no-fit", action="store_true",
                         help="only the held-out check of the current presets")
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
-    holdout = [int(s) for s in args.holdout.split(",")]
+    holdout = [int(s) for s in args.holdout.split(",") if s]
     if set(seeds) & set(holdout):
         parser.error("a held-out seed is also a fitting seed")
+    names = args.domains.split(",")
+    try:
+        own = load_targets(args.targets, names) if args.targets else None
+    except ValueError as exc:
+        parser.error(str(exc))
     presets = {}
-    for name in args.domains.split(","):
+    for name in names:
         domain = get_domain(name)
-        targets = calibration_targets(name)
-        params = human_presets(name)
+        targets = own[name] if own else calibration_targets(name)
+        if not targets:
+            parser.error(f"domain {name!r} has no calibration targets; pass --targets FILE "
+                         "(implied evaluate --targets-out on a pilot study writes one)")
+        params = start_params(name, args.human_model)
         for r in range(0 if args.no_fit else args.rounds):
             t0 = time.perf_counter()
             steps = recorded_steps(domain, simulate(domain, params, seeds, args.participants))
-            before = statistics(steps, [draw_noise(np.random.default_rng(99), steps["r_h"].shape,
-                                                   steps["r_r"].shape)], params)
+            before = statistics(steps, [noise_draws(np.random.default_rng(99), steps,
+                                                    args.human_model == "mixture")], params)
             params, inside = fit(steps, targets, params, seed=r, replicates=args.replicates,
                                  restarts=args.restarts)
             shown = ", ".join(f"{k} {before[k]:.3f}->{v:.3f}" for k, v in inside.items()
@@ -270,10 +364,11 @@ def main(argv: list[str] | None = None) -> int:
                   f"{time.perf_counter() - t0:.0f} s, fitted {params}; on these steps "
                   f"(start -> fit): {shown}", flush=True)
         presets[name] = params
-        held_out(domain, params, targets, holdout, args.holdout_participants,
-                 args.holdout_episodes)
+        if holdout:
+            held_out(domain, params, targets, holdout, args.holdout_participants,
+                     args.holdout_episodes)
         print(flush=True)
-    print("random_utility presets (each domain's HUMANS) = {")
+    print(f"{args.human_model} presets (each domain's HUMANS) = {{")
     for name, params in presets.items():
         print(f"    {name!r}: {params},")
     print("}")

@@ -389,4 +389,5 @@ HUMANS = HumanPresets(
         "timestep_inconsistency": 0.41, "label_inconsistency": 0.22,
         "robot_rejection_rate": 0.30}),
     calibrated_on="037c5ed1507275fb",  # recorded 2026-12-23 (fitted before fingerprints)
+    versions=MappingProxyType({"random_utility": "2026-12-21"}),
 )

@@ -66,13 +66,26 @@ class Scene(Protocol):
 
 @dataclass(frozen=True)
 class HumanPresets:
-    """Simulated-participant parameters (``random_utility`` model) and what they were fitted to."""
+    """Simulated-participant parameters (``random_utility`` and ``mixture`` judges, issue 25) and
+    what they were fitted to."""
 
     random_utility: Mapping[str, float]
     calibration_targets: Mapping[str, float] = field(default_factory=dict)  # may be empty
     # the behaviour fingerprint (app.domains.fingerprint) of the domain the preset was calibrated
     # on; `implied simulate` / `power` warn when the installed domain's differs ("": not recorded)
     calibrated_on: str = ""
+    mixture: Mapping[str, float] = field(default_factory=dict)  # {} : no mixture preset
+    mixture_calibrated_on: str = ""
+    versions: Mapping[str, str] = field(default_factory=dict)  # judge -> preset version (fit date)
+
+    def preset(self, kind: str) -> Mapping[str, float]:
+        """The parameters of judge `kind` (empty when this domain has none)."""
+        return {"random_utility": self.random_utility, "mixture": self.mixture}.get(kind, {})
+
+    def fingerprint(self, kind: str) -> str:
+        """The behaviour fingerprint judge `kind`'s preset was calibrated on ("": unknown)."""
+        return {"random_utility": self.calibrated_on,
+                "mixture": self.mixture_calibrated_on}.get(kind, "")
 
 
 @dataclass(frozen=True)

@@ -188,4 +188,5 @@ HUMANS = HumanPresets(
         "implicit_timestep_inconsistency": 0.04, "implicit_label_inconsistency": 0.03,
         "robot_rejection_rate": 0.30}),
     calibrated_on="7476bb2e285caa8a",  # recorded 2026-12-23 (fitted before fingerprints)
+    versions=MappingProxyType({"random_utility": "2026-12-21"}),
 )

@@ -15,6 +15,13 @@ sec. 2, R_c(s, a) = R_goal_c(s, a) + γ w·φ_c(s, a), for either collaborator c
   U_R(a) ≥ max U_R − δ_alt.
 * Lapse: each label and the button is, with probability `lapse`, a fair coin instead.
 
+`MixtureHuman` (``--human-model mixture``, issue 25) presses the button exactly so, then at each
+step, with probability ρ, labels every unchosen action as the fixed rule implies from that press
+(rule-following: the robot's alternatives get the opposite of the button, its own unchosen
+actions are rejected), otherwise judges them as above (deliberating). ρ is the participant's own,
+drawn once from Beta(rho_a, rho_b) by inverse CDF of one uniform of its generator, and kept with
+its parameters (`params()["rho"]`).
+
 Its parameters per domain are the plugin's `humans` layer (`human_presets`), fitted by
 `bench/calibrate.py` to the paper's behaviour statistics only (timestep / label inconsistency,
 robot rejection rate); see docs/learning_sim.md. `BoltzmannHuman` is the former model
@@ -33,12 +40,19 @@ from app.learning.policy import combined_reward, sample_action
 
 __all__ = [
     "BOLTZMANN_DEFAULTS",
+    "DEFAULT_HUMAN_MODEL",
     "HUMAN_MODELS",
+    "MIXTURE_PARAMS",
     "RANDOM_UTILITY_PARAMS",
     "BoltzmannHuman",
+    "MixtureHuman",
     "SimulatedHuman",
     "decide",
     "draw_noise",
+    "draw_rho",
+    "has_preset",
+    "uncalibrated_defaults",
+    "preset_version",
     "calibration_targets",
     "preset_warning",
     "human_model",
@@ -51,19 +65,58 @@ __all__ = [
 # paper's behaviour statistics are targets, never L2 or any method comparison (issue 14).
 RANDOM_UTILITY_PARAMS = ("beta", "judge_noise", "own_margin", "perception_noise",
                          "button_margin", "alt_margin", "lapse")
+# the mixture judge: the random-utility parameters plus the Beta(rho_a, rho_b) of ρ (issue 25)
+MIXTURE_PARAMS = (*RANDOM_UTILITY_PARAMS, "rho_a", "rho_b")
+PARAMS = {"random_utility": RANDOM_UTILITY_PARAMS, "mixture": MIXTURE_PARAMS}
+# the judge `simulate` / `power` use unless told: the one with the smaller worst-case held-out
+# miss of the calibration targets (docs/learning_sim.md, "Model comparison")
+DEFAULT_HUMAN_MODEL = "random_utility"
 
 
-def human_presets(domain_name: str) -> dict[str, float]:
-    """`domain_name`'s random-utility preset; ValueError saying what to pass when it has none."""
+def human_presets(domain_name: str, kind: str = "random_utility") -> dict[str, float]:
+    """`domain_name`'s preset of judge `kind`; ValueError saying what to pass when it has none."""
     from app.domains import get_plugin
 
     plugin = get_plugin(domain_name)
-    if plugin.humans is None:
+    preset = None if plugin.humans is None else plugin.humans.preset(kind)
+    if not preset:
         raise ValueError(
-            f"domain {domain_name!r} has no simulated-human preset (no 'humans' layer); pass "
-            "--human-model boltzmann, or give every random-utility parameter "
-            f"({', '.join(RANDOM_UTILITY_PARAMS)}) as overrides")
-    return dict(plugin.humans.random_utility)
+            f"domain {domain_name!r} has no {kind} simulated-human preset; pass "
+            "--human-model boltzmann, or give every parameter "
+            f"({', '.join(PARAMS[kind])}) as overrides")
+    return dict(preset)
+
+
+# A domain without a preset (a lab's own, before `bench/calibrate.py --targets`): the judges'
+# documented defaults (docs/learning_sim.md, "Domains without paper targets"). They are the
+# constructors' defaults, fitted to nothing: the participant is uncalibrated, and the CLI says so.
+UNCALIBRATED = {
+    "random_utility": {"beta": 1.0, "judge_noise": 0.25, "own_margin": 0.5,
+                       "perception_noise": 0.5, "button_margin": 0.5, "alt_margin": 0.5,
+                       "lapse": 0.0},
+}
+UNCALIBRATED["mixture"] = {**UNCALIBRATED["random_utility"], "rho_a": 1.0, "rho_b": 1.0}
+
+
+def uncalibrated_defaults(kind: str) -> dict[str, float]:
+    """The documented defaults of judge `kind` for a domain without a preset."""
+    return dict(UNCALIBRATED[kind])
+
+
+def has_preset(domain_name: str, kind: str) -> bool:
+    """Whether `domain_name` carries a fitted preset of judge `kind`."""
+    from app.domains import get_plugin
+
+    humans = get_plugin(domain_name).humans
+    return humans is not None and bool(humans.preset(kind))
+
+
+def preset_version(domain_name: str, kind: str) -> str:
+    """The version (fit date) of `domain_name`'s `kind` preset ("" when none is recorded)."""
+    from app.domains import get_plugin
+
+    humans = get_plugin(domain_name).humans
+    return "" if humans is None else humans.versions.get(kind, "")
 
 
 def calibration_targets(domain_name: str) -> dict[str, float]:
@@ -86,17 +139,18 @@ def preset_warning(domain_name: str, given: Mapping[str, Any] | None = None) -> 
     from app.domains.fingerprint import fingerprint
 
     given = dict(given or {})
-    if given.pop("model", "random_utility") != "random_utility" or \
-            set(RANDOM_UTILITY_PARAMS) <= set(given):
+    kind = given.pop("model", DEFAULT_HUMAN_MODEL)
+    if kind not in PARAMS or set(PARAMS[kind]) <= set(given):
         return None
     plugin = get_plugin(domain_name)
-    if plugin.humans is None or not plugin.humans.calibrated_on:
+    recorded = "" if plugin.humans is None else plugin.humans.fingerprint(kind)
+    if not recorded:
         return None
     installed = fingerprint(plugin)["behaviour"]
-    if installed == plugin.humans.calibrated_on:
+    if installed == recorded:
         return None
-    return (f"warning: the simulated participant was calibrated on another version of domain "
-            f"{domain_name!r} (behaviour fingerprint {plugin.humans.calibrated_on}, installed "
+    return (f"warning: the simulated participant ({kind}) was calibrated on another version of "
+            f"domain {domain_name!r} (behaviour fingerprint {recorded}, installed "
             f"{installed}); its preset may no longer reproduce its calibration targets")
 
 
@@ -105,17 +159,17 @@ def preset_warning(domain_name: str, given: Mapping[str, Any] | None = None) -> 
 BOLTZMANN_DEFAULTS: dict[str, float | None] = {
     "beta": 0.5, "noise": 0.25, "tolerance": 0.5, "threshold": None,
 }
-HUMAN_MODELS = ("random_utility", "boltzmann")
+HUMAN_MODELS = ("random_utility", "mixture", "boltzmann")
 
 
 def human_model(kind: str, domain_name: str, overrides: dict[str, Any] | None = None) -> dict:
     """The full parameter set of model `kind` in a domain: its preset (or defaults) + overrides."""
     if kind not in HUMAN_MODELS:
         raise ValueError(f"unknown human model {kind!r}; valid: {', '.join(HUMAN_MODELS)}")
-    if kind == "random_utility" and set(RANDOM_UTILITY_PARAMS) <= set(overrides or {}):
-        base: dict[str, Any] = dict.fromkeys(RANDOM_UTILITY_PARAMS, 0.0)  # all given
-    elif kind == "random_utility":
-        base = human_presets(domain_name)
+    if kind in PARAMS and set(PARAMS[kind]) <= set(overrides or {}):
+        base: dict[str, Any] = dict.fromkeys(PARAMS[kind], 0.0)  # all given
+    elif kind in PARAMS:
+        base = human_presets(domain_name, kind)
     else:
         base = dict(BOLTZMANN_DEFAULTS)
     unknown = set(overrides or {}) - set(base)
@@ -129,9 +183,10 @@ def make_human(domain: Any, option: str, rng: np.random.Generator, model: dict,
                gamma: float = 5.0) -> SimulatedHuman | BoltzmannHuman:
     """The human `model` (as returned by `human_model`) describes."""
     params = {k: v for k, v in model.items() if k != "model"}
-    cls = SimulatedHuman if model.get("model", "random_utility") == "random_utility" else (
-        BoltzmannHuman)
-    return cls(domain, option, rng, gamma=gamma, **params)
+    classes = {"random_utility": SimulatedHuman, "mixture": MixtureHuman,
+               "boltzmann": BoltzmannHuman}
+    return classes[model.get("model", "random_utility")](domain, option, rng, gamma=gamma,
+                                                          **params)
 
 
 class _Human:
@@ -161,7 +216,9 @@ def decide(
 
     `noise` holds standard draws per step and action: ``gumbel``, ``judge`` (own, N(0, 1)),
     ``perceive`` (robot, N(0, 1)), ``lapse_human``, ``lapse_robot`` (U(0, 1)) and
-    ``lapse_button`` (n,). Returns the perceived ``utility`` U_H, the ``chosen`` own action,
+    ``lapse_button`` (n,); for the mixture judge also ``follow`` (n,, U(0, 1)) with
+    ``params["rho"]`` (scalar or per step): a step with follow < ρ labels by the fixed rule from
+    the (lapsed) button. Returns the perceived ``utility`` U_H, the ``chosen`` own action,
     ``own`` and ``robot_labels`` acceptances (n, A) and the ``button`` (n,); one function for the
     live participant and the calibration, so both use the same model.
     """
@@ -178,9 +235,13 @@ def decide(
     button = executed >= best_r - params["button_margin"]
     robot_labels = perceived >= best_r[:, None] - params["alt_margin"]
     lapse = float(params.get("lapse", 0.0))
+    button = _lapse(button, noise["lapse_button"], lapse)
+    if "follow" in noise:  # rule-following steps: the fixed rule of sec. 2 from the press
+        follow = (noise["follow"] < np.asarray(params["rho"]))[:, None]
+        own = own & ~follow
+        robot_labels = np.where(follow, ~button[:, None], robot_labels)
     own = _lapse(own, noise["lapse_human"], lapse) & valid_h
     robot_labels = _lapse(robot_labels, noise["lapse_robot"], lapse) & valid_r
-    button = _lapse(button, noise["lapse_button"], lapse)
     return {"utility": utility, "chosen": chosen, "own": own, "robot_labels": robot_labels,
             "button": button}
 
@@ -191,9 +252,10 @@ def _lapse(decision: np.ndarray, u: np.ndarray, rate: float) -> np.ndarray:
 
 
 def draw_noise(rng: np.random.Generator, shape_h: tuple[int, int],
-               shape_r: tuple[int, int]) -> dict[str, np.ndarray]:
-    """The standard draws `decide` needs, in a fixed order (a participant replays from its rng)."""
-    return {
+               shape_r: tuple[int, int], mixture: bool = False) -> dict[str, np.ndarray]:
+    """The standard draws `decide` needs, in a fixed order (a participant replays from its rng);
+    the mixture judge's ``follow`` comes last, so the random-utility stream is unchanged."""
+    noise = {
         "gumbel": rng.gumbel(size=shape_h),
         "judge": rng.standard_normal(shape_h),
         "perceive": rng.standard_normal(shape_r),
@@ -201,6 +263,17 @@ def draw_noise(rng: np.random.Generator, shape_h: tuple[int, int],
         "lapse_robot": rng.random(shape_r),
         "lapse_button": rng.random(shape_r[0]),
     }
+    if mixture:
+        noise["follow"] = rng.random(shape_r[0])
+    return noise
+
+
+def draw_rho(u: np.ndarray | float, rho_a: float, rho_b: float) -> np.ndarray:
+    """ρ ~ Beta(rho_a, rho_b) by inverse CDF of uniforms `u` (smooth in a, b: the calibration
+    re-draws every participant's ρ from the same u under common random numbers)."""
+    from scipy.stats import beta
+
+    return np.asarray(beta.ppf(u, max(rho_a, 1e-6), max(rho_b, 1e-6)), dtype=float)
 
 
 class SimulatedHuman(_Human):
@@ -232,11 +305,13 @@ class SimulatedHuman(_Human):
                 "perception_noise": self.perception_noise, "button_margin": self.button_margin,
                 "alt_margin": self.alt_margin, "lapse": self.lapse, "gamma": self.gamma}
 
+    mixture = False  # draws no `follow` uniform (MixtureHuman does)
+
     def _perceive(self, state: Any) -> dict[str, Any]:
         """Draw this step's perceptions of both agents' options (any robot action may be judged)."""
         keys_h, r_h = self.rewards(state, "human")
         keys_r, r_r = self.rewards(state, "robot")
-        noise = draw_noise(self.rng, (1, len(keys_h)), (1, len(keys_r)))
+        noise = draw_noise(self.rng, (1, len(keys_h)), (1, len(keys_r)), self.mixture)
         return {"state": state, "keys_h": keys_h, "keys_r": keys_r, "r_h": r_h, "r_r": r_r,
                 "noise": noise}
 
@@ -269,6 +344,31 @@ class SimulatedHuman(_Human):
         own = {k: bool(v) for i, (k, v) in enumerate(zip(p["keys_h"], out["own"][0],
                strict=True)) if i != own_index}
         return bool(out["button"][0]), robot_labels, own
+
+
+class MixtureHuman(SimulatedHuman):
+    """Step-level mixture judge (module docstring): with probability ρ a step's labels follow
+    the fixed rule from the button press, otherwise the random-utility judgement's.
+
+    rho_a, rho_b: the Beta the participant's ρ is drawn from (once, from its generator); `rho`
+    given instead fixes it (a recorded participant replays with its own ρ).
+    """
+
+    mixture = True
+
+    def __init__(self, domain: Any, option: str, rng: np.random.Generator, rho_a: float = 1.0,
+                 rho_b: float = 1.0, rho: float | None = None, **params: Any) -> None:
+        super().__init__(domain, option, rng, **params)
+        if min(rho_a, rho_b) <= 0:
+            raise ValueError("rho_a and rho_b (the Beta of ρ) must be > 0")
+        self.rho_a, self.rho_b = rho_a, rho_b
+        self.rho = float(draw_rho(rng.random(), rho_a, rho_b)) if rho is None else float(rho)
+        if not 0.0 <= self.rho <= 1.0:
+            raise ValueError("rho must be in [0, 1]")
+
+    def params(self) -> dict[str, float]:
+        """The model's parameters and this participant's ρ, for the record."""
+        return {**super().params(), "rho_a": self.rho_a, "rho_b": self.rho_b, "rho": self.rho}
 
 
 class BoltzmannHuman(_Human):

@@ -22,6 +22,7 @@ import numpy as np
 
 from app.learning.evidence import Options, action_arrays, options_for, step_evidence
 from app.learning.humans import (
+    DEFAULT_HUMAN_MODEL,
     BoltzmannHuman,
     SimulatedHuman,
     human_model,
@@ -95,6 +96,7 @@ class Participant:
     w_true: tuple[float, ...]
     episodes: tuple[Episode, ...]
     condition: str = "human"  # implication the robot learned with online (Study A condition)
+    rho: float | None = None  # the mixture judge's own ρ, drawn from its Beta (issue 25)
 
 
 @dataclass(frozen=True)
@@ -132,6 +134,7 @@ class Cohort:
                     for e in p["episodes"]
                 ),
                 p.get("condition", data["config"].get("implication", "human")),
+                p.get("rho"),
             )
             for p in data["participants"]
         )
@@ -245,7 +248,7 @@ def simulate_participant(
                                        episode_seed(seed, index, e), hist, max_steps)
         played.append(ep)
     return Participant(index, option, tuple(float(x) for x in human.w), tuple(played),
-                       config.implication)
+                       config.implication, getattr(human, "rho", None))
 
 
 def simulate_cohort(
@@ -285,9 +288,10 @@ def simulate_cohort(
 
 
 def complete_human_model(domain_name: str, given: Mapping[str, Any] | None) -> dict[str, Any]:
-    """The complete human model: its kind's ("model", default random_utility) preset + `given`."""
+    """The complete human model: its kind's ("model", default `DEFAULT_HUMAN_MODEL`) preset +
+    `given`."""
     given = dict(given or {})
-    return human_model(given.pop("model", "random_utility"), domain_name, given)
+    return human_model(given.pop("model", DEFAULT_HUMAN_MODEL), domain_name, given)
 
 
 def _modality(history: Sequence[Options], collaborator: str | None) -> list[Options]:
