@@ -42,6 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="replay every step (full curves) or stop at the evaluation step")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a learner setting (default: the study's own settings)")
+    parser.add_argument("--targets-out", type=Path, metavar="FILE",
+                        help="also write the participants' behaviour statistics as a "
+                             "calibration targets file (bench/calibrate.py --targets FILE)")
 
 
 def _base_config(traces, overrides: list[str]):
@@ -214,6 +217,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"evaluate: left out {r['participant']} (session {r['session_id']}): {r['reason']}",
               file=sys.stderr)
     paths = write_report(result, args.out)
+    if args.targets_out:
+        from app.evaluation.targets import write_targets
+
+        print(f"wrote calibration targets {write_targets(traces, args.targets_out)}")
     if args.study:
         _audit(args, traces)
     print(f"wrote {paths['html']} and {paths['json']}")

@@ -21,8 +21,10 @@ from app.commands.simulate import (
     add_parallel_arguments,
     domain_arg,
     human_overrides,
+    judge_record,
     method_list,
     too_many_episodes,
+    uncalibrated,
     warn_preset,
 )
 
@@ -101,7 +103,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("power"),
                         help="directory for power.json and power.svg")
     add_parallel_arguments(parser)
-    add_human_arguments(parser)
+    add_human_arguments(parser, both=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -119,27 +121,55 @@ def run(args: argparse.Namespace) -> int:
         print("implied power: error: --calibrate needs --design between (a within design "
               "replays one method identically, so it has no null to check)", file=sys.stderr)
         return 2
-    warn_preset("power", args.domain.split(","), human_overrides(args))
     methods = (args.methods[0], args.methods[0]) if args.calibrate else tuple(args.methods)
     domains = args.domain.split(",")
-    try:
-        condition_of(0, 2, args.condition)
-        design = power.Design(
-            args.domain, tuple(args.sizes), methods, args.metric, args.design,
-            args.episodes, args.cohorts, args.seed, args.alpha, args.condition,
-            complete_human_model(domains[0], human_overrides(args)) if len(domains) == 1
-            else human_overrides(args),  # several tasks: each completed with its own preset
-            LearnerConfig(gp_variance=args.gp_variance), args.max_steps,
-            preferences=args.preferences, target=args.target)
-        with cluster(scheduler_address(args.dask_scheduler)):
-            trials = run_jobs(power.jobs(design), args.n_jobs, "cohorts", not args.quiet)
-    except ValueError as exc:
-        print(f"implied power: error: {exc}", file=sys.stderr)
-        return 2
-    result = power.summarise(design, trials)
-    print(power.table(result))
+    kinds = ("random_utility", "mixture") if args.human_model == "both" else (args.human_model,)
+    results = {}
+    for kind in kinds:
+        given = human_overrides(args, kind)
+        warn_preset("power", domains, given)
+        try:
+            given = uncalibrated("power", domains, given)
+            condition_of(0, 2, args.condition)
+            design = power.Design(
+                args.domain, tuple(args.sizes), methods, args.metric, args.design,
+                args.episodes, args.cohorts, args.seed, args.alpha, args.condition,
+                complete_human_model(domains[0], given) if len(domains) == 1
+                else given,  # several tasks: each completed with its own preset
+                LearnerConfig(gp_variance=args.gp_variance), args.max_steps,
+                preferences=args.preferences, target=args.target)
+            with cluster(scheduler_address(args.dask_scheduler)):
+                trials = run_jobs(power.jobs(design), args.n_jobs, "cohorts", not args.quiet)
+        except ValueError as exc:
+            print(f"implied power: error: {exc}", file=sys.stderr)
+            return 2
+        results[kind] = {**power.summarise(design, trials), "judge": judge_record(domains, given)}
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "power.json").write_text(json.dumps(result, indent=1) + "\n")
-    power.plot(result, args.out / "power.svg")
-    print(f"wrote {args.out / 'power.json'} and {args.out / 'power.svg'}")
+    for kind, result in results.items():
+        record = result["judge"]
+        versions = ", ".join(f"{d} {v or 'unversioned'}"
+                             for d, v in record["preset_version"].items())
+        print(f"simulated participant: {kind} judge (preset {versions})")
+        print(power.table(result))
+        power.plot(result, args.out / (f"power_{kind}.svg" if len(kinds) > 1 else "power.svg"))
+    if len(kinds) > 1:
+        print(sensitivity(results))
+        out = {"judges": results, "smallest_n": {k: r["smallest_n"] for k, r in results.items()}}
+    else:
+        out = results[kinds[0]]
+    (args.out / "power.json").write_text(json.dumps(out, indent=1) + "\n")
+    svgs = ", ".join(str(args.out / (f"power_{k}.svg" if len(kinds) > 1 else "power.svg"))
+                     for k in kinds)
+    print(f"wrote {args.out / 'power.json'} and {svgs}")
     return 0
+
+
+def sensitivity(results: dict[str, dict]) -> str:
+    """The smallest N reaching the target power under each judge, side by side."""
+    lines = ["how the plan depends on the simulated judge (smallest N reaching the target):"]
+    tasks = dict.fromkeys(t for r in results.values() for t in r["smallest_n"])
+    for task in tasks:
+        cells = [f"{kind} {r['smallest_n'].get(task) or 'not reached'}"
+                 for kind, r in results.items()]
+        lines.append(f"  {task}: " + ", ".join(cells))
+    return "\n".join(lines)

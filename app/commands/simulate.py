@@ -113,16 +113,22 @@ def add_parallel_arguments(parser: argparse.ArgumentParser) -> None:
 
 # --human-* flags of each participant model (humans.HUMAN_PRESETS / BOLTZMANN_DEFAULTS)
 RANDOM_UTILITY_FLAGS = ("judge_noise", "own_margin", "perception_noise", "button_margin",
-                        "alt_margin", "lapse")
+                        "alt_margin", "lapse", "rho_a", "rho_b")  # rho_*: the mixture judge's
 BOLTZMANN_FLAGS = ("noise", "tolerance", "threshold")
 
 
-def add_human_arguments(parser: argparse.ArgumentParser) -> None:
-    """--human-model and its parameters (unset: the domain's preset)."""
-    parser.add_argument("--human-model", choices=("random_utility", "boltzmann"),
-                        default="random_utility",
+def add_human_arguments(parser: argparse.ArgumentParser, both: bool = False) -> None:
+    """--human-model and its parameters (unset: the domain's preset); `both`: also "both"."""
+    from app.learning.humans import DEFAULT_HUMAN_MODEL, HUMAN_MODELS
+
+    parser.add_argument("--human-model", choices=(*HUMAN_MODELS, *(("both",) if both else ())),
+                        default=DEFAULT_HUMAN_MODEL,
                         help="simulated participant: shared random utility (calibrated preset "
-                             "per domain) or the former Boltzmann actor with a separate judge")
+                             "per domain), the step-level mixture of fixed-rule and "
+                             "random-utility labelling (issue 25), or the former Boltzmann "
+                             "actor with a separate judge"
+                             + ("; both: random_utility and mixture, side by side" if both
+                                else ""))
     parser.add_argument("--human-beta", type=float, help="β of the human's own action choice")
     for name in RANDOM_UTILITY_FLAGS + BOLTZMANN_FLAGS[:2]:
         parser.add_argument(f"--human-{name.replace('_', '-')}", type=float,
@@ -131,14 +137,52 @@ def add_human_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Boltzmann human's absolute acceptance bar ('none' = off, default)")
 
 
-def human_overrides(args: argparse.Namespace) -> dict[str, Any]:
-    """{"model": ..., parameter: value} for every --human-* flag given."""
+def human_overrides(args: argparse.Namespace, kind: str | None = None) -> dict[str, Any]:
+    """{"model": ..., parameter: value} for every --human-* flag given (`kind` names the judge
+    when --human-model both)."""
     names = ("beta", *RANDOM_UTILITY_FLAGS, *BOLTZMANN_FLAGS)
     given = {k: getattr(args, f"human_{k}") for k in names}
     given = {k: v for k, v in given.items() if v is not None}
     if given.get("threshold") == "none":
         given["threshold"] = None
-    return {"model": args.human_model, **given}
+    return {"model": kind or args.human_model, **given}
+
+
+def uncalibrated(command: str, domains: Sequence[str], given: dict[str, Any]) -> dict[str, Any]:
+    """`given` with the judge's documented defaults where a domain has no fitted preset of it
+    (a lab's own domain), saying on stderr that the participant is then uncalibrated.
+
+    A design over several domains cannot mix a calibrated and an uncalibrated one (one set of
+    overrides applies to all): ValueError."""
+    from app.learning.humans import PARAMS, has_preset, uncalibrated_defaults
+
+    kind = given.get("model")
+    if kind not in PARAMS or set(PARAMS[kind]) <= set(given):
+        return given
+    missing = [d for d in domains if not has_preset(d, kind)]
+    if not missing:
+        return given
+    if len(missing) < len(domains):
+        raise ValueError(f"domain(s) {', '.join(missing)} have no {kind} preset and the others "
+                         "do; plan them separately, or fit one with bench/calibrate.py --targets")
+    for name in missing:
+        print(f"implied {command}: the simulated participant is uncalibrated on domain {name!r} "
+              f"(no {kind} preset): using the documented defaults (docs/learning_sim.md, "
+              "\"Domains without paper targets\"); fit one to your pilot with "
+              "`implied evaluate --targets-out F` and `bench/calibrate.py --targets F`",
+              file=sys.stderr)
+    return {**uncalibrated_defaults(kind), **given}
+
+
+def judge_record(domains: Sequence[str], model: dict[str, Any]) -> dict[str, Any]:
+    """Which judge produced the simulated participants, its preset version and whether it was
+    calibrated on each domain (written into the results)."""
+    from app.learning.humans import PARAMS, has_preset, preset_version
+
+    kind = model.get("model", "random_utility")
+    return {"model": kind,
+            "preset_version": {d: preset_version(d, kind) for d in domains},
+            "calibrated": {d: kind in PARAMS and has_preset(d, kind) for d in domains}}
 
 
 def _cell(stat: dict[str, Any]) -> str:
@@ -181,7 +225,8 @@ def _schema(result: dict[str, Any], cohort: Any, stats: dict[str, Any]) -> dict[
     from app.domains.fingerprint import fingerprint
 
     provenance = {"seed": cohort.seed, "episodes": len(cohort.participants[0].episodes),
-                  "human_model": cohort.human_model, "learner": learner,
+                  "human_model": cohort.human_model,
+                  "judge": judge_record([cohort.domain], cohort.human_model), "learner": learner,
                   "domain_fingerprint": fingerprint(get_plugin(cohort.domain))}
     return {**{k: result[k] for k in ("domain", "participants", "eval_step")}, "methods": methods,
             **provenance, "human_stats": stats, "conditions": cohort.conditions()}
@@ -244,7 +289,9 @@ def run(args: argparse.Namespace) -> int:
     domain = get_domain(args.domain)
     if too_many_episodes("simulate", domain, args.episodes):
         return 2
-    warn_preset("simulate", [args.domain], human_overrides(args))
+    given = human_overrides(args)
+    warn_preset("simulate", [args.domain], given)
+    given = uncalibrated("simulate", [args.domain], given)
     progress = not args.quiet
     try:
         llm = llm_client(args.methods)
@@ -253,7 +300,7 @@ def run(args: argparse.Namespace) -> int:
         with cluster(scheduler_address(args.dask_scheduler)):
             cohort = simulate_cohort(
                 domain, args.participants, args.episodes, args.seed, config,
-                human_overrides(args), max_steps=args.max_steps, condition=args.condition,
+                given, max_steps=args.max_steps, condition=args.condition,
                 runner=runner(args.n_jobs, "participants", progress))
             result = replay(cohort, args.methods, seed=args.seed, n_jobs=args.n_jobs, llm=llm,
                             runner=runner(args.n_jobs, "replays", progress))

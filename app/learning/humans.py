@@ -149,8 +149,8 @@ def preset_warning(domain_name: str, given: Mapping[str, Any] | None = None) -> 
     installed = fingerprint(plugin)["behaviour"]
     if installed == recorded:
         return None
-    return (f"warning: the simulated participant ({kind}) was calibrated on another version of "
-            f"domain {domain_name!r} (behaviour fingerprint {recorded}, installed "
+    return (f"warning: the simulated participant was calibrated on another version of domain "
+            f"{domain_name!r} ({kind} judge: behaviour fingerprint {recorded}, installed "
             f"{installed}); its preset may no longer reproduce its calibration targets")
 
 

@@ -85,6 +85,31 @@ def test_cli_writes_table_json_and_svg(tmp_path: Path, capsys) -> None:
     assert "--calibrate needs --design between" in capsys.readouterr().err
 
 
+def test_cli_records_the_judge_and_runs_both(tmp_path: Path, capsys) -> None:
+    from app.learning.humans import preset_version
+
+    argv = ["power", "--domain", "block_sorting", "--sizes", "2", "--episodes", "1", "--design",
+            "between", "--methods", "fixed,human", "--cohorts", "2", "--max-steps", "2",
+            "--quiet", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    one = json.loads((tmp_path / "power.json").read_text())
+    assert one["judge"]["model"] == one["design"]["human_model"]["model"] == "random_utility"
+    assert one["judge"]["preset_version"] == {
+        "block_sorting": preset_version("block_sorting", "random_utility")} != {"block_sorting": ""}
+    capsys.readouterr()
+    assert main([*argv, "--human-model", "both"]) == 0
+    out = capsys.readouterr().out
+    assert "simulated participant: random_utility judge" in out
+    assert "simulated participant: mixture judge" in out
+    assert "how the plan depends on the simulated judge" in out
+    both = json.loads((tmp_path / "power.json").read_text())
+    assert set(both["judges"]) == set(both["smallest_n"]) == {"random_utility", "mixture"}
+    for kind, result in both["judges"].items():
+        assert result["judge"]["model"] == result["design"]["human_model"]["model"] == kind
+        assert (tmp_path / f"power_{kind}.svg").is_file()
+    assert both["judges"]["random_utility"]["trials"] == one["trials"]  # same seeds, same judge
+
+
 def test_help_shows_every_default(capsys) -> None:
     with pytest.raises(SystemExit):
         main(["power", "--help"])

@@ -86,3 +86,42 @@ def test_export_then_evaluate_writes_the_report(study_db, tmp_path, capsys):
     assert main(args) == 0
     again = json.loads((db_report / "report.json").read_text())
     assert again["tables"] == data["tables"]  # export -> evaluate == live data -> evaluate
+
+
+def test_evaluate_targets_out_is_a_targets_file_calibrate_accepts(study_db, tmp_path, capsys):
+    """Issue 25: a lab's pilot (here the bot study) -> `evaluate --targets-out F` -> a tiny
+    `bench/calibrate.py --targets F` fit of the mixture judge to it."""
+    import importlib.util
+    from pathlib import Path
+
+    targets = tmp_path / "pilot" / "targets.json"
+    report = tmp_path / "report"
+    assert main(["evaluate", "--study", "test_a", "--url", study_db, "--methods", "fixed,human",
+                 "--out", str(report), "--variants", "both", "--taus", "0.5", "--n-jobs", "1",
+                 "--quiet", "--set", "max_iteration=20", "--targets-out", str(targets)]) == 0
+    written = json.loads(targets.read_text())
+    section3 = json.loads((report / "report.json").read_text())["inconsistency"]
+    assert written["format"] == "implied-calibration-targets/1"
+    for task in ("sandwich", "block_sorting"):
+        mine = written["domains"][task]
+        assert written["participants"][task] == 3
+        assert mine["timestep_inconsistency"] == pytest.approx(
+            section3[task]["both"]["timestep"]["mean"], abs=1e-4)  # the report's sec. 3 figure
+        assert mine["label_inconsistency"] == pytest.approx(
+            section3[task]["both"]["label"]["mean"], abs=1e-4)
+        assert 0.0 <= mine["robot_rejection_rate"] <= 1.0
+    path = Path(__file__).resolve().parents[2] / "bench" / "calibrate.py"
+    spec = importlib.util.spec_from_file_location("calibrate_bench", path)
+    calibrate = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(calibrate)
+    capsys.readouterr()
+    assert calibrate.main(["--domains", "sandwich", "--targets", str(targets), "--human-model",
+                           "mixture", "--seeds", "101", "--participants", "2", "--rounds", "1",
+                           "--replicates", "2", "--restarts", "0", "--holdout", ""]) == 0
+    out = capsys.readouterr().out
+    assert "sandwich round 1" in out and "mixture presets" in out and "'rho_a'" in out
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"domains": {"sandwich": {"l2": 0.3}}}))
+    with pytest.raises(SystemExit):
+        calibrate.main(["--domains", "sandwich", "--targets", str(bad)])
+    assert "unknown statistic(s) ['l2']" in capsys.readouterr().err

@@ -22,9 +22,11 @@ def test_writes_the_schema_and_reruns_byte_identically(tmp_path: Path, capsys) -
     data = json.loads(first.read_text())
     assert set(data) == {"domain", "participants", "eval_step", "methods",
                          "seed", "episodes", "human_model", "learner",  # + what produced it
-                         "domain_fingerprint",
+                         "domain_fingerprint", "judge",
                          "human_stats", "conditions"}
-    assert data["human_model"]["model"] == "random_utility"
+    assert data["human_model"]["model"] == data["judge"]["model"] == "random_utility"
+    assert data["judge"]["calibrated"] == {"block_sorting": True}
+    assert data["judge"]["preset_version"]["block_sorting"]  # which fit produced it
     assert data["learner"]["implication"] == "mixed"
     assert data["domain_fingerprint"]["distribution"] == "implied-study"  # what produced it
     assert data["conditions"] == {"fixed": 1, "human": 1}
@@ -82,13 +84,26 @@ def test_bad_arguments_exit_2(change: list[str], message: str, capsys) -> None:
                                      "['tolerance']"),
         (["--human-model", "boltzmann", "--human-lapse", "0.1"], "['lapse']"),
         (["--dask-scheduler", "localhost:8786"], "must be tcp://HOST:PORT"),
-        (["--domain", "pizza"], "no simulated-human preset (no 'humans' layer); pass "
-                                "--human-model boltzmann"),
+        (["--human-model", "mixture", "--human-rho-a", "0"], "must be > 0"),
     ],
 )
 def test_parameters_of_the_other_model_exit_2(change: list[str], message: str, capsys) -> None:
     assert main([*ARGS, *change]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_domain_without_a_preset_runs_uncalibrated_and_says_so(tmp_path, capsys) -> None:
+    from app.learning.humans import uncalibrated_defaults
+
+    out = tmp_path / "pizza.json"
+    assert main([*ARGS, "--domain", "pizza", "--max-steps", "3", "--out", str(out)]) == 0
+    assert "the simulated participant is uncalibrated on domain 'pizza'" in (
+        capsys.readouterr().err)
+    data = json.loads(out.read_text())
+    assert data["judge"] == {"model": "random_utility", "preset_version": {"pizza": ""},
+                             "calibrated": {"pizza": False}}
+    assert data["human_model"] == {"model": "random_utility",
+                                   **uncalibrated_defaults("random_utility")}
 
 
 def test_too_many_episodes_exit_2(capsys) -> None:
