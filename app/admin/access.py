@@ -30,13 +30,13 @@ def audit_now(db: Session, admin: auth.Admin, action: str, target: str, **detail
 
 
 def check_rights(db: Session, admin: auth.Admin, study_id: str, **detail: Any) -> None:
-    """403 (audited) for an experimenter not named on a study that names its experimenters."""
+    """403 (audited) for an experimenter not named on a closed study (`accounts.Rights`)."""
     if not accounts.may_see(db, admin, study_id):
         db.rollback()  # a POST's write transaction must not hold the lock the audit needs
         audit_now(db, admin, "access_denied", f"study:{study_id}", **detail)
         raise HTTPException(403, f"you are not named on study {study_id!r}; an admin can add "
                                  f"you with `implied users grant {admin.username} --study "
-                                 f"{study_id}`")
+                                 f"{study_id}` or in the study file's experimenters list")
 
 
 def session_of(db: Session, session_id: int, admin: auth.Admin) -> m.StudySession:

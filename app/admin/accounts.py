@@ -1,11 +1,18 @@
 """Account management (``implied users``) and per-study rights.
 
 A password reset, a disable or a delete revokes every login of the account at once, so an old
-cookie stops working (401) the moment the command commits. A study with no experimenter named on
-it is open to every experimenter; once one is named, only the named ones (and admins) see it.
+cookie stops working (401) the moment the command commits.
+
+Study rights (issue 21): a study is named on by the union of its study file's `experimenters`
+list (the newest version's) and the grants of `implied users grant`. It is closed (only those
+named, and admins, see it) once either names anyone, and as soon as the study file has the list
+at all, even `experimenters = []` (admins only): a lab that writes the list never leaves the
+study open to every experimenter by accident. With neither, every experimenter sees it.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
@@ -86,8 +93,57 @@ def revoke(db: Session, username: str, study_id: str) -> bool:
     return bool(result.rowcount)
 
 
+@dataclass(frozen=True)
+class Rights:
+    """Who is named on a study: by its study file (None: the file has no list) and by grants."""
+
+    in_file: list[str] | None
+    granted: list[str]
+
+    @property
+    def closed(self) -> bool:
+        """Whether only the named experimenters (and admins) see the study."""
+        return self.in_file is not None or bool(self.granted)
+
+    @property
+    def names(self) -> list[str]:
+        """Every username named, sorted."""
+        return sorted({*(self.in_file or ()), *self.granted})
+
+    def names_user(self, username: str) -> bool:
+        """Whether `username` is named (by the file or a grant)."""
+        return username in self.names
+
+    def describe(self) -> str:
+        """The dashboard's one line: who is named and where from, or that the study is open."""
+        if not self.closed:
+            return "none (open to every experimenter)"
+        if not self.names:
+            return "none: the study file's experimenters = [] closes it to all but admins"
+        sources = [f"study file: {', '.join(self.in_file)}" if self.in_file else "",
+                   f"granted: {', '.join(self.granted)}" if self.granted else ""]
+        return f"{', '.join(self.names)} ({'; '.join(s for s in sources if s)})"
+
+
+def rights(db: Session, study_id: str) -> Rights:
+    """The study file's list and the granted usernames of a study."""
+    return Rights(_file_list(db, study_id), named(db, study_id))
+
+
+def _file_list(db: Session, study_id: str) -> list[str] | None:
+    """`experimenters` of the study's newest version (None: no list, or no such study)."""
+    from app.study.errors import FlowError
+    from app.study.sessions import latest_config
+
+    try:
+        listed = latest_config(db, study_id)[1].experimenters
+    except FlowError:
+        return None
+    return None if listed is None else list(listed)
+
+
 def named(db: Session, study_id: str) -> list[str]:
-    """Usernames named on a study (empty: open to every experimenter)."""
+    """Usernames granted a study by `implied users grant` (the study file's list aside)."""
     return list(db.scalars(select(AdminUser.username)
                            .join(StudyExperimenter, StudyExperimenter.user_id == AdminUser.id)
                            .where(StudyExperimenter.study_id == study_id)
@@ -95,20 +151,17 @@ def named(db: Session, study_id: str) -> list[str]:
 
 
 def may_see(db: Session, admin: Admin, study_id: str) -> bool:
-    """Admins see every study; an experimenter one that names nobody or names them."""
+    """Admins see every study; an experimenter an open one or one that names them."""
     if admin.role == "admin":
         return True
-    rows = set(db.scalars(select(StudyExperimenter.user_id)
-                          .where(StudyExperimenter.study_id == study_id)))
-    return not rows or admin.id in rows
+    named_on = rights(db, study_id)
+    return not named_on.closed or named_on.names_user(admin.username)
 
 
 def hidden_studies(db: Session, admin: Admin) -> set[str]:
     """Study ids the account may not see (none for admins)."""
     if admin.role == "admin":
         return set()
-    restricted: dict[str, set[int]] = {}
-    for study_id, user_id in db.execute(select(StudyExperimenter.study_id,
-                                               StudyExperimenter.user_id)):
-        restricted.setdefault(study_id, set()).add(user_id)
-    return {s for s, ids in restricted.items() if admin.id not in ids}
+    from app.db.models import Study
+
+    return {s for s in db.scalars(select(Study.id)) if not may_see(db, admin, s)}

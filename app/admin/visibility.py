@@ -1,7 +1,8 @@
 """Who may see what in the admin area: the one place routes and pages ask (issue 20).
 
-- Studies: an admin sees every study; an experimenter the ones that name nobody or name them
-  (`app.admin.accounts.may_see`, checked by the routes' `_study` / `_session`).
+- Studies: an admin sees every study; an experimenter the open ones and the ones that name them,
+  in the study file's `experimenters` list or by a grant (`app.admin.accounts.may_see`, checked
+  by `app.admin.access.study_of` / `session_of`); a study file with the list is closed.
 - Identified data (recruitment ids such as PROLIFIC_PID, payments, identified export jobs and
   their zips): admins only, in every route, page, link and search. Experimenters see a
   participant by the opaque participant id.

@@ -74,5 +74,17 @@ def run(args: argparse.Namespace) -> int:
           f"label bot:{run_id}-<i>: excluded from analysis)")
     with ThreadPoolExecutor(min(args.concurrency, args.n)) as pool:
         outcomes = list(pool.map(lambda i: run_bot(args, i, run_id), range(args.n)))
+    refused = _unknown_study(outcomes)
+    if refused:
+        print(f"bots: {refused} (the server at {args.url})", file=sys.stderr)
+        return 2
     print(report(outcomes))
     return 0 if all(o.ok for o in outcomes) else 1
+
+
+def _unknown_study(outcomes: list[Outcome]) -> str | None:
+    """The server's "unknown study 'X'; known: …" when it refused every start for that."""
+    import re
+
+    found = [re.search(r"HTTP 404 .*?(unknown study [^\"}]*)", o.error) for o in outcomes]
+    return found[0].group(1) if all(found) else None

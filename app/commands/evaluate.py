@@ -71,12 +71,13 @@ def _loaded(args: argparse.Namespace):
         return sources.export(args.export, args.include_excluded, args.include_incomplete)
     from app.config import Settings
     from app.db.engine import make_engine, make_sessionmaker, snapshot
+    from app.study.known import require_known
 
     engine = make_engine(args.url or Settings().database_url)
     try:
         with make_sessionmaker(engine)() as db:
             snapshot(db)  # one consistent read; never the write lock (issue 12)
-            _known(db, args.study)
+            require_known(db, args.study)
             loaded = sources.database(db, args.study, args.include_excluded,
                                       args.include_incomplete)
             db.rollback()
@@ -108,21 +109,6 @@ def _warn_fingerprints(args: argparse.Namespace) -> None:
             engine.dispose()
     for line in warnings_for(recorded):
         print(f"evaluate: warning: {line}", file=sys.stderr)
-
-
-def _known(db, study_id: str) -> None:  # noqa: ANN001
-    """ValueError naming the known studies when `study_id` is not one of them."""
-    import difflib
-
-    from sqlalchemy import select
-
-    from app.db.models import Study
-
-    known = list(db.scalars(select(Study.id).order_by(Study.id)))
-    if study_id not in known:
-        guess = difflib.get_close_matches(study_id, known, n=1)
-        hint = f"did you mean {guess[0]!r}? " if guess else ""
-        raise ValueError(f"unknown study {study_id!r}; {hint}known: {', '.join(known) or 'none'}")
 
 
 def _cohort(loaded, traces, include_incomplete: bool) -> dict:

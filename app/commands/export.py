@@ -32,10 +32,10 @@ def run(args: argparse.Namespace) -> int:
     """Write the tables from one snapshot, then audit the export (or its failure)."""
     from app.admin import audit
     from app.config import Settings
-    from app.db import models
     from app.db.engine import make_engine, make_sessionmaker, read_only
     from app.export.folder import FolderRefused
     from app.export.study import export_study
+    from app.study.known import UnknownStudy, require_known
 
     engine = make_engine(args.url or Settings().database_url)
     options = {"format": args.format, "exclude_excluded": args.exclude_excluded,
@@ -43,11 +43,13 @@ def run(args: argparse.Namespace) -> int:
     try:
         with make_sessionmaker(engine)() as db:
             read_only(db)
-            known = db.get(models.Study, args.study) is not None
-            db.rollback()
-            if not known:
-                print(f"export: unknown study {args.study!r}", file=sys.stderr)
+            try:
+                require_known(db, args.study)
+            except UnknownStudy as exc:
+                print(f"export: {exc}", file=sys.stderr)
                 return 2
+            finally:
+                db.rollback()
             try:
                 counts = export_study(db, args.study, args.out, args.format,
                                       args.exclude_excluded, args.derived,

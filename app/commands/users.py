@@ -2,13 +2,17 @@
 
 Disabling, deleting or resetting the password of an account ends its existing logins at once.
 ``grant USER --study ID`` names an experimenter on a study (the study is then closed to every
-experimenter not named); ``revoke`` takes the name off again. Every change is audited.
+experimenter not named); ``revoke`` takes the name off again. Every change is audited. A study
+file's own ``experimenters = [...]`` list names experimenters too (app.admin.accounts: the union
+of both counts). ``grant`` works before any server has loaded the study: it loads the study file
+(``--study-file``, or the configured IMPLIED_STUDIES) as a server's start would, and says so.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 HELP = "list, disable, enable, delete or reset the password of accounts; per-study rights"
 ACTIONS = ("list", "disable", "enable", "delete", "reset-password", "grant", "revoke")
@@ -19,6 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("action", choices=ACTIONS)
     parser.add_argument("username", nargs="?", help="the account (every action but list)")
     parser.add_argument("--study", help="study id (grant, revoke)")
+    parser.add_argument("--study-file", action="append", type=Path, default=[], metavar="FILE",
+                        help="grant: load the study from this file when no server has yet "
+                             "(repeat; the configured study files IMPLIED_STUDIES too)")
     parser.add_argument("--password-stdin", action="store_true",
                         help="reset-password: read the new password from stdin (else prompt)")
     parser.add_argument("--url", help="SQLAlchemy URL (default: IMPLIED_DATABASE_URL / SQLite)")
@@ -40,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         with make_sessionmaker(engine)() as db:
             message = _ACTIONS[args.action](db, args)
             db.commit()
-    except (KeyError, ValueError) as exc:
+    except (KeyError, ValueError, OSError) as exc:  # UnknownStudy, StudyFileError: one line
         print(f"users {args.action}: {exc.args[0] if exc.args else exc}", file=sys.stderr)
         return 2
     finally:
@@ -104,25 +111,29 @@ def _reset(db, args) -> str:
 
 def _grant(db, args) -> str:
     from app.admin import accounts
-    from app.db.models import Study
+    from app.config import Settings
+    from app.study.known import load_if_unknown
 
-    if db.get(Study, args.study) is None:
-        raise KeyError(f"unknown study {args.study!r}")
+    loaded = load_if_unknown(db, args.study, [*args.study_file, *Settings().studies])
     added = accounts.grant(db, args.username, args.study, "cli")
     _audit(db, "study_grant", args.username, study=args.study)
-    named = ", ".join(accounts.named(db, args.study))
     state = "named" if added else "already named"
-    return f"{args.username!r} {state} on {args.study!r}; named: {named}"
+    return "\n".join([*([loaded] if loaded else []), f"{args.username!r} {state} on "
+                       f"{args.study!r}; named: {accounts.rights(db, args.study).describe()}"])
 
 
 def _revoke(db, args) -> str:
     from app.admin import accounts
+    from app.study.known import require_known
 
+    require_known(db, args.study)
     removed = accounts.revoke(db, args.username, args.study)
     _audit(db, "study_revoke", args.username, study=args.study)
-    named = ", ".join(accounts.named(db, args.study)) or "nobody (open to every experimenter)"
-    state = "taken off" if removed else "was not named on"
-    return f"{args.username!r} {state} {args.study!r}; named: {named}"
+    rights = accounts.rights(db, args.study)
+    state = "taken off" if removed else "was not granted"
+    still = (" (still named by the study file's experimenters list)"
+             if args.username in (rights.in_file or ()) else "")
+    return f"{args.username!r} {state} {args.study!r}{still}; named: {rights.describe()}"
 
 
 _ACTIONS = {"list": _list, "disable": _disable, "enable": _enable, "delete": _delete,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import hashlib
 import tomllib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -204,6 +204,9 @@ class StudyConfig(_Strict):
     practice: PracticeSpec | None = None
     learning: LearningSpec = LearningSpec()
     lab: LabSpec | None = None  # present: lab mode (robot, operator console, buttons)
+    # experimenter accounts (usernames) who may see the study on the dashboard, with those of
+    # `implied users grant`; present (even []): closed to every other experimenter (issue 21)
+    experimenters: list[Annotated[str, Field(pattern=r"^[A-Za-z0-9_.@\-]{1,64}$")]] | None = None
 
     @model_validator(mode="after")
     def _design_rules(self) -> StudyConfig:

@@ -35,6 +35,7 @@ def load_studies(db: Session, paths: Iterable[Path]) -> dict[str, StudyConfig]:
                 continue
             _fingerprint_domains(config)
             store_version(db, config, source, digest, origin=str(path))
+            _warn_unknown_experimenters(db, config)
             loaded[config.id] = config
         db.commit()
     except BaseException:
@@ -80,6 +81,19 @@ def _log_new_version(new: StudyVersion, previous: StudyVersion | None, config: d
                 f"analysed settings changed: {', '.join(changed)} (implied evaluate will not "
                 "pool the two without --pool-versions)" if changed
                 else "only texts, codes or recruitment settings changed")
+
+
+def _warn_unknown_experimenters(db: Session, config: StudyConfig) -> None:
+    """Say when the study file names experimenters who have no account (yet): they see nothing
+    until `implied create-admin` makes one, and the study stays closed to the others."""
+    from app.db.admin_models import AdminUser
+
+    listed = set(config.experimenters or ())
+    missing = listed - set(db.scalars(select(AdminUser.username)
+                                      .where(AdminUser.username.in_(listed))))
+    if missing:
+        log.warning("study %r: experimenters %s have no account yet", config.id,
+                    ", ".join(sorted(missing)))
 
 
 def _insert_once(db: Session, row: object) -> bool:

@@ -18,7 +18,7 @@ from typing import Any
 PRESENTATIONAL = frozenset({
     "title", "consent_version", "consent_text", "instructions_title", "instructions_text",
     "quiz", "motion", "reservation_minutes", "rebalance_excluded", "bots_occupy_cells",
-    "completion_code", "completion_redirect", "prolific",
+    "completion_code", "completion_redirect", "prolific", "experimenters",
 })
 # texts inside lists of specs (conditions, tasks) and the practice task
 _NESTED_TEXTS = {"conditions": ("intro_title", "intro_text"), "tasks": ("title",),

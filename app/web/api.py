@@ -15,6 +15,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.study import flow, limits, starts
+from app.study.known import unknown_message
 from app.study.registry import PAGE_KINDS
 from app.study.starts import StartRequest
 from app.web.client import client_address
@@ -122,8 +123,14 @@ async def start(study_id: Annotated[str, Path(max_length=64)], body: StartIn,
         raise HTTPException(429, f"too many starts from this address or for this study; "
                                  f"try again in {wait} s", headers={"Retry-After": str(wait)})
     recruitment = body.recruitment.model_dump(exclude_none=True)
-    token, page = await start_queue(request.app).start(
-        StartRequest(study_id, recruitment, body.label), starts.start_many)
+    try:
+        token, page = await start_queue(request.app).start(
+            StartRequest(study_id, recruitment, body.label), starts.start_many)
+    except flow.FlowError as exc:
+        served = getattr(request.app.state, "studies", None) or {}
+        if exc.status == 404 and study_id not in served:  # `implied bots --study` typo
+            raise flow.FlowError(404, unknown_message(study_id, served), say=exc.say) from None
+        raise
     return StartOut(token=token, page=page_out(page))
 
 

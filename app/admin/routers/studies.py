@@ -92,7 +92,7 @@ def study_page(request: Request, db: ReadDB, admin: AdminDep, study_id: str,
     return page(request, "study.html", study=study, version=version,
                  paged=page_of([r for r in rows if r.matches(q)], offset), q=q,
                  cells=monitor.cell_counts(rows),
-                 formats=("csv", "parquet", "jsonl"), named=accounts.named(db, study_id),
+                 formats=("csv", "parquet", "jsonl"), rights=accounts.rights(db, study_id),
                  jobs=jobs, length=session_length(db, version),
                  payment_lists=PAYMENT_DOWNLOADS if visibility.sees_identified(admin) else {})
 
