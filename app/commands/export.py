@@ -20,8 +20,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--exclude-excluded", action="store_true",
                         help="leave out sessions marked excluded (default: flag them)")
     parser.add_argument("--derived", choices=("final", "all"), default="final",
-                        help="derived labels: each step's as of its own update and all as of "
-                             "the block's last update (final), or every update's (all)")
+                        help="derived_labels always holds one final label per unchosen action; "
+                             "derived_label_history holds each update's revisions (final) or "
+                             "every update's labels, unchanged ones too (all: large)")
     parser.add_argument("--identified", action="store_true",
                         help="add recruitment.* (PROLIFIC_PID ... per session) and payments.* "
                              "(default: de-identified, participants by opaque id only)")

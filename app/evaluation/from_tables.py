@@ -50,8 +50,9 @@ def traces_from_tables(
     sessions = {s["session_id"]: s for s in tables["sessions"]}
     feedback = {f["step_id"]: f["accepted"] for f in tables["explicit_feedback"]}
     labels: dict[tuple[int, str], dict[str, bool]] = defaultdict(dict)
-    for lab in tables["labels"]:
-        labels[(lab["step_id"], lab["agent"])][lab["action_key"]] = bool(lab["accepted"])
+    for lab in tables["labels"]:  # `accepted` in exports written before issue 21
+        answer = lab["acceptable"] if "acceptable" in lab else lab["accepted"]
+        labels[(lab["step_id"], lab["agent"])][lab["action_key"]] = bool(answer)
     episodes = {e["episode_id"]: e for e in tables["episodes"]}
     live = _live(tables)
     blocks: dict[tuple[int, int], list[tuple[dict, dict]]] = defaultdict(list)

@@ -207,14 +207,18 @@ def feedback_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
         yield {"step_id": f.step_id, "session_id": sid, "accepted": f.accepted}
 
 
+# the participant's answer for an unchosen action, as the page put it ("Acceptable" / "Not
+# acceptable"); the database column is unchosen_labels.accepted (issue 21 item 8: plain words)
+ACCEPTABLE = ("the participant's answer for this action they did not take: true = marked "
+              "\"Acceptable\", false = \"Not acceptable\"")
+
 LABELS = [
     Col("step_id", "step", "unchosen_labels.step_id"),
     Col("session_id", "session", "steps.session_id"),
     Col("agent", "whose unchosen action: robot | human", "unchosen_labels.agent"),
-    Col("action_key", "the unchosen feasible action", "unchosen_labels.action_key"),
-    Col("accepted", "the participant's answer for this action they did not take: true = it "
-        "would also have been fine (accepted), false = it would not (rejected)",
-        "unchosen_labels.accepted"),
+    Col("action_key", "the unchosen feasible action (its words: the options table)",
+        "unchosen_labels.action_key"),
+    Col("acceptable", ACCEPTABLE, "unchosen_labels.accepted"),
 ]
 
 
@@ -225,40 +229,69 @@ def labels_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
              .where(m.Step.session_id.in_(ids)).order_by(m.UnchosenLabel.id))
     for lab, sid in batched(db, query):
         yield {"step_id": lab.step_id, "session_id": sid, "agent": lab.agent,
-               "action_key": lab.action_key, "accepted": lab.accepted}
+               "action_key": lab.action_key, "acceptable": lab.accepted}
 
 
-DERIVED = [
-    Col("update_id", "the update as of which the label holds", "learner_updates.id"),
-    Col("update_step_id", "step after which that update ran", "learner_updates.step_id"),
-    Col("step_id", "step of the labelled action", "derived_labels.step_id"),
+_DERIVED_KEYS = [
     Col("session_id", "session", "learner_updates.session_id"),
+    Col("block_index", "block", "learner_updates.block_index"),
     Col("model", "implication model", "learner_updates.implication"),
-    Col("agent", "robot | human", "derived_labels.agent"),
+    Col("step_id", "step of the labelled unchosen action", "derived_labels.step_id"),
+    Col("agent", "whose unchosen action: robot | human", "derived_labels.agent"),
     Col("action_key", "the unchosen action", "derived_labels.action_key"),
-    Col("accepted", "derived label: true = counted as accepted evidence, false = rejected",
+]
+DERIVED = [
+    Col("update_id", "the block's last update, as of which the label holds", "learner_updates.id"),
+    Col("update_step_id", "step after which that update ran", "learner_updates.step_id"),
+    *_DERIVED_KEYS,
+    Col("acceptable", "the model's final label: true = the unchosen action counts as "
+        "acceptable evidence, false = as not acceptable (as of the block's last update)",
         kind="bool"),
-    Col("final", "true on the row to use: the label as of the block's last update (one per "
-        "unchosen action); false rows are the history (the label as of an earlier update)",
-        kind="bool"),
+]
+DERIVED_HISTORY = [
+    Col("update_id", "the update", "learner_updates.id"),
+    Col("update_step_id", "step after which that update ran", "learner_updates.step_id"),
+    *_DERIVED_KEYS,
+    Col("acceptable", "the label as of this update (true = acceptable, false = not "
+        "acceptable; empty: the update no longer labels the action)", kind="bool"),
+    Col("changed", "true when this update set or changed the label (the first label counts); "
+        "false rows only in an export with --derived all", kind="bool"),
 ]
 
 
-def derived_rows(db: Session, ids: list[int], which: str = "final") -> Iterator[dict[str, Any]]:
-    """Derived labels as of updates (IMPLIED revises labels of past steps at every update).
+def _derived_row(u: dict[str, Any], key: tuple[int, str, str], value: bool | None
+                 ) -> dict[str, Any]:
+    return {"update_id": u["update_id"], "update_step_id": u["step_id"],
+            "session_id": u["session_id"], "block_index": u["block_index"], "model": u["model"],
+            "step_id": key[0], "agent": key[1], "action_key": key[2], "acceptable": value}
 
-    ``final``: each step's labels as of its own update, and every label as of the block's last
-    update; ``all``: every update's labels of the whole history (O(steps²) rows per block).
+
+def derived_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
+    """One final derived label per unchosen action: as of its block's last update."""
+    for u, labels, last in derived_store.stream(db, ids, shared.BATCH):
+        if last:
+            for key in sorted(labels):
+                yield _derived_row(u, key, labels[key])
+
+
+def derived_history_rows(db: Session, ids: list[int], which: str = "final"
+                         ) -> Iterator[dict[str, Any]]:
+    """Every revision of the derived labels (IMPLIED relabels past steps at every update).
+
+    ``final``: per update, the labels it set or changed (a revision, or a label it dropped);
+    ``all``: every update's labels of the whole history, unchanged ones too (O(steps²) rows
+    per block).
     """
     if which not in DERIVED_MODES:
         raise ValueError(f"unknown derived mode {which!r}; valid: {', '.join(DERIVED_MODES)}")
-    for u, labels, last in derived_store.stream(db, ids, shared.BATCH):
-        for key in sorted(labels):
-            if which == "all" or last or key[0] == u["step_id"]:
-                yield {"update_id": u["update_id"], "update_step_id": u["step_id"],
-                       "step_id": key[0], "session_id": u["session_id"], "model": u["model"],
-                       "agent": key[1], "action_key": key[2], "accepted": labels[key],
-                       "final": bool(last)}
+    block, previous = None, {}
+    for u, labels, _ in derived_store.stream(db, ids, shared.BATCH):
+        if (u["session_id"], u["block_index"]) != block:
+            block, previous = (u["session_id"], u["block_index"]), {}
+        changes = derived_store.diff(previous, labels)
+        for key in sorted(set(labels) | set(changes) if which == "all" else changes):
+            yield {**_derived_row(u, key, labels.get(key)), "changed": key in changes}
+        previous = dict(labels)
 
 
 UPDATES = [

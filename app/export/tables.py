@@ -26,6 +26,7 @@ from app.export.long import (
     BELIEFS,
     CHOICES,
     DERIVED,
+    DERIVED_HISTORY,
     DERIVED_MODES,
     EPISODES,
     EVENTS,
@@ -42,6 +43,7 @@ from app.export.long import (
     actions_rows,
     beliefs_rows,
     choices_rows,
+    derived_history_rows,
     derived_rows,
     episodes_rows,
     events_rows,
@@ -54,6 +56,7 @@ from app.export.long import (
     timings_rows,
     updates_rows,
 )
+from app.export.options import OPTIONS, options_rows
 from app.export.rows import Rows
 
 
@@ -78,7 +81,14 @@ TABLES: dict[str, tuple[list[Col], Rows, str]] = {
     "choices": (CHOICES, choices_rows, "the two chosen actions per step"),
     "explicit_feedback": (FEEDBACK, feedback_rows, "accept/reject of the robot's action"),
     "labels": (LABELS, labels_rows, "participant labels of unchosen actions"),
-    "derived_labels": (DERIVED, derived_rows, "labels derived by the implication model"),
+    "derived_labels": (DERIVED, derived_rows,
+                       "the implication model's final label of every unchosen action, one row "
+                       "each (as of its block's last update): the table to analyse; every "
+                       "earlier revision is in derived_label_history"),
+    "derived_label_history": (DERIVED_HISTORY, derived_history_rows,
+                              "every revision of the derived labels, per update (IMPLIED "
+                              "relabels past steps as it learns): for how labels changed, not "
+                              "for the final labels (use derived_labels)"),
     "updates": (UPDATES, updates_rows, "learner updates"),
     "belief_snapshots": (BELIEFS, beliefs_rows, "PIE beliefs before/after each update"),
     "surveys": (SURVEYS, surveys_rows, "demographic, post-study and comparison answers"),
@@ -95,6 +105,9 @@ TABLES: dict[str, tuple[list[Col], Rows, str]] = {
                        "the study files (config versions) the sessions ran"),
     "questions": (QUESTIONS, answers.questions_rows,
                   "every question's wording and choices per config version"),
+    "options": (OPTIONS, options_rows,
+                "the words participants saw for every preference option (per config version "
+                "and task) and every action key the steps offered"),
     # participants_wide's full column list depends on the study: see `columns`
     "participants_wide": (wide.FIXED, wide.rows, "one row per session (participant), wide: "
                           "session fields, per-block summaries and every survey answer"),
@@ -118,7 +131,7 @@ def stream(db: Session, study_id: str, exclude_excluded: bool = False, derived: 
     """(name, rows) of every table of one study, in order; consume each rows before the next.
 
     Excluded sessions are flagged, or left out on request; `derived` is "final" or "all" (see
-    `derived_rows`). Read inside one snapshot transaction (`app.db.engine.snapshot`).
+    `derived_history_rows`). Read inside one snapshot transaction (`app.db.engine.snapshot`).
     """
     if derived not in DERIVED_MODES:
         raise ValueError(f"unknown derived mode {derived!r}; valid: {', '.join(DERIVED_MODES)}")
@@ -130,7 +143,8 @@ def stream(db: Session, study_id: str, exclude_excluded: bool = False, derived: 
         if name == "participants_wide":  # its columns are known before its rows
             yield name, Described(wide.columns_for(db, ids), rows(db, ids))
             continue
-        yield name, (partial(rows, which=derived) if rows is derived_rows else rows)(db, ids)
+        history = rows is derived_history_rows
+        yield name, (partial(rows, which=derived) if history else rows)(db, ids)
     if identified:  # recruitment ids and payments (app.export.identified)
         for name, (_, rows, _) in IDENTIFIED_TABLES.items():
             yield name, rows(db, ids)

@@ -131,27 +131,36 @@ def test_an_update_stored_after_a_later_one_rebases_it(recorded, tmp_path):
     engine.dispose()
 
 
-def test_export_derived_final_and_all_match_the_whole_history(recorded):
+def test_export_final_labels_and_their_history_match_the_whole_history(recorded):
     url, whole = recorded
     engine = create_engine(url)
     with Session(engine) as db:
-        steps = dict(db.execute(select(LearnerUpdate.id, LearnerUpdate.step_id)).all())
-        every = tables.build(db, "test_models", derived="all")["derived_labels"]
-        final = tables.build(db, "test_models", derived="final")["derived_labels"]
+        sessions = dict(db.execute(select(LearnerUpdate.id, LearnerUpdate.session_id)).all())
+        every = tables.build(db, "test_models", derived="all")
+        revisions = tables.build(db, "test_models", derived="final")["derived_label_history"]
     engine.dispose()
 
     def keyed(rows):
-        return {(r["update_id"], r["step_id"], r["agent"], r["action_key"]): r["accepted"]
+        return {(r["update_id"], r["step_id"], r["agent"], r["action_key"]): r["acceptable"]
                 for r in rows}
 
     expected_all = {(u, *k): v for u, labels in whole.items() for k, v in labels.items()}
-    assert keyed(every) == expected_all and len(every) == len(expected_all)
+    history = every["derived_label_history"]
+    assert keyed(history) == expected_all and len(history) == len(expected_all)
     last = {}  # per session, its last update (one block per session here)
-    for r in every:
-        last[r["session_id"]] = max(last.get(r["session_id"], 0), r["update_id"])
-    expected_final = {k: v for k, v in expected_all.items()
-                      if k[1] == steps[k[0]] or k[0] in last.values()}
-    assert keyed(final) == expected_final and len(final) == len(expected_final)
+    for u in whole:
+        last[sessions[u]] = max(last.get(sessions[u], 0), u)
+    final = every["derived_labels"]
+    assert keyed(final) == {k: v for k, v in expected_all.items() if k[0] in last.values()}
+    assert len(final) == sum(len(whole[u]) for u in last.values())
+    expected_changes, before = {}, {}  # per update: the labels it set, changed or dropped
+    for u in sorted(whole):
+        previous = before.get(sessions[u], {})
+        expected_changes.update({(u, *k): v for k, v in derived.diff(previous, whole[u]).items()})
+        before[sessions[u]] = whole[u]
+    assert keyed(revisions) == expected_changes and len(revisions) == len(expected_changes)
+    assert {r["changed"] for r in revisions} == {True}
+    assert {r["changed"] for r in history} == {True, False}
 
 
 def test_the_migration_expands_and_converts_without_loss(recorded, tmp_path):

@@ -50,7 +50,8 @@ def test_every_table_has_rows_and_its_documented_columns(exported):
 
 def test_what_a_bot_submitted_is_in_the_export(exported):
     records, data, _ = exported
-    labels = {(r["step_id"], r["agent"], r["action_key"]): r["accepted"] for r in data["labels"]}
+    labels = {(r["step_id"], r["agent"], r["action_key"]): r["acceptable"]
+              for r in data["labels"]}
     submitted = [s.payload for rec in records for s in rec.of_kind("feedback")]
     given = sum(len(p["robot_labels"]) + len(p["human_labels"]) for p in submitted)
     assert given == len(labels) > 0
@@ -250,7 +251,7 @@ def test_export_then_evaluate_reproduces_the_live_beliefs_and_labels(exported, t
         for n, estimate in live["estimates"].items():
             assert np.allclose(curve.estimates[n], estimate, atol=1e-9), (trace.participant, n)
         last_step = live["refs"][-1][0]  # the derived labels of the block's last update
-        stored = {(r["step_id"], r["agent"], r["action_key"]): r["accepted"]
+        stored = {(r["step_id"], r["agent"], r["action_key"]): r["acceptable"]
                   for r in data["derived_labels"] if r["update_step_id"] == last_step}
         recomputed = {(*ref, k): v
                       for ref, lab in zip(live["refs"], curve.labels, strict=True)

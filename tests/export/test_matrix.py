@@ -233,16 +233,29 @@ def test_an_analyst_reads_vectors_labels_and_numbers_without_the_code(study):
         width = len(e["true_weights"])
         assert [names[(e["domain"], i)] for i in range(width)]  # every weight is named
         assert (e["domain"], width) not in names
-    finals = Counter((d["step_id"], d["agent"], d["action_key"], d["model"])
-                     for d in data["derived_labels"] if d["final"])
-    every = {(d["step_id"], d["agent"], d["action_key"], d["model"])
-             for d in data["derived_labels"]}
-    assert set(finals) == every and set(finals.values()) == {1}
+    def key(d):
+        return d["session_id"], d["block_index"], d["step_id"], d["agent"], d["action_key"]
+
+    finals = Counter(key(d) for d in data["derived_labels"])
+    assert finals and set(finals.values()) == {1}  # one final label per unchosen action
+    last_revision = {}
+    for d in sorted(data["derived_label_history"], key=lambda d: d["update_id"]):
+        last_revision[key(d)] = d["acceptable"]
+    assert {key(d): d["acceptable"] for d in data["derived_labels"]} == {
+        k: v for k, v in last_revision.items() if v is not None}
+    assert all(d["changed"] for d in data["derived_label_history"])  # --derived final
+    shown = {(o["kind"], o["domain"], o["option"]): o for o in data["options"]}
+    for e in data["episodes"]:  # the preference each participant chose, in the words shown
+        if e["true_option"] is not None:
+            assert shown[("preference", e["domain"], e["true_option"])]["text"]
+    domains = {e["episode_id"]: e["domain"] for e in data["episodes"]}
+    step_domain = {s["step_id"]: domains[s["episode_id"]] for s in data["steps"]}
+    for a in data["actions_offered"]:  # every action offered, in the page's words
+        assert shown[("action", step_domain[a["step_id"]], a["action_key"])]["text"]
     (row,) = [r for r in data["participants_wide"] if r["participant_label"] is None]
     assert isinstance(row["demographics.age"], float)
     cols = {c.name: c for c in tables.columns("participants_wide", data)}
     assert dictionary.column_kind(cols["demographics.age"]) == "float"
     sessions = {c.name: c.meaning for c in tables.columns("sessions")}
     assert "screened_out" in sessions["status"]
-    assert "would also have been fine" in {c.name: c.meaning for c in
-                                           tables.columns("labels")}["accepted"]
+    assert '"Acceptable"' in {c.name: c.meaning for c in tables.columns("labels")}["acceptable"]
