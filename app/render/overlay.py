@@ -1,8 +1,9 @@
 """Text and highlights drawn over a rendered frame with Pillow, so a layperson can read the scene.
 
-Every kind of item gets its label under it (in frames at least 360 px high; alike items at one
-place share one label, "bread slice ×3"), except on a pile (the sandwich, the pizza), which is
-listed bottom to top under the place's name. Highlighted items get
+Every item gets a label beside it (in frames at least 360 px high; alike items side by side at
+one place share one label, "bread slice ×3"), except on a pile (the sandwich, the pizza), which is
+listed bottom to top under the place's name. Labels are placed from the items' projected boxes
+and never overlap (app/render/placement.py). Highlighted items get
 a coloured frame and a tag naming the agent who moved them: ``"robot:ham"`` (orange),
 ``"human:cheese3"`` (blue) or plain ``"ham"``; ``"blocked:ham"`` marks the item the robot reached
 for and gave way on (a double orange frame, "robot gave way").
@@ -19,6 +20,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from app.domains.base import State
+from app.render.placement import Box, Field, Placed, Request, clusters, distance, union
 from app.render.renderer import Frame
 
 FONT_DIR = "/usr/share/fonts/truetype/dejavu/"
@@ -32,9 +34,8 @@ ITEM_LABEL_FRACTION = 44
 AGENT_TAGS = {"robot": "robot moved", "human": "you moved", "blocked": "robot gave way",
               "": "moved"}
 Font = ImageFont.FreeTypeFont | ImageFont.ImageFont
-Box = tuple[float, float, float, float]  # left, top, right, bottom in pixels
 Point = tuple[float, float]
-Placed = tuple[Image.Image, tuple[int, int]]  # a label plate and its top left corner
+Tag = tuple[str, Box, Placed]  # (agent, the highlight frame's outer box, the tag naming the move)
 
 
 @cache
@@ -62,42 +63,16 @@ def item_box(frame: Frame, item: str) -> Box:
     return (uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max())
 
 
-def _overlaps(a: Box, b: Box) -> bool:
-    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
-
-
 @lru_cache(maxsize=4096)
-def label_plate(text: str, size: int, bold: bool = False) -> Image.Image:
-    """White `text` on a translucent dark plate, drawn once per text and size (text is slow)."""
+def label_plate(text: str, size: int, bold: bool = False,
+                colour: tuple[int, int, int, int] = PLATE_COLOUR) -> Image.Image:
+    """White `text` on a (translucent dark) plate, drawn once per text and size (text is slow)."""
     f = font(size, bold)
     pad = max(1, size // 6)
     left, top, right, bottom = f.getbbox(text)
-    plate = Image.new("RGBA", (int(right - left) + 2 * pad, int(bottom - top) + 2 * pad),
-                      PLATE_COLOUR)
+    plate = Image.new("RGBA", (int(right - left) + 2 * pad, int(bottom - top) + 2 * pad), colour)
     ImageDraw.Draw(plate).text((pad - left, pad - top), text, font=f, fill=(255, 255, 255, 255))
     return plate
-
-
-def place_plate(xy: tuple[float, float], text: str, size: int, taken: list[Box],
-                bold: bool = False) -> Placed:
-    """`text`'s plate centred under `xy`, nudged down past the plates already in `taken`."""
-    plate = label_plate(text, size, bold)
-    width, height = plate.size
-    x, y = round(xy[0] - width / 2), round(xy[1])
-    for _ in range(4):
-        box = (x, y, x + width, y + height)
-        if not any(_overlaps(box, other) for other in taken):
-            break
-        y += height
-    taken.append(box)
-    return plate, (x, y)
-
-
-def text_box(image: Image.Image, xy: tuple[float, float], text: str, size: int,
-             taken: list[Box], bold: bool = False) -> None:
-    """`text` centred under `xy` on a plate, nudged down past the plates already in `taken`."""
-    plate, at = place_plate(xy, text, size, taken, bold)
-    image.paste(plate, at, plate)
 
 
 def label_sizes(height: int) -> tuple[int, int]:
@@ -105,47 +80,77 @@ def label_sizes(height: int) -> tuple[int, int]:
     return max(8, round(height / ITEM_LABEL_FRACTION)), max(9, round(height / 34))
 
 
+def reach(height: int) -> float:
+    """How far (px) a label may sit from what it names in a frame `height` px high: one item
+    label's line height. Closer than the shelf's spots are to each other (0.14 m, about 90 px at
+    1280 px), so a label that near is beside its item, not the next one (issue 23's test)."""
+    return float(label_plate("Ag", label_sizes(height)[0]).height)
+
+
 def draw_overlay(frame: Frame, scene: ModuleType, state: State,
                  highlight: Sequence[str] = ()) -> Image.Image:
     """The frame as an image with item labels, place names, pile lists and highlights; the
     legend sits on its bottom rows."""
     image = Image.fromarray(frame.rgb)
-    taken: list[Box] = []
-    _paste(image, _labels(frame, scene, state, taken))
-    _finish(image, frame, scene, highlight, taken)
+    placed, tags = _layout(frame, scene, state, highlight)
+    _draw(image, frame, scene, placed, tags)
     return image
+
+
+def layout(frame: Frame, scene: ModuleType, state: State,
+           highlight: Sequence[str] = ()) -> list[Placed]:
+    """Every label `draw_overlay` draws on `frame`, with its box and what it names (no pixels
+    drawn: the label test reads it)."""
+    placed, tags = _layout(frame, scene, state, highlight)
+    return placed + [tag for _, _, tag in tags]
+
+
+def _layout(frame: Frame, scene: ModuleType, state: State, highlight: Sequence[str],
+            skip: Sequence[str] = ()) -> tuple[list[Placed], list[Tag]]:
+    """Place names and pile lists first, then the tags of what moved (a tag names its item:
+    that item gets no other label) and the other items' labels; items in `skip` get none."""
+    field = _field(frame, scene, state)
+    placed = _place_labels(frame, scene, state, field)
+    tagged = {parse_highlight(h)[1] for h in highlight}
+    rings, tags = _tag_requests(frame, highlight)
+    items = _item_requests(frame, scene, state, tagged | set(skip))
+    laid = field.put_all(tags + items)
+    return placed + laid[len(tags):], [(a, r, t) for (a, r), t in zip(rings, laid, strict=False)]
 
 
 class ClipOverlay:
     """The labels of a clip's in-between frames, laid out once for the clip: place names, pile
     lists, the labels of items that stay put; per frame only the moving items' labels (each
-    under its item, not grouped with the alike items it left) and the highlights.
+    beside its item, not grouped with the alike items it left) and the highlights.
 
     `first` is any frame of the clip with `positions` where the items start (`state`).
     """
 
     def __init__(self, first: Frame, scene: ModuleType, state: State,
                  highlight: Sequence[str], moving: Sequence[str]) -> None:
-        self.scene, self.highlight = scene, tuple(highlight)
-        self.taken: list[Box] = []
-        self.plates = _labels(first, scene, state, self.taken, skip=set(moving))
+        self.scene, self.state, self.highlight = scene, state, tuple(highlight)
+        self.field = _field(first, scene, state)
+        self.plates = _place_labels(first, scene, state, self.field)
+        tagged = {parse_highlight(h)[1] for h in highlight}
+        self.plates += self.field.put_all(_item_requests(first, scene, state,
+                                                         set(moving) | tagged))
         piled = _piled(scene, state)
         labelled = _items_labelled(scene, first)
-        self.moving = [i for i in moving if labelled and i not in piled]
+        self.moving = [i for i in moving if labelled and i not in piled and i not in tagged]
         self.size = label_sizes(first.frame_height)[0]
 
     def draw(self, frame: Frame) -> Image.Image:
         """The frame with the clip's fixed labels pasted and the moving ones laid out."""
         image = Image.fromarray(frame.rgb)
-        _paste(image, self.plates)
-        taken = list(self.taken)
-        for item in self.moving:
-            if item in frame.positions:
-                left, _, right, low = item_box(frame, item)
-                plate, at = place_plate(((left + right) / 2, low + 1), frame.looks[item].label,
-                                        self.size, taken)
-                image.paste(plate, at, plate)
-        _finish(image, frame, self.scene, self.highlight, taken)
+        field = Field(self.field.bounds, _item_boxes(frame, self.state),
+                      list(self.field.taken))
+        rings, tags = _tag_requests(frame, self.highlight)
+        near = reach(frame.frame_height)
+        moving = [_item_request(frame.looks[i].label, [item_box(frame, i)], self.size, near)
+                  for i in self.moving if i in frame.positions]
+        laid = field.put_all(tags + moving)
+        _draw(image, frame, self.scene, self.plates + laid[len(tags):],
+              [(a, r, t) for (a, r), t in zip(rings, laid, strict=False)])
         return image
 
 
@@ -157,102 +162,189 @@ def _items_labelled(scene: ModuleType, frame: Frame) -> bool:
     return getattr(scene, "ITEM_LABELS", True) and frame.frame_height >= ITEM_LABEL_MIN_HEIGHT
 
 
-def _paste(image: Image.Image, plates: Sequence[Placed]) -> None:
-    for plate, at in plates:
-        image.paste(plate, at, plate)
+def _item_boxes(frame: Frame, state: State) -> list[tuple[Box, str]]:
+    """Every item of `state` in view, as its pixel box and label (what labels keep clear of)."""
+    return [(item_box(frame, i), frame.looks[i].label) for _, items in state.locations
+            for i in items if i in frame.positions]
 
 
-def _labels(frame: Frame, scene: ModuleType, state: State, taken: list[Box],
-            skip: set[str] | frozenset[str] = frozenset()) -> list[Placed]:
-    """Place names (first: item labels make way for them), pile lists and item labels, laid
-    out against the boxes in `taken` (extended); items in `skip` get none."""
+def _field(frame: Frame, scene: ModuleType, state: State) -> Field:
+    """The picture's bounds and items, the legend's rows already taken."""
+    height, width = frame.rgb.shape[:2]
+    field = Field((0.0, 0.0, float(width), float(height)), _item_boxes(frame, state))
+    legend = _legend_box(getattr(scene, "LEGEND", ()), (height, width),
+                         label_sizes(frame.frame_height)[1])
+    if legend is not None:
+        field.taken.append(legend)
+    return field
+
+
+def _place_labels(frame: Frame, scene: ModuleType, state: State, field: Field) -> list[Placed]:
+    """Place names (first: the other labels make way for them) and pile lists, laid out in
+    `field` (its taken boxes extended)."""
     small, large = label_sizes(frame.frame_height)
-    plates: list[Placed] = []
+    near = reach(frame.frame_height)
+    placed: list[Placed] = []
     for place, text in scene.PLACE_LABELS.items():
         if place not in frame.anchors:
             continue
         u, v = frame.project(frame.anchors[place])[0]
-        plates.append(place_plate((u, v), text, large, taken, bold=True))
+        name = field.place(text, label_plate(text, large, True).size, [(u, v, u, v)], near,
+                           "place", place)
+        placed.append(name)
         if place in scene.STACKS:
             listed = _runs([frame.looks[i].label for i in state.items(place)]) or ["(empty)"]
-            for k, line in enumerate(_wrap(listed, 30)):
-                plates.append(place_plate((u, v + large * 1.35 + k * small * 1.4), line, small,
-                                          taken))
-    if _items_labelled(scene, frame):
-        for label, boxes in _label_groups(frame, state, _piled(scene, state) | skip):
-            left, right = min(b[0] for b in boxes), max(b[2] for b in boxes)
-            low = max(b[3] for b in boxes)
-            text = label if len(boxes) == 1 else f"{label} ×{len(boxes)}"
-            plates.append(place_plate(((left + right) / 2, low + 1), text, small, taken))
-    return plates
+            above = name.box
+            for line in _wrap(listed, 30):
+                pile = field.place(line, label_plate(line, small).size, [above], near, "pile",
+                                   place)
+                placed.append(pile)
+                above = pile.box
+    return placed
 
 
-def _finish(image: Image.Image, frame: Frame, scene: ModuleType, highlight: Sequence[str],
-            taken: list[Box]) -> None:
-    """The legend along the image's bottom edge, then the highlights with their tags."""
-    draw = ImageDraw.Draw(image, "RGBA")
-    small, large = label_sizes(frame.frame_height)
-    _legend(draw, getattr(scene, "LEGEND", ()), (image.height, image.width), large)
-    for entry in highlight:
-        agent, item = parse_highlight(entry)
-        if item in frame.positions:
-            tag = f"{AGENT_TAGS[agent]}: {frame.looks[item].label}"
-            _highlight(draw, item_box(frame, item), agent, tag, small, taken)
+def _item_requests(frame: Frame, scene: ModuleType, state: State,
+                   skip: set[str]) -> list[Request]:
+    """The labels of the items not piled and not in `skip` (none in small frames)."""
+    if not _items_labelled(scene, frame):
+        return []
+    small = label_sizes(frame.frame_height)[0]
+    near = reach(frame.frame_height)
+    return [_item_request(label, boxes, small, near)
+            for label, boxes in _label_groups(frame, state, _piled(scene, state) | skip)]
+
+
+def _item_request(label: str, boxes: list[Box], size: int, near: float) -> Request:
+    """`label` (counted when it names more than one item) beside the items in `boxes`."""
+    text = label if len(boxes) == 1 else f"{label} ×{len(boxes)}"
+    return Request(text, label_plate(text, size).size, tuple(boxes), near, "item", label)
 
 
 def _label_groups(frame: Frame, state: State, skip: set[str]) -> list[tuple[str, list[Box]]]:
-    """One label per kind and place: items that look alike side by side (three bread slices on
-    the shelf) share one "bread slice ×3" under them instead of three crowded labels."""
+    """One label per run of alike neighbours at one place: three bread slices side by side on
+    the shelf share one "bread slice ×3"; a tomato on another row gets its own label, beside it
+    (a shared label between scattered items pointed at neither: issue 23)."""
     groups: dict[tuple[str, str], list[Box]] = {}
     for loc, items in state.locations:
         for item in items:
             if item in frame.positions and item not in skip:
                 key = (loc, frame.looks[item].label)
                 groups.setdefault(key, []).append(item_box(frame, item))
-    return [(label, boxes) for (_, label), boxes in groups.items()]
+    every = [b for b, _ in _item_boxes(frame, state)]
+    runs = [(label, [boxes[k] for k in run]) for (_, label), boxes in groups.items()
+            for run in clusters(boxes, [b for b in every if b not in boxes])]
+    # the most crowded first: a run with many neighbours has the fewest free spots
+    return sorted(runs, key=lambda r: -_crowding(r[1], groups))
 
 
-def _highlight(draw: ImageDraw.ImageDraw, box: Box, agent: str, tag: str, size: int,
-               taken: list[Box]) -> None:
-    """A thick frame around `box` in the agent's colour, tagged above (past other tags)."""
+def _crowding(boxes: list[Box], groups: dict[tuple[str, str], list[Box]]) -> int:
+    """How many items lie within a box's size of the run `boxes`."""
+    around_run = union(boxes)
+    size = max(around_run[2] - around_run[0], around_run[3] - around_run[1])
+    return sum(1 for others in groups.values() for b in others
+               if distance(b, around_run) < size / 2)
+
+
+def _tag_requests(frame: Frame, highlight: Sequence[str]
+                  ) -> tuple[list[tuple[str, Box]], list[Request]]:
+    """(agent, frame box) and the tag of every highlighted item in view: a coloured frame
+    around it and a tag above naming who moved it."""
+    small = label_sizes(frame.frame_height)[0]
+    rings, tags = [], []
+    for entry in highlight:
+        agent, item = parse_highlight(entry)
+        if item not in frame.positions:
+            continue
+        ring = _ring(item_box(frame, item), agent, small)
+        text = f"{AGENT_TAGS[agent]}: {frame.looks[item].label}"
+        rings.append((agent, ring))
+        tags.append(Request(text, _tag_plate(text, small, agent).size, (ring,),
+                            reach(frame.frame_height), "tag", frame.looks[item].label,
+                            above_first=True))
+    return rings, tags
+
+
+def _tag_plate(text: str, size: int, agent: str) -> Image.Image:
+    return label_plate(text, size, True, AGENT_COLOURS[agent] + (230,))
+
+
+def _ring(box: Box, agent: str, size: int) -> Box:
+    """The outer edge of the highlight frame drawn around `box`."""
     pad = max(3, size // 2)
     if agent == "blocked":  # two frames outside the mover's: the shape, not only the colour
-        pad += max(3, size // 3)
-    left, top, right, bottom = box[0] - pad, box[1] - pad, box[2] + pad, box[3] + pad
-    colour = AGENT_COLOURS[agent]
+        pad += max(3, size // 3) + 2 * max(2, size // 4)
+    return (box[0] - pad, box[1] - pad, box[2] + pad, box[3] + pad)
+
+
+def _draw(image: Image.Image, frame: Frame, scene: ModuleType, placed: Sequence[Placed],
+          tags: Sequence[Tag]) -> None:
+    """Leader lines, label plates, the legend along the bottom edge, then the highlights."""
+    draw = ImageDraw.Draw(image, "RGBA")
+    small, large = label_sizes(frame.frame_height)
+    for label in placed:
+        if label.leader is not None:
+            _leader(draw, label.leader, small)
+    for label in placed:
+        plate = label_plate(label.text, large if label.kind == "place" else small,
+                            label.kind == "place")
+        image.paste(plate, (round(label.box[0]), round(label.box[1])), plate)
+    _legend(draw, getattr(scene, "LEGEND", ()), (image.height, image.width), large)
+    for agent, ring, tag in tags:
+        _highlight(draw, ring, agent, small)
+        if tag.leader is not None:
+            _leader(draw, tag.leader, small)
+        plate = _tag_plate(tag.text, small, agent)
+        image.paste(plate, (round(tag.box[0]), round(tag.box[1])), plate)
+
+
+def _leader(draw: ImageDraw.ImageDraw, line: tuple[tuple[float, float], tuple[float, float]],
+            size: int) -> None:
+    """A white line with a dark edge from a label to its item, a dot on the item."""
+    width = max(2, size // 10)
+    draw.line(line, fill=PLATE_COLOUR[:3] + (220,), width=width + 2)
+    draw.line(line, fill=(255, 255, 255, 255), width=width)
+    x, y = line[1]
+    r = width + 1
+    draw.ellipse((x - r, y - r, x + r, y + r), fill=(255, 255, 255, 255),
+                 outline=PLATE_COLOUR[:3] + (255,))
+
+
+def _highlight(draw: ImageDraw.ImageDraw, ring: Box, agent: str, size: int) -> None:
+    """A thick frame in the agent's colour with outer edge `ring` (a double one when blocked)."""
+    colour = AGENT_COLOURS[agent] + (255,)
     width = max(2, size // 4)
-    draw.rounded_rectangle((left, top, right, bottom), radius=pad, outline=colour + (255,),
-                           width=width)
+    pad = max(3, size // 2)
+    left, top, right, bottom = ring
     if agent == "blocked":
         gap = 2 * width
-        left, top, right, bottom = left - gap, top - gap, right + gap, bottom + gap
-        draw.rounded_rectangle((left, top, right, bottom), radius=pad + gap,
-                               outline=colour + (255,), width=width)
-    f = font(size, True)
-    x, y = (left + right) / 2, top - 2
-    for _ in range(4):
-        l2, t2, r2, b2 = draw.textbbox((x, y), tag, font=f, anchor="mb")
-        plate = (l2 - 2, t2 - 2, r2 + 2, b2 + 2)
-        if not any(_overlaps(plate, other) for other in taken[-2:]):
-            break
-        y -= b2 - t2 + 4
-    taken.append(plate)
-    draw.rectangle(plate, fill=colour + (230,))
-    draw.text((x, y), tag, font=f, anchor="mb", fill=(255, 255, 255, 255))
+        draw.rounded_rectangle(ring, radius=pad + gap, outline=colour, width=width)
+        left, top, right, bottom = left + gap, top + gap, right - gap, bottom - gap
+    draw.rounded_rectangle((left, top, right, bottom), radius=pad, outline=colour, width=width)
+
+
+def _legend_box(entries: Sequence[tuple[str, Sequence[Point]]], size: tuple[int, int],
+                text_size: int) -> Box | None:
+    """The box the legend's plate covers (None: no legend)."""
+    if not entries:
+        return None
+    height, _ = size
+    f = font(text_size)
+    icon = text_size * 1.3
+    x, y = text_size, height - icon - text_size * 0.8
+    total = sum(f.getlength(name) + icon * 2.2 for name, _ in entries) + text_size
+    return (x - 4, y - 4, x + total, y + icon + 4)
 
 
 def _legend(draw: ImageDraw.ImageDraw, entries: Sequence[tuple[str, Sequence[Point]]],
             size: tuple[int, int], text_size: int) -> None:
     """Shape icons with their names along the bottom edge (block sorting's shapes)."""
-    if not entries:
+    box = _legend_box(entries, size, text_size)
+    if box is None:
         return
-    height, width = size
     f = font(text_size)
     icon = text_size * 1.3
-    x, y = text_size, height - icon - text_size * 0.8
-    labels = [e[0] for e in entries]
-    total = sum(draw.textlength(t, font=f) + icon * 2.2 for t in labels) + text_size
-    draw.rectangle((x - 4, y - 4, x + total, y + icon + 4), fill=(20, 24, 30, 165))
+    x, y = box[0] + 4, box[1] + 4
+    draw.rectangle(box, fill=(20, 24, 30, 165))
     for name, outline in entries:
         points = [(x + px * icon, y + py * icon) for px, py in outline]
         draw.polygon(points, fill=(245, 245, 245, 255), outline=(0, 0, 0, 255))

@@ -157,6 +157,15 @@ class SceneRenderer:
         self._check_size(width, height)
         return self.draw(self.pose(state), width, height, rows)
 
+    def projection(self, state: State, width: int, height: int,
+                   rows: tuple[int, int] | None = None) -> Frame:
+        """What `render` gives but the pixels (black, none drawn): where items are and how
+        points project, for laying labels out without rendering (the label test)."""
+        self._check_size(width, height)
+        top, bottom = rows or (0, height)
+        positions = self.pose(state)
+        return self._frame(np.zeros((bottom - top, width, 3), np.uint8), positions, top, height)
+
     @staticmethod
     def _check_size(width: int, height: int) -> None:
         if not (0 < width <= MAX_WIDTH and 0 < height <= MAX_HEIGHT):

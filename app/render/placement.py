@@ -1,0 +1,248 @@
+"""Where a label goes on a picture: beside the things it names, clear of every label already
+placed (issue 23: a label between scattered instances pointed at the wrong objects).
+
+Pure geometry on pixel boxes (left, top, right, bottom); the overlay (app/render/overlay.py) says
+what is labelled and draws. A label is tried at spots around each of its targets (below first,
+the pictures' convention, then above, beside, on) and the free spot with the lowest cost wins:
+covering other kinds' items costs most, being nearer another kind than its own too, then the
+distance. A label that finds no free spot within `reach` of a target goes farther out and gets a
+leader line to its nearest target.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+Box = tuple[float, float, float, float]  # left, top, right, bottom in pixels
+
+GAP = 2.0  # pixels between a label and the thing it sits beside
+FAR_RINGS = 6  # how many reaches out a label looks for room before it gives up
+SIDES = 10  # spots `around` gives per target and gap
+RANK_COST = 0.02  # a spot liked less by one rank costs this much more (a little over 0.5 px)
+
+
+def overlaps(a: Box, b: Box) -> bool:
+    """Whether boxes `a` and `b` share an area (touching edges do not)."""
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def shared_area(a: Box, b: Box) -> float:
+    """The area `a` and `b` share, in square pixels."""
+    return max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+
+
+def distance(a: Box, b: Box) -> float:
+    """The shortest distance between boxes `a` and `b` in pixels (0 when they touch or overlap)."""
+    dx = max(0.0, a[0] - b[2], b[0] - a[2])
+    dy = max(0.0, a[1] - b[3], b[1] - a[3])
+    return math.hypot(dx, dy)
+
+
+def union(boxes: Sequence[Box]) -> Box:
+    """The smallest box holding all of `boxes`."""
+    return (min(b[0] for b in boxes), min(b[1] for b in boxes), max(b[2] for b in boxes),
+            max(b[3] for b in boxes))
+
+
+def clusters(boxes: Sequence[Box], others: Sequence[Box] = ()) -> list[list[int]]:
+    """Indices of `boxes` grouped into runs of neighbours: alike items side by side share a
+    label, scattered ones get one each. Two are neighbours when their centres are less than
+    three item sizes apart and no item of `others` sits between them."""
+    def centre(b: Box) -> tuple[float, float]:
+        return (b[0] + b[2]) / 2, (b[1] + b[3]) / 2
+
+    def near(a: Box, b: Box) -> bool:
+        (ax, ay), (bx, by) = centre(a), centre(b)
+        size = (max(a[2] - a[0], a[3] - a[1]) + max(b[2] - b[0], b[3] - b[1])) / 2
+        if math.hypot(ax - bx, ay - by) > 3 * size:
+            return False
+        between = union([a, b])
+        return not any(between[0] < x < between[2] and between[1] < y < between[3]
+                       for x, y in map(centre, others))
+
+    groups: list[list[int]] = []
+    seen: set[int] = set()
+    for start in range(len(boxes)):
+        if start in seen:
+            continue
+        group, todo = [], [start]
+        seen.add(start)
+        while todo:
+            k = todo.pop()
+            group.append(k)
+            for j in range(len(boxes)):
+                if j not in seen and near(boxes[k], boxes[j]):
+                    seen.add(j)
+                    todo.append(j)
+        groups.append(sorted(group))
+    return groups
+
+
+def around(target: Box, size: tuple[float, float], gap: float = GAP,
+           above_first: bool = False) -> list[Box]:
+    """Spots for a `size` (width, height) label beside `target`, in the order they are liked
+    (their rank, `SIDES` of them): below (or above first), above, right, left (centred, then
+    aligned with either edge), then on its lower half, then on its middle."""
+    w, h = size
+    left, top, right, bottom = target
+    cx, cy = (left + right) / 2, (top + bottom) / 2
+    xs = (cx - w / 2, left, right - w)
+    below, above = [(x, bottom + gap) for x in xs], [(x, top - gap - h) for x in xs]
+    spots = above + below if above_first else below + above
+    spots += [(right + gap, cy - h / 2), (left - gap - w, cy - h / 2)]
+    spots += [(cx - w / 2, cy), (cx - w / 2, cy - h / 2)]  # on its lower half, on its middle
+    return [(x, y, x + w, y + h) for x, y in spots]
+
+
+@dataclass(frozen=True)
+class Request:
+    """A label to place: its text and plate size, what it names, how near it must sit."""
+
+    text: str
+    size: tuple[float, float]
+    targets: tuple[Box, ...]
+    reach: float
+    kind: str  # "place", "pile", "item", "tag"
+    name: str = ""  # the item label or place it names
+    above_first: bool = False
+
+
+@dataclass
+class Placed:
+    """One label as laid out: its text, box, what it names and, when it sits away, a leader."""
+
+    text: str
+    box: Box
+    kind: str  # "place", "pile", "item", "tag"
+    targets: tuple[Box, ...]  # the boxes (or anchor points) it names
+    name: str = ""  # the item label or place it names
+    leader: tuple[tuple[float, float], tuple[float, float]] | None = None
+    near: bool = True  # within its reach of a target and clear of the other labels
+
+
+@dataclass
+class Field:
+    """The picture's bounds, the labels placed so far and every item's box with its name."""
+
+    bounds: Box
+    items: list[tuple[Box, str]] = field(default_factory=list)
+    taken: list[Box] = field(default_factory=list)
+
+    def free(self, box: Box) -> bool:
+        """Whether `box` lies inside the picture and clear of every label placed."""
+        b = self.bounds
+        inside = box[0] >= b[0] and box[1] >= b[1] and box[2] <= b[2] and box[3] <= b[3]
+        return inside and not any(overlaps(box, other) for other in self.taken)
+
+    def cost(self, box: Box, name: str, targets: Sequence[Box], reach: float
+             ) -> tuple[float, bool]:
+        """How bad `box` is for a label of `name` naming `targets`: items of other kinds it
+        covers (as a share of its area) and a nearer other kind count most, then the distance;
+        and whether an item of another kind is nearer to it than its targets are."""
+        area = max((box[2] - box[0]) * (box[3] - box[1]), 1.0)
+        own = min(distance(box, t) for t in targets)
+        others = [(b, n) for b, n in self.items if n != name]
+        covered = sum(shared_area(box, b) for b, _ in others) / area
+        mine = sum(shared_area(box, t) for t in targets) / area
+        nearer = any(distance(box, b) < own for b, _ in others)
+        return 4.0 * covered + 2.0 * nearer + 1.0 * mine + own / max(reach, 1.0), nearer
+
+    def place(self, text: str, size: tuple[float, float], targets: Sequence[Box], reach: float,
+              kind: str, name: str = "", above_first: bool = False) -> Placed:
+        """The best free spot for a label beside one of `targets` (and within `reach` of it);
+        farther out with a leader line when there is none; where liked best when nothing is
+        free (it then overlaps: the overlay's test shows it)."""
+        return self.put(Request(text, size, tuple(targets), reach, kind, name, above_first))
+
+    def put(self, request: Request) -> Placed:
+        """`place` for one `request`."""
+        text, size, targets, reach = request.text, request.size, request.targets, request.reach
+        sites = [union(targets), *targets] if len(targets) > 1 else list(targets)
+        spots = [s for t in sites for g in _gaps(size[1], reach)
+                 for s in around(t, size, g, request.above_first)]
+        best = self._best(spots, request.name, targets, reach, request.kind == "item")
+        leader, near = None, best is not None
+        if best is None:
+            far = [s for t in sites for ring in range(2, FAR_RINGS + 1)
+                   for s in around(t, size, reach * ring, request.above_first)]
+            clear = [s for s in far if not self._crosses(_leader(s, targets))]
+            # a line crossing a label rather than a label on another one
+            best = (self._best(clear, request.name, targets, reach * FAR_RINGS)
+                    or self._best(far, request.name, targets, reach * FAR_RINGS))
+            if best is None:
+                best = spots[0]
+            else:
+                leader = _leader(best, targets)
+                # later labels keep clear of the line: small boxes along it are taken
+                self.taken += [(x - 1, y - 1, x + 1, y + 1) for x, y in _along(leader, 6.0)]
+        self.taken.append(best)
+        return Placed(text, best, request.kind, targets, request.name, leader, near)
+
+    def put_all(self, requests: Sequence[Request], tries: int = 4) -> list[Placed]:
+        """Every request placed (in their order in the result); a label that found no room
+        near its targets goes first on the next try, and the try with fewest such wins."""
+        start = list(self.taken)
+        order = list(range(len(requests)))
+        best: tuple[int, dict[int, Placed], list[Box]] | None = None
+        for _ in range(tries):
+            self.taken = list(start)
+            placed = {k: self.put(requests[k]) for k in order}
+            failed = [k for k in order if not placed[k].near]
+            # a label on another one is worse than one with a leader line
+            score = sum(1 if placed[k].leader else 10 for k in failed)
+            if best is None or score < best[0]:
+                best = (score, placed, list(self.taken))
+            if not failed:
+                break
+            order = failed + [k for k in order if k not in failed]
+        assert best is not None or not requests
+        if best is None:
+            return []
+        self.taken = best[2]
+        return [best[1][k] for k in range(len(requests))]
+
+    def _crosses(self, line: tuple[tuple[float, float], tuple[float, float]]) -> bool:
+        """Whether `line` runs through a label placed (its own end inside one included)."""
+        return any(b[0] <= x <= b[2] and b[1] <= y <= b[3]
+                   for x, y in _along(line, 3.0)[1:] for b in self.taken)
+
+    def _best(self, spots: Sequence[Box], name: str, targets: Sequence[Box],
+              reach: float, strict: bool = False) -> Box | None:
+        """The cheapest free spot; with `strict` none nearer to another kind than to its own
+        (an item's label beside it, a leader line otherwise)."""
+        best: tuple[float, int] | None = None
+        for k, spot in enumerate(spots):
+            if not self.free(spot):
+                continue
+            cost, nearer = self.cost(spot, name, targets, reach)
+            if strict and nearer:
+                continue
+            score = (cost + RANK_COST * (k % SIDES), k)
+            if best is None or score < best:
+                best = score
+        return None if best is None else spots[best[1]]
+
+
+def _gaps(height: float, reach: float) -> list[float]:
+    """Gaps to try between a label and its target: touching, then half a line out to `reach`."""
+    steps = max(1, int((reach - GAP) // max(height / 2, 1.0)))
+    return [GAP + k * (reach - GAP) / steps for k in range(steps + 1)]
+
+
+def _along(line: tuple[tuple[float, float], tuple[float, float]], step: float
+           ) -> list[tuple[float, float]]:
+    """Points every `step` px along `line`, both ends included."""
+    (x0, y0), (x1, y1) = line
+    n = max(1, math.ceil(math.hypot(x1 - x0, y1 - y0) / step))
+    return [(x0 + (x1 - x0) * k / n, y0 + (y1 - y0) * k / n) for k in range(n + 1)]
+
+
+def _leader(box: Box, targets: Sequence[Box]) -> tuple[tuple[float, float], tuple[float, float]]:
+    """A line from the label's edge to the centre of its nearest target."""
+    target = min(targets, key=lambda t: distance(box, t))
+    tx, ty = (target[0] + target[2]) / 2, (target[1] + target[3]) / 2
+    x = min(max(tx, box[0]), box[2])
+    y = min(max(ty, box[1]), box[3])
+    return (x, y), (tx, ty)
