@@ -225,12 +225,13 @@ def _label_groups(frame: Frame, state: State, skip: set[str]) -> list[tuple[str,
     the shelf share one "bread slice ×3"; a tomato on another row gets its own label, beside it
     (a shared label between scattered items pointed at neither: issue 23)."""
     groups: dict[tuple[str, str], list[Box]] = {}
+    every = []
     for loc, items in state.locations:
         for item in items:
-            if item in frame.positions and item not in skip:
-                key = (loc, frame.looks[item].label)
-                groups.setdefault(key, []).append(item_box(frame, item))
-    every = [b for b, _ in _item_boxes(frame, state)]
+            if item in frame.positions:
+                every.append(box := item_box(frame, item))
+                if item not in skip:
+                    groups.setdefault((loc, frame.looks[item].label), []).append(box)
     runs = [(label, [boxes[k] for k in run]) for (_, label), boxes in groups.items()
             for run in clusters(boxes, [b for b in every if b not in boxes])]
     # the most crowded first: a run with many neighbours has the fewest free spots

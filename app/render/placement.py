@@ -15,6 +15,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
 Box = tuple[float, float, float, float]  # left, top, right, bottom in pixels
 
 GAP = 2.0  # pixels between a label and the thing it sits beside
@@ -129,24 +131,44 @@ class Field:
     bounds: Box
     items: list[tuple[Box, str]] = field(default_factory=list)
     taken: list[Box] = field(default_factory=list)
+    _arrays: tuple[np.ndarray, np.ndarray] | None = field(default=None, init=False, repr=False)
 
     def free(self, box: Box) -> bool:
         """Whether `box` lies inside the picture and clear of every label placed."""
-        b = self.bounds
-        inside = box[0] >= b[0] and box[1] >= b[1] and box[2] <= b[2] and box[3] <= b[3]
-        return inside and not any(overlaps(box, other) for other in self.taken)
+        return bool(self._free(np.array([box], float))[0])
 
-    def cost(self, box: Box, name: str, targets: Sequence[Box], reach: float
-             ) -> tuple[float, bool]:
-        """How bad `box` is for a label of `name` naming `targets`: items of other kinds it
-        covers (as a share of its area) and a nearer other kind count most, then the distance;
-        and whether an item of another kind is nearer to it than its targets are."""
-        area = max((box[2] - box[0]) * (box[3] - box[1]), 1.0)
-        own = min(distance(box, t) for t in targets)
-        others = [(b, n) for b, n in self.items if n != name]
-        covered = sum(shared_area(box, b) for b, _ in others) / area
-        mine = sum(shared_area(box, t) for t in targets) / area
-        nearer = any(distance(box, b) < own for b, _ in others)
+    def _item_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The items' boxes (n, 4) and names, as arrays (made once: `items` is not changed)."""
+        if self._arrays is None:
+            self._arrays = (np.array([b for b, _ in self.items], float).reshape(-1, 4),
+                            np.array([n for _, n in self.items], dtype=object))
+        return self._arrays
+
+    def _free(self, spots: np.ndarray) -> np.ndarray:
+        """Per spot (rows of `spots`, boxes): inside the picture and clear of every label."""
+        b = self.bounds
+        ok = ((spots[:, 0] >= b[0]) & (spots[:, 1] >= b[1]) & (spots[:, 2] <= b[2])
+              & (spots[:, 3] <= b[3]))
+        if self.taken:
+            ok &= ~_overlap(spots, np.array(self.taken, float)).any(axis=1)
+        return ok
+
+    def cost(self, spots: np.ndarray, name: str, targets: Sequence[Box], reach: float
+             ) -> tuple[np.ndarray, np.ndarray]:
+        """How bad each of `spots` is for a label of `name` naming `targets`: items of other
+        kinds it covers (as a share of its area) and a nearer other kind count most, then the
+        distance; and whether an item of another kind is nearer to it than its targets are."""
+        area = np.maximum((spots[:, 2] - spots[:, 0]) * (spots[:, 3] - spots[:, 1]), 1.0)
+        mine_boxes = np.array(targets, float)
+        own = _distances(spots, mine_boxes).min(axis=1)
+        mine = _areas(spots, mine_boxes).sum(axis=1) / area
+        boxes, names = self._item_arrays()
+        others = boxes[names != name]
+        if len(others):
+            covered = _areas(spots, others).sum(axis=1) / area
+            nearer = (_distances(spots, others) < own[:, None]).any(axis=1)
+        else:
+            covered, nearer = np.zeros(len(spots)), np.zeros(len(spots), bool)
         return 4.0 * covered + 2.0 * nearer + 1.0 * mine + own / max(reach, 1.0), nearer
 
     def place(self, text: str, size: tuple[float, float], targets: Sequence[Box], reach: float,
@@ -167,10 +189,10 @@ class Field:
         if best is None:
             far = [s for t in sites for ring in range(2, FAR_RINGS + 1)
                    for s in around(t, size, reach * ring, request.above_first)]
-            clear = [s for s in far if not self._crosses(_leader(s, targets))]
-            # a line crossing a label rather than a label on another one
-            best = (self._best(clear, request.name, targets, reach * FAR_RINGS)
-                    or self._best(far, request.name, targets, reach * FAR_RINGS))
+            ranked = self._ranked(far, request.name, targets, reach * FAR_RINGS)
+            # the best whose line crosses no label; else one crossing (not one on a label)
+            best = next((far[k] for k in ranked if not self._crosses(_leader(far[k], targets))),
+                        far[ranked[0]] if ranked else None)
             if best is None:
                 best = spots[0]
             else:
@@ -205,24 +227,56 @@ class Field:
 
     def _crosses(self, line: tuple[tuple[float, float], tuple[float, float]]) -> bool:
         """Whether `line` runs through a label placed (its own end inside one included)."""
-        return any(b[0] <= x <= b[2] and b[1] <= y <= b[3]
-                   for x, y in _along(line, 3.0)[1:] for b in self.taken)
+        if not self.taken:
+            return False
+        points = np.array(_along(line, 3.0)[1:], float)
+        t = np.array(self.taken, float)
+        x, y = points[:, 0:1], points[:, 1:2]
+        return bool(((t[:, 0] <= x) & (x <= t[:, 2]) & (t[:, 1] <= y) & (y <= t[:, 3])).any())
 
     def _best(self, spots: Sequence[Box], name: str, targets: Sequence[Box],
               reach: float, strict: bool = False) -> Box | None:
         """The cheapest free spot; with `strict` none nearer to another kind than to its own
         (an item's label beside it, a leader line otherwise)."""
-        best: tuple[float, int] | None = None
-        for k, spot in enumerate(spots):
-            if not self.free(spot):
-                continue
-            cost, nearer = self.cost(spot, name, targets, reach)
-            if strict and nearer:
-                continue
-            score = (cost + RANK_COST * (k % SIDES), k)
-            if best is None or score < best:
-                best = score
-        return None if best is None else spots[best[1]]
+        ranked = self._ranked(spots, name, targets, reach, strict)
+        return spots[ranked[0]] if ranked else None
+
+    def _ranked(self, spots: Sequence[Box], name: str, targets: Sequence[Box],
+                reach: float, strict: bool = False) -> list[int]:
+        """Indices of the free `spots` (with `strict`, of those nearer to no other kind than
+        to their own), cheapest first."""
+        if not spots:
+            return []
+        boxes = np.array(spots, float)
+        ok = self._free(boxes)
+        if not ok.any():
+            return []
+        cost, nearer = self.cost(boxes, name, targets, reach)
+        if strict:
+            ok &= ~nearer
+        score = cost + RANK_COST * (np.arange(len(spots)) % SIDES)
+        order = np.argsort(score, kind="stable")
+        return [int(k) for k in order if ok[k]]
+
+
+def _overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(len(a), len(b)): whether each box of `a` shares an area with each of `b`."""
+    return ((a[:, None, 0] < b[None, :, 2]) & (b[None, :, 0] < a[:, None, 2])
+            & (a[:, None, 1] < b[None, :, 3]) & (b[None, :, 1] < a[:, None, 3]))
+
+
+def _areas(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(len(a), len(b)): the area each box of `a` shares with each of `b`."""
+    w = np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0])
+    h = np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1])
+    return np.clip(w, 0, None) * np.clip(h, 0, None)
+
+
+def _distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(len(a), len(b)): the shortest distance between each box of `a` and each of `b`."""
+    dx = np.maximum(0.0, np.maximum(a[:, None, 0] - b[None, :, 2], b[None, :, 0] - a[:, None, 2]))
+    dy = np.maximum(0.0, np.maximum(a[:, None, 1] - b[None, :, 3], b[None, :, 1] - a[:, None, 3]))
+    return np.hypot(dx, dy)
 
 
 def _gaps(height: float, reach: float) -> list[float]:
