@@ -22,6 +22,7 @@ from app.admin import accounts, audit
 from app.admin.deps import DB, AdminDep, PostAdminDep, ReadDB
 from app.db.lab_models import FINAL
 from app.db.models import Episode, Event, StudySession
+from app.domains.feasible import feasible
 from app.lab import lsl, outbox, steps
 from app.lab.hub import hub_of
 from app.study.flow import FlowError
@@ -121,7 +122,7 @@ def live_context(request: Request, db: Session, lab: steps.LabSession) -> dict[s
         if p is None or not ctx["ends_round"]:
             state = dom.state_from_dict(now_state)
             ctx["next_actions"] = [action_entry(ep.domain, a.key)
-                                   for a in dom.feasible_actions(state, "human")]
+                                   for a in feasible(dom, state, "human")]
     ctx["presses"] = [{"id": r.id, "button": r.button, "key": r.key, "source": r.source,
                        "server_time": r.server_time.isoformat(timespec="milliseconds"),
                        "step": None if r.t is None else f"{r.episode_id}/{r.t}",

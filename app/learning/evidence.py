@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from app.domains.feasible import feasible
 from app.domains.recipe import kind_of
 
 __all__ = ["Options", "action_arrays", "modality_of", "options_for", "step_evidence"]
@@ -166,7 +167,7 @@ def step_evidence(
 
 def action_arrays(domain: Any, state: Any, agent: str) -> tuple[list, np.ndarray, np.ndarray]:
     """Feasible actions of `agent` in `state`, their goal rewards (n,) and features (n, d)."""
-    actions = domain.feasible_actions(state, agent)
+    actions = feasible(domain, state, agent)
     r_goal = np.array([domain.goal_reward(state, agent, a) for a in actions], dtype=float)
     phi = np.array([np.asarray(domain.features(state, agent, a), float) for a in actions])
     return actions, r_goal, phi.reshape(len(actions), -1)

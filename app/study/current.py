@@ -7,6 +7,7 @@ from sqlalchemy.orm import Session
 from app.db.engine import read_only
 from app.db.models import StudySession
 from app.study.config import StudyConfig
+from app.study.errors import StaleSubmission
 from app.study.kinds import Page
 from app.study.progress import progress
 from app.study.registry import kind_of
@@ -36,9 +37,19 @@ def first_page(db: Session, sess: StudySession, cfg: StudyConfig) -> Page:
 
 def current_page(db: Session, token: str) -> Page:
     """The page the participant is on, read in a transaction of its own (unknown → 404)."""
+    return page_at(db, token)
+
+
+def page_at(db: Session, token: str, position: int | None = None,
+            kind: str | None = None) -> Page:
+    """The page a POST at (`position`, `kind`) answers, built once: the envelope is checked
+    against the session row first, so a stale one (StaleSubmission) builds nothing."""
     try:
         read_only(db)
-        shown = page(db, session_by_token(db, token))
+        sess = session_by_token(db, token)
+        if position is not None and (sess.position, sess.page_kind) != (position, kind):
+            raise StaleSubmission(f"expected {sess.page_kind} at {sess.position}")
+        shown = page(db, sess)
         db.commit()
     except BaseException:
         db.rollback()

@@ -14,15 +14,16 @@ from sqlalchemy.orm import Session
 
 from app.db.base import utcnow
 from app.db.models import Event
-from app.study.current import current_page
+from app.study.current import current_page, page_at
 from app.study.errors import GENERIC_REFUSAL, FlowError, StaleSubmission
+from app.study.images import Clip, pending_clip
 from app.study.kinds import Page
 from app.study.registry import PAGE_KINDS
 from app.study.sessions import session_by_token, session_config, unfinished
 from app.study.starts import BOT_LABEL, start_many
 
-__all__ = ["BOT_LABEL", "GENERIC_REFUSAL", "FlowError", "Page", "StaleSubmission", "apply",
-           "current_page", "start_many", "submit", "unfinished"]
+__all__ = ["BOT_LABEL", "GENERIC_REFUSAL", "Clip", "FlowError", "Page", "StaleSubmission", "apply",
+           "current_page", "page_at", "start_many", "submit", "unfinished"]
 
 
 def submit(db: Session, token: str, position: int, kind: str, payload: dict) -> Page:
@@ -32,8 +33,9 @@ def submit(db: Session, token: str, position: int, kind: str, payload: dict) -> 
 
 
 def apply(db: Session, token: str, position: int, kind: str, payload: dict,
-          lab: bool = False) -> None:
-    """Apply one submission in one transaction (a caller that redirects needs no next page).
+          lab: bool = False) -> Clip | None:
+    """Apply one submission in one transaction (a caller that redirects needs no next page);
+    returns the clip of the step it decided when the study shows motion (to render ahead).
 
     In lab mode the step pages are the operator console's (`app.lab.steps`, ``lab=True``)."""
     if not isinstance(payload, dict):
@@ -60,7 +62,9 @@ def apply(db: Session, token: str, position: int, kind: str, payload: dict,
         if finish is not None:  # work under a study-wide lock: everything else written first
             db.flush()
             finish()
+        clip = pending_clip(db, sess) if page_kind.makes_clip and cfg.motion else None
         db.commit()
     except BaseException:
         db.rollback()
         raise
+    return clip

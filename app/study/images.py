@@ -73,7 +73,11 @@ def _reading(db: Session, read):
     return found
 
 
-def clip_step(db: Session, token: str, ref: str) -> tuple[str, dict[str, Any], tuple, tuple]:
+# (domain, the step as ``ClipStep.of`` reads it, the Before picture's tags, the After's)
+Clip = tuple[str, dict[str, Any], tuple, tuple]
+
+
+def clip_step(db: Session, token: str, ref: str) -> Clip:
     """(domain, the step that led to image `ref`, Before and After tags) of the token's session.
 
     The step is what ``ClipStep.of`` reads (states and actions as stored); 404 when `ref` names
@@ -95,11 +99,17 @@ def clip_ref(ref: str) -> tuple[int, int] | None:
     return (int(match[1]), int(match[2])) if match and int(match[2]) >= 1 else None
 
 
-def stored_clip_step(db: Session, session_id: int, episode_id: int, t: int
-                     ) -> tuple[str, dict[str, Any], tuple, tuple] | None:
+def stored_clip_step(db: Session, session_id: int, episode_id: int, t: int) -> Clip | None:
     """`clip_step` by ids, for the admin pages and the CLI (no participant token)."""
     sess = db.get(StudySession, session_id)
     return None if sess is None else _step_into(db, sess, episode_id, t)
+
+
+def pending_clip(db: Session, sess: StudySession) -> Clip | None:
+    """The clip of the step `sess` has just decided, from the row in hand (the submission that
+    decided it starts its render without reading the step back)."""
+    pending = pending_of(sess)
+    return None if pending is None else _step_into(db, sess, pending.episode_id, pending.t + 1)
 
 
 def _step_into(db: Session, sess: Any, episode_id: int, t: int):

@@ -16,11 +16,10 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from app.study import flow, limits, starts
 from app.study.known import unknown_message
-from app.study.registry import PAGE_KINDS
 from app.study.starts import StartRequest
 from app.web.client import client_address
 from app.web.deps import SessionDep
-from app.web.images import prefetch_pending_clip
+from app.web.images import prefetch_clip
 from app.web.start_limits import start_limits
 from app.web.start_queue import start_queue
 
@@ -164,10 +163,12 @@ def submit_bearer(body: SubmitIn, db: SessionDep, request: Request,
     return _submit(db, _bearer(authorization), body, request)
 
 
-def _prefetch(request: Request, token: str) -> None:
+def _prefetch(request: Request, clip: flow.Clip | None) -> None:
     """Schedule the clip on the event loop; a failure here never fails the submission."""
+    if clip is None:
+        return
     try:
-        from_thread.run_sync(prefetch_pending_clip, request.app, token)
+        from_thread.run_sync(prefetch_clip, request.app, clip)
     except Exception as exc:  # the clip then renders when first asked for
         log.warning("clip prefetch not scheduled: %r", exc)
 
@@ -175,9 +176,9 @@ def _prefetch(request: Request, token: str) -> None:
 def _submit(db: Any, token: str, body: SubmitIn, request: Request) -> PageOut | JSONResponse:
     try:
         limits.check_payload(body.payload)  # 422 naming a field no database can store
-        page = page_out(flow.submit(db, token, body.position, body.kind, body.payload))
-        if PAGE_KINDS[body.kind].makes_clip:  # committed: render its clip now (docs/rendering.md)
-            _prefetch(request, token)
+        clip = flow.apply(db, token, body.position, body.kind, body.payload)
+        page = page_out(flow.current_page(db, token))
+        _prefetch(request, clip)  # committed: render its clip now (docs/rendering.md)
         return page
     except flow.StaleSubmission as exc:
         page = page_out(flow.current_page(db, token))

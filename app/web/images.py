@@ -11,7 +11,7 @@ from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
 from app.study.errors import FlowError
-from app.study.images import clip_step, image_state
+from app.study.images import Clip, clip_step, image_state
 
 router = APIRouter(include_in_schema=False)
 log = logging.getLogger(__name__)
@@ -119,25 +119,19 @@ def render_load(app: Any) -> dict[str, Any]:
     return load
 
 
-def prefetch_pending_clip(app: Any, token: str) -> None:
-    """Start rendering the clip of the step just submitted (only with a real render pool: the
-    in-process fallback of tests and one-user dev renders a clip when it is first asked for)."""
+def prefetch_clip(app: Any, clip: Clip | None) -> None:
+    """Start rendering the clip of the step just submitted (`flow.apply` returned it; only with
+    a real render pool: the in-process fallback of tests and one-user dev renders a clip when
+    it is first asked for)."""
     import asyncio
 
     pool = getattr(app.state, "render_pool", None)
-    if pool is None:
+    if pool is None or clip is None:
         return
     from app.render.clip import clip_format
 
     async def prefetch() -> None:
-        def lookup():
-            with app.state.sessionmaker() as db:
-                return pending_clip(db, token)
-
-        found = await run_in_threadpool(lookup)
-        if found is None:
-            return
-        domain, step, before, after = found
+        domain, step, before, after = clip
         size = (app.state.settings.render_width, app.state.settings.render_height)
         # the page asks for the two stills now (the After one is the clip's poster; its
         # request joins this render): the pool renders them before the clip's parts, which
@@ -164,23 +158,3 @@ def _prefetched(task) -> None:
     error = None if task.cancelled() else task.exception()
     if error is not None and not isinstance(error, ClipBusy):  # busy: the stills will show
         log.warning("clip prefetch failed: %r", error)
-
-
-def pending_clip(db, token: str):
-    """The clip lookup of the session's pending step (None when motion is off or none pends)."""
-    from app.db.engine import read_only
-    from app.study.pending import pending_of
-    from app.study.refs import render_ref
-    from app.study.sessions import session_by_token, session_config
-
-    read_only(db)
-    try:
-        sess = session_by_token(db, token)
-        pending, motion = pending_of(sess), session_config(db, sess).motion
-        db.commit()
-    except BaseException:
-        db.rollback()
-        raise
-    if not pending or not motion:
-        return None
-    return clip_step(db, token, render_ref(pending.episode_id, pending.t + 1))

@@ -27,7 +27,7 @@ from app.study.validation import RECRUITMENT_KEYS
 from app.web import forms
 from app.web.client import client_address, is_https
 from app.web.deps import SessionDep
-from app.web.images import prefetch_pending_clip
+from app.web.images import prefetch_clip
 from app.web.start_limits import start_limits
 from app.web.start_queue import start_queue
 from app.web.templating import templates
@@ -247,22 +247,23 @@ def show(request: Request, token: str, db: SessionDep) -> Response:
 
 @router.post("/s/{token}")
 async def answer(request: Request, token: str, db: SessionDep) -> Response:
-    """Submit the current page's form; stale or replayed posts go back to the current page."""
+    """Submit the current page's form; stale or replayed posts go back to the current page.
+
+    The envelope (position, kind) is checked against the session row before the page is built,
+    and the page is built once: to read the form, and to show it again with what was wrong."""
     if not _TOKEN.fullmatch(token):
         return _unknown_session(request)
     try:
-        page = await _in_thread(flow.current_page, db, token)
-    except flow.FlowError as exc:
-        return _flow_error_page(request, exc)
-    try:
         fields = await read_fields(request)
         position, kind = forms.parse_envelope(fields)
-    except FormProblem as exc:
-        return render_page(request, token, page, error=exc.message, status=exc.status)
-    except ValueError as exc:
-        return render_page(request, token, page, error=str(exc), status=422)
-    if (position, kind) != (page.position, page.kind):
+    except (FormProblem, ValueError) as exc:
+        return await _form_problem(request, token, db, exc)
+    try:
+        page = await _in_thread(flow.page_at, db, token, position, kind)
+    except flow.StaleSubmission:
         return _stale(request, token)  # another tab, Back, a replay: nothing is stored
+    except flow.FlowError as exc:
+        return _flow_error_page(request, exc)
     try:
         payload = forms.parse_payload(kind, fields, page.context)
     except ValueError as exc:
@@ -272,7 +273,7 @@ async def answer(request: Request, token: str, db: SessionDep) -> Response:
         )
     try:
         limits.check_payload(payload)  # 422 naming a field no database can store
-        await _in_thread(flow.apply, db, token, position, kind, payload)  # then redirect
+        clip = await _in_thread(flow.apply, db, token, position, kind, payload)  # then redirect
     except flow.StaleSubmission:
         return _stale(request, token)
     except flow.FlowError as exc:
@@ -281,9 +282,19 @@ async def answer(request: Request, token: str, db: SessionDep) -> Response:
             request, token, page, error=_participant_text(exc), detail=exc.detail,
             submitted=fields, status=exc.status,
         )  # fmt: skip
-    if PAGE_KINDS[kind].makes_clip:  # both actions are known now: the step's clip renders
-        prefetch_pending_clip(request.app, token)  # while the browser follows the redirect
-    return _redirect_to_session(request, token)
+    prefetch_clip(request.app, clip)  # both actions are known: the step's clip renders while
+    return _redirect_to_session(request, token)  # the browser follows the redirect
+
+
+async def _form_problem(request: Request, token: str, db: Any, exc: Exception) -> Response:
+    """The current page again, saying why its form could not be read (nothing is stored)."""
+    try:
+        page = await _in_thread(flow.current_page, db, token)
+    except flow.FlowError as error:
+        return _flow_error_page(request, error)
+    status = exc.status if isinstance(exc, FormProblem) else 422
+    message = exc.message if isinstance(exc, FormProblem) else str(exc)
+    return render_page(request, token, page, error=message, status=status)
 
 
 def render_page(

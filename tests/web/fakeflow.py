@@ -133,6 +133,12 @@ class FakeFlow:
             raise FlowError(404, "unknown session")
         return self.pages[self.index]
 
+    def page_at(self, db: Any, token: str, position: int, kind: str) -> Page:
+        page = self.current_page(db, token)
+        if (position, kind) != (page.position, page.kind):
+            raise StaleSubmission(f"expected {page.kind} at {page.position}")
+        return page
+
     def submit(self, db: Any, token: str, position: int, kind: str, payload: dict) -> Page:
         page = self.current_page(db, token)
         if (position, kind) != (page.position, page.kind):

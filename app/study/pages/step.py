@@ -15,6 +15,7 @@ from app.db.base import utcnow
 from app.db.engine import read_only
 from app.db.models import Episode, ExplicitFeedback, LearnerUpdate, Step, UnchosenLabel
 from app.domains import get_domain
+from app.domains.feasible import feasible
 from app.study import assignment, beliefs, task_panel, updates
 from app.study.errors import FlowError
 from app.study.forms import no_fields, parse_feedback, required_choice, with_client_time
@@ -92,7 +93,7 @@ def _action_context(view: View) -> dict[str, Any]:
     ep = view.episode
     dom = get_domain(ep.domain)
     state = dom.state_from_dict(ep.current_state)
-    actions = [action_entry(ep.domain, a.key) for a in dom.feasible_actions(state, "human")]
+    actions = [action_entry(ep.domain, a.key) for a in feasible(dom, state, "human")]
     return {
         "domain": ep.domain, "state_text": state_text(ep.domain, ep.current_state),
         "state": ep.current_state,
@@ -123,7 +124,7 @@ def _submit_action(db, sess, cfg, payload):
     ep = current_episode(db, sess)
     dom = get_domain(ep.domain)
     state = dom.state_from_dict(ep.current_state)
-    human_keys = [a.key for a in dom.feasible_actions(state, "human")]
+    human_keys = [a.key for a in feasible(dom, state, "human")]
     key = payload.get("action")
     if key not in human_keys:
         raise FlowError(422, f"illegal action {key!r}; legal: {human_keys}",
