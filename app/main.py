@@ -16,10 +16,12 @@ from sqlalchemy import text
 
 from app.config import REPO_ROOT, Settings
 from app.db.engine import READ_ONLY, make_engine, make_sessionmaker
+from app.study import runtime
 from app.study.beliefs import OptionsCache
 from app.study.errors import FlowError
 from app.study.loading import load_studies
-from app.study.updates import DONE_SIGNAL, UpdateWorker
+from app.study.runtime import FlowRuntime, FlowSettings
+from app.study.updates import UpdateWorker
 from app.web import api, images
 from app.web.access_log import AccessPrivacy
 from app.web.middleware import (
@@ -44,9 +46,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         _exit_on_bad_study_files(settings.studies)
     engine = make_engine(settings.database_url)
     factory = make_sessionmaker(engine)
-    factory.configure(info={"update_wait_seconds": settings.update_wait_seconds,
-                            "options_cache": OptionsCache(),
-                            DONE_SIGNAL: threading.Condition()})
+    runtime.attach(engine, FlowRuntime(FlowSettings.of(settings), OptionsCache(),
+                                       threading.Condition()))
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:

@@ -22,6 +22,7 @@ from app.db.models import (
     UnchosenLabel,
 )
 from app.study.config import StudyConfig
+from app.study.runtime import runtime_of
 
 
 def block_seed(session_seed: int, block_index: int) -> int:
@@ -139,7 +140,7 @@ def history(db: Session, session_id: int, block: int, upto_n: int | None = None)
             select(UnchosenLabel.step_id, UnchosenLabel.agent, UnchosenLabel.action_key,
                    UnchosenLabel.accepted).where(UnchosenLabel.step_id.in_(step_ids))):
         labels.setdefault((step_id, agent), {})[key] = accepted
-    cache = db.info.get("options_cache")
+    cache = runtime_of(db).options_cache
     options, refs = [], []
     for ep, step in rows:
         dom, state = get_domain(ep.domain), None

@@ -25,10 +25,10 @@ from app.db.base import utcnow
 from app.db.engine import read_only
 from app.db.models import LearnerUpdate, Step, StudySession
 from app.study import beliefs, derived
+from app.study.runtime import runtime_of
 
 log = logging.getLogger(__name__)
 MAX_ATTEMPTS = 3
-DONE_SIGNAL = "implied_update_done"  # Session.info key of a threading.Condition
 _ANNOUNCED = "implied_new_updates"
 
 
@@ -167,7 +167,7 @@ def _store(db: Session, upd: LearnerUpdate, n: int, refs: list, result: Any, bef
     except BaseException:
         db.rollback()
         raise
-    finished = db.info.get(DONE_SIGNAL)
+    finished = runtime_of(db).update_done
     if finished is not None:
         with finished:
             finished.notify_all()
@@ -210,7 +210,7 @@ def open_updates(db: Session, session_id: int, block: int) -> list[int]:
 def wait_or_run(db: Session, session_id: int, block: int, wait_seconds: float) -> None:
     """Wait (bounded) for the block's open updates, then run whatever is still open here."""
     deadline = time.monotonic() + wait_seconds
-    finished = db.info.get(DONE_SIGNAL)
+    finished = runtime_of(db).update_done
     while True:
         # the check runs under the condition's lock, so a store that commits after it cannot
         # notify before this thread waits (a lost wake-up cost a whole 0.25 s timeout, issue 24)

@@ -10,7 +10,6 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.config import Settings
 from app.db.base import utcnow
 from app.db.engine import read_only
 from app.db.models import Episode, ExplicitFeedback, LearnerUpdate, Step, UnchosenLabel
@@ -22,14 +21,13 @@ from app.study.forms import no_fields, parse_feedback, required_choice, with_cli
 from app.study.kinds import PageKind
 from app.study.pending import PendingStep, pending_of
 from app.study.refs import clip_url, image_url, moves_image_url, render_ref
+from app.study.runtime import runtime_of
 from app.study.sessions import View, current_episode, plan_of, session_by_token
 from app.study.transitions import block_step, end_round, enter_block, start_episode
 from app.study.validation import client_time, only_keys
 from app.study.wording import action_entry, state_text
 
 _LABELS_SAY = "Please answer every question about the other actions."
-# the bound when the session was not made by create_app (which puts the setting in its info)
-UPDATE_WAIT_SECONDS: float = Settings.model_fields["update_wait_seconds"].default
 BOT_ACTION_TIME = "2026-01-01T00:00:00+00:00"
 
 
@@ -111,7 +109,7 @@ def await_previous_update(db: Session, token: str) -> None:
         read_only(db)
         sess = session_by_token(db, token)
         sess_id, block = sess.id, sess.block_index
-        wait = db.info.get("update_wait_seconds", UPDATE_WAIT_SECONDS)
+        wait = runtime_of(db).settings.update_wait_seconds
         db.commit()
     except BaseException:
         db.rollback()
