@@ -1,0 +1,264 @@
+"""CPU of one joint step by stage (issue 26's capacity model): page building, submission logic,
+database, robot choice, learner update, stills, clip frames, encoding.
+
+Part 1, the request path: `--participants` bots walk the shipped Study A through the JSON API of
+an in-process app (SQLite, or a fresh PostgreSQL database with `--postgres URL`), `--steps`
+joint steps each, the learner updates in this process (`UPDATE_PROCESSES=0`). Wrappers charge
+each stage the CPU time of its own thread (`time.thread_time`), exclusive of the stages nested
+inside it (a query made while building a page is the database's): the flow's page builder,
+the submission (`flow.apply`), SQL statements (SQLAlchemy cursor events: the driver's and
+SQLAlchemy's own work in this process), the robot's action draw (`beliefs.robot_choice`) and
+the learner update (`updates.compute`). "HTTP and framework" is what the app's threads used
+beyond those (routing, pydantic, JSON, Starlette); the test client's own CPU (the main thread)
+is left out. PostgreSQL's backends are read from /proc.
+
+Part 2, the media of the same steps, drawn again one by one in this process at the server's
+sizes (1280×960 stills, table view; the clip at `clip_size`), as a render worker would: per
+step one GL render of the state after, its two overlays and JPEG encodes (the After picture and
+the next action page's), and the clip: frames, then the H.264 encode. (The Before picture is
+the previous step's untagged After: no draw of its own.)
+
+    .venv/bin/python bench/step_cost.py --participants 4 --steps 10
+    .venv/bin/python bench/step_cost.py --postgres postgresql+psycopg://postgres@127.0.0.1:5432/test
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import threading
+import time
+from collections import Counter
+from contextlib import contextmanager
+from pathlib import Path
+
+# one thread each, as in the render workers (llvmpipe) and so that numpy's CPU is the caller's
+for _name in ("LP_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from capacity import cpu_of, processes  # noqa: E402
+
+
+class Stages:
+    """Exclusive thread CPU per stage: a nested stage's time is not its caller's."""
+
+    def __init__(self) -> None:
+        self.cpu: Counter[str] = Counter()
+        self._local = threading.local()
+        self._lock = threading.Lock()
+
+    def _stack(self) -> list[list]:
+        if not hasattr(self._local, "stack"):
+            self._local.stack = []
+        return self._local.stack
+
+    def enter(self, name: str) -> None:
+        stack, now = self._stack(), time.thread_time()
+        if stack:
+            self._charge(stack[-1][0], now - stack[-1][1])
+        stack.append([name, now])
+
+    def leave(self) -> None:
+        stack, now = self._stack(), time.thread_time()
+        if stack:
+            name, since = stack.pop()
+            self._charge(name, now - since)
+            if stack:
+                stack[-1][1] = now
+
+    def _charge(self, name: str, seconds: float) -> None:
+        with self._lock:
+            self.cpu[name] += seconds
+
+    def wrap(self, owner: object, attr: str, name: str, saved: list) -> None:
+        function = getattr(owner, attr)
+
+        def timed(*args, **kwargs):
+            self.enter(name)
+            try:
+                return function(*args, **kwargs)
+            finally:
+                self.leave()
+
+        saved.append((owner, attr, function))
+        setattr(owner, attr, timed)
+
+
+@contextmanager
+def instrumented(stages: Stages, engine):  # noqa: ANN001
+    """The request path's stages wrapped (and unwrapped on exit)."""
+    from sqlalchemy import event
+
+    from app.study import beliefs, current, flow, updates
+
+    saved: list = []
+    stages.wrap(current, "page_of", "page building", saved)
+    stages.wrap(flow, "apply", "submission logic", saved)
+    stages.wrap(beliefs, "robot_choice", "robot choice (belief sample)", saved)
+    stages.wrap(updates, "compute", "learner update", saved)
+
+    def before(*_args) -> None:
+        stages.enter("database")
+
+    def after(*_args) -> None:
+        stages.leave()
+
+    def failed(_context) -> None:
+        stages.leave()
+
+    event.listen(engine, "before_cursor_execute", before)
+    event.listen(engine, "after_cursor_execute", after)
+    event.listen(engine, "handle_error", failed)
+    try:
+        yield
+    finally:
+        event.remove(engine, "before_cursor_execute", before)
+        event.remove(engine, "after_cursor_execute", after)
+        event.remove(engine, "handle_error", failed)
+        for owner, attr, function in saved:
+            setattr(owner, attr, function)
+
+
+def postgres_cpu() -> float:
+    return sum(cpu_of(p) for p, (_, name) in processes().items() if name.startswith("postgres"))
+
+
+def request_path(url: str, participants: int, steps: int, workdir: Path) -> tuple[dict, int]:
+    """(CPU seconds by stage, steps done) of the participants' walk."""
+    from app.bots import Bot
+    from app.main import create_app
+    from tests.bots import start, submit
+    from tests.conftest import TestClient, make_settings
+
+    settings = make_settings(url, workdir, studies=[ROOT / "studies" / "study_a.toml"],
+                             update_processes=0, update_workers=4)
+    app = create_app(settings)
+    stages = Stages()
+    done = 0
+    spent: Counter[str] = Counter()
+    total = client_cpu = pg = 0.0
+
+    def snapshot() -> tuple:
+        return time.process_time(), time.thread_time(), postgres_cpu(), Counter(stages.cpu)
+
+    with TestClient(app) as client, instrumented(stages, app.state.engine):
+        for i in range(participants):
+            bot = Bot(np.random.default_rng(i), simulated=True)
+            token, page = start(client, "study_a")
+            walked, begun = 0, None
+            while page["kind"] != "complete" and walked < steps:
+                if begun is None and page["kind"] == "action":  # the intro pages are not steps
+                    begun = snapshot()
+                walked += page["kind"] == "feedback"
+                response = submit(client, token, page, bot.answer(page))
+                assert response.status_code == 200, response.text
+                page = response.json()
+            time.sleep(0.5)  # the last step's learner update, in its thread
+            end = snapshot()
+            total += end[0] - begun[0]
+            client_cpu += end[1] - begun[1]
+            pg += end[2] - begun[2]
+            spent.update({k: v - begun[3][k] for k, v in end[3].items()})
+            done += walked
+    cpu = dict(spent)
+    cpu["HTTP and framework"] = total - client_cpu - sum(cpu.values())
+    if url.startswith("postgresql"):
+        cpu["PostgreSQL backends"] = pg
+    return cpu, done
+
+
+def media_path(url: str, limit: int) -> tuple[dict, int]:
+    """(CPU seconds by media stage, steps drawn): the stored steps' stills and clips."""
+    from sqlalchemy import create_engine, select
+    from sqlalchemy.orm import Session
+
+    from app.db.models import Episode, Step
+    from app.render import _encode, as_state, scene_module, view_rows
+    from app.render.clip import ClipStep, clip_frames, clip_size, encode_mp4
+    from app.render.overlay import draw_overlay
+    from app.render.renderer import render_frame
+    from app.study.images import marks
+
+    engine = create_engine(url)
+    with Session(engine) as db:
+        rows = db.execute(select(Step, Episode.domain).join(Episode, Episode.id == Step.episode_id)
+                          .limit(limit)).all()
+        db.expunge_all()
+    engine.dispose()
+    cpu: Counter[str] = Counter()
+    width, height = 1280, 960
+    cw, ch = clip_size(width, height)
+
+    def timed(name: str, function, *args):  # noqa: ANN001, ANN202
+        t0 = time.process_time()
+        result = function(*args)
+        cpu[name] += time.process_time() - t0
+        return result
+
+    first = rows[0]
+    render_frame(first[1], as_state(first[1], first[0].state_after), 64, 48, (0, 48))  # context
+    for step, domain in rows:
+        state = as_state(domain, step.state_after)
+        tags = marks(domain, step.state_before, {"robot_action": step.robot_action,
+                                                 "human_action": step.human_action,
+                                                 "robot_blocked": step.robot_blocked,
+                                                 "state_after": step.state_after})
+        frame = timed("stills: GL render", render_frame, domain, state, width, height,
+                      view_rows(domain, height, "table"))
+        scene = scene_module(domain)
+        for highlight in (tags, ()):
+            image = timed("stills: labels", draw_overlay, frame, scene, state, highlight)
+            timed("stills: JPEG encoding", _encode, image, "jpeg")
+        clip = ClipStep.of({"state_before": step.state_before, "state_after": step.state_after,
+                            "robot_action": step.robot_action, "human_action": step.human_action,
+                            "robot_blocked": step.robot_blocked})
+        images = timed("clip: frames (GL, IK, labels)", clip_frames, domain, clip, cw, ch, None,
+                       (), tags, (0, 1), "table")
+        timed("clip: H.264 encoding", encode_mp4, images, 12)
+    return dict(cpu), len(rows)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--participants", type=int, default=4)
+    parser.add_argument("--steps", type=int, default=10)
+    parser.add_argument("--postgres", metavar="URL", help="a PostgreSQL server (default SQLite)")
+    parser.add_argument("--media-steps", type=int, default=20, help="steps whose media are drawn")
+    args = parser.parse_args()
+    from serve import drop_database, fresh_database
+
+    from tests.conftest import migrate
+
+    with tempfile.TemporaryDirectory() as tmp:
+        url = fresh_database(Path(tmp), args.postgres)
+        try:
+            migrate(url)
+            cpu, steps = request_path(url, args.participants, args.steps, Path(tmp))
+            media, drawn = media_path(url, args.media_steps)
+        finally:
+            drop_database(url, args.postgres)
+    backend = "PostgreSQL" if args.postgres else "SQLite"
+    print(f"\n{backend}: {steps} steps by {args.participants} simulated participants "
+          f"(request path), media of {drawn} steps; load average {os.getloadavg()[0]:.2f}")
+    print(f"{'stage':34s} {'CPU ms per step':>16s}")
+    for name, seconds in sorted(cpu.items(), key=lambda kv: -kv[1]):
+        print(f"{name:34s} {1000 * seconds / steps:16.1f}")
+    print(f"{'request path, all':34s} {1000 * sum(cpu.values()) / steps:16.1f}")
+    for name, seconds in media.items():
+        print(f"{name:34s} {1000 * seconds / drawn:16.1f}")
+    stills = sum(v for k, v in media.items() if k.startswith("stills"))
+    clip = sum(v for k, v in media.items() if k.startswith("clip"))
+    print(f"{'stills, all':34s} {1000 * stills / drawn:16.1f}")
+    print(f"{'clip, all':34s} {1000 * clip / drawn:16.1f}")
+
+
+if __name__ == "__main__":
+    main()
