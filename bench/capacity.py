@@ -10,7 +10,8 @@ load is the steps', not the consent pages'). Participants are added level by lev
 (`--levels`), arriving spread over one think time; each level settles for `--settle` s and is
 measured over the next `--window` s (requests that start in the window).
 
-A level **holds** when every request kind but the clip has client-side p95 ≤ `--p95` ms (300),
+A level **holds** when every request kind but the clip has client-side p95 ≤ `--p95` ms (300;
+judged where the window holds at least 5 of that kind),
 nothing failed (5xx other than a clip's 503, or a broken connection), and, with clips on, at
 least `--clips-served` (90 %) of the clips asked were delivered (a refused or late clip is a
 503: the participant sees the stills). The search stops at the first level that does not hold;
@@ -57,6 +58,7 @@ from tests.system import live  # noqa: E402
 TICK = os.sysconf("SC_CLK_TCK")
 CLIENT_BUSY = 0.8  # of one core, per client process
 CLIENT_SHARE = 0.5  # of the server's CPU, all client processes together
+MIN_COUNT = 5  # requests of a kind in the window before its p95 is judged
 
 
 def cpu_of(pid: int) -> float:
@@ -188,7 +190,8 @@ def analyse(rows: list[tuple], level: int, window: tuple[float, float], before: 
         server_ms = [r[4] for r in ok if r[4] >= 0]
         table[name] = (len(rs), pct([r[2] for r in ok], 50), pct([r[2] for r in ok], 95),
                        pct(server_ms, 95))
-    slow = {n: v[2] for n, v in table.items() if n != "GET clip" and v[2] > args.p95}
+    slow = {n: v[2] for n, v in table.items()
+            if n != "GET clip" and v[0] >= MIN_COUNT and v[2] > args.p95}
     clip_share = len(served) / len(clips) if clips else 1.0
     refused = []
     busiest = max(clients.values(), default=0.0) / seconds
@@ -243,7 +246,7 @@ def media_report(rows: list[tuple], drawn: int) -> None:
     asked = sum(1 for r in rows if r[0] in ("GET image", "GET clip") and r[3] in (200, 503))
     if asked:
         print(f"\nmedia over the run: {asked} asked, {drawn} drawn (files the shared store "
-              f"gained): about {1 - drawn / asked:.0%} served without drawing")
+              f"gained; the prefetch draws the next page's picture before it is asked)")
 
 
 def count_files(folder: Path) -> int:
