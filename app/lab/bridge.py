@@ -24,6 +24,8 @@ from app.lab import devices, lsl, outbox, steps
 from app.lab.hub import POLL_SECONDS, WAKE, Connection, hub_of
 from app.lab.protocol import ANSWERS, VERSION, ProtocolError, answer_fields, dumps, parse
 from app.study.flow import FlowError
+from app.study.pages.step import FEEDBACK
+from app.study.pending import pending_of
 
 log = logging.getLogger(__name__)
 router = APIRouter(tags=["lab"])
@@ -55,11 +57,11 @@ def _recover(factory: Any, study_id: str) -> None:
     with factory() as db:
         rows = db.scalars(select(StudySession).join(
             StudyVersion, StudyVersion.id == StudySession.study_version_id).where(
-            StudyVersion.study_id == study_id, StudySession.page_kind == "feedback",
+            StudyVersion.study_id == study_id, StudySession.page_kind == FEEDBACK.name,
             StudySession.status == "active")).all()
         for sess in rows:
-            p = sess.pending
-            if p is not None and outbox.latest(db, sess.id, p["episode_id"], p["t"]) is None:
+            p = pending_of(sess)
+            if p is not None and outbox.latest(db, sess.id, *p.step) is None:
                 outbox.ensure(db, sess, study_id)
         db.commit()
 

@@ -26,6 +26,8 @@ from app.domains.feasible import feasible
 from app.lab import lsl, outbox, steps
 from app.lab.hub import hub_of
 from app.study.flow import FlowError
+from app.study.pending import pending_of
+from app.study.registry import kind_of
 from app.study.wording import action_entry, state_text
 from app.web.templating import templates
 
@@ -62,8 +64,8 @@ def robot_status(request: Request, db: Session, lab: steps.LabSession,
                  sess: StudySession) -> dict[str, Any]:
     """offline / idle / moving / failed, with the step's command (its newest attempt)."""
     online = hub_of(request.app).online(lab.study_id, lab.config.lab.offline_after_seconds)
-    p = sess.pending
-    command = None if p is None else outbox.latest(db, sess.id, p["episode_id"], p["t"])
+    p = pending_of(sess)
+    command = None if p is None else outbox.latest(db, sess.id, *p.step)
     state = "idle"
     if command is not None and command.status in outbox.OPEN:
         state = "moving" if command.status == "accepted" else "sent"
@@ -91,10 +93,10 @@ def live_context(request: Request, db: Session, lab: steps.LabSession) -> dict[s
                            "paused": steps.paused(db, sess.id), "episode": None, "step": None,
                            "next_actions": [], "undo_actions": [], "can_close": False,
                            "ends_round": False}
-    if ep is not None and sess.page_kind in ("action", "feedback"):
+    if ep is not None and kind_of(sess.page_kind).in_lab_by_operator:
         dom = get_domain(ep.domain)
-        p = sess.pending
-        now_state = p["state_after"] if p is not None else ep.current_state
+        p = pending_of(sess)
+        now_state = p.state_after if p is not None else ep.current_state
         ctx["episode"] = {"id": ep.id, "domain": ep.domain, "practice": ep.practice,
                           "steps_done": ep.steps_done, "state_text": state_text(
                               ep.domain, ep.current_state),
@@ -104,21 +106,19 @@ def live_context(request: Request, db: Session, lab: steps.LabSession) -> dict[s
                                                     practice_text=_practice_text(lab),
                                                     reused=False)}
         finished = robot["command"] is not None and robot["command"]["status"] in FINAL
-        resolved = p is not None and (p.get("lab_correction") or {}).get("command") == (
+        resolved = p is not None and (p.lab_correction or {}).get("command") == (
             robot["command"] or {}).get("id")
         ctx["can_close"] = finished and (robot["command"]["status"] == "done" or resolved)
         if p is not None:
-            ends = dom.is_complete(dom.state_from_dict(p["state_after"])) or \
+            ends = dom.is_complete(dom.state_from_dict(p.state_after)) or \
                 ep.steps_done + 1 >= lab.config.max_steps
             ctx["ends_round"] = ends
-            ctx["step"] = {"t": p["t"], "human": action_entry(ep.domain, p["human_action"]),
-                           "robot": action_entry(ep.domain, p["robot_action"]),
-                           "blocked": p["robot_blocked"],
-                           "correction": (p.get("lab_correction") or {}).get("what"),
-                           "feedback": steps.decided_feedback(db, sess.id, p["episode_id"],
-                                                              p["t"])}
-            ctx["undo_actions"] = [action_entry(ep.domain, k) for k in p["human_feasible"]
-                                   if k != p["human_action"]]
+            ctx["step"] = {"t": p.t, "human": action_entry(ep.domain, p.human_action),
+                           "robot": action_entry(ep.domain, p.robot_action),
+                           "blocked": p.robot_blocked,
+                           "correction": (p.lab_correction or {}).get("what"),
+                           "feedback": steps.decided_feedback(db, sess.id, *p.step)}
+            ctx["undo_actions"] = [action_entry(ep.domain, k) for k in p.unchosen("human")]
         if p is None or not ctx["ends_round"]:
             state = dom.state_from_dict(now_state)
             ctx["next_actions"] = [action_entry(ep.domain, a.key)

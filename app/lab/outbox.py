@@ -19,6 +19,7 @@ from app.db.base import utcnow
 from app.db.lab_models import FINAL, LabCommand
 from app.db.models import StudySession
 from app.lab.protocol import VERSION
+from app.study.pending import PendingStep, pending_of
 
 OPEN = ("pending", "accepted")
 
@@ -39,18 +40,18 @@ def ensure(db: Session, sess: StudySession, study_id: str, attempt: int = 1) -> 
     """The command of the session's pending step (created if missing; the caller commits)."""
     from app.db.models import Episode
 
-    p = sess.pending
+    p = pending_of(sess)
     if p is None:
         raise ValueError(f"session {sess.id} has no pending step")
     found = db.scalar(select(LabCommand).where(
-        LabCommand.uid == uid_of(sess.id, p["episode_id"], p["t"], attempt)))
+        LabCommand.uid == uid_of(sess.id, p.episode_id, p.t, attempt)))
     if found is not None:
         return found
     command = LabCommand(
-        uid=uid_of(sess.id, p["episode_id"], p["t"], attempt), study_id=study_id,
-        session_id=sess.id, episode_id=p["episode_id"], t=p["t"], attempt=attempt,
-        action=p["robot_action"], payload=payload_of(sess, db.get(Episode, p["episode_id"]), p,
-                                                     attempt), status="pending",
+        uid=uid_of(sess.id, p.episode_id, p.t, attempt), study_id=study_id,
+        session_id=sess.id, episode_id=p.episode_id, t=p.t, attempt=attempt,
+        action=p.robot_action, payload=payload_of(sess, db.get(Episode, p.episode_id), p,
+                                                  attempt), status="pending",
         deliveries=0)
     try:
         with db.begin_nested():
@@ -60,7 +61,7 @@ def ensure(db: Session, sess: StudySession, study_id: str, attempt: int = 1) -> 
     return command
 
 
-def payload_of(sess: StudySession, episode: Any, p: dict[str, Any],
+def payload_of(sess: StudySession, episode: Any, p: PendingStep,
                attempt: int) -> dict[str, Any]:
     """The ``command`` message of a pending step (app.lab.protocol); the states let an
     executor plan (or, like robot-sim, time) the motion."""
@@ -69,13 +70,13 @@ def payload_of(sess: StudySession, episode: Any, p: dict[str, Any],
     domain = episode.domain
     return {
         "type": "command", "protocol": VERSION,
-        "id": uid_of(sess.id, p["episode_id"], p["t"], attempt), "session": sess.id,
-        "step": {"episode": p["episode_id"], "t": p["t"], "attempt": attempt},
-        "action": p["robot_action"], "blocked": p["robot_blocked"],
-        "action_text": targets.action_text(domain, p["robot_action"], p["robot_blocked"]),
+        "id": uid_of(sess.id, p.episode_id, p.t, attempt), "session": sess.id,
+        "step": {"episode": p.episode_id, "t": p.t, "attempt": attempt},
+        "action": p.robot_action, "blocked": p.robot_blocked,
+        "action_text": targets.action_text(domain, p.robot_action, p.robot_blocked),
         "domain": domain, "targets": targets.of_step(domain, p, episode.current_state),
-        "human_action": p["human_action"], "state_before": episode.current_state,
-        "state_after": p["state_after"],
+        "human_action": p.human_action, "state_before": episode.current_state,
+        "state_after": p.state_after,
     }
 
 

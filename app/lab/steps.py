@@ -31,6 +31,8 @@ from app.lab import outbox
 from app.study import flow
 from app.study.config import StudyConfig
 from app.study.flow import FlowError
+from app.study.pages.step import ACTION, FEEDBACK
+from app.study.pending import pending_of
 from app.study.sessions import session_config
 
 CORRECTIONS = ("as_intended", "no_effect")  # what really happened after a failed robot action
@@ -72,8 +74,8 @@ def _event(db: Session, sess: StudySession, kind: str, **data: Any) -> None:
 
 
 def _step_of(sess: StudySession) -> tuple[int, int] | None:
-    p = sess.pending
-    return None if p is None else (p["episode_id"], p["t"])
+    p = pending_of(sess)
+    return None if p is None else p.step
 
 
 def paused(db: Session, session_id: int) -> bool:
@@ -103,12 +105,12 @@ def enter_action(db: Session, session_id: int, key: str, operator: str,
     action must be finished), then the flow chooses the robot's action; returns its command."""
     lab = lab_session(db, session_id)
     db.commit()
-    if db.get(StudySession, session_id).page_kind == "feedback":
+    if db.get(StudySession, session_id).page_kind == FEEDBACK.name:
         close_step(db, session_id, operator)
     sess = db.get(StudySession, session_id)
     db.refresh(sess)
     db.commit()
-    if sess.page_kind != "action":
+    if sess.page_kind != ACTION.name:
         raise FlowError(409, f"the session is on its {sess.page_kind!r} page, not at a step")
     if paused(db, session_id):
         db.rollback()
@@ -117,7 +119,7 @@ def enter_action(db: Session, session_id: int, key: str, operator: str,
     if client_time is not None:
         payload["client_time"] = client_time
     try:
-        flow.apply(db, lab.token, sess.position, "action", payload, lab=True)
+        flow.apply(db, lab.token, sess.position, ACTION.name, payload, lab=True)
     except flow.StaleSubmission as exc:
         raise FlowError(409, f"the step moved on meanwhile ({exc}); reload the console") from None
     return _transaction(db, lambda: outbox.ensure(db, _lock(db, session_id), lab.study_id))
@@ -131,13 +133,14 @@ def close_step(db: Session, session_id: int, operator: str) -> None:
 
     def work() -> None:
         sess = _lock(db, session_id)
-        if sess.page_kind != "feedback" or sess.pending is None:
+        if sess.page_kind != FEEDBACK.name or pending_of(sess) is None:
             raise FlowError(409, "no open step to close")
         episode_id, t = _step_of(sess)
         command = outbox.latest(db, session_id, episode_id, t)
         _check_finished(sess, command)
         feedback = decided_feedback(db, session_id, episode_id, t)
-        flow.apply(db, lab.token, sess.position, "feedback", {"feedback": feedback}, lab=True)
+        flow.apply(db, lab.token, sess.position, FEEDBACK.name, {"feedback": feedback},
+                   lab=True)
 
     try:
         _transaction(db, work)
@@ -150,7 +153,8 @@ def _check_finished(sess: StudySession, command: LabCommand | None) -> None:
         what = "has not been sent" if command is None else f"is {command.status}"
         raise FlowError(409, f"the robot's action of this step {what}; wait for the robot's "
                              "done (or stop the robot)")
-    resolved = (sess.pending or {}).get("lab_correction", {}).get("command") == command.uid
+    p = pending_of(sess)
+    resolved = p is not None and (p.lab_correction or {}).get("command") == command.uid
     if command.status != "done" and not resolved:
         raise FlowError(409, f"the robot's action {command.status} ({command.reason}); retry it "
                              f"or record what really happened: one of {list(CORRECTIONS)}")
@@ -172,20 +176,20 @@ def replace_action(db: Session, session_id: int, key: str, operator: str) -> Non
 
     def work() -> None:
         sess = _lock(db, session_id)
-        p = sess.pending
-        if sess.page_kind != "feedback" or p is None:
+        p = pending_of(sess)
+        if sess.page_kind != FEEDBACK.name or p is None:
             raise FlowError(409, "no open step: undo works within the step only")
-        if key not in p["human_feasible"]:
-            raise FlowError(422, f"illegal action {key!r}; legal: {p['human_feasible']}",
-                            {"unknown": [str(key)], "allowed": p["human_feasible"]})
-        episode = db.get(Episode, p["episode_id"])
+        if key not in p.human_feasible:
+            raise FlowError(422, f"illegal action {key!r}; legal: {p.human_feasible}",
+                            {"unknown": [str(key)], "allowed": p.human_feasible})
+        episode = db.get(Episode, p.episode_id)
         dom = get_domain(episode.domain)
         state = dom.state_from_dict(episode.current_state)
-        after, blocked = dom.step_outcome(state, p["robot_action"], key)
-        _event(db, sess, "undo", episode=p["episode_id"], t=p["t"], before=p["human_action"],
+        after, blocked = dom.step_outcome(state, p.robot_action, key)
+        _event(db, sess, "undo", episode=p.episode_id, t=p.t, before=p.human_action,
                after=key, by=operator)
-        sess.pending = {**p, "human_action": key, "state_after": dom.state_to_dict(after),
-                        "robot_blocked": bool(blocked)}
+        sess.pending = p.changed(human_action=key, state_after=dom.state_to_dict(after),
+                                 robot_blocked=bool(blocked)).to_json()
 
     _transaction(db, work)
 
@@ -203,25 +207,25 @@ def correct(db: Session, session_id: int, what: str, operator: str) -> None:
 
     def work() -> None:
         sess = _lock(db, session_id)
-        p = sess.pending
-        command = None if p is None else outbox.latest(db, session_id, p["episode_id"], p["t"])
+        p = pending_of(sess)
+        command = None if p is None else outbox.latest(db, session_id, *p.step)
         if command is None or command.status != "failed":
             raise FlowError(409, "a correction follows a failed robot action; none is failed")
-        episode = db.get(Episode, p["episode_id"])
+        episode = db.get(Episode, p.episode_id)
         dom = get_domain(episode.domain)
         state = dom.state_from_dict(episode.current_state)
         if what == "no_effect":
-            after, _ = dom.step_outcome(state, "WAIT", p["human_action"])
+            after, _ = dom.step_outcome(state, "WAIT", p.human_action)
             actual, blocked = dom.state_to_dict(after), True
         else:
-            actual, blocked = p["state_after"], p["robot_blocked"]
+            actual, blocked = p.state_after, p.robot_blocked
         record = {"command": command.uid, "what": what, "reason": command.reason,
-                  "intended_robot_action": p["robot_action"],
-                  "intended_state_after": p["state_after"], "actual_state_after": actual,
+                  "intended_robot_action": p.robot_action,
+                  "intended_state_after": p.state_after, "actual_state_after": actual,
                   "by": operator}
-        _event(db, sess, "correction", episode=p["episode_id"], t=p["t"], **record)
-        sess.pending = {**p, "state_after": actual, "robot_blocked": blocked,
-                        "lab_correction": record}
+        _event(db, sess, "correction", episode=p.episode_id, t=p.t, **record)
+        sess.pending = p.changed(state_after=actual, robot_blocked=blocked,
+                                 lab_correction=record).to_json()
 
     _transaction(db, work)
 
@@ -233,11 +237,11 @@ def retry(db: Session, session_id: int, operator: str) -> LabCommand:
 
     def work() -> LabCommand:
         sess = _lock(db, session_id)
-        p = sess.pending
-        command = None if p is None else outbox.latest(db, session_id, p["episode_id"], p["t"])
+        p = pending_of(sess)
+        command = None if p is None else outbox.latest(db, session_id, *p.step)
         if command is None or command.status not in ("failed", "cancelled"):
             raise FlowError(409, "only a failed robot action can be retried")
-        _event(db, sess, "retry", episode=p["episode_id"], t=p["t"], after=command.uid,
+        _event(db, sess, "retry", episode=p.episode_id, t=p.t, after=command.uid,
                by=operator)
         return outbox.ensure(db, sess, lab.study_id, attempt=command.attempt + 1)
 
@@ -268,7 +272,7 @@ def press(db: Session, session_id: int, button: str, source: str, key: str | Non
             .order_by(LabCommand.finished_at.desc(), LabCommand.id.desc()).limit(1))
         step = None if judged is None else (judged.episode_id, judged.t)
         attached = "none" if step is None else (
-            "open" if sess.page_kind == "feedback" and _step_of(sess) == step else "closed")
+            "open" if sess.page_kind == FEEDBACK.name and _step_of(sess) == step else "closed")
         row = LabPress(session_id=session_id, button=button,
                        key=None if key is None else str(key)[:32], source=source,
                        client_time=None if client_time is None else str(client_time)[:64],

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from app.study.pending import PendingStep
 from app.study.wording import action_text as words
 
 
@@ -17,16 +18,16 @@ def action_text(domain: str, key: str, blocked: bool) -> str:
     return f"{text} (blocked by the participant's action: do not move)" if blocked else text
 
 
-def of_step(domain: str, pending: dict[str, Any], before: dict[str, Any]) -> dict[str, Any]:
+def of_step(domain: str, pending: PendingStep, before: dict[str, Any]) -> dict[str, Any]:
     """{item, from, to, from_location, to_location} of the robot's move ({} for a WAIT/no-op)."""
     from app.domains import get_domain
     from app.render import scene_module
 
-    if pending["robot_blocked"] or pending["robot_action"] == "WAIT":
+    if pending.robot_blocked or pending.robot_action == "WAIT":
         return {}
     dom = get_domain(domain)
     state = dom.state_from_dict(before)
-    after, _ = dom.step_outcome(state, pending["robot_action"], "WAIT")
+    after, _ = dom.step_outcome(state, pending.robot_action, "WAIT")
     moved = [i for loc, items in state.locations for i in items if after.where(i) != loc]
     if not moved:
         return {}

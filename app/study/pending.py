@@ -7,7 +7,7 @@ feedback page, the step's pictures and clip (app.study.images) and the dashboard
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 
@@ -28,10 +28,23 @@ class PendingStep:
     state_after: dict[str, Any]
     client_time_action: str | None
     server_time_action: str
+    lab_correction: dict[str, Any] | None = None  # lab mode: what really happened (app.lab)
 
     def to_json(self) -> dict[str, Any]:
-        """The JSON stored on the session row."""
-        return asdict(self)
+        """The JSON stored on the session row (no lab correction key outside lab mode)."""
+        data = asdict(self)
+        if data["lab_correction"] is None:
+            del data["lab_correction"]
+        return data
+
+    def changed(self, **changes: Any) -> PendingStep:
+        """The same step with `changes` (the lab's undo and correction of a step)."""
+        return replace(self, **changes)
+
+    @property
+    def step(self) -> tuple[int, int]:
+        """(episode id, t): the step's key (a robot command's, a button press's)."""
+        return self.episode_id, self.t
 
     def unchosen(self, agent: str) -> list[str]:
         """The keys `agent` could have chosen but did not."""

@@ -299,15 +299,19 @@ def _submit_task_done(db, sess, cfg, payload):
     enter_block(db, sess, cfg, sess.block_index + 1)
 
 
+# the two pages of a step (the lab's console records both: app.lab)
+ACTION = PageKind("action", "action.html", _action_context, "step", submit=_submit_action,
+                  form=_action_form, bot=_action_bot, before_submit=await_previous_update,
+                  makes_clip=True, in_lab_by_operator=True)
+FEEDBACK = PageKind("feedback", "feedback.html", _feedback_context, "step",
+                    submit=_submit_feedback, form=parse_feedback,
+                    bot=lambda bot, ctx: bot.feedback(ctx), in_lab_by_operator=True)
+
 KINDS = (
     PageKind("preference", "preference.html", _preference_context, "task",
              submit=_submit_preference, form=_preference_form, bot=_preference_bot),
-    PageKind("action", "action.html", _action_context, "step", submit=_submit_action,
-             form=_action_form, bot=_action_bot, before_submit=await_previous_update,
-             makes_clip=True, in_lab_by_operator=True),
-    PageKind("feedback", "feedback.html", _feedback_context, "step", submit=_submit_feedback,
-             form=parse_feedback, bot=lambda bot, ctx: bot.feedback(ctx),
-             in_lab_by_operator=True),
+    ACTION,
+    FEEDBACK,
     PageKind("round_done", "summary.html", _round_done_context, "round_over",
              submit=_submit_round_done, form=no_fields),
     PageKind("task_done", "summary.html", _task_done_context, "round_over",
