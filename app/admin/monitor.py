@@ -46,6 +46,12 @@ class SessionRow:
     pid: str | None = None  # PROLIFIC_PID
     completion_code: str | None = None
 
+    @property
+    def seconds_on_step(self) -> float | None:
+        """Time on the current page: None once the session ended (completed, screened out), as
+        the clock stops at the end; an abandoned session's keeps counting (it may come back)."""
+        return self.seconds_idle if self.status in ("active", "abandoned") else None
+
     def matches(self, query: str) -> bool:
         """Whether a search (PROLIFIC_PID, completion code, participant, label, session id) hits."""
         q = query.strip().lower()
@@ -128,18 +134,40 @@ def cell_counts(rows: list[SessionRow]) -> dict[str, dict[str, int]]:
     return {cell: dict(v) for cell, v in sorted(out.items())}
 
 
-def step_history(db: Session, session_id: int) -> list[dict[str, Any]]:
-    """Every step with both actions, the feedback and the participant's labels."""
-    steps = list(db.execute(
-        select(m.Step, m.Episode).join(m.Episode, m.Episode.id == m.Step.episode_id)
-        .where(m.Step.session_id == session_id).order_by(m.Step.id)))
+# Step and snapshot columns the dashboard never shows (states, feasible sets, samples): not
+# loaded, as the live page reads the history on every change.
+_HEAVY_STEP = (m.Step.state_before, m.Step.state_after, m.Step.robot_probs, m.Step.robot_feasible,
+               m.Step.human_feasible, m.Step.belief_estimate)
+_HEAVY_EPISODE = (m.Episode.initial_state, m.Episode.current_state)
+
+
+def step_count(db: Session, session_id: int) -> int:
+    """How many steps the session has stored."""
+    return db.scalar(select(func.count()).select_from(m.Step)
+                     .where(m.Step.session_id == session_id)) or 0
+
+
+def step_history(db: Session, session_id: int, last: int | None = None) -> list[dict[str, Any]]:
+    """Every step (or the `last` ones) with both actions, the feedback and the participant's
+    labels, oldest first."""
+    from sqlalchemy.orm import defer
+
+    query = (select(m.Step, m.Episode).join(m.Episode, m.Episode.id == m.Step.episode_id)
+             .options(*(defer(c) for c in (*_HEAVY_STEP, *_HEAVY_EPISODE)))
+             .where(m.Step.session_id == session_id))
+    if last is None:
+        steps = list(db.execute(query.order_by(m.Step.id)))
+    else:
+        steps = list(db.execute(query.order_by(m.Step.id.desc()).limit(last)))[::-1]
     ids = [s.id for s, _ in steps]
     feedback = dict(db.execute(select(m.ExplicitFeedback.step_id, m.ExplicitFeedback.accepted)
                                .where(m.ExplicitFeedback.step_id.in_(ids))).all())
     labels: dict[tuple[int, str], list[tuple[str, bool]]] = defaultdict(list)
-    for lab in db.scalars(select(m.UnchosenLabel).where(m.UnchosenLabel.step_id.in_(ids))
-                          .order_by(m.UnchosenLabel.id)):
-        labels[(lab.step_id, lab.agent)].append((lab.action_key, lab.accepted))
+    for step_id, agent, key, accepted in db.execute(
+            select(m.UnchosenLabel.step_id, m.UnchosenLabel.agent, m.UnchosenLabel.action_key,
+                   m.UnchosenLabel.accepted).where(m.UnchosenLabel.step_id.in_(ids))
+            .order_by(m.UnchosenLabel.id)):
+        labels[(step_id, agent)].append((key, accepted))
     return [
         {"step": s, "episode": e, "feedback": feedback.get(s.id),
          "robot_labels": labels.get((s.id, "robot"), []),
@@ -151,22 +179,24 @@ def step_history(db: Session, session_id: int) -> list[dict[str, Any]]:
 def belief_series(db: Session, session_id: int) -> dict[int, dict[str, Any]]:
     """Per block: block steps n, estimates after each update, and the true weights."""
     out: dict[int, dict[str, Any]] = {}
-    for e in db.scalars(select(m.Episode).where(m.Episode.session_id == session_id)
-                        .order_by(m.Episode.id)):
-        out.setdefault(e.block_index, {"domain": e.domain, "w_true": e.true_weights,
-                                       "n": [], "estimates": [], "condition": e.condition})
-    query = (
-        select(m.BeliefSnapshot, m.Step.n)
+    for block, domain, w_true, condition in db.execute(
+            select(m.Episode.block_index, m.Episode.domain, m.Episode.true_weights,
+                   m.Episode.condition).where(m.Episode.session_id == session_id)
+            .order_by(m.Episode.id)):
+        out.setdefault(block, {"domain": domain, "w_true": w_true,
+                               "n": [], "estimates": [], "condition": condition})
+    query = (  # the estimate alone: a snapshot's samples are large
+        select(m.BeliefSnapshot.block_index, m.BeliefSnapshot.estimate, m.Step.n)
         .join(m.LearnerUpdate, m.LearnerUpdate.id == m.BeliefSnapshot.update_id)
         .join(m.Step, m.Step.id == m.LearnerUpdate.step_id)
         .where(m.BeliefSnapshot.session_id == session_id, m.BeliefSnapshot.phase == "after")
         .order_by(m.BeliefSnapshot.block_index, m.Step.n)
     )
-    for snap, n in db.execute(query):
-        block = out.setdefault(snap.block_index, {"domain": "", "w_true": None, "n": [],
-                                                  "estimates": [], "condition": ""})
+    for block_index, estimate, n in db.execute(query):
+        block = out.setdefault(block_index, {"domain": "", "w_true": None, "n": [],
+                                             "estimates": [], "condition": ""})
         block["n"].append(int(n))
-        block["estimates"].append(snap.estimate)
+        block["estimates"].append(estimate)
     return out
 
 
@@ -183,11 +213,14 @@ def l2_series(block: dict[str, Any]) -> list[float]:
 F1_MODELS = ("fixed", "implied", "no_prior", "implied_knn")
 
 
-def f1_series(db: Session, session_id: int, block: int, config: Any) -> dict[str, list[float]]:
+def f1_series(db: Session, session_id: int, block: int, config: Any, upto_n: int | None = None,
+              known: dict[str, list[float]] | None = None) -> dict[str, list[float]]:
     """Per implication model, F1 against the participant's labels after each block step.
 
     Each model relabels the history up to step n (labels of past steps are revised, as live),
-    and F1 counts every unchosen-action label up to n. Empty when there are no labels (Study B).
+    and F1 counts every unchosen-action label up to n. Only steps up to block step `upto_n`
+    count; the points in `known` (a prefix computed before: a point never changes) are kept and
+    only the later ones computed. Empty when there are no labels (Study B).
     """
     from dataclasses import replace
 
@@ -195,14 +228,15 @@ def f1_series(db: Session, session_id: int, block: int, config: Any) -> dict[str
     from app.learning.implications import get_implication
     from app.study.beliefs import history
 
-    options, _ = history(db, session_id, block)
+    options, _ = history(db, session_id, block, upto_n)
     if not any(o.human_labels for o in options):
         return {}
     steps = metrics.step_index(options)
     out: dict[str, list[float]] = {}
     for model in F1_MODELS:
-        fn, cfg, curve = get_implication(model), replace(config, implication=model), []
-        for n in range(max(steps, default=-1) + 1):
+        fn, cfg = get_implication(model), replace(config, implication=model)
+        curve = list((known or {}).get(model, []))[:max(steps, default=-1) + 1]
+        for n in range(len(curve), max(steps, default=-1) + 1):
             sub = [o for o, s in zip(options, steps, strict=True) if s <= n]
             labels, _ = fn(sub, cfg, np.random.default_rng([session_id, n]))
             curve.append(metrics.f1_score(labels, metrics.human_labels(sub)))

@@ -11,7 +11,7 @@ from fastapi.responses import HTMLResponse, Response
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.admin import audit, charts, monitor, visibility
+from app.admin import audit, live_charts, monitor, visibility
 from app.admin.access import audit_now, session_of, study_of
 from app.admin.deps import (
     DB,
@@ -53,7 +53,6 @@ def session_page(request: Request, db: ReadDB, admin: AdminDep, session_id: int)
     audit_now(db, admin, "view_session", f"session:{session_id}", study=version.study_id)
     return page(
         request, "session.html", sess=sess, study_id=version.study_id, exclusion=exclusion,
-        answers=session_answers(db, session_id, version.config),
         events=monitor.events(db, session_id), reasons=EXCLUSION_REASONS,
         assignment=db.scalar(select(m.Assignment).where(m.Assignment.session_id == session_id)),
         **_live_context(db, sess),
@@ -70,21 +69,29 @@ def session_replay(request: Request, db: ReadDB, admin: AdminDep, session_id: in
 
 @router.get("/sessions/{session_id}/live", response_class=HTMLResponse)
 def session_live(request: Request, db: ReadDB, admin: AdminDep, session_id: int,
-                 since: str = "") -> Response:
-    """The live part of the session page (htmx polls it); 204 while nothing changed."""
+                 since: Annotated[str, Query(max_length=40)] = "") -> Response:
+    """The live part of the session page (htmx polls it); 204 while nothing changed (the
+    stamp alone is read then: two small queries)."""
     sess = session_of(db, session_id, admin)
-    context = _live_context(db, sess)
-    if since and since == context["stamp"]:
+    if since and since == monitor.live_stamp(db, sess):
         return Response(status_code=204, headers=NO_STORE)
-    return page(request, "_live.html", sess=sess, **context)
+    return page(request, "_live.html", sess=sess, **_live_context(db, sess))
+
+
+LIVE_STEPS = 20  # steps the live part lists (newest last)
 
 
 def _live_context(db: Session, sess: m.StudySession) -> dict[str, Any]:
-    history = monitor.step_history(db, sess.id)
+    """What the live part shows: status, the pending step, answers, the last steps, chart
+    versions (the whole history is the replay page's)."""
+    history = monitor.step_history(db, sess.id, last=LIVE_STEPS)
+    config = db.get(m.StudyVersion, sess.study_version_id).config
     return {"history": history, "last": history[-1] if history else None,
+            "steps": monitor.step_count(db, sess.id),
             "pending": monitor.pending_step(db, sess),
             "current_ref": monitor.current_render(db, sess),
-            "blocks": sorted(monitor.belief_series(db, sess.id)),
+            "answers": session_answers(db, sess.id, config),
+            "blocks": live_charts.block_versions(db, sess.id),
             "stamp": monitor.live_stamp(db, sess)}
 
 
@@ -141,41 +148,21 @@ async def session_clip(request: Request, db: ReadDB, admin: AdminDep, session_id
         raise HTTPException(503, "this clip cannot be rendered now") from exc
     return clip_response(body, fmt)
 
-def _svg(body: bytes) -> Response:
-    return Response(body, media_type="image/svg+xml", headers={"Cache-Control": "no-store"})
-
 
 @router.get("/sessions/{session_id}/blocks/{block}/{chart}.svg")
-def session_chart(db: ReadDB, admin: AdminDep, session_id: int, block: int, chart: str) -> Response:
-    """belief / l2 / f1 chart of one block of a session."""
+def session_chart(db: ReadDB, admin: AdminDep, session_id: int, block: int, chart: str,
+                  v: Annotated[str, Query(max_length=40)] = "") -> Response:
+    """belief / l2 / f1 chart of one block of a session (all: the three in a row), as of the
+    block's last learner update (drawn once per update); a URL naming that update (`v`) may be
+    kept by the browser."""
     session_of(db, session_id, admin)
-    series = monitor.belief_series(db, session_id).get(block)
-    if series is None or chart not in ("belief", "l2", "f1"):
-        raise HTTPException(404, "unknown chart")
-    title = f"{series['domain']} · {series['condition']}"
-    if chart == "belief":
-        from app.domains import get_domain
-
-        names = tuple(get_domain(series["domain"]).feature_names) if series["domain"] else ()
-        return _svg(charts.belief_chart(series["n"], series["estimates"], names,
-                                        series["w_true"], f"belief ŵ · {title}"))
-    if chart == "l2":
-        l2 = monitor.l2_series(series)
-        return _svg(charts.line_chart({"L2": (series["n"], l2)} if l2 else {},
-                                      f"L2 error to the chosen preference · {title}", "L2"))
-    f1 = monitor.f1_series(db, session_id, block, _learner_config(db, session_id, block))
-    return _svg(charts.line_chart(
-        {k: (list(range(len(v))), v) for k, v in f1.items()},
-        f"F1 vs participant labels · {title}", "F1", (0.0, 1.05)))
-
-
-def _learner_config(db: Session, session_id: int, block: int):
-    from app.learning.learner import LearnerConfig
-
-    row = db.scalars(select(m.LearnerUpdate.config).where(
-        m.LearnerUpdate.session_id == session_id, m.LearnerUpdate.block_index == block)
-        .order_by(m.LearnerUpdate.id.desc()).limit(1)).first()
-    return LearnerConfig.from_dict(row) if row else LearnerConfig()
+    found = live_charts.chart_svg(db, session_id, block, chart)
+    if found is None:
+        raise HTTPException(404, f"no chart {chart!r} of block {block}; charts: "
+                                 f"{', '.join(live_charts.CHARTS)} or all, of a started block")
+    svg, version = found
+    cache = "private, max-age=86400, immutable" if v == version else "no-store"
+    return Response(svg, media_type="image/svg+xml", headers={"Cache-Control": cache})
 
 
 @router.post("/sessions/{session_id}/exclude")
