@@ -219,7 +219,7 @@ def main() -> None:
     for row in results[True]:
         for kind, spent in row["by_kind"].items():
             kinds.setdefault(kind, []).extend(spent)
-    print(f"study {study_id}, {steps} steps a run, {polls} polls a step, "
+    print(f"study {study_id}, {steps} watched steps in all, {polls} polls a step, "
           f"{sum(len(v) for v in kinds.values())} watcher requests "
           f"({'PostgreSQL' if args.postgres else 'SQLite'})")
     print(f"server CPU, nobody watching: {base:8.1f} ms per participant step")

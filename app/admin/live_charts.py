@@ -73,20 +73,27 @@ def chart_svg(db: Session, session_id: int, block: int, chart: str) -> tuple[byt
     return cached(db, session_id, block, chart, version), version
 
 
-def cached(db: Session, session_id: int, block: int, chart: str, version: str) -> bytes:
-    """The chart as of `version`, drawn unless this process drew it before."""
+def cached(db: Session, session_id: int, block: int, chart: str, version: str,
+           series: dict[str, Any] | None = None) -> bytes:
+    """The chart as of `version`, drawn unless this process drew it before ("all": the three,
+    from one read of the block's beliefs)."""
     key = (session_id, block, chart, version)
     svg = SVGS.get(key)
     if svg is None:
-        svg = charts.row([cached(db, session_id, block, c, version) for c in CHARTS]) \
-            if chart == "all" else draw(db, session_id, block, chart)
+        if chart == "all":
+            series = monitor.belief_series(db, session_id).get(block)
+            svg = charts.row([cached(db, session_id, block, c, version, series) for c in CHARTS])
+        else:
+            svg = draw(db, session_id, block, chart, series)
         SVGS.put(key, svg)
     return svg
 
 
-def draw(db: Session, session_id: int, block: int, chart: str) -> bytes:
-    """Compute and draw one chart from the database (what the cache saves)."""
-    series = monitor.belief_series(db, session_id).get(block) or {
+def draw(db: Session, session_id: int, block: int, chart: str,
+         series: dict[str, Any] | None = None) -> bytes:
+    """Compute and draw one chart from the database (what the cache saves); `series` is the
+    block's `monitor.belief_series` when the caller has it."""
+    series = series or monitor.belief_series(db, session_id).get(block) or {
         "domain": "", "condition": "", "w_true": None, "n": [], "estimates": []}
     title = f"{series['domain']} · {series['condition']}"
     if chart == "belief":
@@ -105,15 +112,25 @@ def draw(db: Session, session_id: int, block: int, chart: str) -> bytes:
 
 
 def f1_curves(db: Session, session_id: int, block: int, upto_n: int | None) -> dict[str, list]:
-    """F1 per implication model up to the block's last updated step, new points only."""
+    """F1 per implication model up to the block's last updated step: the history read so far
+    and the points computed so far are kept (neither changes), so only new steps are read and
+    only new points computed."""
+    from app.study.beliefs import history
+
     if upto_n is None:
         return {}
     config = learner_config(db, session_id, block)
     key = (session_id, block, json.dumps(config.to_dict(), sort_keys=True, default=str))
-    known = F1_POINTS.get(key) or {}
-    curves = monitor.f1_series(db, session_id, block, config, upto_n=upto_n, known=known)
-    F1_POINTS.put(key, curves)
-    return curves
+    seen = F1_POINTS.get(key)
+    if seen is None or seen["n"] > upto_n:
+        seen = {"n": -1, "options": [], "curves": {}}
+    if upto_n > seen["n"]:
+        new, _ = history(db, session_id, block, upto_n=upto_n, after_n=seen["n"])
+        options = seen["options"] + new
+        seen = {"n": upto_n, "options": options,
+                "curves": monitor.f1_points(options, config, session_id, seen["curves"])}
+        F1_POINTS.put(key, seen)
+    return seen["curves"]
 
 
 def learner_config(db: Session, session_id: int, block: int):

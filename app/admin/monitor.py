@@ -5,11 +5,12 @@ from __future__ import annotations
 from collections import defaultdict
 from dataclasses import dataclass
 from datetime import datetime
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 from sqlalchemy import func, select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Bundle, Session
 
 from app.db import models as m
 from app.db.admin_models import SessionExclusion
@@ -134,11 +135,21 @@ def cell_counts(rows: list[SessionRow]) -> dict[str, dict[str, int]]:
     return {cell: dict(v) for cell, v in sorted(out.items())}
 
 
-# Step and snapshot columns the dashboard never shows (states, feasible sets, samples): not
-# loaded, as the live page reads the history on every change.
-_HEAVY_STEP = (m.Step.state_before, m.Step.state_after, m.Step.robot_probs, m.Step.robot_feasible,
-               m.Step.human_feasible, m.Step.belief_estimate)
-_HEAVY_EPISODE = (m.Episode.initial_state, m.Episode.current_state)
+# The step and episode columns the session page shows (the states, feasible sets and samples
+# are not loaded: the live page reads the history on every change).
+class _Record(Bundle):
+    """Columns read as one plain object (attribute access; a Row's own names such as `t` are
+    reserved)."""
+
+    def create_row_processor(self, query, procs, labels):
+        def make(row):
+            return SimpleNamespace(**dict(zip(labels, (p(row) for p in procs), strict=True)))
+        return make
+
+
+_STEP = _Record("step", m.Step.id, m.Step.t, m.Step.human_action, m.Step.robot_action,
+               m.Step.robot_blocked, m.Step.render_ref, m.Step.server_time_feedback)
+_EPISODE = _Record("episode", m.Episode.block_index, m.Episode.episode_index, m.Episode.domain)
 
 
 def step_count(db: Session, session_id: int) -> int:
@@ -150,10 +161,7 @@ def step_count(db: Session, session_id: int) -> int:
 def step_history(db: Session, session_id: int, last: int | None = None) -> list[dict[str, Any]]:
     """Every step (or the `last` ones) with both actions, the feedback and the participant's
     labels, oldest first."""
-    from sqlalchemy.orm import defer
-
-    query = (select(m.Step, m.Episode).join(m.Episode, m.Episode.id == m.Step.episode_id)
-             .options(*(defer(c) for c in (*_HEAVY_STEP, *_HEAVY_EPISODE)))
+    query = (select(_STEP, _EPISODE).join(m.Episode, m.Episode.id == m.Step.episode_id)
              .where(m.Step.session_id == session_id))
     if last is None:
         steps = list(db.execute(query.order_by(m.Step.id)))
@@ -213,30 +221,35 @@ def l2_series(block: dict[str, Any]) -> list[float]:
 F1_MODELS = ("fixed", "implied", "no_prior", "implied_knn")
 
 
-def f1_series(db: Session, session_id: int, block: int, config: Any, upto_n: int | None = None,
-              known: dict[str, list[float]] | None = None) -> dict[str, list[float]]:
-    """Per implication model, F1 against the participant's labels after each block step.
+def f1_series(db: Session, session_id: int, block: int, config: Any,
+              upto_n: int | None = None) -> dict[str, list[float]]:
+    """Per implication model, F1 against the participant's labels after each block step (up to
+    block step `upto_n`); empty when there are no labels (Study B)."""
+    from app.study.beliefs import history
 
-    Each model relabels the history up to step n (labels of past steps are revised, as live),
-    and F1 counts every unchosen-action label up to n. Only steps up to block step `upto_n`
-    count; the points in `known` (a prefix computed before: a point never changes) are kept and
-    only the later ones computed. Empty when there are no labels (Study B).
-    """
+    return f1_points(history(db, session_id, block, upto_n)[0], config, session_id)
+
+
+def f1_points(options: list, config: Any, session_id: int,
+              known: dict[str, list[float]] | None = None) -> dict[str, list[float]]:
+    """`f1_series` of a block's feedback history: each model relabels the history up to step n
+    (labels of past steps are revised, as live), and F1 counts every unchosen-action label up
+    to n. The points in `known` (a prefix computed before: a point never changes, it has its
+    own seed) are kept and only the later ones computed."""
     from dataclasses import replace
 
     from app.learning import metrics
     from app.learning.implications import get_implication
-    from app.study.beliefs import history
 
-    options, _ = history(db, session_id, block, upto_n)
     if not any(o.human_labels for o in options):
         return {}
     steps = metrics.step_index(options)
+    last = max(steps, default=-1)
     out: dict[str, list[float]] = {}
     for model in F1_MODELS:
         fn, cfg = get_implication(model), replace(config, implication=model)
-        curve = list((known or {}).get(model, []))[:max(steps, default=-1) + 1]
-        for n in range(len(curve), max(steps, default=-1) + 1):
+        curve = list((known or {}).get(model, []))[:last + 1]
+        for n in range(len(curve), last + 1):
             sub = [o for o, s in zip(options, steps, strict=True) if s <= n]
             labels, _ = fn(sub, cfg, np.random.default_rng([session_id, n]))
             curve.append(metrics.f1_score(labels, metrics.human_labels(sub)))

@@ -113,8 +113,10 @@ def practice_weights(dom: Any, weights: dict[str, float]) -> np.ndarray:
     return vector / np.linalg.norm(vector)
 
 
-def block_steps(db: Session, session_id: int, block: int, upto_n: int | None = None) -> list:
-    """(episode, step) rows of a block in order, optionally up to block step `upto_n`."""
+def block_steps(db: Session, session_id: int, block: int, upto_n: int | None = None,
+                after_n: int | None = None) -> list:
+    """(episode, step) rows of a block in order, optionally up to block step `upto_n` and after
+    block step `after_n`."""
     heavy = (Step.state_before, Step.state_after, Step.robot_probs, Step.robot_feasible,
              Step.human_feasible, Step.belief_estimate)  # JSON parsed only when needed
     query = (select(Episode, Step).join(Step, Step.episode_id == Episode.id)
@@ -123,15 +125,19 @@ def block_steps(db: Session, session_id: int, block: int, upto_n: int | None = N
              .where(Episode.session_id == session_id, Episode.block_index == block))
     if upto_n is not None:
         query = query.where(Step.n <= upto_n)
+    if after_n is not None:
+        query = query.where(Step.n > after_n)
     return [tuple(row) for row in db.execute(query.order_by(Step.n)).all()]
 
 
-def history(db: Session, session_id: int, block: int, upto_n: int | None = None):
-    """The block's feedback history (list[Options]) and, per Options, (step id, agent)."""
+def history(db: Session, session_id: int, block: int, upto_n: int | None = None,
+            after_n: int | None = None):
+    """The block's feedback history (list[Options]) and, per Options, (step id, agent);
+    optionally only block steps after `after_n` (the rest of a history already read)."""
     from app.domains import get_domain
     from app.learning.evidence import options_for, step_evidence
 
-    rows = block_steps(db, session_id, block, upto_n)
+    rows = block_steps(db, session_id, block, upto_n, after_n)
     step_ids = [s.id for _, s in rows]
     feedback = dict(db.execute(select(ExplicitFeedback.step_id, ExplicitFeedback.accepted)
                                .where(ExplicitFeedback.step_id.in_(step_ids))).all())

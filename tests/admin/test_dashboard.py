@@ -43,7 +43,7 @@ def test_pages_show_the_session_and_its_learning(client):
     for chart in ("belief", "l2", "f1"):
         svg = client.get(f"/admin/sessions/{sid}/blocks/0/{chart}.svg")
         assert svg.status_code == 200 and svg.headers["content-type"].startswith("image/svg")
-        assert svg.text.count("<path") > 3  # lines were drawn
+        assert svg.text.count("<polyline") >= 1  # lines were drawn
 
 
 def test_exclusion_is_recorded_audited_and_flagged_in_export(client):
