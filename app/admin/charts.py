@@ -15,8 +15,8 @@ COLOURS = {"implied": "#FF7F0E", "fixed": "#449D7B", "no_prior": "#7570B3",
 CYCLE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
          "#7f7f7f", "#bcbd22", "#17becf")
 WIDTH, PLOT_HEIGHT = 500, 190  # the plot area's height; the legend rows add theirs below
-LEFT, RIGHT, TOP, AXIS = 52, 12, 26, 40  # margins: the x axis's labels take AXIS px
-LEGEND_COLUMNS, LEGEND_ROW = 4, 12
+LEFT, RIGHT, TOP, AXIS = 56, 12, 28, 44  # margins: the x axis's labels take AXIS px
+LEGEND_COLUMNS, LEGEND_ROW = 4, 15
 
 
 def _ticks(low: float, high: float, count: int = 5) -> list[float]:
@@ -49,16 +49,18 @@ class _Plot:
     """One chart's axes: maps data to pixels and collects SVG elements."""
 
     def __init__(self, title: str, xlabel: str, ylabel: str, xs: list[float], ys: list[float],
-                 ylim: tuple[float, float] | None, entries: int) -> None:
-        self.bottom = AXIS + LEGEND_ROW * math.ceil(entries / LEGEND_COLUMNS)
+                 ylim: tuple[float, float] | None, names: list[str]) -> None:
+        longest = max((len(n) for n in names), default=1)  # ~7 px a character at 12 px
+        self.columns = max(1, min(LEGEND_COLUMNS, (WIDTH - LEFT - RIGHT) // (24 + 7 * longest)))
+        self.bottom = AXIS + LEGEND_ROW * math.ceil(len(names) / self.columns)
         self.height = TOP + PLOT_HEIGHT + self.bottom
         self.x0, self.x1 = _range(xs, (min(xs), max(max(xs), min(xs) + 1)) if xs else None)
         self.y0, self.y1 = _range(ys, ylim)
         self.parts = [
             f'<svg xmlns="http://www.w3.org/2000/svg" width="{WIDTH}" height="{self.height}" '
-            f'viewBox="0 0 {WIDTH} {self.height}" font-family="sans-serif" font-size="10">',
+            f'viewBox="0 0 {WIDTH} {self.height}" font-family="sans-serif" font-size="12">',
             f'<rect width="{WIDTH}" height="{self.height}" fill="#fff"/>',
-            f'<text x="{WIDTH / 2}" y="15" text-anchor="middle" font-size="11">'
+            f'<text x="{WIDTH / 2}" y="15" text-anchor="middle" font-size="13">'
             f'{escape(title)}</text>',
         ]
         self._axes(xlabel, ylabel)
@@ -78,11 +80,11 @@ class _Plot:
                               f'text-anchor="end">{_fmt(y)}</text>')
         xticks = [x for x in _ticks(self.x0, self.x1) if float(x).is_integer()]
         for x in xticks:
-            self.parts.append(f'<text x="{self.px(x):.1f}" y="{bottom + 12}" '
+            self.parts.append(f'<text x="{self.px(x):.1f}" y="{bottom + 14}" '
                               f'text-anchor="middle">{_fmt(x)}</text>')
-        self.parts.append(f'<text x="{(LEFT + right) / 2}" y="{bottom + 25}" '
+        self.parts.append(f'<text x="{(LEFT + right) / 2}" y="{bottom + 30}" '
                           f'text-anchor="middle">{escape(xlabel)}</text>')
-        self.parts.append(f'<text transform="translate(12 {(TOP + bottom) / 2}) rotate(-90)" '
+        self.parts.append(f'<text transform="translate(14 {(TOP + bottom) / 2}) rotate(-90)" '
                           f'text-anchor="middle">{escape(ylabel)}</text>')
 
     def line(self, xs: Sequence[float], ys: Sequence[float], colour: str, dots: bool) -> None:
@@ -102,10 +104,10 @@ class _Plot:
                               'stroke-dasharray="2 3"/>')
 
     def legend(self, entries: list[tuple[str, str]]) -> None:
-        width = (WIDTH - LEFT - RIGHT) / LEGEND_COLUMNS
+        width = (WIDTH - LEFT - RIGHT) / self.columns
         for i, (name, colour) in enumerate(entries):
-            x = LEFT + (i % LEGEND_COLUMNS) * width
-            y = TOP + PLOT_HEIGHT + AXIS + 6 + (i // LEGEND_COLUMNS) * LEGEND_ROW
+            x = LEFT + (i % self.columns) * width
+            y = TOP + PLOT_HEIGHT + AXIS + 6 + (i // self.columns) * LEGEND_ROW
             self.parts.append(f'<line x1="{x:.1f}" x2="{x + 14:.1f}" y1="{y - 3}" y2="{y - 3}" '
                               f'stroke="{colour}" stroke-width="2"/><text x="{x + 18:.1f}" '
                               f'y="{y}">{escape(name)}</text>')
@@ -123,12 +125,13 @@ def line_chart(series: dict[str, tuple[list[float], list[float]]], title: str, y
     """SVG bytes of one chart: `series[name] = (x, y)` (implication models in paper colours)."""
     xs = [float(x) for x, _ in series.values() for x in x]
     ys = [float(y) for _, y in series.values() for y in y]
-    plot = _Plot(title, "block step", ylabel, xs, ys, ylim, len(series))
+    labels = [NAMES.get(name, name) for name in series]
+    plot = _Plot(title, "block step", ylabel, xs, ys, ylim, labels)
     entries = []
     for i, (name, (x, y)) in enumerate(series.items()):
         colour = COLOURS.get(name, CYCLE[i % len(CYCLE)])
         plot.line(x, y, colour, dots=True)
-        entries.append((NAMES.get(name, name), colour))
+        entries.append((labels[i], colour))
     if entries:
         plot.legend(entries)
     else:
@@ -141,15 +144,15 @@ def belief_chart(n: list[int], estimates: list[list[float]], names: tuple[str, .
     """Every component of ŵ over the block's updates; dotted lines at the true weights."""
     columns = list(zip(*estimates, strict=True)) if estimates else []
     ys = [float(v) for c in columns for v in c] + [float(w) for w in (w_true or [])[:len(columns)]]
-    plot = _Plot(title, "block step", "ŵ component", [float(x) for x in n], ys, None,
-                 len(columns))
+    labels = [names[j] if j < len(names) else f"w{j}" for j in range(len(columns))]
+    plot = _Plot(title, "block step", "ŵ component", [float(x) for x in n], ys, None, labels)
     entries = []
     for j, column in enumerate(columns):
         colour = CYCLE[j % len(CYCLE)]
         plot.line(n, [float(v) for v in column], colour, dots=False)
         if w_true is not None and j < len(w_true):
             plot.hline(float(w_true[j]), colour)
-        entries.append((names[j] if j < len(names) else f"w{j}", colour))
+        entries.append((labels[j], colour))
     if entries:
         plot.legend(entries)
     else:
