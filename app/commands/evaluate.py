@@ -111,8 +111,9 @@ def _warn_fingerprints(args: argparse.Namespace) -> None:
         print(f"evaluate: warning: {line}", file=sys.stderr)
 
 
-def _cohort(loaded, traces, include_incomplete: bool) -> dict:
-    """N per task, and every session or trace left out with why (the report states them)."""
+def _cohort(loaded, traces, include_incomplete: bool, include_excluded: bool) -> dict:
+    """N per task, the participant flow, and every session or trace left out with why."""
+    from app.evaluation.flow import flow
     from app.evaluation.traces import by_task
 
     kept = {id(t) for t in traces}
@@ -121,6 +122,8 @@ def _cohort(loaded, traces, include_incomplete: bool) -> dict:
                   for t in loaded.traces if id(t) not in kept]
     return {"participants": {task: len(ts) for task, ts in by_task(traces).items()},
             "include_incomplete": include_incomplete,
+            "flow": flow(loaded.sessions, {t.live.get("session_id") for t in traces},
+                         include_excluded, include_incomplete),
             "left_out": loaded.left_out + unlabelled}
 
 
@@ -195,7 +198,8 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:  # an unreachable or malformed scheduler address
         print(f"evaluate: {exc}", file=sys.stderr)
         return 2
-    result.cohort = _cohort(loaded, traces, args.include_incomplete)
+    result.cohort = _cohort(loaded, traces, args.include_incomplete, args.include_excluded)
+    result.provenance = _provenance(args, loaded, base)
     result.cohort["left_out"] += dropped
     result.cohort["versions"] = public(pooled)
     result.cohort["pooled_versions"] = bool(problem)  # versions with differing settings pooled
@@ -211,6 +215,23 @@ def run(args: argparse.Namespace) -> int:
         _audit(args, traces)
     print(f"wrote {paths['html']} and {paths['json']}")
     return 0
+
+
+def _provenance(args: argparse.Namespace, loaded, base) -> dict:  # noqa: ANN001
+    """The report's provenance: code version, the data's source and time, the command."""
+    from app.evaluation.provenance import provenance
+
+    if args.export:
+        source = f"export {args.export} (written {loaded.snapshot_at or 'at an unknown time'})"
+    else:
+        from sqlalchemy.engine import make_url
+
+        from app.config import Settings
+
+        url = make_url(args.url or Settings().database_url).render_as_string(hide_password=True)
+        source = f"database {url}, study {args.study!r} (one snapshot)"
+    command = getattr(args, "_argv", None) or sys.argv[1:]
+    return provenance(command, source, loaded.snapshot_at, base.to_dict(), args.seed)
 
 
 def _audit(args: argparse.Namespace, traces) -> None:

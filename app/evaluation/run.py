@@ -48,6 +48,7 @@ class Evaluation:
     live: dict = field(default_factory=dict)  # section 3 on the stored beliefs (`live`)
     live_curves: list[dict] = field(default_factory=list)  # per trace, `live.trace_curves`
     within: dict = field(default_factory=dict)  # section 5.2 within subjects (`within`)
+    provenance: dict = field(default_factory=dict)  # code, data snapshot, command (provenance)
 
     def curves_for(self, task: str, variant: str, method: str) -> list[Curve]:
         """The replays of one table cell, participants in order."""
@@ -63,6 +64,7 @@ class Evaluation:
             "eval_steps": self.eval_steps,
             "base_config": self.base_config,
             "cohort": self.cohort,
+            "provenance": self.provenance,
             "tables": self.tables,
             "tau": self.tau,
             "inconsistency": self.inconsistency,

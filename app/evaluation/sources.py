@@ -45,6 +45,8 @@ class Loaded:
     left_out: list[dict[str, Any]] = field(default_factory=list)
     study_versions: list[dict[str, Any]] = field(default_factory=list)  # the study_versions rows
     session_versions: dict[int, int] = field(default_factory=dict)  # session id -> version id
+    sessions: list[dict[str, Any]] = field(default_factory=list)  # every session (the flow)
+    snapshot_at: str | None = None  # UTC time of the data: the database snapshot, the export
 
 
 # what the evaluation reads of an export (not the derived labels, offered actions or events)
@@ -52,32 +54,45 @@ EVALUATED_TABLES = ("sessions", "episodes", "steps", "explicit_feedback", "label
                     "belief_snapshots", "study_versions")
 
 
+# what the report's participant flow reads of each session (app.evaluation.flow)
+FLOW_FIELDS = ("session_id", "status", "participant_label", "excluded", "exclusion_reason",
+               "conditions")
+
+
 def _loaded(data: dict[str, list[dict[str, Any]]], include_excluded: bool,
-            include_incomplete: bool) -> Loaded:
+            include_incomplete: bool, snapshot_at: str | None) -> Loaded:
     from app.evaluation.from_tables import left_out, traces_from_tables
 
     traces = traces_from_tables(data, include_excluded=include_excluded,
                                 include_incomplete=include_incomplete)
     return Loaded(with_goals(traces, data), left_out(data, include_excluded, include_incomplete),
                   list(data.get("study_versions") or []),
-                  {s["session_id"]: s["study_version_id"] for s in data["sessions"]})
+                  {s["session_id"]: s["study_version_id"] for s in data["sessions"]},
+                  [{k: s.get(k) for k in FLOW_FIELDS} for s in data["sessions"]], snapshot_at)
 
 
 def export(directory: Path, include_excluded: bool = False,
            include_incomplete: bool = False) -> Loaded:
     """Traces of an export directory written by `implied export`, and who was left out."""
+    import json
+
     from app.export.reader import read_export
 
-    return _loaded(read_export(directory), include_excluded, include_incomplete)
+    manifest = Path(directory) / "manifest.json"
+    written = json.loads(manifest.read_text()).get("created_at") if manifest.is_file() else None
+    return _loaded(read_export(directory), include_excluded, include_incomplete, written)
 
 
 def database(db: Any, study_id: str, include_excluded: bool = False,
              include_incomplete: bool = False) -> Loaded:
     """Traces of a study straight from the database (the tables an export writes)."""
+    from datetime import UTC, datetime
+
     from app.export import tables
 
+    at = datetime.now(UTC).isoformat(timespec="seconds")  # the snapshot: its first read, now
     data = tables.build(db, study_id, names=EVALUATED_TABLES)
-    return _loaded(data, include_excluded, include_incomplete)
+    return _loaded(data, include_excluded, include_incomplete, at)
 
 
 def with_goals(traces: list[Trace], tables: dict[str, list[dict[str, Any]]]) -> list[Trace]:

@@ -118,3 +118,16 @@ def mixedlm_vs_reference(
                   "flags": fit["flags"] + (["not estimable"] if fit["error"] else []),
                   "fit": summary}
     return out
+
+
+def holm(pvalues: list[float | None]) -> list[float | None]:
+    """Holm-adjusted p-values (step-down, family-wise error) of one family; None stays None."""
+    from statsmodels.stats.multitest import multipletests
+
+    given = [i for i, p in enumerate(pvalues) if p is not None and np.isfinite(p)]
+    out: list[float | None] = [None] * len(pvalues)
+    if given:
+        adjusted = multipletests([pvalues[i] for i in given], method="holm")[1]
+        for i, p in zip(given, adjusted, strict=True):
+            out[i] = float(p)
+    return out
