@@ -251,20 +251,25 @@ def flat_stats(domain: Any, cohort: Any) -> dict[str, dict]:
 
 def held_out(domain: Any, params: dict, targets: dict[str, float], seeds: list[int],
              participants: int, episodes: int) -> list[dict[str, dict]]:
-    """Full simulations on seeds no fit used: per-seed cohort means, their mean and SD."""
+    """Full simulations on seeds no fit used: per-seed cohort means, their mean and SD, the
+    mean within-cohort SE over participants (the paper reports its own: ±0.01-0.03), the worst
+    per-seed miss and the miss of the mean."""
     rows = [flat_stats(domain, c) for c in simulate(domain, params, seeds, participants,
                                                     episodes)]
     print(f"\n{domain.NAME}: held-out seeds {','.join(map(str, seeds))}, {participants} "
           f"participants x {episodes} episodes each, full simulation")
     print(f"{'statistic':<34}{'target':>8}{'per seed':>{8 * len(seeds)}}{'mean':>8}"
-          f"{'SD':>7}{'worst miss':>12}")
+          f"{'SD':>7}{'SE in':>7}{'worst miss':>12}{'mean miss':>11}")
     for key in rows[0]:
         values = np.array([r[key]["mean"] for r in rows], dtype=float)
+        within = np.nanmean([np.nan if r[key]["se"] is None else r[key]["se"] for r in rows])
         target = targets.get(key)
         worst = "—" if target is None else f"{np.max(np.abs(values - target)):.3f}"
+        bias = "—" if target is None else f"{abs(values.mean() - target):.3f}"
         sd = f"{values.std(ddof=1):.3f}" if len(values) > 1 else "—"
         print(f"{key:<34}{'—' if target is None else f'{target:.2f}':>8}"
-              + "".join(f"{v:8.3f}" for v in values) + f"{values.mean():8.3f}{sd:>7}{worst:>12}")
+              + "".join(f"{v:8.3f}" for v in values)
+              + f"{values.mean():8.3f}{sd:>7}{within:7.3f}{worst:>12}{bias:>11}")
     return rows
 
 

@@ -389,5 +389,12 @@ HUMANS = HumanPresets(
         "timestep_inconsistency": 0.41, "label_inconsistency": 0.22,
         "robot_rejection_rate": 0.30}),
     calibrated_on="037c5ed1507275fb",  # recorded 2026-12-23 (fitted before fingerprints)
-    versions=MappingProxyType({"random_utility": "2026-12-21"}),
+    # the step-level mixture judge (issue 25), fitted jointly with ρ's Beta on the same seeds
+    # and targets (`bench/calibrate.py --human-model mixture`, 2026-12-23)
+    mixture=MappingProxyType({
+        "beta": 2.871, "judge_noise": 1.094, "own_margin": 3.324, "perception_noise": 0.102,
+        "button_margin": 0.149, "alt_margin": 0.006, "lapse": 0.0, "rho_a": 1.768,
+        "rho_b": 1.511}),
+    mixture_calibrated_on="037c5ed1507275fb",
+    versions=MappingProxyType({"random_utility": "2026-12-21", "mixture": "2026-12-23"}),
 )

@@ -188,5 +188,12 @@ HUMANS = HumanPresets(
         "implicit_timestep_inconsistency": 0.04, "implicit_label_inconsistency": 0.03,
         "robot_rejection_rate": 0.30}),
     calibrated_on="7476bb2e285caa8a",  # recorded 2026-12-23 (fitted before fingerprints)
-    versions=MappingProxyType({"random_utility": "2026-12-21"}),
+    # the step-level mixture judge (issue 25), fitted jointly with ρ's Beta on the same seeds
+    # and targets (`bench/calibrate.py --human-model mixture`, 2026-12-23)
+    mixture=MappingProxyType({
+        "beta": 2.345, "judge_noise": 0.385, "own_margin": 0.625, "perception_noise": 2.067,
+        "button_margin": 0.068, "alt_margin": 0.049, "lapse": 0.006, "rho_a": 1.0,
+        "rho_b": 4.742}),
+    mixture_calibrated_on="7476bb2e285caa8a",
+    versions=MappingProxyType({"random_utility": "2026-12-21", "mixture": "2026-12-23"}),
 )

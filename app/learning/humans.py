@@ -15,12 +15,13 @@ sec. 2, R_c(s, a) = R_goal_c(s, a) + γ w·φ_c(s, a), for either collaborator c
   U_R(a) ≥ max U_R − δ_alt.
 * Lapse: each label and the button is, with probability `lapse`, a fair coin instead.
 
-`MixtureHuman` (``--human-model mixture``, issue 25) presses the button exactly so, then at each
-step, with probability ρ, labels every unchosen action as the fixed rule implies from that press
-(rule-following: the robot's alternatives get the opposite of the button, its own unchosen
-actions are rejected), otherwise judges them as above (deliberating). ρ is the participant's own,
-drawn once from Beta(rho_a, rho_b) by inverse CDF of one uniform of its generator, and kept with
-its parameters (`params()["rho"]`).
+`MixtureHuman` (``--human-model mixture``, issue 25; not the default: its worst held-out miss is
+the larger, docs/learning_sim.md "Model comparison") presses the button exactly so,
+then at each step, with probability ρ, labels every unchosen action as the fixed rule implies
+from that press (rule-following: the robot's alternatives get the opposite of the button, its
+own unchosen actions are rejected), otherwise judges them as above (deliberating). ρ is the
+participant's own, drawn once from Beta(rho_a, rho_b) by inverse CDF of one uniform of its
+generator, and kept with its parameters (`params()["rho"]`).
 
 Its parameters per domain are the plugin's `humans` layer (`human_presets`), fitted by
 `bench/calibrate.py` to the paper's behaviour statistics only (timestep / label inconsistency,
@@ -49,6 +50,7 @@ __all__ = [
     "SimulatedHuman",
     "decide",
     "draw_noise",
+    "default_judge",
     "draw_rho",
     "has_preset",
     "uncalibrated_defaults",
@@ -69,7 +71,7 @@ RANDOM_UTILITY_PARAMS = ("beta", "judge_noise", "own_margin", "perception_noise"
 MIXTURE_PARAMS = (*RANDOM_UTILITY_PARAMS, "rho_a", "rho_b")
 PARAMS = {"random_utility": RANDOM_UTILITY_PARAMS, "mixture": MIXTURE_PARAMS}
 # the judge `simulate` / `power` use unless told: the one with the smaller worst-case held-out
-# miss of the calibration targets (docs/learning_sim.md, "Model comparison")
+# miss of the calibration targets over seeds 0, 7-12 (docs/learning_sim.md, "Model comparison")
 DEFAULT_HUMAN_MODEL = "random_utility"
 
 
@@ -111,6 +113,15 @@ def has_preset(domain_name: str, kind: str) -> bool:
     return humans is not None and bool(humans.preset(kind))
 
 
+def default_judge(domain_name: str) -> str:
+    """The judge a domain's participants get unless told: `DEFAULT_HUMAN_MODEL`, or the
+    random-utility judge where the domain has only that preset."""
+    if not has_preset(domain_name, DEFAULT_HUMAN_MODEL) and has_preset(domain_name,
+                                                                         "random_utility"):
+        return "random_utility"
+    return DEFAULT_HUMAN_MODEL
+
+
 def preset_version(domain_name: str, kind: str) -> str:
     """The version (fit date) of `domain_name`'s `kind` preset ("" when none is recorded)."""
     from app.domains import get_plugin
@@ -139,7 +150,7 @@ def preset_warning(domain_name: str, given: Mapping[str, Any] | None = None) -> 
     from app.domains.fingerprint import fingerprint
 
     given = dict(given or {})
-    kind = given.pop("model", DEFAULT_HUMAN_MODEL)
+    kind = given.pop("model", None) or default_judge(domain_name)
     if kind not in PARAMS or set(PARAMS[kind]) <= set(given):
         return None
     plugin = get_plugin(domain_name)

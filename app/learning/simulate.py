@@ -1,9 +1,10 @@
 """Simulated Study A cohorts: study pilots, load tests and the replay evaluation (sec. 3, 5.1).
 
 The participant models are in `app.learning.humans` (the random-utility `SimulatedHuman`, the
-default, and the former `BoltzmannHuman`). A cohort runs as Study A did (`condition="mixed"`,
-the default): the first half of the participants teach a robot that learns online under the
-Fixed-Rule condition, the rest under Human Implication; "human" or "fixed" puts everyone in one.
+default, the step-level mixture judge `MixtureHuman` and the former `BoltzmannHuman`). A cohort runs
+as Study A did (`condition="mixed"`, the default): the first half of the participants teach a
+robot that learns online under the Fixed-Rule condition, the rest under Human Implication;
+"human" or "fixed" puts everyone in one.
 
 Every random draw comes from an explicit generator: the human's own, and for the robot
 `seed_rng(episode_seed, purpose, t)` (learning_contract.md), so a cohort replays from its seed,
@@ -22,9 +23,9 @@ import numpy as np
 
 from app.learning.evidence import Options, action_arrays, options_for, step_evidence
 from app.learning.humans import (
-    DEFAULT_HUMAN_MODEL,
     BoltzmannHuman,
     SimulatedHuman,
+    default_judge,
     human_model,
     make_human,
 )
@@ -268,8 +269,9 @@ def simulate_cohort(
     `condition` "mixed" (Study A: half Fixed-Rule, half Human, `condition_of`), "human" or
     "fixed" sets the implication each participant's robot learns with online; `config` gives
     every other learner setting. `human_model` is the participant model (`humans.human_model`;
-    default: the domain's random-utility preset). `runner` runs the independent per-participant
-    jobs (zero-argument callables) and returns their results in order (default: one by one).
+    default: the domain's preset of `humans.default_judge`). `runner` runs the independent
+    per-participant jobs (zero-argument callables) and returns their results in order (default:
+    one by one).
     """
     if participants < 1 or episodes < 1:
         raise ValueError("participants and episodes must be >= 1")
@@ -288,10 +290,11 @@ def simulate_cohort(
 
 
 def complete_human_model(domain_name: str, given: Mapping[str, Any] | None) -> dict[str, Any]:
-    """The complete human model: its kind's ("model", default `DEFAULT_HUMAN_MODEL`) preset +
+    """The complete human model: its kind's ("model", default `humans.default_judge`) preset +
     `given`."""
     given = dict(given or {})
-    return human_model(given.pop("model", DEFAULT_HUMAN_MODEL), domain_name, given)
+    return human_model(given.pop("model", None) or default_judge(domain_name), domain_name,
+                       given)
 
 
 def _modality(history: Sequence[Options], collaborator: str | None) -> list[Options]:

@@ -68,5 +68,6 @@ def test_a_mixture_cohort_records_each_participants_rho_and_round_trips() -> Non
     rhos = [p.rho for p in cohort.participants]
     assert all(0.0 <= r <= 1.0 for r in rhos) and rhos[0] != rhos[1]
     assert Cohort.from_dict(json.loads(json.dumps(cohort.to_dict()))) == cohort
-    plain = simulate_cohort(SANDWICH, 1, 1, seed=3, max_steps=6)
+    plain = simulate_cohort(SANDWICH, 1, 1, seed=3, max_steps=6,
+                            human_model={"model": "random_utility"})
     assert plain.participants[0].rho is None  # random utility: no ρ, its stream unchanged
