@@ -90,6 +90,10 @@ def test_data_dictionary_documents_every_column_with_type_and_meaning(tmp_path, 
         for c in tables.columns(name, data):
             assert f"| `{c.name}` | {dictionary.column_type(c)} |" in text
     assert "INTEGER" in text and "UTC (timezone-aware)" in text
+    derived = text.split("## derived_labels\n")[1].split("\n## ")[0]  # which one to use
+    assert "the table to analyse" in derived and "derived_label_history" in derived
+    history = text.split("## derived_label_history\n")[1].split("\n## ")[0]
+    assert "(use derived_labels)" in history
 
 
 def test_every_exported_column_has_a_row_in_the_csv_dictionary(tmp_path, exported):
@@ -106,6 +110,7 @@ def test_every_exported_column_has_a_row_in_the_csv_dictionary(tmp_path, exporte
         with (tmp_path / f"{name}.csv").open(newline="") as fh:
             exported_cols |= {(name, c) for c in next(csv.reader(fh))}
     assert exported_cols == documented
+    assert {"options", "derived_label_history", "features"} <= {t for t, _ in documented}
     assert all(e["type"] and e["kind"] and e["meaning"] for e in entries)
     gender = next(e for e in entries if e["column"] == "demographics.gender")
     assert gender["table"] == "participants_wide" and gender["form_name"] == "demographics"
