@@ -7,10 +7,11 @@ joint steps each, the learner updates in this process (`UPDATE_PROCESSES=0`). Wr
 each stage the CPU time of its own thread (`time.thread_time`), exclusive of the stages nested
 inside it (a query made while building a page is the database's): the flow's page builder,
 the submission (`flow.apply`), SQL statements (SQLAlchemy cursor events: the driver's and
-SQLAlchemy's own work in this process), the robot's action draw (`beliefs.robot_choice`) and
-the learner update (`updates.compute`). "HTTP and framework" is what the app's threads used
-beyond those (routing, pydantic, JSON, Starlette); the test client's own CPU (the main thread)
-is left out. PostgreSQL's backends are read from /proc.
+SQLAlchemy's own work in this process; the driver's begin, commit, rollback and ping too), the
+robot's action draw (`beliefs.robot_choice`) and the learner update (`updates.compute`).
+"HTTP and framework" is what the app's threads used beyond those (routing, pydantic, JSON,
+Starlette); the test client's own CPU (the main thread) is left out. PostgreSQL's backends
+are read from /proc (every postgres process of the machine: run it when nothing else uses it).
 
 Part 2, the media of the same steps, drawn again one by one in this process at the server's
 sizes (1280×960 stills, table view; the clip at `clip_size`), as a render worker would: per
@@ -114,6 +115,8 @@ def instrumented(stages: Stages, engine):  # noqa: ANN001
     def failed(_context) -> None:
         stages.leave()
 
+    for method in ("do_begin", "do_commit", "do_rollback", "do_ping"):  # outside the cursor
+        stages.wrap(engine.dialect, method, "database", saved)
     event.listen(engine, "before_cursor_execute", before)
     event.listen(engine, "after_cursor_execute", after)
     event.listen(engine, "handle_error", failed)
