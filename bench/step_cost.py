@@ -8,7 +8,8 @@ each stage the CPU time of its own thread (`time.thread_time`), exclusive of the
 inside it (a query made while building a page is the database's): the flow's page builder,
 the submission (`flow.apply`), SQL statements (SQLAlchemy cursor events: the driver's and
 SQLAlchemy's own work in this process; the driver's begin, commit, rollback and ping too), the
-robot's action draw (`beliefs.robot_choice`) and the learner update (`updates.compute`).
+robot's action draw (`beliefs.robot_choice`), the learner update (`updates.compute`) and
+what the update does around it (`updates.run_update`: the history's feedback sets, storing).
 "HTTP and framework" is what the app's threads used beyond those (routing, pydantic, JSON,
 Starlette); the test client's own CPU (the main thread) is left out. PostgreSQL's backends
 are read from /proc (every postgres process of the machine: run it when nothing else uses it).
@@ -99,12 +100,15 @@ def instrumented(stages: Stages, engine):  # noqa: ANN001
     from sqlalchemy import event
 
     from app.study import beliefs, current, flow, updates
+    from app.web import images as web_images
 
     saved: list = []
     stages.wrap(current, "page_of", "page building", saved)
     stages.wrap(flow, "apply", "submission logic", saved)
     stages.wrap(beliefs, "robot_choice", "robot choice (belief sample)", saved)
     stages.wrap(updates, "compute", "learner update", saved)
+    stages.wrap(updates, "run_update", "learner update: history, storing", saved)
+    stages.wrap(web_images, "image_state", "image lookup", saved)
 
     def before(*_args) -> None:
         stages.enter("database")
@@ -134,8 +138,11 @@ def postgres_cpu() -> float:
     return sum(cpu_of(p) for p, (_, name) in processes().items() if name.startswith("postgres"))
 
 
-def request_path(url: str, participants: int, steps: int, workdir: Path) -> tuple[dict, int]:
-    """(CPU seconds by stage, steps done) of the participants' walk."""
+def request_path(url: str, participants: int, steps: int, workdir: Path
+                 ) -> tuple[dict, int, dict, int]:
+    """(CPU seconds by stage, steps done) of the participants' walk; then (CPU seconds by
+    stage, requests) of asking every picture their pages showed again (drawn once before, so
+    served from the cache: the request's own cost, no render)."""
     from app.bots import Bot
     from app.main import create_app
     from tests.bots import start, submit
@@ -152,30 +159,60 @@ def request_path(url: str, participants: int, steps: int, workdir: Path) -> tupl
     def snapshot() -> tuple:
         return time.process_time(), time.thread_time(), postgres_cpu(), Counter(stages.cpu)
 
+    urls: list[str] = []
     with TestClient(app) as client, instrumented(stages, app.state.engine):
-        for i in range(participants):
-            bot = Bot(np.random.default_rng(i), simulated=True)
+        for i in range(-2, participants):  # two warm-up participants (JIT, first queries)
+            bot = Bot(np.random.default_rng(i + 2), simulated=True)
             token, page = start(client, "study_a")
             walked, begun = 0, None
             while page["kind"] != "complete" and walked < steps:
                 if begun is None and page["kind"] == "action":  # the intro pages are not steps
                     begun = snapshot()
+                urls += [page["context"][k] for k in ("image_url", "after_image_url")
+                         if page["context"].get(k)]  # (Before is the previous action page's)
                 walked += page["kind"] == "feedback"
                 response = submit(client, token, page, bot.answer(page))
                 assert response.status_code == 200, response.text
                 page = response.json()
             time.sleep(0.5)  # the last step's learner update, in its thread
             end = snapshot()
+            if i < 0:
+                urls.clear()
+                continue
             total += end[0] - begun[0]
             client_cpu += end[1] - begun[1]
             pg += end[2] - begun[2]
             spent.update({k: v - begun[3][k] for k, v in end[3].items()})
             done += walked
+        for url_ in urls:  # drawn now, in this process's render thread (not measured)
+            assert client.get(url_).status_code == 200
+        begun = snapshot()
+        for url_ in urls:
+            client.get(url_)
+        end = snapshot()
+    images = {k: v - begun[3][k] for k, v in end[3].items() if v - begun[3][k] > 0}
+    images["HTTP and framework"] = (end[0] - begun[0]) - (end[1] - begun[1]) - sum(images.values())
     cpu = dict(spent)
     cpu["HTTP and framework"] = total - client_cpu - sum(cpu.values())
     if url.startswith("postgresql"):
         cpu["PostgreSQL backends"] = pg
-    return cpu, done
+        images["PostgreSQL backends"] = end[2] - begun[2]
+    return cpu, done, images, len(urls)
+
+
+def update_growth(url: str) -> list[tuple[int, str, float, int]]:
+    """(block step bucket of 10, implication, mean learner update ms as the server timed it,
+    updates): how the update's cost grows with the block's history."""
+    from sqlalchemy import create_engine, text
+
+    engine = create_engine(url)
+    with engine.connect() as conn:
+        rows = conn.execute(text(
+            "SELECT (s.n / 10) * 10 AS bucket, u.implication, AVG(u.duration_ms), COUNT(*) "
+            "FROM learner_updates u JOIN steps s ON s.id = u.step_id WHERE u.status = 'done' "
+            "GROUP BY bucket, u.implication ORDER BY u.implication, bucket")).all()
+    engine.dispose()
+    return [(int(b), str(i), float(ms), int(c)) for b, i, ms, c in rows]
 
 
 def media_path(url: str, limit: int) -> tuple[dict, int]:
@@ -244,8 +281,10 @@ def main() -> None:
         url = fresh_database(Path(tmp), args.postgres)
         try:
             migrate(url)
-            cpu, steps = request_path(url, args.participants, args.steps, Path(tmp))
+            cpu, steps, images, asked = request_path(url, args.participants, args.steps,
+                                                     Path(tmp))
             media, drawn = media_path(url, args.media_steps)
+            growth = update_growth(url)
         finally:
             drop_database(url, args.postgres)
     backend = "PostgreSQL" if args.postgres else "SQLite"
@@ -255,12 +294,19 @@ def main() -> None:
     for name, seconds in sorted(cpu.items(), key=lambda kv: -kv[1]):
         print(f"{name:34s} {1000 * seconds / steps:16.1f}")
     print(f"{'request path, all':34s} {1000 * sum(cpu.values()) / steps:16.1f}")
+    print(f"GET image served from the cache, {asked / steps:.1f} a step (CPU ms per request):")
+    for name, seconds in sorted(images.items(), key=lambda kv: -kv[1]):
+        print(f"  {name:32s} {1000 * seconds / asked:16.2f}")
+    print(f"  {'all':32s} {1000 * sum(images.values()) / asked:16.2f}")
     for name, seconds in media.items():
         print(f"{name:34s} {1000 * seconds / drawn:16.1f}")
     stills = sum(v for k, v in media.items() if k.startswith("stills"))
     clip = sum(v for k, v in media.items() if k.startswith("clip"))
     print(f"{'stills, all':34s} {1000 * stills / drawn:16.1f}")
     print(f"{'clip, all':34s} {1000 * clip / drawn:16.1f}")
+    print("learner update (server-timed wall ms, mean) by the block's step index:")
+    for bucket, implication, ms, count in growth:
+        print(f"  {implication:18s} steps {bucket:3d}-{bucket + 9:<3d} {ms:8.1f} ms ({count})")
 
 
 if __name__ == "__main__":
