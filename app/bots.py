@@ -19,6 +19,8 @@ import numpy as np
 from app.study.registry import PAGE_KINDS
 
 API = "/api/v1"
+GOAL_BETA = 2.0  # a random bot's inverse temperature on the goal reward alone (random_action)
+UNIFORM = 0.25  # and its chance of a uniform draw instead
 
 
 class Bot:
@@ -82,7 +84,25 @@ class Bot:
             human = self.human(ctx["domain"])
             self._state = human.domain.state_from_dict(ctx["state"])
             return human.choose(self._state)
-        return str(self.rng.choice([a["key"] for a in ctx["human_actions"]]))
+        return self.random_action(ctx)
+
+    def random_action(self, ctx: dict[str, Any]) -> str:
+        """A random legal action that still gets the task done: with chance `UNIFORM` any listed
+        action, else one drawn with P(a) ∝ exp(β R_goal(s, a)), β = `GOAL_BETA` (no preference
+        at all). A uniform draw alone mostly picks actions the task has no use for (its episodes
+        end cut off); the goal reward alone waits forever when the robot fills the workspace
+        with items the task does not need (the uniform share clears them)."""
+        from app.domains import get_domain
+
+        keys = [a["key"] for a in ctx["human_actions"]]
+        if self.rng.random() < UNIFORM:
+            return str(self.rng.choice(keys))
+        dom = get_domain(ctx["domain"])
+        state = dom.state_from_dict(ctx["state"])
+        r_goal = np.array([dom.goal_reward(state, "human", k) for k in keys], float)
+        logits = GOAL_BETA * (r_goal - r_goal.max())
+        p = np.exp(logits) / np.exp(logits).sum()
+        return keys[int(self.rng.choice(len(keys), p=p))]
 
     def feedback(self, ctx: dict[str, Any]) -> dict[str, Any]:
         """The feedback payload: judgement of the robot's action and labels of the unchosen."""
@@ -107,7 +127,8 @@ class Bot:
 
 @dataclass
 class Outcome:
-    """What one bot session did: pass/fail, pages, its code, per-page timings (ms)."""
+    """What one bot session did: pass/fail, pages, its code, per-page timings (ms): the client's
+    turnaround, and the server's own (``app``) and its database's (``db``) from Server-Timing."""
 
     index: int
     ok: bool = False
@@ -116,7 +137,21 @@ class Outcome:
     final: str = ""
     code: str | None = None
     error: str = ""
+    checks: list[str] = field(default_factory=list)  # what a --prolific bot checked on the way
     timings: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    server: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    db: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+
+
+def prolific_ids(rng: np.random.Generator, study_id: str | None) -> dict[str, str]:
+    """Prolific-like recruitment ids: 24 hex characters each, the study's STUDY_ID if known."""
+    def hex24() -> str:
+        return bytes(rng.integers(0, 256, 12, dtype=np.uint8)).hex()
+
+    return {"PROLIFIC_PID": hex24(), "STUDY_ID": study_id or hex24(), "SESSION_ID": hex24()}
+
+
+RESUME_AT = "action"  # a --prolific bot reopens its link on the first page of this kind
 
 
 def run_bot(args: argparse.Namespace, index: int, run_id: str,
@@ -124,35 +159,66 @@ def run_bot(args: argparse.Namespace, index: int, run_id: str,
     """One session from start to its last page; never raises (a failure is an outcome).
 
     `client` is an httpx.Client to use (e.g. a TestClient on an in-process app); by default one
-    is opened on ``args.url``.
+    is opened on ``args.url``. With ``args.prolific`` (None, or the study's STUDY_ID: "" when not
+    known) the start carries Prolific-like ids; a known STUDY_ID is first checked to be refused
+    when wrong, and the link is reopened once mid-session, which must resume the same session on
+    the same page.
     """
     import contextlib
 
     import httpx
 
+    from app.web.middleware import parse_server_timing
+
     end_pages = {name for name, kind in PAGE_KINDS.items() if kind.submit is None}
     out = Outcome(index)
-    bot = Bot(np.random.default_rng([args.seed, index]), simulated=args.simulated)
+    rng = np.random.default_rng([args.seed, index])
+    bot = Bot(rng, simulated=args.simulated)
+    prolific = getattr(args, "prolific", None)
+    recruitment = prolific_ids(rng, prolific) if prolific is not None else {}
     started = time.perf_counter()
     opened = httpx.Client(base_url=args.url.rstrip("/"), timeout=args.timeout) \
         if client is None else contextlib.nullcontext(client)
     with opened as client:
 
-        def call(name: str, method: str, url: str, **kw: Any) -> httpx.Response:
+        def call(name: str, method: str, url: str, ok: tuple[int, ...] = (), **kw: Any
+                 ) -> httpx.Response:
             t0 = time.perf_counter()
             response = client.request(method, url, **kw)
             out.timings[name].append((time.perf_counter() - t0) * 1000)
-            if response.status_code >= 400:
+            server = parse_server_timing(response.headers.get("server-timing", ""))
+            for metric, into in (("app", out.server), ("db", out.db)):
+                if metric in server:
+                    into[name].append(server[metric])
+            if response.status_code >= 400 and response.status_code not in ok:
                 raise RuntimeError(f"{name}: HTTP {response.status_code} {response.text[:300]}")
             return response
 
+        def start(ids: dict[str, str], name: str = "start session",
+                  ok: tuple[int, ...] = ()) -> httpx.Response:
+            return call(name, "POST", f"{API}/studies/{args.study}/sessions", ok=ok,
+                        json={"recruitment": ids, "label": f"bot:{run_id}-{index}"})
+
         try:
-            data = call("start session", "POST", f"{API}/studies/{args.study}/sessions",
-                        json={"recruitment": {}, "label": f"bot:{run_id}-{index}"}).json()
+            if prolific:  # a link of another Prolific study must be refused, and start nothing
+                wrong = start({**recruitment, "STUDY_ID": prolific_ids(rng, None)["STUDY_ID"]},
+                              "start, wrong STUDY_ID", ok=(422,))
+                if wrong.status_code != 422 or "STUDY_ID" not in wrong.text:
+                    raise RuntimeError(f"a wrong STUDY_ID was not refused (HTTP "
+                                       f"{wrong.status_code})")
+                out.checks.append("wrong STUDY_ID refused")
+            data = start(recruitment).json()
             token, page = data["token"], data["page"]
             while page["kind"] not in end_pages:
                 if out.pages >= args.max_pages:
                     raise RuntimeError(f"not finished after {args.max_pages} pages")
+                if prolific is not None and page["kind"] == RESUME_AT and not any(
+                        c.startswith("resumed") for c in out.checks):
+                    again = start(recruitment, "start, reopened link").json()
+                    if again["token"] != token or again["page"]["position"] != page["position"]:
+                        raise RuntimeError("reopening the link did not resume the session on "
+                                           f"its page (position {page['position']})")
+                    out.checks.append(f"resumed by PROLIFIC_PID on {page['kind']}")
                 if not args.no_images:
                     for key in ("image_url", "before_image_url", "after_image_url"):
                         if key in page["context"]:

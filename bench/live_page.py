@@ -44,6 +44,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 from rss import _children  # noqa: E402
 from serve import drop_database, free_port, fresh_database, start_server  # noqa: E402
 
+from app.web.middleware import parse_server_timing  # noqa: E402
 from tests.bots import Bot, start, submit  # noqa: E402
 
 USER, PASSWORD = "bench", "a long bench password"
@@ -83,8 +84,7 @@ class Watcher:
         kind = url.rsplit("/", 1)[-1].split("?")[0] if ".svg" in url else \
             "live 200" if response.status_code == 200 and "/live" in url else \
             "live 204" if "/live" in url else "page"
-        server = response.headers.get("server-timing", "")
-        app_ms = float(server.split("dur=", 1)[1].split(",")[0]) if "dur=" in server else 0.0
+        app_ms = parse_server_timing(response.headers.get("server-timing", "")).get("app", 0.0)
         self.by_kind.setdefault(kind, []).append((time.perf_counter() - t0, app_ms / 1000))
         return response
 

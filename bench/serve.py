@@ -37,6 +37,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from app.web.middleware import parse_server_timing  # noqa: E402
 from tests.bots import Bot  # noqa: E402
 
 
@@ -125,9 +126,9 @@ async def participant(client: httpx.AsyncClient, index: int, steps: int, think: 
         t0 = time.perf_counter()
         response = await client.request(method, url, **kw)
         timings[name].append((time.perf_counter() - t0) * 1000)
-        server = response.headers.get("server-timing", "")
-        if server.startswith("app;dur="):
-            timings[f"{name} [server]"].append(float(server[8:]))
+        server = parse_server_timing(response.headers.get("server-timing", ""))
+        if "app" in server:
+            timings[f"{name} [server]"].append(server["app"])
         response.raise_for_status()
         return response
 

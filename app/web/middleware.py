@@ -1,11 +1,14 @@
-"""ASGI middleware: request body limit (413), security headers, token redaction in access logs."""
+"""ASGI middleware: request body limit (413), security headers, token redaction in access logs,
+Server-Timing."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import re
 import time
+from contextvars import ContextVar
 from typing import Any
 
 Scope = dict[str, Any]
@@ -109,24 +112,83 @@ class TokenRedactor(logging.Filter):
             logger.addFilter(cls())
 
 
+# The database time of the request being served: [seconds, queries], set by
+# ServerTimingMiddleware; sync handlers run in a thread with a copy of the context, which holds
+# the same list.
+_DB_TIME: ContextVar[list | None] = ContextVar("implied_db_time", default=None)
+_DB_HOOKED = False
+
+
+def _query_started(conn: Any, *_: Any) -> None:
+    conn.info.setdefault("implied_query_started", []).append(time.perf_counter())
+
+
+def _query_done(conn: Any, *_: Any) -> None:
+    started = conn.info.get("implied_query_started")
+    spent = _DB_TIME.get()
+    if started:
+        began = started.pop()
+        if spent is not None:
+            spent[0] += time.perf_counter() - began
+            spent[1] += 1
+
+
+def _hook_database() -> None:
+    """Time every SQL statement of every engine (two clock reads a statement)."""
+    global _DB_HOOKED
+    if _DB_HOOKED:
+        return
+    from sqlalchemy import event
+    from sqlalchemy.engine import Engine
+
+    event.listen(Engine, "before_cursor_execute", _query_started)
+    event.listen(Engine, "after_cursor_execute", _query_done)
+    _DB_HOOKED = True
+
+
+def server_timing(app_ms: float, db_seconds: float, queries: int) -> str:
+    """The header's value: the app's turnaround and, within it, the database's."""
+    return (f'app;dur={app_ms:.1f}, db;dur={db_seconds * 1000:.1f};desc="{queries} '
+            f'quer{"y" if queries == 1 else "ies"}"')
+
+
+def parse_server_timing(value: str) -> dict[str, float]:
+    """{metric: ms} of a Server-Timing header (``app``, ``db``; absent ones left out)."""
+    out: dict[str, float] = {}
+    for metric in value.split(","):
+        name, *params = (p.strip() for p in metric.split(";"))
+        for p in params:
+            if p.startswith("dur="):
+                with contextlib.suppress(ValueError):
+                    out[name] = float(p[4:])
+    return out
+
+
 class ServerTimingMiddleware:
-    """``Server-Timing: app;dur=<ms>`` on every response: the server's own turnaround."""
+    """``Server-Timing: app;dur=<ms>, db;dur=<ms>;desc="<n> queries"`` on every response: the
+    server's own turnaround, and the time its SQL statements took."""
 
     def __init__(self, app: Any) -> None:
         self.app = app
+        _hook_database()
 
     async def __call__(self, scope: Scope, receive: Any, send: Any) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
         started = time.perf_counter()
+        spent = [0.0, 0]
+        reset = _DB_TIME.set(spent)
 
         async def send_timed(message: dict) -> None:
             if message["type"] == "http.response.start":
                 ms = (time.perf_counter() - started) * 1000
-                headers = [*message.get("headers", []), (b"server-timing", f"app;dur={ms:.1f}"
-                                                         .encode())]
-                message = {**message, "headers": headers}
+                value = server_timing(ms, spent[0], spent[1]).encode()
+                message = {**message, "headers": [*message.get("headers", []),
+                                                  (b"server-timing", value)]}
             await send(message)
 
-        await self.app(scope, receive, send_timed)
+        try:
+            await self.app(scope, receive, send_timed)
+        finally:
+            _DB_TIME.reset(reset)
