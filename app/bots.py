@@ -9,6 +9,7 @@ them through a test client.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -125,6 +126,19 @@ class Bot:
                 "client_time": "2026-01-01T00:00:01+00:00"}
 
 
+def parse_server_timing(value: str) -> dict[str, float]:
+    """{metric: ms} of a Server-Timing header (``app``, ``db``: app.web.middleware writes
+    them; absent ones left out)."""
+    out: dict[str, float] = {}
+    for metric in value.split(","):
+        name, *params = (p.strip() for p in metric.split(";"))
+        for p in params:
+            if p.startswith("dur="):
+                with contextlib.suppress(ValueError):
+                    out[name] = float(p[4:])
+    return out
+
+
 @dataclass
 class Outcome:
     """What one bot session did: pass/fail, pages, its code, per-page timings (ms): the client's
@@ -164,11 +178,7 @@ def run_bot(args: argparse.Namespace, index: int, run_id: str,
     when wrong, and the link is reopened once mid-session, which must resume the same session on
     the same page.
     """
-    import contextlib
-
     import httpx
-
-    from app.web.middleware import parse_server_timing
 
     end_pages = {name for name, kind in PAGE_KINDS.items() if kind.submit is None}
     out = Outcome(index)

@@ -44,7 +44,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 from rss import _children  # noqa: E402
 from serve import drop_database, free_port, fresh_database, start_server  # noqa: E402
 
-from app.web.middleware import parse_server_timing  # noqa: E402
+from app.bots import parse_server_timing  # noqa: E402
 from tests.bots import Bot, start, submit  # noqa: E402
 
 USER, PASSWORD = "bench", "a long bench password"

@@ -37,7 +37,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from app.web.middleware import parse_server_timing  # noqa: E402
+from app.bots import parse_server_timing  # noqa: E402
 from tests.bots import Bot  # noqa: E402
 
 

@@ -3,7 +3,6 @@ Server-Timing."""
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import re
@@ -150,18 +149,6 @@ def server_timing(app_ms: float, db_seconds: float, queries: int) -> str:
     """The header's value: the app's turnaround and, within it, the database's."""
     return (f'app;dur={app_ms:.1f}, db;dur={db_seconds * 1000:.1f};desc="{queries} '
             f'quer{"y" if queries == 1 else "ies"}"')
-
-
-def parse_server_timing(value: str) -> dict[str, float]:
-    """{metric: ms} of a Server-Timing header (``app``, ``db``; absent ones left out)."""
-    out: dict[str, float] = {}
-    for metric in value.split(","):
-        name, *params = (p.strip() for p in metric.split(";"))
-        for p in params:
-            if p.startswith("dur="):
-                with contextlib.suppress(ValueError):
-                    out[name] = float(p[4:])
-    return out
 
 
 class ServerTimingMiddleware:

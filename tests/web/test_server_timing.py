@@ -3,7 +3,8 @@ it, its SQL statements (what `implied bots` reports next to the client's time)."
 
 from __future__ import annotations
 
-from app.web.middleware import parse_server_timing, server_timing
+from app.bots import parse_server_timing
+from app.web.middleware import server_timing
 from tests.bots import start
 
 
