@@ -1,17 +1,27 @@
 """Where a participant is in the session: the progress line and the bar's percent.
 
 The page kind's `stage` (app.study.kinds) says where its page sits; the plan says how many tasks
-and rounds there are.
+and rounds there are; a round's share of the bar is its task's typical steps a round (simulated
+participants of the study's own task, `typical_steps`), not the step cap (issue 23: the bar
+counted steps against 60 and read 4 % after 18 steps, then jumped at the round's end).
 """
 
 from __future__ import annotations
 
 import math
+import threading
+from collections.abc import Sequence
 from typing import Any
 
+from app.study.config import StudyConfig, TaskSpec
 from app.study.kinds import PageKind
 from app.study.registry import kind_of
 from app.study.sessions import View
+
+ROLLOUTS = 2  # simulated participants a task's typical round length is the mean of
+ROUND_FILL = 0.95  # a round fills the bar up to this share of its part until it ends
+_TYPICAL: dict[tuple[int, str], tuple[StudyConfig, float]] = {}  # by config id and task key
+_typical_lock = threading.Lock()
 
 
 def progress(view: View, kind: PageKind) -> dict[str, int]:
@@ -29,30 +39,68 @@ def progress(view: View, kind: PageKind) -> dict[str, int]:
     # within subjects the step pages name the method ("Method 1"), the comparison's answers
     method = (block.get("condition_number") or 0) if (
         view.cfg.design == "within" and not block["practice"]) else 0
+    # one weighting on every page, so the bar never goes down (before/after pages need none)
+    typical = [typical_steps(view.cfg, b) for b in plan] if kind.stage not in (
+        "before", "after") else 1.0
     return {"task": task_no, "tasks": len(tasks), "episode": sess.episode_index + 1,
             "episodes": len(block["initial_states"]), "step": step, "method": method,
             "max_steps": view.cfg.max_steps,
             "percent": session_percent(plan, kind.name, sess.block_index, sess.episode_index,
-                                       step, view.cfg.max_steps)}
+                                       step, typical)}
 
 
 def session_percent(plan: list[dict[str, Any]], kind: str, block_index: int,
-                    episode_index: int, steps_done: int, max_steps: int) -> int:
+                    episode_index: int, steps_done: int,
+                    typical: Sequence[float] | float) -> int:
     """Progress over the whole session in whole percent; it never goes down as pages advance.
 
-    Every round (episode) of every block is one equal share; inside a round the share fills by
-    steps done over the step cap (the true length is unknown in advance), and the rest of it is
+    Every round (episode) of a block is a share as large as the block's `typical` steps a round
+    (one figure per block, or one for all): inside a round the share fills by steps done over
+    that typical length, up to `ROUND_FILL` of it (a long round waits there), and the rest is
     added when the round ends. Pages before the first round are 0, the final surveys 100.
     """
     stage = kind_of(kind).stage
-    total = sum(len(b["initial_states"]) for b in plan) or 1
     if stage == "before":
         return 0
     if stage == "after":
         return 100
-    done = float(sum(len(b["initial_states"]) for b in plan[:block_index]) + episode_index)
+    per = list(typical) if isinstance(typical, Sequence) else [float(typical)] * len(plan)
+    per = [max(float(t), 1.0) for t in per]
+    total = sum(len(b["initial_states"]) * t for b, t in zip(plan, per, strict=True)) or 1.0
+    done = sum(len(b["initial_states"]) * t for b, t in zip(plan[:block_index],
+                                                             per[:block_index], strict=True))
+    here = per[min(block_index, len(per) - 1)]
+    done += episode_index * here
     if stage == "round_over":
-        done += 1
+        done += here
     elif stage == "step":
-        done += min(steps_done / max(max_steps, 1), 0.99)
+        done += min(steps_done, ROUND_FILL * here)
     return min(100, math.floor(100 * done / total))
+
+
+def typical_steps(cfg: StudyConfig, block: dict[str, Any]) -> float:
+    """The mean steps a round of `block`'s task takes: `ROLLOUTS` simulated participants play
+    it with the study's learner and step cap (app.study.duration), once per config and task."""
+    key = (id(cfg), str(block.get("task", block["domain"])) + ("/practice" * block["practice"]))
+    with _typical_lock:
+        cached = _TYPICAL.get(key)
+        if cached is None or cached[0] is not cfg:
+            cached = _TYPICAL[key] = (cfg, _simulated_round(cfg, block))
+    return cached[1]
+
+
+def _simulated_round(cfg: StudyConfig, block: dict[str, Any]) -> float:
+    from app.study.assignment import block_task
+    from app.study.duration import simulate_counts
+
+    if block["practice"] and cfg.practice is not None:
+        task = TaskSpec(domain=cfg.practice.domain, title=cfg.practice.title, episodes=1,
+                        initial_states=[cfg.practice.initial_state])
+    else:
+        task = block_task(cfg, block)
+    if task is None:  # a plan naming a task the config no longer has: the cap's half
+        return cfg.max_steps / 2
+    implications = [c.implication for c in cfg.conditions]
+    steps = [len(simulate_counts(cfg, task, implications[r % len(implications)], seed=r))
+             / max(task.episodes, 1) for r in range(ROLLOUTS)]
+    return max(1.0, min(float(cfg.max_steps), sum(steps) / len(steps)))

@@ -117,3 +117,16 @@ def test_session_progress_never_goes_down_over_a_plan():
     values = [session_percent(plan, k, b, e, t, 60) for k, b, e, t in pages]
     assert values == sorted(values) and values[0] == 0 and values[-1] == 100
     assert session_percent(plan, "round_done", 1, 0, 5, 60) == 40  # 2 of 5 rounds
+
+
+def test_the_session_bar_fills_by_the_typical_steps_a_round_not_the_cap():
+    """Issue 23: 18 steps into the first of six 18-step rounds read 4 % (18 of 60 steps of a
+    sixth), then 16 % at the round's end; by typical steps it is near the round's share."""
+    plan = [{"initial_states": ["1", "2", "3"]}, {"initial_states": ["4", "5", "6"]}]
+    assert session_percent(plan, "action", 0, 0, 9, 18) == 8  # half of a sixth
+    assert session_percent(plan, "action", 0, 0, 18, 18) == 15  # a long round waits at 95 %
+    assert session_percent(plan, "action", 0, 0, 40, 18) == 15
+    assert session_percent(plan, "round_done", 0, 0, 40, 18) == 16
+    # a block with longer rounds takes a larger part of the bar
+    assert session_percent(plan, "round_done", 0, 2, 0, [10, 30]) == 25
+    assert session_percent(plan, "action", 1, 0, 15, [10, 30]) == 37

@@ -376,7 +376,8 @@ def test_step_pages_carry_the_task_panel_before_the_questions(client, fake_flow,
     if kind in ("action", "feedback"):  # panel, then the pictures, then the questions
         pictures = html.index('<figure class="scene">')
         assert panel < pictures < html.index("<fieldset", pictures) < submit
-        assert "Step 3 (at most 60)" in html.split("<aside", 1)[1]
+        where = html.split("<aside", 1)[1]
+        assert "Step 3" in where and "at most" not in where  # no step cap (issue 23)
     assert re.search(r'commandfor="instructions-dialog"\s+command="show-modal"', html)
     assert html.count('<dialog id="instructions-dialog"') == 1 and "Judge the robot." in html
 
