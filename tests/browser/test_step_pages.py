@@ -467,6 +467,31 @@ def test_a_label_left_out_shows_its_whole_card_highlighted(server, browser):
         ctx.close()
 
 
+@pytest.mark.parametrize("kind", ["action", "feedback"])
+def test_a_phone_lists_where_everything_is_under_the_picture_at_11px_or_more(server, browser,
+                                                                              kind):
+    """Issue 23: the picture's own labels are ~5 CSS px at 390 px; a per-place legend under the
+    picture (the action page's, the feedback page's After) says the same in 13 px words."""
+    ctx = phone_context(browser)
+    try:
+        page = begin(ctx, server.url)
+        go_to(page, kind)
+        figure = page.locator(".stage figure.scene").last
+        assert max(shown_label_px(page, ".stage figure.scene img")) < 11  # too small to read
+        legend = figure.locator("[data-legend]")
+        assert legend.is_visible()
+        sizes = legend.locator("li").evaluate_all(
+            "els => els.map(e => parseFloat(getComputedStyle(e).fontSize))")
+        assert len(sizes) >= 3 and min(sizes) >= 11
+        alt = figure.locator("img").get_attribute("alt")
+        lines = legend.locator("li").all_inner_texts()
+        assert all(line.strip() in alt for line in lines)  # the picture's places, in its words
+        page.set_viewport_size(DESKTOP)  # wide: the labels in the picture are 11 px or more
+        assert legend.is_hidden()
+    finally:
+        ctx.close()
+
+
 def test_a_1_to_7_scale_is_one_row_of_44px_boxes_on_a_phone(server, browser):
     ctx = phone_context(browser)
     try:
