@@ -10,7 +10,17 @@ from pathlib import Path
 
 from app.domains.base import State
 from app.domains.block_sorting import NAMES
-from app.domains.common_scene import Look, Position, all_items, anchors, grid, held, on_slots
+from app.domains.block_sorting import REACH as RULES_REACH
+from app.domains.common_scene import (
+    Look,
+    Position,
+    all_items,
+    anchors,
+    grid,
+    held,
+    on_slots,
+    reach_places,
+)
 from app.domains.names import item_name
 
 VERSION = "1"  # bump when this scene's looks or layout change: part of its cache keys
@@ -28,6 +38,7 @@ PLACE_LABELS = {
     "robot": "Robot",
     "human": "You",
 }
+REACH = reach_places(RULES_REACH)  # who reaches which region (the rules')
 # (shape name, outline in a unit square, y down) for the overlay's legend
 LEGEND = (
     ("square", ((0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.1, 0.9))),

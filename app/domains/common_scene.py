@@ -24,6 +24,11 @@ HIDDEN: Position = (0.0, -40.0, -5.0)  # behind the camera: items absent from a 
 KindLook = tuple[str, tuple[float, float, float], tuple[float, float, float, float], str]
 Spread = Callable[[Sequence[str], Position, dict[str, "Look"]], dict[str, Position]]
 HAND_DROP = 0.08  # a held item hangs this far below the hand's hold point
+# the highlight entry asking for the who-reaches-what picture (app/render/overlay.py draws it;
+# the instructions page shows it: issue 23)
+REACH_MARK = "reach:places"
+REACH_WORDS = {"robot": "only the robot reaches", "both": "you and the robot reach",
+               "human": "only you reach"}  # who reaches a place (`reach_places`), in words
 
 
 @dataclass(frozen=True)
@@ -172,6 +177,46 @@ def anchors(xml_path: Path) -> Mapping[str, Position]:
     if worldbody is not None:
         walk(worldbody, (0.0, 0.0, 0.0))
     return MappingProxyType(found)
+
+
+@cache
+def place_tops(xml_path: Path) -> Mapping[str, tuple[Position, ...]]:
+    """The top face of every top-level body of a scene file, as its 4 corners (world, anticlockwise
+    from the back left): the extent in x and y of its box and cylinder geoms, at the top of the
+    largest (the shelf, the mat, the bin's floor).
+    The who-reaches-what picture outlines the places with them."""
+    worldbody = rigged(xml_path).find("worldbody")
+    tops: dict[str, tuple[Position, ...]] = {}
+    for body in (worldbody if worldbody is not None else ()):
+        if body.tag != "body" or not body.get("name"):
+            continue
+        bx, by, bz = _pos(body)
+        boxes = []
+        for geom in body.findall("geom"):
+            kind = geom.get("type", "sphere")
+            size = [float(v) for v in geom.get("size", "0").split()]
+            gx, gy, gz = _pos(geom)
+            if kind == "box" and len(size) == 3:
+                hx, hy, hz = size
+            elif kind == "cylinder" and len(size) == 2:
+                hx = hy = size[0]
+                hz = size[1]
+            else:
+                continue
+            boxes.append((gx - hx, gy - hy, gx + hx, gy + hy, gz + hz))
+        if boxes:
+            x0, y0 = bx + min(b[0] for b in boxes), by + min(b[1] for b in boxes)
+            x1, y1 = bx + max(b[2] for b in boxes), by + max(b[3] for b in boxes)
+            z = bz + max(boxes, key=lambda b: (b[2] - b[0]) * (b[3] - b[1]))[4]  # its floor
+            tops[body.get("name", "")] = ((x0, y1, z), (x0, y0, z), (x1, y0, z), (x1, y1, z))
+    return MappingProxyType(tops)
+
+
+def reach_places(reach: Mapping[str, Sequence[str]]) -> dict[str, str]:
+    """Place -> who reaches it ("robot", "human" or "both") from the rules' agent -> places."""
+    robot, human = set(reach.get("robot", ())), set(reach.get("human", ()))
+    return {p: "both" if p in robot and p in human else "robot" if p in robot else "human"
+            for p in (*reach.get("robot", ()), *reach.get("human", ()))}
 
 
 def ringed(items: Sequence[str], centre: Position, looks: dict[str, Look],

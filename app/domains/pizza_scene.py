@@ -17,6 +17,7 @@ from app.domains.common_scene import (
     all_items,
     anchors,
     kind_look,
+    reach_places,
     ringed,
     station_layout,
 )
@@ -34,6 +35,8 @@ PLACE_LABELS = {
     "robot": "Robot",
     "human": "You",
 }
+# who reaches which place (the rules: only the robot the shelf, only the participant the pizza)
+REACH = reach_places({"robot": ("storage", "workspace"), "human": ("workspace", "pizza")})
 
 # kind -> (geom type, half-extent, rgba, label); the order is the storage shelf's, row by row.
 _KINDS: dict[str, KindLook] = {

@@ -12,6 +12,7 @@ from app.domains.common_scene import (
     all_items,
     anchors,
     kind_look,
+    reach_places,
     stacked,
     station_layout,
 )
@@ -29,6 +30,8 @@ PLACE_LABELS = {  # label site suffix -> text
     "robot": "Robot",
     "human": "You",
 }
+# who reaches which place (the rules: only the robot the shelf, only the participant the plate)
+REACH = reach_places({"robot": ("storage", "workspace"), "human": ("workspace", "sandwich")})
 
 # kind -> (geom type, half-extent, rgba, label): shapes and colours a layperson tells apart;
 # the order is the storage shelf's, row by row.

@@ -20,6 +20,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from app.domains.base import State
+from app.domains.common_scene import REACH_MARK, REACH_WORDS, place_tops
 from app.render.placement import Box, Field, Placed, Request, clusters, distance, union
 from app.render.renderer import Frame
 
@@ -33,6 +34,9 @@ ITEM_LABEL_MIN_HEIGHT = 360  # smaller frames would be all labels: keep places, 
 ITEM_LABEL_FRACTION = 44
 AGENT_TAGS = {"robot": "robot moved", "human": "you moved", "blocked": "robot gave way",
               "": "moved"}
+# the who-reaches-what picture (`REACH_MARK`): a place's colour by who reaches it
+REACH_COLOURS = {"robot": (235, 110, 0), "human": (0, 120, 220), "both": (135, 60, 190)}
+
 Font = ImageFont.FreeTypeFont | ImageFont.ImageFont
 Point = tuple[float, float]
 Tag = tuple[str, Box, Placed]  # (agent, the highlight frame's outer box, the tag naming the move)
@@ -108,9 +112,12 @@ def layout(frame: Frame, scene: ModuleType, state: State,
 def _layout(frame: Frame, scene: ModuleType, state: State, highlight: Sequence[str],
             skip: Sequence[str] = ()) -> tuple[list[Placed], list[Tag]]:
     """Place names and pile lists first, then the tags of what moved (a tag names its item:
-    that item gets no other label) and the other items' labels; items in `skip` get none."""
+    that item gets no other label) and the other items' labels; items in `skip` get none.
+    With `REACH_MARK` in `highlight`: the who-reaches-what picture's labels instead."""
     field = _field(frame, scene, state)
     placed = _place_labels(frame, scene, state, field)
+    if REACH_MARK in highlight:
+        return placed + _reach_labels(frame, scene, placed, field), []
     tagged = {parse_highlight(h)[1] for h in highlight}
     rings, tags = _tag_requests(frame, highlight)
     items = _item_requests(frame, scene, state, tagged | set(skip))
@@ -277,17 +284,51 @@ def _ring(box: Box, agent: str, size: int) -> Box:
     return (box[0] - pad, box[1] - pad, box[2] + pad, box[3] + pad)
 
 
+def _reach_labels(frame: Frame, scene: ModuleType, names: Sequence[Placed], field: Field
+                  ) -> list[Placed]:
+    """Under every place name, who reaches it ("only the robot", "you and the robot", "only
+    you"), in that agent's colour (the page's caption gives the colours' key)."""
+    small = label_sizes(frame.frame_height)[0]
+    near = reach(frame.frame_height)
+    reach_of = getattr(scene, "REACH", {})
+    placed = []
+    for name in names:
+        who = reach_of.get(name.name) if name.kind == "place" else None
+        if who is not None:
+            text = REACH_WORDS[who]
+            placed.append(field.place(text, label_plate(text, small, True).size, [name.box],
+                                      near, "reach", who))
+    return placed
+
+
+def _reach_areas(draw: ImageDraw.ImageDraw, frame: Frame, scene: ModuleType) -> None:
+    """Each place's top face tinted and outlined in the colour of who reaches it."""
+    tops = place_tops(scene.XML)
+    width = max(3, label_sizes(frame.frame_height)[0] // 5)
+    for place, who in getattr(scene, "REACH", {}).items():
+        if place in tops:
+            corners = [tuple(p) for p in frame.project(np.array(tops[place]))]
+            colour = REACH_COLOURS[who]
+            draw.polygon(corners, fill=colour + (70,))
+            draw.line([*corners, corners[0]], fill=colour + (255,), width=width, joint="curve")
+
+
 def _draw(image: Image.Image, frame: Frame, scene: ModuleType, placed: Sequence[Placed],
           tags: Sequence[Tag]) -> None:
     """Leader lines, label plates, the legend along the bottom edge, then the highlights."""
     draw = ImageDraw.Draw(image, "RGBA")
     small, large = label_sizes(frame.frame_height)
+    if any(label.kind == "reach" for label in placed):
+        _reach_areas(draw, frame, scene)
     for label in placed:
         if label.leader is not None:
             _leader(draw, label.leader, small)
     for label in placed:
-        plate = label_plate(label.text, large if label.kind == "place" else small,
-                            label.kind == "place")
+        if label.kind == "reach":
+            plate = label_plate(label.text, small, True, REACH_COLOURS[label.name] + (235,))
+        else:
+            plate = label_plate(label.text, large if label.kind == "place" else small,
+                                label.kind == "place")
         image.paste(plate, (round(label.box[0]), round(label.box[1])), plate)
     _legend(draw, getattr(scene, "LEGEND", ()), (image.height, image.width), large)
     for agent, ring, tag in tags:

@@ -106,7 +106,7 @@ class Request:
     size: tuple[float, float]
     targets: tuple[Box, ...]
     reach: float
-    kind: str  # "place", "pile", "item", "tag"
+    kind: str  # "place", "pile", "item", "tag", "reach"
     name: str = ""  # the item label or place it names
     above_first: bool = False
 
@@ -117,7 +117,7 @@ class Placed:
 
     text: str
     box: Box
-    kind: str  # "place", "pile", "item", "tag"
+    kind: str  # "place", "pile", "item", "tag", "reach"
     targets: tuple[Box, ...]  # the boxes (or anchor points) it names
     name: str = ""  # the item label or place it names
     leader: tuple[tuple[float, float], tuple[float, float]] | None = None

@@ -3,7 +3,9 @@
 ``e<episode>t<t>``: the state before step t, untagged (the action page and the feedback page's
 "Before" show it, so both are the same bytes). ``e<episode>m<t>``: the state after step t with
 that step's moves marked ("After"): each agent's moved items, and the item the robot reached
-for when it gave way (``blocked:<item>``).
+for when it gave way (``blocked:<item>``). ``r<k>``: who reaches which place in the study's
+task k (its first initial state, the places tinted; the instructions page); ``b<k>``: the table
+block k of the plan starts from (the preference page). Issue 23.
 """
 
 from __future__ import annotations
@@ -15,13 +17,15 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.db.engine import read_only
-from app.db.models import Episode, Step, StudySession
+from app.db.models import Assignment, Episode, Step, StudySession
 from app.domains import get_domain
+from app.domains.common_scene import REACH_MARK
 from app.study.errors import FlowError
 from app.study.pending import pending_of
-from app.study.sessions import session_by_token
+from app.study.sessions import session_by_token, session_config
 
 _REF = re.compile(r"^e(\d{1,12})([tm])(\d{1,6})$")
+_TASK_REF = re.compile(r"^([rb])(\d{1,3})$")  # who reaches what in task k; block k's first table
 _CLIP_REF = re.compile(r"^e(\d{1,12})t(\d{1,6})$")  # the clip of the step that led to state t
 
 
@@ -43,6 +47,11 @@ def session_image_state(db: Session, session_id: int,
 
 
 def _image_state(db: Session, ref: str, load) -> tuple[str, dict[str, Any], tuple]:  # noqa: ANN001
+    if _TASK_REF.match(ref):
+        found = _reading(db, lambda: _task_image(db, ref, load()))
+        if found is None:
+            raise FlowError(404, "unknown image")
+        return found
     match = _REF.match(ref)
     if match is None:
         raise FlowError(404, "unknown image")
@@ -59,6 +68,27 @@ def _image_state(db: Session, ref: str, load) -> tuple[str, dict[str, Any], tupl
     if found is None:
         raise FlowError(404, "unknown image")
     return ep.domain, found[0], found[1]
+
+
+def _task_image(db: Session, ref: str, sess: StudySession
+                ) -> tuple[str, dict[str, Any], tuple] | None:
+    """(domain, a task's first table, marks) of a ``r<k>`` or ``b<k>`` reference; None when
+    the session's study has no task k, or its plan no block k."""
+    match = _TASK_REF.match(ref)
+    assert match is not None
+    k = int(match[2])
+    if match[1] == "r":
+        tasks = session_config(db, sess).tasks
+        if k >= len(tasks):
+            return None
+        domain, which, marks_ = tasks[k].domain, tasks[k].initial_states[0], (REACH_MARK,)
+    else:
+        plan = db.scalars(select(Assignment.plan).where(Assignment.session_id == sess.id)).first()
+        if plan is None or k >= len(plan):
+            return None
+        domain, which, marks_ = plan[k]["domain"], plan[k]["initial_states"][0], ()
+    dom = get_domain(domain)
+    return domain, dom.state_to_dict(dom.initial_state(which)), marks_
 
 
 def _reading(db: Session, read):

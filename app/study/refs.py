@@ -25,3 +25,13 @@ def clip_url(token: str, episode_id: int, t: int) -> str:
 def moves_image_url(token: str, episode_id: int, t: int) -> str:
     """URL of the state after step `t` with that step's moves marked (app.study.images)."""
     return f"/s/{token}/img/e{episode_id}m{t}.jpg"
+
+
+def reach_image_url(token: str, task_index: int) -> str:
+    """URL of the who-reaches-what picture of the study's task `task_index` (issue 23)."""
+    return f"/s/{token}/img/r{task_index}.jpg"
+
+
+def block_image_url(token: str, block_index: int) -> str:
+    """URL of the table block `block_index` of the session's plan starts from."""
+    return f"/s/{token}/img/b{block_index}.jpg"

@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from app.domains import names
+from app.domains.common_scene import REACH_WORDS
 from app.domains.names import item_name, place_name
 
 WAIT_TEXT = "Wait (do nothing this step)"
@@ -46,3 +47,13 @@ def state_text(domain: str, state: Mapping[str, Any]) -> str:
     """Where everything is, in words (a state dict as the domain stores it)."""
     locations = {k: v for k, v in state.items() if isinstance(v, list)}
     return names.describe(domain, locations)
+
+
+def reach_text(domain: str, reach: Mapping[str, str]) -> str:
+    """Who reaches which place, in words ("Only the robot reaches: Storage shelf. ...")."""
+    said = []
+    for who in ("robot", "both", "human"):
+        places = [place_name(domain, p).heading for p, w in reach.items() if w == who]
+        if places:
+            said.append(f"{REACH_WORDS[who].capitalize()}: {', '.join(places)}.")
+    return " ".join(said)

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from app.domains import domain_ids, get_domain
+from app.domains.common_scene import REACH_MARK
 from app.domains.paper import PAPER_DOMAINS
 from app.render import scene_module, view_rows
 from app.render.overlay import _ring, item_box, label_sizes, layout, parse_highlight, reach
@@ -56,9 +57,11 @@ def reached_states(domain: str, count: int, seed: int = 23):
 
 
 def cases(domain: str):
+    """Every initial state (also as the who-reaches-what picture) and the reached states."""
     dom = get_domain(domain)
     initial = [(dom.initial_state(w), ()) for w in dom.initial_state_ids]
-    return initial + reached_states(domain, REACHED)
+    reach = [(dom.initial_state(dom.initial_state_ids[0]), (REACH_MARK,))]
+    return initial + reach + reached_states(domain, REACHED)
 
 
 def problems(domain: str, state, highlight) -> list[str]:
@@ -80,7 +83,7 @@ def problems(domain: str, state, highlight) -> list[str]:
             u, v = frame.project(frame.anchors[place])[0]
             places[place] = [(u, v, u, v)]
     tagged: dict[str, list[Box]] = {}  # a tag names the highlighted item it frames
-    for agent, item in map(parse_highlight, highlight):
+    for agent, item in map(parse_highlight, highlight):  # (REACH_MARK names no item)
         if item in frame.positions:
             tagged.setdefault(frame.looks[item].label, []).append(
                 _ring(item_box(frame, item), agent, small))
@@ -94,6 +97,9 @@ def problems(domain: str, state, highlight) -> list[str]:
         elif label.kind == "pile":  # under its place's name, line by line
             named = [o.box for o in labels[:k] if o.name == label.name
                      and o.kind in ("place", "pile")]
+        elif label.kind == "reach":  # who reaches a place: beside that place's name
+            named = [o.box for o in labels if o.kind == "place" and o.box in label.targets]
+            assert named, label
         else:
             named = tagged[label.name]
         gap = min(distance(label.box, b) for b in named)
@@ -138,3 +144,18 @@ def test_a_scattered_kind_gets_a_label_beside_each_run_of_it():
     for box in tomatoes:
         assert min(distance(label.box, box) for label in labels["tomato slice"]) <= reach(HEIGHT)
     assert "cucumber slice ×3" in labels and "tomato slice ×2" not in labels
+
+
+@pytest.mark.parametrize("domain", DOMAINS)
+def test_the_who_reaches_what_picture_says_it_beside_every_place_it_tints(domain):
+    """Every place the scene says someone reaches gets its words beside its name, in the
+    colour of who reaches it, and no item labels crowd it."""
+    scene = scene_module(domain)
+    dom = get_domain(domain)
+    state = dom.initial_state(dom.initial_state_ids[0])
+    frame = scene_renderer(domain).projection(state, WIDTH, HEIGHT,
+                                              view_rows(domain, HEIGHT, "table"))
+    labels = layout(frame, scene, state, (REACH_MARK,))
+    said = [label.name for label in labels if label.kind == "reach"]
+    assert sorted(said) == sorted(scene.REACH.values())
+    assert not [label for label in labels if label.kind in ("item", "tag")]

@@ -82,3 +82,41 @@ def test_before_of_the_next_step_is_the_untagged_state_never_the_last_steps_tags
                            settings.render_height, (), "table")
     assert before == untagged
     assert before != after_t  # the same state, but without step t's "moved" tags
+
+
+def test_the_instructions_show_who_reaches_what_and_the_preference_page_the_first_table(
+        app_client):
+    """Issue 23: a who-reaches-what picture per task on the instructions page (its places tinted
+    by who reaches them, the same in words in its alt text), and on the preference page the
+    table the task starts from; a task the study does not have is a 404."""
+    from sqlalchemy import select
+
+    from app.db.models import Assignment, StudySession
+    from app.domains.common_scene import REACH_MARK
+    from app.study.errors import FlowError
+    from app.study.images import image_state
+
+    client = app_client
+    bot = Bot(np.random.default_rng(5))
+    record = run_session(client, "test_a", bot, stop_at="instructions")
+    pictures = record.final["context"]["reach_pictures"]
+    assert [p["domain"] for p in pictures] == ["sandwich", "block_sorting"]
+    assert "Only the robot reaches: Storage shelf" in pictures[0]["text"]
+    assert "You and the robot reach: Middle area" in pictures[1]["text"]
+    token = record.token
+    with client.app.state.sessionmaker() as db:
+        domain, _, marks_ = image_state(db, token, "r1")
+        assert (domain, marks_) == ("block_sorting", (REACH_MARK,))
+        with pytest.raises(FlowError, match="unknown image"):
+            image_state(db, token, "r9")
+    record = continue_session(client, record, record.final, bot, stop_at="preference")
+    context = record.final["context"]
+    assert context["image_url"] == f"/s/{token}/img/b0.jpg"
+    with client.app.state.sessionmaker() as db:
+        domain, state, marks_ = image_state(db, token, "b0")
+        sess = db.scalars(select(StudySession).where(StudySession.token == token)).one()
+        plan = db.scalars(select(Assignment.plan).where(Assignment.session_id == sess.id)).one()
+    dom = get_domain(plan[0]["domain"])
+    assert (domain, marks_) == (plan[0]["domain"], ())
+    assert state == dom.state_to_dict(dom.initial_state(plan[0]["initial_states"][0]))
+    assert client.get(f"/s/{token}/img/b99.jpg").status_code == 404

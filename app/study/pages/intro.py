@@ -10,20 +10,37 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.db.models import Event, StudySession, SurveyAnswer
-from app.domains import get_domain
+from app.domains import get_domain, get_plugin
 from app.study import completion
 from app.study.errors import FlowError
 from app.study.forms import no_fields, required_choice, survey_form
 from app.study.kinds import PageKind
 from app.study.pages.entry import fields, survey_bot
+from app.study.refs import reach_image_url
 from app.study.sessions import View
 from app.study.task_panel import option_label
 from app.study.transitions import after_intro, enter_block, reused_option, start_episode
 from app.study.validation import answers, only_keys
+from app.study.wording import reach_text
 
 
 def _instructions_context(view: View) -> dict[str, Any]:
-    return {"title": view.cfg.instructions_title, "text": view.cfg.instructions_text}
+    return {"title": view.cfg.instructions_title, "text": view.cfg.instructions_text,
+            "reach_pictures": reach_pictures(view)}
+
+
+def reach_pictures(view: View) -> list[dict[str, str]]:
+    """One who-reaches-what picture per task domain whose scene says who reaches which place
+    (issue 23: judging a hand-off depends on it), with its words for the alt text."""
+    pictures, seen = [], set()
+    for k, task in enumerate(view.cfg.tasks):
+        reach = getattr(get_plugin(task.domain).scene, "REACH", None) if task.domain not in seen \
+            else None
+        seen.add(task.domain)
+        if reach:
+            pictures.append({"url": reach_image_url(view.sess.token, k), "domain": task.domain,
+                             "title": task.title, "text": reach_text(task.domain, reach)})
+    return pictures
 
 
 def _submit_instructions(db, sess, cfg, payload):

@@ -20,7 +20,7 @@ from app.study.errors import FlowError
 from app.study.forms import no_fields, parse_feedback, required_choice, with_client_time
 from app.study.kinds import PageKind
 from app.study.pending import PendingStep, pending_of
-from app.study.refs import clip_url, image_url, moves_image_url, render_ref
+from app.study.refs import block_image_url, clip_url, image_url, moves_image_url, render_ref
 from app.study.runtime import runtime_of
 from app.study.sessions import View, current_episode, plan_of, session_by_token
 from app.study.transitions import block_step, end_round, enter_block, start_episode
@@ -55,7 +55,11 @@ def _preference_context(view: View) -> dict[str, Any]:
     task = assignment.block_task(view.cfg, block)
     options = [{"key": k, "label": task_panel.option_label(k),
                 "description": dom.preference_descriptions[k]} for k in offered(task, dom)]
-    return {"domain": block["domain"], "domain_title": task.title, "options": options}
+    first = dom.state_to_dict(dom.initial_state(block["initial_states"][0]))
+    # the table the task starts from, so the options are chosen seeing it (issue 23)
+    return {"domain": block["domain"], "domain_title": task.title, "options": options,
+            "image_url": block_image_url(view.sess.token, view.sess.block_index),
+            "state_text": state_text(block["domain"], first)}
 
 
 def offered(task: Any, dom: Any) -> list[str]:

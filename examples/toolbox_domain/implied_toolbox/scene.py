@@ -6,7 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from app.domains.base import State
-from app.domains.common_scene import Look, Position, anchors, grid, held, on_slots
+from app.domains.common_scene import Look, Position, anchors, grid, held, on_slots, reach_places
+from implied_toolbox.rules import REACH as RULES_REACH
 from implied_toolbox.rules import TOOLS
 from implied_toolbox.words import NAMES
 
@@ -21,6 +22,7 @@ PLACE_LABELS = {
     "robot": "Robot",
     "human": "You",
 }
+REACH = reach_places(RULES_REACH)  # who reaches which place (the rules')
 
 _LOOKS = {  # tool -> (geom type, half-extent, rgba): shape and colour tell them apart
     "hammer": ("box", (0.045, 0.018, 0.015), (0.45, 0.25, 0.12, 1.0)),
