@@ -26,7 +26,7 @@
       video.insertAdjacentElement("afterend", replay);
 
       if (/\.webp$/.test(url)) {
-        animatedPicture(stillImg, url, replay, video.getAttribute("poster"), loading, figure);
+        animatedPicture(stillImg, url, replay, video.getAttribute("poster"), loading);
         return;
       }
 
@@ -61,7 +61,7 @@
       showLoading(loading, true);
       video.preload = "auto";  /* fetch it now, even while it waits to be scrolled into view */
       video.src = url;  /* the poster (the Before picture) shows until the clip can play */
-      whenInView(figure, play);
+      whenInView(video, play);  /* the clip box itself: the figure also holds a phone's legend */
     });
   }
 
@@ -85,7 +85,7 @@
 
   /* Where the server has no H.264 encoder the clip is an animated WebP shown in the still's place. */
   /* Until it has arrived the still shows the Before picture (`poster`), so it never jumps back. */
-  function animatedPicture(img, url, replay, poster, loading, figure) {
+  function animatedPicture(img, url, replay, poster, loading) {
     if (!img) { return; }
     var still = img.src;
     var plays = 0;
@@ -103,7 +103,7 @@
     }
     replay.addEventListener("click", function () { replay.hidden = true; show(); });
     if (poster) { img.src = poster; }
-    whenInView(figure, show);
+    whenInView(img, show);
   }
 
   document.addEventListener("DOMContentLoaded", function () { setup(document); });
