@@ -28,7 +28,8 @@ def test_bots_command_completes_n_sessions_against_a_live_server(tmp_path):
         failed = subprocess.run(
             [str(live.VENV_BIN / "implied"), "bots", "--url", server.url, "--study", "nope",
              "-n", "1"], capture_output=True, text=True, cwd=live.REPO, timeout=120)
-        assert failed.returncode == 1 and "FAIL" in failed.stdout and "HTTP 404" in failed.stdout
+        assert failed.returncode == 2 and "FAIL" not in failed.stdout  # one line, not N failures
+        assert f"unknown study 'nope'; known: {live.TINY_STUDY_ID}" in failed.stderr
     engine = create_engine(server.db_url)
     with Session(engine) as db:
         rows = db.execute(select(StudySession.status, Participant.label, SessionExclusion.reason)
