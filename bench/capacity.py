@@ -257,6 +257,25 @@ def count_files(folder: Path) -> int:
                for f in os.scandir(sub.path) if not f.name.startswith(".tmp-"))
 
 
+def start_server(stack: ExitStack, tmp: Path, args: argparse.Namespace, study: Path,
+                 env: dict[str, str]) -> live.LiveServer:
+    """A migrated fresh database and the server on it, stopped when `stack` closes (several
+    workers each warming a render pool start slowly on a busy machine: up to 4 minutes)."""
+    if args.backend == "sqlite":
+        url, workers = f"sqlite:///{tmp / 'live.sqlite'}", 1
+        live.migrate(url)
+    else:
+        if not live.postgres_admin_url():
+            raise SystemExit("IMPLIED_TEST_POSTGRES_URL is not set")
+        url, workers = stack.enter_context(live.fresh_postgres("implied_capacity")), args.workers
+        live.migrate(url)
+        live.preload_studies(url, [study])
+    server = live.LiveServer(url, tmp / "server", studies=[study], workers=workers,
+                             extra_env=env)
+    stack.callback(server.stop)
+    return server.start(timeout=240)
+
+
 def run(args: argparse.Namespace) -> int | None:
     """Start the server, ramp the levels, print each; the largest level that held."""
     levels = sorted(int(x) for x in args.levels.split(","))
@@ -265,14 +284,7 @@ def run(args: argparse.Namespace) -> int | None:
         var = Path(args.media) if args.media else tmp / "var"
         study = study_file(tmp, args.clips == "on")
         env = server_env(args, var)
-        if args.backend == "sqlite":
-            server = stack.enter_context(live.sqlite_server(tmp, studies=[study],
-                                                            extra_env=env))
-        else:
-            if not live.postgres_admin_url():
-                raise SystemExit("IMPLIED_TEST_POSTGRES_URL is not set")
-            server = stack.enter_context(live.postgres_server(tmp, workers=args.workers,
-                                                              studies=[study], extra_env=env))
+        server = start_server(stack, tmp, args, study, env)
         print(f"{args.backend}, {server.workers} server process(es), render pool "
               f"{env['IMPLIED_RENDER_POOL_SIZE']} per process, clips {args.clips}, think "
               f"{args.think} s (intro pages {args.intro_think} s), {args.client_procs} client "
