@@ -148,7 +148,7 @@ def main() -> None:
                   f"peak RSS {peak:6.0f} MB, "
                   f"{size:.1f} MB written ({load()})")
         wall, peak, cpu = export_once(url, "csv", Path(tmp) / "all", derived="all")
-        rows = sum(1 for _ in (Path(tmp) / "all" / "derived_labels.csv").open()) - 1
+        rows = sum(1 for _ in (Path(tmp) / "all" / "derived_label_history.csv").open()) - 1
         print(f"export csv      --derived all:   {wall:6.1f} s wall, {cpu:6.1f} s CPU, "
               f"peak RSS {peak:6.0f} MB, "
               f"{rows} derived-label rows (the whole-history table)")
