@@ -13,7 +13,6 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 REPO_ROOT = Path(__file__).resolve().parent.parent
 VAR_DIR = REPO_ROOT / "var"
 DB_FILE = "implied.sqlite"  # the default database, in var_dir (IMPLIED_VAR_DIR)
-DEFAULT_DB_URL = f"sqlite:///{VAR_DIR / DB_FILE}"
 
 
 class Settings(BaseSettings):

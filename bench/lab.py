@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import re
 import sys
 import tempfile
 import threading
@@ -34,9 +33,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from tests.bots import Bot, start, submit  # noqa: E402
 from tests.system import live  # noqa: E402
+from tests.system.adminlogin import operator_client  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-_CSRF = re.compile(r'name="csrf_token" value="([^"]+)"')
 OPERATOR, PASSWORD = "operator", "bench password 123"
 
 
@@ -77,16 +76,6 @@ def _study(tmp: Path) -> Path:
     return path
 
 
-def _operator(base: str) -> httpx.Client:
-    client = httpx.Client(base_url=base, timeout=120)
-    token = _CSRF.search(client.get("/admin/login").text).group(1)
-    client.post("/admin/login", data={"username": OPERATOR, "password": PASSWORD,
-                                      "csrf_token": token})
-    client.headers.update({"X-CSRF-Token": _CSRF.search(client.get("/admin/").text).group(1),
-                           "X-Lab-Console": "1"})
-    return client
-
-
 def _walk(participant: httpx.Client, token: str, bot: Bot) -> str:
     page = participant.get(f"/api/v1/sessions/{token}").json()
     while page["kind"] not in ("action", "feedback", "complete"):
@@ -122,7 +111,7 @@ def main() -> None:
             executor = Executor(server.url.replace("http", "ws") + "/lab/ws", device)
             latency, response_ms = [], []
             with httpx.Client(base_url=server.url, timeout=120) as participant, \
-                    closing(_operator(server.url)) as operator:
+                    closing(operator_client(server.url, OPERATOR, PASSWORD, 120)) as operator:
                 bot = Bot(np.random.default_rng(args.seed), feedback_skip=0.0)
                 token, _page = start(participant, "study_b_lab")
                 _walk(participant, token, bot)

@@ -102,16 +102,23 @@ def create_user(db: Session, username: str, password: str, role: str = "admin") 
     return user
 
 
+def check_password(password_hash: str, password: str) -> tuple[bool, str | None]:
+    """(matches, a new hash when the stored one uses outdated parameters): the login's check."""
+    if not verify_password(password_hash, password):
+        return False, None
+    return True, hash_password(password) if needs_rehash(password_hash) else None
+
+
 def authenticate(db: Session, username: str, password: str) -> AdminUser | None:
-    """The active account `username` if `password` is right (same work when it does not exist)."""
+    """The active account `username` if `password` is right (same work when it does not exist),
+    by the login page's check (app.admin.login), in one synchronous call (scripts, tests)."""
     user = db.scalar(select(AdminUser).where(AdminUser.username == username))
-    if user is None or not user.active:
-        verify_password(DUMMY_HASH, password)
+    known = user is not None and user.active
+    ok, new_hash = check_password(user.password_hash if known else DUMMY_HASH, password)
+    if not (ok and known):
         return None
-    if not verify_password(user.password_hash, password):
-        return None
-    if _hasher.check_needs_rehash(user.password_hash):
-        user.password_hash = hash_password(password)
+    if new_hash is not None:
+        user.password_hash = new_hash
     return user
 
 

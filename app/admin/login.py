@@ -168,13 +168,6 @@ def _record(request: Request, keys: dict[str, str], username: str,
         return sid
 
 
-def _verify(password_hash: str, password: str) -> tuple[bool, str | None]:
-    """(matches, a new hash when the stored one uses outdated parameters)."""
-    if not auth.verify_password(password_hash, password):
-        return False, None
-    return True, auth.hash_password(password) if auth.needs_rehash(password_hash) else None
-
-
 async def attempt(request: Request, username: str, password: str) -> Result:
     """Throttle, verify and record one login attempt (see the module docstring)."""
     settings = admin_settings(request)
@@ -188,7 +181,7 @@ async def attempt(request: Request, username: str, password: str) -> Result:
         return await _refused(settings, wait)
     try:
         ok, new_hash = await checks.run(
-            _verify, account.password_hash if account else auth.DUMMY_HASH, password)
+            auth.check_password, account.password_hash if account else auth.DUMMY_HASH, password)
     except ChecksBusy:
         return await _refused(settings, 1)
     matched = account if ok and account is not None else None

@@ -54,11 +54,6 @@ def recent_failures(db: Session, key: str, window_seconds: int) -> int:
     ) or 0
 
 
-def is_locked(db: Session, key: str, max_failures: int, window_seconds: int) -> bool:
-    """Whether `key` has used up its failures in the window."""
-    return recent_failures(db, key, window_seconds) >= max_failures
-
-
 def record(db: Session, keys: list[str], success: bool, window_seconds: int) -> None:
     """Store one attempt under each key and drop attempts older than the window."""
     now = utcnow()

@@ -16,7 +16,6 @@ from sqlalchemy.orm import Mapped, mapped_column
 
 from app.db.base import Base, utcnow
 
-COMMAND_STATUSES = ("pending", "accepted", "done", "failed", "cancelled")
 FINAL = ("done", "failed", "cancelled")
 BUTTONS = ("accept", "reject")
 

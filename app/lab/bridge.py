@@ -247,10 +247,3 @@ async def _receive(ws: WebSocket, conn: Connection, factory: Any) -> None:
 def _lab_of(app: Any, study_id: str):
     config = getattr(app.state, "studies", {}).get(study_id)
     return None if config is None else config.lab
-
-
-def study_of_session(db: Session, session_id: int) -> str | None:
-    """The study id of a session (for the console's wake and stop)."""
-    return db.scalar(select(StudyVersion.study_id).join(
-        StudySession, StudySession.study_version_id == StudyVersion.id)
-        .where(StudySession.id == session_id))

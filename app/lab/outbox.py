@@ -135,11 +135,3 @@ def record_answer(db: Session, study_id: str, device_id: int, kind: str, uid: st
     if stored != 1:  # a concurrent answer won; report what it stored
         db.refresh(command)
     return kind if stored == 1 else command.status
-
-
-def cancel_open(db: Session, session_id: int, episode_id: int, t: int) -> None:
-    """Cancel a step's open attempts (a retry supersedes them; the caller commits)."""
-    db.execute(update(LabCommand).where(
-        LabCommand.session_id == session_id, LabCommand.episode_id == episode_id,
-        LabCommand.t == t, LabCommand.status.in_(OPEN))
-        .values(status="cancelled", finished_at=utcnow()))

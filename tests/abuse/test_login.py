@@ -115,7 +115,7 @@ def test_failures_from_other_addresses_do_not_lock_the_owner_out(client):
 
 
 def test_random_usernames_from_one_address_are_limited_per_address(client, monkeypatch):
-    monkeypatch.setattr(login, "_verify", lambda _hash, _password: (False, None))  # no argon2
+    monkeypatch.setattr(auth, "check_password", lambda _hash, _password: (False, None))  # no argon2
     client.app.state.admin_settings = _settings(login_max_failures_client=3)
     statuses = [log_in(client, f"user{i}", "wrong").status_code for i in range(4)]
     assert statuses == [401, 401, 401, 429]

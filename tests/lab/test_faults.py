@@ -4,7 +4,6 @@ robot moves; afterwards every command is executed once, stored once and the sess
 from __future__ import annotations
 
 import asyncio
-import re
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -21,9 +20,9 @@ from app.db.models import Step
 from app.lab.robot_sim import RobotSim, SimOptions
 from tests.bots import Bot, start
 from tests.lab.conftest import LAB_STUDY_ID, OPERATOR, PASSWORD, walk_to_step
+from tests.system.adminlogin import operator_client
 
 pytestmark = pytest.mark.slow
-_CSRF = re.compile(r'name="csrf_token" value="([^"]+)"')
 
 
 def wait_until(check: Callable[[], object], timeout: float = 30.0, what: str = "") -> object:
@@ -77,16 +76,6 @@ def rig(lab_live) -> Iterator[dict]:
         engine.dispose()
 
 
-def _operator(base: str) -> httpx.Client:
-    client = httpx.Client(base_url=base, timeout=60)
-    token = _CSRF.search(client.get("/admin/login").text).group(1)
-    client.post("/admin/login", data={"username": OPERATOR, "password": PASSWORD,
-                                      "csrf_token": token})
-    client.headers.update({"X-CSRF-Token": _CSRF.search(client.get("/admin/").text).group(1),
-                           "X-Lab-Console": "1"})
-    return client
-
-
 def _command(engine, uid: str) -> LabCommand:
     with Session(engine) as db:
         return db.scalar(select(LabCommand).where(LabCommand.uid == uid))
@@ -97,7 +86,7 @@ def test_a_drop_and_a_kill_9_neither_lose_nor_repeat_a_robot_action(rig):
     wait_until(sim.sim.connected.is_set, what="robot-sim connected")
     bot = Bot(np.random.default_rng(2), feedback_skip=0.0)
     with httpx.Client(base_url=server.url, timeout=60) as participant, \
-            closing(_operator(server.url)) as operator:
+            closing(operator_client(server.url, OPERATOR, PASSWORD)) as operator:
         token, page = start(participant, LAB_STUDY_ID)
         page = walk_to_step(participant, token, bot, page)
         with Session(engine) as db:

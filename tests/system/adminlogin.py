@@ -33,3 +33,14 @@ def page_csrf(client: httpx.Client, path: str = "/admin/") -> str:
     token = csrf_field(page.text)
     assert token, f"{path} has no csrf_token field"
     return token
+
+
+def operator_client(base: str, username: str, password: str,
+                    timeout: float = 60) -> httpx.Client:
+    """A client logged in at `base` that posts like the lab console's script (CSRF header and
+    ``X-Lab-Console: 1``, so the console answers JSON)."""
+    client = httpx.Client(base_url=base, timeout=timeout)
+    response = login(client, username, password)
+    assert response.status_code == 303, response.text[:300]
+    client.headers.update({"X-CSRF-Token": page_csrf(client), "X-Lab-Console": "1"})
+    return client
