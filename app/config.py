@@ -10,6 +10,8 @@ from pathlib import Path
 from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from app.files import private_dir, private_file
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 VAR_DIR = REPO_ROOT / "var"
 DB_FILE = "implied.sqlite"  # the default database, in var_dir (IMPLIED_VAR_DIR)
@@ -76,7 +78,6 @@ class Settings(BaseSettings):
         """
         if self.secret_key:
             return self.secret_key
-        from app.files import private_dir, private_file
 
         private_dir(self.var_dir)
         path = self.var_dir / "secret_key"
@@ -114,8 +115,6 @@ def _create_once(path: Path, text: str) -> None:
 def ensure_sqlite_dir(url: str) -> None:
     """Create the directory (0700 when new) and the file (0600) of a file-backed SQLite URL, so
     the first connect succeeds and nobody else can read the database (app.files)."""
-    from app.files import private_dir, private_file
-
     prefix = "sqlite:///"
     if url.startswith(prefix) and ":memory:" not in url:
         path = Path(url[len(prefix) :].split("?", 1)[0])

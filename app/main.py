@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import sys
 import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -12,17 +13,26 @@ from pathlib import Path
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
 from sqlalchemy import text
+from starlette.concurrency import run_in_threadpool
 
+from app.admin import routes as admin_routes
 from app.config import REPO_ROOT, Settings
 from app.db.engine import READ_ONLY, make_engine, make_sessionmaker
+from app.lab import bridge, console
+from app.render.cache import RenderCache
+from app.render.probe import is_gpu, render_status
+from app.render.store import MediaStore
 from app.study import runtime
 from app.study.beliefs import OptionsCache
+from app.study.config import load_study_file
 from app.study.errors import FlowError
+from app.study.file_errors import StudyFileError
 from app.study.loading import load_studies
 from app.study.runtime import FlowRuntime, FlowSettings
 from app.study.updates import UpdateWorker
-from app.web import api, images
+from app.web import api, images, pages
 from app.web.access_log import AccessPrivacy
 from app.web.middleware import (
     BodyLimitMiddleware,
@@ -96,8 +106,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 async def _healthz(request: Request) -> JSONResponse:
     """``{"status", "db", "render", "gl"}``: 200 when db and render are ok, 503 otherwise;
     ``gl`` names the GL backend and GL_RENDERER the render workers use (a GPU or llvmpipe)."""
-    from starlette.concurrency import run_in_threadpool
-
     def db_status() -> str:
         try:
             with request.app.state.engine.connect() as conn:  # a reader: never the write lock
@@ -114,11 +122,6 @@ async def _healthz(request: Request) -> JSONResponse:
 
 def _exit_on_bad_study_files(paths) -> None:  # noqa: ANN001
     """Stop the server's start with one line when a study file cannot be read or validated."""
-    import sys
-
-    from app.study.config import load_study_file
-    from app.study.file_errors import StudyFileError
-
     for path in paths:
         try:
             load_study_file(path)
@@ -131,22 +134,16 @@ def _gl_info(app: FastAPI) -> dict[str, object]:
     """GL backend / renderer / version of the pool's workers, else of this process once it has
     rendered ({} before: /healthz never makes a GL context); ``gpu`` unless Mesa's software
     rasterisers (llvmpipe, softpipe, swrast) render."""
-    import sys
-
     pool = getattr(app.state, "render_pool", None)
     info: dict[str, object] = dict(getattr(pool, "info", None) or {})
     if not info and "app.render.renderer" in sys.modules:
         info = dict(sys.modules["app.render.renderer"].gl_info())
     if info.get("renderer"):
-        from app.render.probe import is_gpu
-
         info["gpu"] = is_gpu(str(info["renderer"]))
     return info
 
 
 def _render_status() -> str:
-    from app.render.probe import render_status
-
     return render_status()
 
 
@@ -176,23 +173,18 @@ def _describe(error: dict) -> str:
 
 def _include_pages(app: FastAPI) -> None:
     """The participant pages, the admin area and /static."""
-    from app.admin import routes as admin_routes
-    from app.lab import bridge, console
-    from app.web import pages
-
     app.include_router(pages.router)
     app.include_router(admin_routes.router)
     app.include_router(bridge.router)  # lab mode: the robot executor's WebSocket
     app.include_router(console.router)  # lab mode: the operator console
     static = REPO_ROOT / "static"
     if static.is_dir():
-        from fastapi.staticfiles import StaticFiles
-
         app.mount("/static", StaticFiles(directory=Path(static)), name="static")
 
 
 def _warm_imports() -> None:
     """Import the learner before the first participant needs it (first-request latency)."""
+    # warm-up: importing is the point
     import app.learning.evidence  # noqa: F401
     import app.learning.implication  # noqa: F401
     import app.learning.learner  # noqa: F401
@@ -220,9 +212,6 @@ def _used_domains(studies: dict) -> tuple[str, ...]:
 def _media_cache(settings: Settings):
     """The app's cache of rendered stills and clips: memory in front of the var dir's shared
     store (every process on that var dir serves what any of them rendered)."""
-    from app.render.cache import RenderCache
-    from app.render.store import MediaStore
-
     if settings.media_cache_bytes <= 0:
         return RenderCache()
     return RenderCache(store=MediaStore(Path(settings.var_dir) / "media",
@@ -234,6 +223,7 @@ def _start_render_pool(settings: Settings, warm: tuple[str, ...] = (), cache=Non
     render thread, through `app.web.images.media_pool`)."""
     if settings.render_pool_size <= 0:
         return None
+    # deferred: loads PIL
     from app.render.pool import RenderPool
 
     pool = RenderPool(settings.render_pool_size, nice=settings.render_nice,

@@ -20,6 +20,8 @@ from sqlalchemy.orm import Session
 from app.admin.auth import Admin, create_user, revoke_logins
 from app.db.admin_models import AdminSession, AdminUser, StudyExperimenter
 from app.db.base import utcnow
+from app.db.models import Study
+from app.study.errors import FlowError
 
 
 def user_by_name(db: Session, username: str) -> AdminUser:
@@ -132,7 +134,7 @@ def rights(db: Session, study_id: str) -> Rights:
 
 def _file_list(db: Session, study_id: str) -> list[str] | None:
     """`experimenters` of the study's newest version (None: no list, or no such study)."""
-    from app.study.errors import FlowError
+    # deferred: loads scipy
     from app.study.sessions import latest_config
 
     try:
@@ -162,6 +164,5 @@ def hidden_studies(db: Session, admin: Admin) -> set[str]:
     """Study ids the account may not see (none for admins)."""
     if admin.role == "admin":
         return set()
-    from app.db.models import Study
 
     return {s for s in db.scalars(select(Study.id)) if not may_see(db, admin, s)}

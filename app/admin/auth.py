@@ -17,6 +17,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
+from app.admin.passwords import password_problem, username_problem
 from app.db.admin_models import ROLES, AdminSession, AdminUser
 from app.db.base import as_utc, utcnow
 
@@ -84,8 +85,6 @@ def revoke_logins(db: Session, user_id: int) -> int:
 
 def create_user(db: Session, username: str, password: str, role: str = "admin") -> AdminUser:
     """Add (or reset the password and role of) an account; a reset ends its old logins."""
-    from app.admin.passwords import password_problem, username_problem
-
     if role not in ROLES:
         raise ValueError(f"unknown role {role!r}; valid: {', '.join(ROLES)}")
     problem = username_problem(username) or password_problem(password, username)

@@ -22,6 +22,9 @@ from sqlalchemy.orm import Session
 
 from app.admin import charts, monitor
 from app.db import models as m
+from app.domains import get_domain
+from app.learning.learner import LearnerConfig
+from app.study.beliefs import history
 
 CHARTS = ("belief", "l2", "f1")  # one each; "all" is the three in a row (the live page's)
 _DONE = m.LearnerUpdate.status == "done"
@@ -97,8 +100,6 @@ def draw(db: Session, session_id: int, block: int, chart: str,
         "domain": "", "condition": "", "w_true": None, "n": [], "estimates": []}
     title = f"{series['domain']} · {series['condition']}"
     if chart == "belief":
-        from app.domains import get_domain
-
         names = tuple(get_domain(series["domain"]).feature_names) if series["domain"] else ()
         return charts.belief_chart(series["n"], series["estimates"], names, series["w_true"],
                                    f"belief ŵ · {title}")
@@ -115,8 +116,6 @@ def f1_curves(db: Session, session_id: int, block: int, upto_n: int | None) -> d
     """F1 per implication model up to the block's last updated step: the history read so far
     and the points computed so far are kept (neither changes), so only new steps are read and
     only new points computed."""
-    from app.study.beliefs import history
-
     if upto_n is None:
         return {}
     config = learner_config(db, session_id, block)
@@ -135,8 +134,6 @@ def f1_curves(db: Session, session_id: int, block: int, upto_n: int | None) -> d
 
 def learner_config(db: Session, session_id: int, block: int):
     """The learner config of the block's last update (the defaults before the first)."""
-    from app.learning.learner import LearnerConfig
-
     row = db.scalars(select(m.LearnerUpdate.config).where(
         m.LearnerUpdate.session_id == session_id, m.LearnerUpdate.block_index == block)
         .order_by(m.LearnerUpdate.id.desc()).limit(1)).first()

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
 
+from sqlalchemy import select
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import Request
 
@@ -115,8 +116,6 @@ def _keys(request: Request, username: str) -> dict[str, str]:
 def _lookup(request: Request, username: str, keys: dict[str, str]) -> tuple[_Account | None,
                                                                             dict]:
     """The active account and the failure counts, in one read-only transaction."""
-    from sqlalchemy import select
-
     window = admin_settings(request).login_window_seconds
     with request.app.state.sessionmaker() as db:
         read_only(db)

@@ -8,13 +8,14 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from app.db import models as m
+from app.study import duration, page_times
 
 
 def session_length(db: Session, version: m.StudyVersion | None) -> dict[str, Any] | None:
     """{"estimate", "warnings", "stated", "measured", "kinds"} for the study's latest version."""
     if version is None:
         return None
-    from app.study import duration, page_times
+    # deferred: loads scipy
     from app.study.sessions import study_config
 
     cfg = study_config(version)

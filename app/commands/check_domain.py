@@ -12,6 +12,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from app.conformance import check_domain
+from app.domains import DomainError, get_plugin
+
 HELP = "check that a domain plugin is fit for studies (rules, words, scene, clips, bots)"
 
 
@@ -26,9 +29,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print each finding as it comes; 2 for an unknown domain, 1 when a check fails."""
-    from app.conformance import check_domain
-    from app.domains import DomainError, get_plugin
-
     try:
         plugin = get_plugin(args.domain)
     except DomainError as error:

@@ -15,6 +15,10 @@ import json
 import sys
 from pathlib import Path
 
+from pydantic import ValidationError
+
+from app.study import duration
+
 HELP = "validate a study file and estimate the length of a session (warns on the consent's minutes)"
 
 
@@ -39,9 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Validate, estimate, print; see the module docstring for the exit codes."""
-    from pydantic import ValidationError
-
-    from app.study import duration
+    # deferred: loads scipy
     from app.study.config import check_study, load_study_file
 
     try:
@@ -68,8 +70,6 @@ def run(args: argparse.Namespace) -> int:
 
 def report(cfg, est, what_if: bool) -> list[str]:
     """The estimate in plain lines."""
-    from app.study import duration
-
     tasks = ", ".join(f"{t.domain} × {t.episodes}" for t in cfg.tasks)
     rates = duration.Rates()
     lines = [

@@ -6,6 +6,9 @@ import argparse
 import getpass
 import sys
 
+from app.admin import audit
+from app.config import Settings
+
 HELP = "create an admin or experimenter account (or reset its password and role)"
 
 
@@ -29,9 +32,8 @@ def _password(from_stdin: bool) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Hash the password (argon2id), store the account, audit it."""
-    from app.admin import audit
+    # deferred: loads argon2, sqlalchemy
     from app.admin.auth import create_user
-    from app.config import Settings
     from app.db.engine import make_engine, make_sessionmaker
 
     try:

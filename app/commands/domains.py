@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from app.domains import DomainError, get_plugin, registry
+
 HELP = "list the installed collaboration domains: id, version, distribution and layers"
 
 
@@ -15,8 +17,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """One line per declared domain; 1 when some domain cannot be used (listed with why)."""
-    from app.domains import DomainError, get_plugin, registry
-
     reg = registry()
     failed = 0
     print(f"{'id':<16} {'version':<8} {'distribution':<28} layers")

@@ -3,11 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
+from app.admin import audit
 from app.commands.simulate import llm_client as _llm
 from app.commands.simulate import method_list
+from app.config import Settings
+from app.domains.fingerprint import warnings_for
+from app.evaluation import sources
+from app.evaluation.flow import flow
+from app.evaluation.methods import NAMES
+from app.evaluation.provenance import provenance
+from app.evaluation.versions import pooling_error, public, summary
 
 HELP = "offline evaluation of implication models on recorded sessions (LOPO, tables, plots)"
 
@@ -49,8 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _base_config(traces, overrides: list[str]):
     """The recorded sessions' learner settings (else the appendix defaults), plus --set."""
-    import json
-
+    # deferred: loads scipy
     from app.learning.learner import LearnerConfig
 
     recorded = next((t.live.get("config") for t in traces if t.live.get("config")), None)
@@ -65,11 +73,9 @@ def _base_config(traces, overrides: list[str]):
 
 
 def _loaded(args: argparse.Namespace):
-    from app.evaluation import sources
-
     if args.export:
         return sources.export(args.export, args.include_excluded, args.include_incomplete)
-    from app.config import Settings
+    # deferred: loads sqlalchemy
     from app.db.engine import make_engine, make_sessionmaker, snapshot
     from app.study.known import require_known
 
@@ -89,15 +95,11 @@ def _loaded(args: argparse.Namespace):
 def _warn_fingerprints(args: argparse.Namespace) -> None:
     """Say on stderr when an installed domain differs from the one the data were recorded with
     (the export manifest's fingerprints, or the episodes' in the database)."""
-    import json
-
-    from app.domains.fingerprint import warnings_for
-
     if args.export:
         manifest = Path(args.export) / "manifest.json"
         recorded = json.loads(manifest.read_text()).get("domains", {}) if manifest.is_file() else {}
     else:
-        from app.config import Settings
+        # deferred: loads scipy, sqlalchemy
         from app.db.engine import make_engine, make_sessionmaker
         from app.export.study import recorded_domains
 
@@ -113,7 +115,7 @@ def _warn_fingerprints(args: argparse.Namespace) -> None:
 
 def _cohort(loaded, traces, include_incomplete: bool, include_excluded: bool) -> dict:
     """N per task, the participant flow, and every session or trace left out with why."""
-    from app.evaluation.flow import flow
+    # deferred: loads scipy
     from app.evaluation.traces import by_task
 
     kept = {id(t) for t in traces}
@@ -129,8 +131,6 @@ def _cohort(loaded, traces, include_incomplete: bool, include_excluded: bool) ->
 
 def _versions(loaded, traces, only: int | None) -> tuple[list, list[dict], list[dict]]:
     """(traces kept, sessions left out by --study-version, the study versions of the kept)."""
-    from app.evaluation.versions import summary
-
     of = loaded.session_versions
     dropped: dict[int, dict] = {}
     if only is not None:
@@ -146,9 +146,6 @@ def _versions(loaded, traces, only: int | None) -> tuple[list, list[dict], list[
 
 def _skipped(methods) -> dict[str, str]:  # noqa: ANN001
     """Why each LLM baseline not asked for was not run (the report names them)."""
-    from app.config import Settings
-    from app.evaluation.methods import NAMES
-
     if Settings().llm_base_url:
         why = "not requested (--methods); an LLM endpoint is configured"
     else:
@@ -159,6 +156,7 @@ def _skipped(methods) -> dict[str, str]:  # noqa: ANN001
 
 def run(args: argparse.Namespace) -> int:
     """Load traces, run the evaluation, write report.json / report.html / plots."""
+    # deferred: loads jinja2, joblib, scipy
     from app.evaluation.report import write_report
     from app.evaluation.run import VARIANTS, evaluate
 
@@ -176,7 +174,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"evaluate: {exc}", file=sys.stderr)
         return 2
     traces, dropped, pooled = _versions(loaded, traces, args.study_version)
-    from app.evaluation.versions import pooling_error, public
 
     problem = pooling_error(pooled)
     if problem and not args.pool_versions:
@@ -186,6 +183,7 @@ def run(args: argparse.Namespace) -> int:
         print("evaluate: need traces with implication labels from >= 3 participants",
               file=sys.stderr)
         return 2
+    # deferred: loads joblib
     from app.evaluation.parallel import cluster, scheduler_address
 
     try:
@@ -208,6 +206,7 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     paths = write_report(result, args.out)
     if args.targets_out:
+        # deferred: loads scipy
         from app.evaluation.targets import write_targets
 
         print(f"wrote calibration targets {write_targets(traces, args.targets_out)}")
@@ -219,14 +218,11 @@ def run(args: argparse.Namespace) -> int:
 
 def _provenance(args: argparse.Namespace, loaded, base) -> dict:  # noqa: ANN001
     """The report's provenance: code version, the data's source and time, the command."""
-    from app.evaluation.provenance import provenance
-
     if args.export:
         source = f"export {args.export} (written {loaded.snapshot_at or 'at an unknown time'})"
     else:
+        # deferred: loads sqlalchemy
         from sqlalchemy.engine import make_url
-
-        from app.config import Settings
 
         url = make_url(args.url or Settings().database_url).render_as_string(hide_password=True)
         source = f"database {url}, study {args.study!r} (one snapshot)"
@@ -236,8 +232,7 @@ def _provenance(args: argparse.Namespace, loaded, base) -> dict:  # noqa: ANN001
 
 def _audit(args: argparse.Namespace, traces) -> None:
     """An evaluation of a study in the database is an audited read of its records."""
-    from app.admin import audit
-    from app.config import Settings
+    # deferred: loads sqlalchemy
     from app.db.engine import make_engine, make_sessionmaker
 
     engine = make_engine(args.url or Settings().database_url)

@@ -8,6 +8,10 @@ import logging
 import sys
 from pathlib import Path
 
+from app.admin import audit
+from app.config import Settings
+from app.export.folder import FolderRefused
+
 log = logging.getLogger(__name__)
 HELP = "export a study's data as long-format tables with a data dictionary"
 
@@ -31,10 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Write the tables from one snapshot, then audit the export (or its failure)."""
-    from app.admin import audit
-    from app.config import Settings
+    # deferred: loads scipy, sqlalchemy
     from app.db.engine import make_engine, make_sessionmaker, read_only
-    from app.export.folder import FolderRefused
     from app.export.study import export_study
     from app.study.known import UnknownStudy, require_known
 

@@ -6,6 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from app.config import Settings
+from app.lab import devices
+
 HELP = "issue a robot device token for a lab-mode study (printed once)"
 
 
@@ -21,9 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Store the token's hash and print the token."""
-    from app.config import Settings
+    # deferred: loads sqlalchemy
     from app.db.engine import make_engine, make_sessionmaker
-    from app.lab import devices
     from app.study.known import load_if_unknown
 
     settings = Settings()

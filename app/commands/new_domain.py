@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from app.scaffold import new_domain
+
 HELP = "write a new domain package (entry point, rules, words, scene, study, test) to edit"
 
 
@@ -16,8 +18,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Write the files and say what to run next; 2 on a bad name or a non-empty directory."""
-    from app.scaffold import new_domain
-
     try:
         written = new_domain(args.name, args.out)
     except ValueError as error:

@@ -27,6 +27,8 @@ from app.commands.simulate import (
     uncalibrated,
     warn_preset,
 )
+from app.domains import get_domain
+from app.evaluation import power
 
 HELP = "power analysis: how often a planned study would detect a difference between two methods"
 
@@ -64,6 +66,7 @@ def _domains(text: str) -> str:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The design (domain, sizes, episodes, between/within, two methods, metric) and S."""
+    # deferred: loads scipy
     from app.evaluation.power import DESIGNS, PREFERENCES, REPLAY_METRICS
 
     parser.formatter_class = argparse.ArgumentDefaultsHelpFormatter  # --help shows defaults
@@ -108,8 +111,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, fit, print the table, write power.json and power.svg; 2 on a bad design."""
-    from app.domains import get_domain
-    from app.evaluation import power
+    # deferred: loads joblib, scipy
     from app.evaluation.parallel import cluster, run_jobs, scheduler_address
     from app.learning.learner import LearnerConfig
     from app.learning.simulate import complete_human_model, condition_of

@@ -8,6 +8,10 @@ import sys
 from functools import partial
 from pathlib import Path
 
+from app.config import Settings
+from app.db import models
+from app.domains.fingerprint import warnings_for
+
 HELP = "render the motion clip of one recorded step (for papers and talks)"
 
 
@@ -33,10 +37,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Find the step, regenerate its clip from the stored states, write it."""
+    # deferred: loads sqlalchemy
     from sqlalchemy import select
 
-    from app.config import Settings
-    from app.db import models
+    # deferred: loads scipy, sqlalchemy
     from app.db.engine import make_engine, make_sessionmaker
     from app.study.images import stored_clip_step
 
@@ -70,14 +74,13 @@ def run(args: argparse.Namespace) -> int:
 
 def _warn_fingerprint(domain: str, recorded: dict | None) -> None:
     """Say on stderr when the installed domain is not the one the step was recorded with."""
-    from app.domains.fingerprint import warnings_for
-
     for line in warnings_for({domain: [recorded] if recorded else []}):
         print(f"render-clip: warning: {line}", file=sys.stderr)
 
 
 def _write(args: argparse.Namespace, domain: str, step: dict, before: tuple, after: tuple,
            fmt: str) -> int:
+    # deferred: loads OpenGL, PIL, fastapi, mujoco, scipy, sqlalchemy
     from app.render.clip import ClipStep, encode_clip, h264_available
     from app.render.renderer import in_render_thread
     from app.web.images import VIEW

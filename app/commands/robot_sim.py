@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import asyncio
+import contextlib
+import logging
 from pathlib import Path
 
 HELP = "a simulated robot executor for lab mode: plays each command as its motion clip"
@@ -38,10 +41,7 @@ def render_size(text: str) -> tuple[int, int]:
 
 def run(args: argparse.Namespace) -> int:
     """Connect and serve until interrupted."""
-    import asyncio
-    import contextlib
-    import logging
-
+    # deferred: loads websockets
     from app.lab.robot_sim import RobotSim, SimOptions
 
     if not 0 <= args.failure_rate <= 1 or args.latency < 0 or args.time_scale < 0:

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import asyncio
+import contextlib
+import logging
+from pathlib import Path
 
 HELP = "lab executor through ROS's rosbridge (extra [ros]: roslibpy); topics in docs/lab.md"
 
@@ -17,14 +21,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Connect to both sides and relay until interrupted."""
-    import asyncio
-    import contextlib
-    import logging
-    from pathlib import Path
-
     try:
+        # optional dependency
         import roslibpy  # noqa: F401
 
+        # optional dependency
         from app.lab.rosbridge import RosExecutor, serve
     except ImportError:
         raise SystemExit("ros-bridge needs roslibpy: pip install 'implied-study[ros]'") from None

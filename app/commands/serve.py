@@ -6,6 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from app.config import Settings
+from app.db.schema import upgrade
+
 HELP = "serve the study (migrates the embedded SQLite database to head first)"
 
 
@@ -20,11 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Migrate SQLite if it is the embedded store, print the participant URL, serve."""
+    # deferred: loads uvicorn
     import uvicorn
 
-    from app.config import Settings
+    # deferred: loads fastapi, scipy, sqlalchemy
     from app.db.engine import is_sqlite
-    from app.db.schema import upgrade
     from app.main import create_app
     from app.study.config import load_study_file
 

@@ -16,6 +16,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from app.config import Settings
+from app.domains import DomainError, get_domain, get_plugin
 from app.evaluation.methods import NAMES
 
 HELP = "simulate a Study A cohort and replay it with each implication model (Table 1 with F1)"
@@ -24,8 +26,6 @@ HELP = "simulate a Study A cohort and replay it with each implication model (Tab
 
 def domain_arg(name: str) -> str:
     """`--domain`: an installed domain id (`implied domains`), else a usage error."""
-    from app.domains import DomainError, get_plugin
-
     try:
         get_plugin(name)
     except DomainError as error:
@@ -119,6 +119,7 @@ BOLTZMANN_FLAGS = ("noise", "tolerance", "threshold")
 
 def add_human_arguments(parser: argparse.ArgumentParser, both: bool = False) -> None:
     """--human-model and its parameters (unset: the domain's preset); `both`: also "both"."""
+    # deferred: loads scipy
     from app.learning.humans import DEFAULT_HUMAN_MODEL, HUMAN_MODELS
 
     parser.add_argument("--human-model", choices=(*HUMAN_MODELS, *(("both",) if both else ())),
@@ -154,6 +155,7 @@ def uncalibrated(command: str, domains: Sequence[str], given: dict[str, Any]) ->
 
     A design over several domains cannot mix a calibrated and an uncalibrated one (one set of
     overrides applies to all): ValueError."""
+    # deferred: loads scipy
     from app.learning.humans import PARAMS, has_preset, uncalibrated_defaults
 
     kind = given.get("model")
@@ -177,6 +179,7 @@ def uncalibrated(command: str, domains: Sequence[str], given: dict[str, Any]) ->
 def judge_record(domains: Sequence[str], model: dict[str, Any]) -> dict[str, Any]:
     """Which judge produced the simulated participants, its preset version and whether it was
     calibrated on each domain (written into the results)."""
+    # deferred: loads scipy
     from app.learning.humans import PARAMS, has_preset, preset_version
 
     kind = model.get("model", "random_utility")
@@ -215,13 +218,14 @@ def table(result: dict[str, Any]) -> str:
 def _schema(result: dict[str, Any], cohort: Any, stats: dict[str, Any]) -> dict[str, Any]:
     """The issue's JSON schema, plus what produced it (seed, episodes, human model, learner),
     the simulated humans' behaviour statistics and the online conditions' counts."""
+    # deferred: loads joblib, scipy
     from app.learning.metrics import F1_NAMES
     from app.learning.replay import SUMMARY_METRICS
 
     keep = (*SUMMARY_METRICS, *(f"{name}_curve" for name in F1_NAMES))
     methods = {m: {k: v[k] for k in keep} for m, v in result["methods"].items()}
     learner = {**cohort.config, "implication": cohort.condition}  # per participant: conditions
-    from app.domains import get_plugin
+    # looked up when called (tests replace it)
     from app.domains.fingerprint import fingerprint
 
     provenance = {"seed": cohort.seed, "episodes": len(cohort.participants[0].episodes),
@@ -236,7 +240,7 @@ def llm_client(methods: Sequence[str]) -> Any:
     """The LLMClient from settings when an LLM method is asked for (None otherwise)."""
     if not any(m.startswith("llm") for m in methods):
         return None
-    from app.config import Settings
+    # deferred: loads httpx, scipy
     from app.learning.llm import LLMClient
 
     settings = Settings()
@@ -270,6 +274,7 @@ def too_many_episodes(command: str, domain: Any, episodes: int) -> bool:
 
 def warn_preset(command: str, domains: Sequence[str], given: dict[str, Any]) -> None:
     """On stderr: each domain whose installed behaviour is not the one its preset was fitted on."""
+    # deferred: loads scipy
     from app.learning.humans import preset_warning
 
     for name in domains:
@@ -280,7 +285,7 @@ def warn_preset(command: str, domains: Sequence[str], given: dict[str, Any]) -> 
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, replay, print the table, write the JSON; 2 on arguments the domain rejects."""
-    from app.domains import get_domain
+    # deferred: loads joblib, scipy
     from app.evaluation.parallel import cluster, runner, scheduler_address
     from app.learning.learner import LearnerConfig
     from app.learning.replay import replay

@@ -14,6 +14,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from app.admin import accounts, audit
+from app.commands.create_admin import _password
+from app.config import Settings
+
 HELP = "list, disable, enable, delete or reset the password of accounts; per-study rights"
 ACTIONS = ("list", "disable", "enable", "delete", "reset-password", "grant", "revoke")
 
@@ -33,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Do the action in one transaction, audited as the CLI."""
-    from app.config import Settings
+    # deferred: loads sqlalchemy
     from app.db.engine import make_engine, make_sessionmaker
 
     if args.action != "list" and not args.username:
@@ -57,8 +61,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _list(db, args) -> str:
-    from app.admin import accounts
-
     rows = accounts.users(db)
     lines = [f"{'username':20s} {'role':12s} {'active':6s} {'logins':6s} {'last login (UTC)':19s} "
              "studies"]
@@ -70,39 +72,28 @@ def _list(db, args) -> str:
 
 
 def _audit(db, action: str, username: str, **detail) -> None:
-    from app.admin import audit
-
     audit.record(db, "cli", "admin", action, f"user:{username}", **detail)
 
 
 def _disable(db, args) -> str:
-    from app.admin import accounts
-
     user = accounts.set_active(db, args.username, False)
     _audit(db, "user_disable", user.username)
     return f"account {user.username!r} disabled; its logins ended"
 
 
 def _enable(db, args) -> str:
-    from app.admin import accounts
-
     user = accounts.set_active(db, args.username, True)
     _audit(db, "user_enable", user.username)
     return f"account {user.username!r} enabled"
 
 
 def _delete(db, args) -> str:
-    from app.admin import accounts
-
     user = accounts.delete_user(db, args.username)
     _audit(db, "user_delete", args.username, account_role=user.role)
     return f"account {args.username!r} deleted; its logins ended"
 
 
 def _reset(db, args) -> str:
-    from app.admin import accounts
-    from app.commands.create_admin import _password
-
     accounts.user_by_name(db, args.username)  # fail before asking for a password
     user = accounts.reset_password(db, args.username, _password(args.password_stdin))
     _audit(db, "password_reset", user.username)
@@ -110,8 +101,7 @@ def _reset(db, args) -> str:
 
 
 def _grant(db, args) -> str:
-    from app.admin import accounts
-    from app.config import Settings
+    # deferred: loads sqlalchemy
     from app.study.known import load_if_unknown
 
     loaded = load_if_unknown(db, args.study, [*args.study_file, *Settings().studies])
@@ -123,7 +113,7 @@ def _grant(db, args) -> str:
 
 
 def _revoke(db, args) -> str:
-    from app.admin import accounts
+    # deferred: loads sqlalchemy
     from app.study.known import require_known
 
     require_known(db, args.study)

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 import tempfile
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
+from app.config import Settings
 from app.conformance.report import SKIP, Finding
 from app.conformance.rules import _finding
+from app.db.schema import upgrade
 from app.domains.plugin import DomainPlugin
 
 __all__ = ["check_flow", "check_learner", "study_toml"]
@@ -18,6 +22,7 @@ METHODS = ("fixed", "implied")  # PIE with the fixed rule, and IMPLIED (sec. 4)
 
 def check_learner(plugin: DomainPlugin) -> Iterator[Finding]:
     """Simulated participants (the domain's preset, else Boltzmann) and a PIE/IMPLIED replay."""
+    # deferred: loads joblib, scipy
     from app.learning.replay import replay
     from app.learning.simulate import simulate_cohort
 
@@ -93,16 +98,13 @@ def check_flow(plugin: DomainPlugin, bots: int) -> Iterator[Finding]:
 
 def _walk(plugin: DomainPlugin, bots: int) -> str | None:
     """Serve a one-task study in-process and run `implied bots` sessions through its JSON API."""
-    import argparse
-    import warnings
-
     with warnings.catch_warnings():  # Starlette 1.x deprecates the httpx-based TestClient
         warnings.simplefilter("ignore")
+        # deferred: loads fastapi, httpx
         from fastapi.testclient import TestClient
 
+    # deferred: loads fastapi, scipy, sqlalchemy
     from app.bots import run_bot
-    from app.config import Settings
-    from app.db.schema import upgrade
     from app.main import create_app
 
     with tempfile.TemporaryDirectory(prefix="check-domain-") as tmp:

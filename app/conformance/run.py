@@ -7,8 +7,14 @@ from collections.abc import Callable, Iterable, Iterator
 from functools import cache
 from typing import Any
 
+import pytest
+
+from app.conformance.flow import check_flow, check_learner
 from app.conformance.report import FAIL, Finding, Report
 from app.conformance.rules import Rollout, RolloutError, check_dynamics, check_vocabulary, rollouts
+from app.conformance.scene import check_motion, check_scene
+from app.conformance.words import check_words
+from app.domains import get_plugin
 from app.domains.plugin import DomainPlugin
 
 __all__ = ["GROUPS", "check_domain", "domain_checks", "parametrize_with_checks"]
@@ -17,8 +23,6 @@ GROUPS = ("vocabulary", "dynamics", "words", "learner", "scene", "motion", "flow
 
 
 def _plugin(domain: str | DomainPlugin) -> DomainPlugin:
-    from app.domains import get_plugin
-
     return domain if isinstance(domain, DomainPlugin) else get_plugin(domain)
 
 
@@ -33,13 +37,9 @@ def _group(plugin: DomainPlugin, group: str, bots: int = 0) -> Iterator[Finding]
         yield from check_vocabulary(plugin.rules)
         return
     if group == "learner":
-        from app.conformance.flow import check_learner
-
         yield from check_learner(plugin)
         return
     if group == "flow":
-        from app.conformance.flow import check_flow
-
         yield from check_flow(plugin, bots)
         return
     try:
@@ -50,16 +50,10 @@ def _group(plugin: DomainPlugin, group: str, bots: int = 0) -> Iterator[Finding]
     if group == "dynamics":
         yield from check_dynamics(plugin.rules, runs, rollouts(plugin.rules))
     elif group == "words":
-        from app.conformance.words import check_words
-
         yield from check_words(plugin, runs)
     elif group == "scene":
-        from app.conformance.scene import check_scene
-
         yield from check_scene(plugin, runs)
     elif group == "motion":
-        from app.conformance.scene import check_motion
-
         yield from check_motion(plugin, runs)
     else:
         raise ValueError(f"unknown check group {group!r}; valid: {', '.join(GROUPS)}")
@@ -109,7 +103,5 @@ def domain_checks(domain: str | DomainPlugin, groups: Iterable[str] = ("vocabula
 def parametrize_with_checks(domains: Iterable[str | DomainPlugin], **options: Any):
     """``@parametrize_with_checks(["my_task"])`` on ``def test_domain(check): check()``: one test
     per domain and check group (scikit-learn's pattern); `options` go to `domain_checks`."""
-    import pytest
-
     pairs = [p for d in domains for p in domain_checks(d, **options)]
     return pytest.mark.parametrize("check", [c for _, c in pairs], ids=[i for i, _ in pairs])

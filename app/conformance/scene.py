@@ -11,6 +11,7 @@ from app.conformance.report import SKIP, Finding
 from app.conformance.rules import Rollout, _finding, show
 from app.domains.base import State, hands_of
 from app.domains.plugin import DomainPlugin
+from app.render.motion import FPS, plan_step, rest_slide
 
 __all__ = ["check_motion", "check_scene"]
 
@@ -19,6 +20,7 @@ MAX_ITEMS = 12  # items whose move is checked for a visible change
 
 
 def _rgb(png: bytes) -> np.ndarray:
+    # deferred: loads PIL
     from PIL import Image
 
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
@@ -26,6 +28,7 @@ def _rgb(png: bytes) -> np.ndarray:
 
 def _still(domain: str, state: State, highlight: tuple[str, ...] = ()) -> np.ndarray:
     """A picture of `state` rendered now (not from the cache), as RGB integers."""
+    # deferred: loads OpenGL, mujoco; looked up when called (tests replace it)
     from app.render import encode_frame
     from app.render.renderer import in_render_thread
 
@@ -50,6 +53,7 @@ def check_scene(plugin: DomainPlugin, runs: list[Rollout]) -> Iterator[Finding]:
         yield Finding(g, "scene layer", SKIP, "no scene layer: a study serving participants "
                       "is refused at load")
         return
+    # deferred: loads OpenGL, mujoco
     from app.render.renderer import domain_items, in_render_thread, render_frame, scene_renderer
 
     rules, scene, domain = plugin.rules, plugin.scene, plugin.id
@@ -131,8 +135,8 @@ def check_motion(plugin: DomainPlugin, runs: list[Rollout]) -> Iterator[Finding]
     if plugin.scene is None:
         yield Finding(g, "motion clips", SKIP, "no scene layer")
         return
+    # deferred: loads OpenGL, PIL, mujoco, scipy, sqlalchemy
     from app.render.clip import ClipStep, clip_frames
-    from app.render.motion import FPS, plan_step, rest_slide
     from app.render.renderer import in_render_thread, scene_renderer
     from app.study.images import marks
 
@@ -181,6 +185,7 @@ def check_motion(plugin: DomainPlugin, runs: list[Rollout]) -> Iterator[Finding]
         return None
 
     def penetration() -> str | None:
+        # deferred: loads OpenGL, mujoco
         import mujoco
 
         model = renderer.ik.model

@@ -9,6 +9,7 @@ from app.conformance.report import SKIP, Finding
 from app.conformance.rules import Rollout, _finding, show
 from app.domains.names import kind_of
 from app.domains.plugin import DomainPlugin
+from app.study.wording import action_text, state_text
 
 __all__ = ["check_words", "internal_words"]
 
@@ -34,7 +35,6 @@ def check_words(plugin: DomainPlugin, runs: list[Rollout]) -> Iterator[Finding]:
         yield Finding(g, "words layer", SKIP, "no words layer: simulation and replay only; a "
                       "study serving participants is refused at load")
         return
-    from app.study.wording import action_text, state_text
 
     rules, words = plugin.rules, plugin.words
     names = words.names

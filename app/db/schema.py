@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from app.config import REPO_ROOT
+from app.config import REPO_ROOT, Settings, ensure_sqlite_dir
 
 
 def alembic_config(url: str | None = None):
     """Alembic config of this repository (found from any cwd), optionally for `url`."""
+    # deferred: loads alembic, sqlalchemy
     from alembic.config import Config
 
     config = Config(str(REPO_ROOT / "alembic.ini"))
@@ -18,9 +19,8 @@ def alembic_config(url: str | None = None):
 
 def upgrade(url: str | None = None) -> None:
     """Upgrade `url` (default: the settings' URL) to head."""
+    # deferred: loads alembic, sqlalchemy
     from alembic import command
-
-    from app.config import Settings, ensure_sqlite_dir
 
     url = url or Settings().database_url
     ensure_sqlite_dir(url)

@@ -18,8 +18,12 @@ from typing import Any
 
 import numpy as np
 
+from app.domains import DomainError, get_plugin
+from app.domains.common_scene import all_items, scene_xml
 from app.domains.plugin import DomainPlugin
+from app.domains.rig import RIG_VERSION
 from app.domains.rollouts import rollouts
+from app.render_version import VERSION as render
 
 __all__ = ["FINGERPRINT_KEYS", "compare", "fingerprint", "warnings_for"]
 
@@ -57,7 +61,6 @@ def scene(plugin: DomainPlugin) -> str:
     """The rigged scene MJCF with its item bodies, the labels and the initial layouts."""
     if plugin.scene is None:
         return ""
-    from app.domains.common_scene import all_items, scene_xml
 
     rules, sc = plugin.rules, plugin.scene
     initials = [rules.initial_state(w) for w in rules.initial_state_ids]
@@ -86,8 +89,6 @@ def words(plugin: DomainPlugin) -> str:
 @cache
 def fingerprint(plugin: DomainPlugin) -> dict[str, str]:
     """Distribution, version and the three fingerprints of `plugin` (computed once a process)."""
-    from app.domains.rig import RIG_VERSION
-    from app.render_version import VERSION as render
     return {
         "domain": plugin.id, "version": plugin.version,
         "distribution": plugin.distribution or "unpackaged",
@@ -109,7 +110,6 @@ def compare(recorded: dict[str, Any] | None, plugin: DomainPlugin) -> list[str]:
 
 def warnings_for(recorded: dict[str, list[dict[str, Any]]]) -> list[str]:
     """One line per recorded domain fingerprint the installed domain no longer matches."""
-    from app.domains import DomainError, get_plugin
 
     lines = []
     for domain, prints in sorted(recorded.items()):

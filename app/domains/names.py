@@ -69,6 +69,7 @@ def recipe_places(product: str, word: str) -> dict[str, Place]:
 
 def _table(domain: str) -> DomainNames:
     """`domain`'s names table, from its plugin's words layer (ValueError when it has none)."""
+    # deferred: app.domains imports this module before it defines get_plugin
     from app.domains import get_plugin
 
     return get_plugin(domain).require("words", why="names of items and places").words.names

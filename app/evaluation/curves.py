@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from app.domains import get_domain
 from app.evaluation.traces import Trace
 from app.learning import metrics
 from app.learning.learner import LearnerConfig, initial_belief
@@ -63,7 +64,7 @@ def _llm_context(trace: Trace, config: LearnerConfig, client):  # noqa: ANN001, 
         return None
     if client is None:
         raise ValueError(f"implication {config.implication!r} needs an LLM client (llm=...)")
-    from app.domains import get_domain
+    # deferred: loads httpx
     from app.learning.llm import LLMContext
 
     dom = get_domain(trace.task)
@@ -102,8 +103,6 @@ def replay(
         l2[t] = metrics.l2_error(belief.estimate, trace.w_true)
     conflict = float("nan")
     if eval_step is not None and eval_step <= last:
-        from app.domains import get_domain
-
         conflict = float(
             metrics.conflict_proportion(
                 get_domain(trace.task), estimates[eval_step], trace.w_true, config.gamma

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from app.domains import get_domain
 from app.evaluation.stats import mean_se, mixedlm_fit, ols_fit
 from app.evaluation.traces import Trace, by_task, earliest_completion_step
 from app.learning import metrics
@@ -44,8 +45,6 @@ def l2_curve(trace: Trace) -> np.ndarray:
 
 def conflict_curve(trace: Trace, steps: list[int], gamma: float) -> np.ndarray:
     """Conflict proportion of the stored belief at each of `steps` (nan where none stored)."""
-    from app.domains import get_domain
-
     dom = get_domain(trace.task)
     estimates = trace.live.get("estimates", {})
     return np.array([

@@ -15,6 +15,7 @@ from contextlib import contextmanager
 from typing import Any
 
 from joblib import Parallel, delayed, parallel_config
+from joblib.parallel import get_active_backend
 from tqdm import tqdm
 
 ENV_SCHEDULER = "IMPLIED_DASK_SCHEDULER"
@@ -35,6 +36,7 @@ def cluster(address: str | None) -> Iterator[Any]:
         yield None
         return
     try:
+        # optional dependency
         from distributed import Client
     except ImportError as exc:  # the [cluster] extra is not installed
         raise ValueError("--dask-scheduler needs dask and distributed "
@@ -52,8 +54,6 @@ def cluster(address: str | None) -> Iterator[Any]:
 
 def in_cluster() -> bool:
     """Whether joblib's active backend is Dask (then n_jobs is the cluster's, not ours)."""
-    from joblib.parallel import get_active_backend
-
     return type(get_active_backend()[0]).__name__ == "DaskDistributedBackend"
 
 

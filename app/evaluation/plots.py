@@ -51,9 +51,11 @@ def metric_over_time(
     `steps` are the 0-based timesteps of the array entries (default 0, 1, ...); `names`
     overrides the legend's method names.
     """
+    # deferred: loads PIL, matplotlib
     import matplotlib
 
     matplotlib.use("Agg")
+    # deferred: loads PIL, matplotlib
     import matplotlib.pyplot as plt
     from matplotlib.ticker import MaxNLocator
 
@@ -81,9 +83,11 @@ def per_trial(trials: dict[str, dict], names: dict[str, str], title: str, out_st
               ) -> list[Path]:
     """Section 5.2 per trial: live L2 error and the rational rate at each trial's earliest
     completion step, per condition (bars: mean ± SE over participants; N under each bar)."""
+    # deferred: loads PIL, matplotlib
     import matplotlib
 
     matplotlib.use("Agg")
+    # deferred: loads PIL, matplotlib
     import matplotlib.pyplot as plt
 
     conditions = list(trials)
@@ -117,6 +121,7 @@ def per_trial(trials: dict[str, dict], names: dict[str, str], title: str, out_st
 
 def _save(fig, out_stem: Path) -> list[Path]:
     """Write the figure as PNG (the HTML report) and SVG (papers), then free it."""
+    # deferred: loads PIL, matplotlib
     import matplotlib.pyplot as plt
 
     out_stem.parent.mkdir(parents=True, exist_ok=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -213,8 +214,6 @@ def fits(data: dict) -> list[dict]:
 def flags_seen(data: dict) -> list[tuple[str, int]]:
     """(flag, how many fits raised it) of every diagnostic flag in the report, `FLAG_HELP` order
     first (a section 5.1 fit counts once per contrast row it has in the fits table)."""
-    from collections import Counter
-
     seen = Counter(f for _, test in _replay_tests(data) for f in test.get("flags") or [])
     fitted = [*((data.get("live") or {}).get("tests") or {}).values(),
               *(test for t in ((data.get("within") or {}).get("tasks") or {}).values()

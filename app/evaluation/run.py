@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from joblib import Parallel, delayed, effective_n_jobs
+from joblib.externals.loky import reusable_executor
 from tqdm import tqdm
 
 from app.evaluation import live, lopo, within
@@ -225,7 +226,6 @@ def _release_workers() -> None:
     """
     if in_cluster():
         return
-    from joblib.externals.loky import reusable_executor
 
     executor = reusable_executor._executor
     if executor is not None:

@@ -2,20 +2,25 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import json
+from dataclasses import dataclass, field, replace
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from app.domains import get_domain
+from app.evaluation.from_tables import left_out, traces_from_tables
 from app.evaluation.traces import Trace
+from app.export import tables
+from app.learning.simulate import episode_history, episode_seed
 
 
 def from_cohort(cohort: Any) -> list[Trace]:
     """Traces of a simulated cohort (`app.learning.simulate.Cohort`), one per participant."""
-    from app.domains import get_domain
+    # deferred: loads httpx
     from app.learning.llm import goal_text
-    from app.learning.simulate import episode_history, episode_seed
 
     dom = get_domain(cohort.domain)
     traces = []
@@ -61,8 +66,6 @@ FLOW_FIELDS = ("session_id", "status", "participant_label", "excluded", "exclusi
 
 def _loaded(data: dict[str, list[dict[str, Any]]], include_excluded: bool,
             include_incomplete: bool, snapshot_at: str | None) -> Loaded:
-    from app.evaluation.from_tables import left_out, traces_from_tables
-
     traces = traces_from_tables(data, include_excluded=include_excluded,
                                 include_incomplete=include_incomplete)
     return Loaded(with_goals(traces, data), left_out(data, include_excluded, include_incomplete),
@@ -74,8 +77,7 @@ def _loaded(data: dict[str, list[dict[str, Any]]], include_excluded: bool,
 def export(directory: Path, include_excluded: bool = False,
            include_incomplete: bool = False) -> Loaded:
     """Traces of an export directory written by `implied export`, and who was left out."""
-    import json
-
+    # deferred: loads sqlalchemy
     from app.export.reader import read_export
 
     manifest = Path(directory) / "manifest.json"
@@ -86,10 +88,6 @@ def export(directory: Path, include_excluded: bool = False,
 def database(db: Any, study_id: str, include_excluded: bool = False,
              include_incomplete: bool = False) -> Loaded:
     """Traces of a study straight from the database (the tables an export writes)."""
-    from datetime import UTC, datetime
-
-    from app.export import tables
-
     at = datetime.now(UTC).isoformat(timespec="seconds")  # the snapshot: its first read, now
     data = tables.build(db, study_id, names=EVALUATED_TABLES)
     return _loaded(data, include_excluded, include_incomplete, at)
@@ -97,9 +95,7 @@ def database(db: Any, study_id: str, include_excluded: bool = False,
 
 def with_goals(traces: list[Trace], tables: dict[str, list[dict[str, Any]]]) -> list[Trace]:
     """Each trace with the LLM prompts' goal text of its recorded episodes, in block order."""
-    from dataclasses import replace
-
-    from app.domains import get_domain
+    # deferred: loads httpx
     from app.learning.llm import goal_text
 
     stepped = {s["episode_id"] for s in tables["steps"]}

@@ -35,6 +35,7 @@ def mixedlm_fit(endog: np.ndarray, exog: np.ndarray, names: list[str], groups: n
     boundary", "singular", "Hessian not positive definite"), the number of observations and
     groups, and the random-intercept variance; a fit that cannot be estimated says why.
     """
+    # deferred: loads pandas, pyarrow, statsmodels
     from statsmodels.regression.mixed_linear_model import MixedLM
 
     out: dict = {"n_obs": int(len(endog)), "n_groups": int(len(set(groups.tolist()))),
@@ -63,6 +64,7 @@ def ols_fit(endog: np.ndarray, exog: np.ndarray, names: list[str]) -> dict:
 
     For data with one observation per participant, where a random intercept is not identified.
     """
+    # deferred: loads joblib, pandas, pyarrow, statsmodels
     import statsmodels.api as sm
 
     out: dict = {"n_obs": int(len(endog)), "n_groups": int(len(endog)), "terms": {},
@@ -122,6 +124,7 @@ def mixedlm_vs_reference(
 
 def holm(pvalues: list[float | None]) -> list[float | None]:
     """Holm-adjusted p-values (step-down, family-wise error) of one family; None stays None."""
+    # deferred: loads pandas, pyarrow, statsmodels
     from statsmodels.stats.multitest import multipletests
 
     given = [i for i, p in enumerate(pvalues) if p is not None and np.isfinite(p)]

@@ -14,6 +14,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.db import models as m
+from app.domains import get_domain
 from app.export.columns import Col
 
 FEATURES = [
@@ -28,8 +29,6 @@ FEATURES = [
 
 def features_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     """One row per feature of every domain (and version) the sessions `ids` played."""
-    from app.domains import get_domain
-
     used = db.execute(select(m.Episode.domain, m.Episode.domain_version)
                       .where(m.Episode.session_id.in_(ids)).distinct()
                       .order_by(m.Episode.domain, m.Episode.domain_version)).all()

@@ -21,6 +21,7 @@ from app.db.admin_models import SessionExclusion
 from app.db.base import as_utc, utcnow
 from app.export.columns import UTC, Col
 from app.export.rows import Rows, plain
+from app.study.assignment import BOT_LABEL
 from app.study.config import StudyConfig
 from app.study.sessions import study_config
 from app.study.status import session_status
@@ -119,8 +120,6 @@ def recruitment_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
 def payments_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     """One row per session but the bots' (label ``bot:…``): who (PID), status, code, the
     exclusion, what to do with the submission, minutes and the rule's bonus (excluded: 0)."""
-    from app.study.assignment import BOT_LABEL
-
     now = utcnow()
     exclusions = {x.session_id: x for x in db.scalars(
         select(SessionExclusion).where(SessionExclusion.session_id.in_(ids)))}

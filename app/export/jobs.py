@@ -25,7 +25,10 @@ from sqlalchemy import select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.config import Settings
+from app.db.admin_models import AdminUser, AuditEntry
 from app.db.base import as_utc, utcnow
+from app.db.engine import make_engine, make_sessionmaker
 from app.db.models import ExportJob
 from app.files import private_dir
 
@@ -118,6 +121,7 @@ class _Reporter:
 
 def run_job(factory: sessionmaker[Session], job_id: int, var_dir: Path) -> str:
     """Run a queued job to the end; returns its final status."""
+    # deferred: loads scipy
     from app.export.study import export_study
     from app.export.writers import zip_to
 
@@ -162,8 +166,6 @@ def run_job(factory: sessionmaker[Session], job_id: int, var_dir: Path) -> str:
 def _audit_failure(factory: sessionmaker[Session], job: ExportJob, error: str) -> None:
     """The audit entry of a failed job, in the requester's name and role (an AuditEntry row,
     as app.admin.audit.record writes it: the export process sits below the admin layer)."""
-    from app.db.admin_models import AdminUser, AuditEntry
-
     with factory() as db:
         role = db.scalar(select(AdminUser.role).where(AdminUser.username == job.requested_by))
         db.add(AuditEntry(actor=job.requested_by, role=role or "unknown", action="export_failed",
@@ -175,9 +177,6 @@ def _audit_failure(factory: sessionmaker[Session], job: ExportJob, error: str) -
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m app.export.jobs --job ID --var-dir DIR`` (database from IMPLIED_DATABASE_URL)."""
-    from app.config import Settings
-    from app.db.engine import make_engine, make_sessionmaker
-
     parser = argparse.ArgumentParser(description="run one dashboard export job")
     parser.add_argument("--job", type=int, required=True)
     parser.add_argument("--var-dir", type=Path, required=True)

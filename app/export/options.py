@@ -15,9 +15,14 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.db import models as m
+from app.domains import get_domain
 from app.export.answers import versions
 from app.export.columns import Col
 from app.export.rows import batched
+from app.study.pages.step import offered
+from app.study.sessions import study_config
+from app.study.task_panel import option_label
+from app.study.wording import action_text
 
 OPTIONS = [
     Col("kind", "preference (an option of the preference page) | practice_preference (the "
@@ -40,11 +45,6 @@ OPTIONS = [
 
 def options_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     """The preference options per version and task, then the actions the steps offered."""
-    from app.domains import get_domain
-    from app.study.pages.step import offered
-    from app.study.sessions import study_config
-    from app.study.task_panel import option_label
-
     for version in versions(db, ids):
         config = study_config(version)
         for task in config.tasks:
@@ -63,8 +63,6 @@ def options_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
 
 def _action_rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
     """One row per (domain, action key) any exported step offered either agent."""
-    from app.study.wording import action_text
-
     seen: set[tuple[str, str]] = set()
     query = (select(m.Episode.domain, m.Step.robot_feasible, m.Step.human_feasible)
              .join(m.Episode, m.Episode.id == m.Step.episode_id)

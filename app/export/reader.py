@@ -39,6 +39,7 @@ def _read_table(path: Path, fmt: str, json_cols: list[str], kinds: dict[str, str
             row.update({c: datetime.fromisoformat(row[c]) for c in times if row.get(c)})
         return rows
     if fmt == "parquet":
+        # deferred: loads pyarrow
         import pyarrow.parquet as pq
 
         rows = pq.read_table(path).to_pylist()

@@ -5,17 +5,17 @@ from __future__ import annotations
 from functools import partial
 from pathlib import Path
 
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.db.engine import snapshot
 from app.db.models import Episode, StudySession, StudyVersion
 from app.export import tables, writers
+from app.export.identified import write_lists
 
 
 def recorded_domains(db: Session, study_id: str) -> dict[str, list[dict]]:
     """Per domain, every distinct fingerprint its episodes recorded (the export manifest's)."""
-    from sqlalchemy import select
-
     rows = db.execute(select(Episode.domain, Episode.domain_fingerprint)
                       .join(StudySession, StudySession.id == Episode.session_id)
                       .join(StudyVersion, StudyVersion.id == StudySession.study_version_id)
@@ -40,7 +40,6 @@ def export_study(db: Session, study_id: str, out: Path, fmt: str, exclude_exclud
     snapshot(db)
     extra = None
     if identified:  # the Prolific bulk lists (approve, review, bonus) beside the tables
-        from app.export.identified import write_lists
 
         extra = partial(write_lists, db, tables.session_ids(db, study_id, exclude_excluded))
     try:

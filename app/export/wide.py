@@ -22,6 +22,7 @@ from app.db import models as m
 from app.export.answers import QUIZ, questions_rows
 from app.export.columns import Col
 from app.export.long import SESSIONS, episodes_rows, quiz_rows, sessions_rows, surveys_rows
+from app.learning.metrics import l2_error
 
 SESSION_FIELDS = ("session_id", "participant_id", "participant_label", "study_id",
                   "study_version_id", "status", "completion_code", "cell", "conditions",
@@ -145,8 +146,6 @@ def rows(db: Session, ids: list[int]) -> Iterator[dict[str, Any]]:
 def _blocks(db: Session, ids: list[int], episodes: list[dict[str, Any]]
             ) -> dict[int, dict[int, dict[str, Any]]]:
     """Per session, per block: the BLOCK values."""
-    from app.learning.metrics import l2_error
-
     feedback = dict(db.execute(
         select(m.Step.episode_id, func.count(m.ExplicitFeedback.id))
         .join(m.ExplicitFeedback, m.ExplicitFeedback.step_id == m.Step.id)

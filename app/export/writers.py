@@ -16,6 +16,7 @@ from typing import Any
 
 from app.export import csvsafe, dictionary, folder
 from app.export.tables import columns, describe
+from app.files import private_file
 
 FORMATS = ("csv", "parquet", "jsonl")
 MANIFEST = folder.MANIFEST
@@ -69,6 +70,7 @@ def write_csv(path: Path, columns: list[str], rows: Iterable[dict], json_cols: l
 
 def _arrow_type(kind: str):  # noqa: ANN202
     """The Parquet column type of a column kind (JSON as text, times as UTC timestamps)."""
+    # deferred: loads pyarrow
     import pyarrow as pa
 
     if kind == "datetime":
@@ -79,6 +81,7 @@ def _arrow_type(kind: str):  # noqa: ANN202
 def write_parquet(path: Path, columns: list[str], rows: Iterable[dict], json_cols: list[str],
                   kinds: dict[str, str] | None = None, progress: Progress | None = None) -> int:
     """Parquet via pyarrow, one row group per batch; types from the column kinds (JSON as text)."""
+    # deferred: loads pyarrow
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -163,8 +166,6 @@ def _write_all(tables: Mapping[str, Iterable[dict]] | Iterable[tuple[str, Iterab
 
 def zip_to(directory: Path, target: Path, on_file: Callable[[str], None] | None = None) -> Path:
     """Zip the export directory into `target` file by file (constant memory; web download)."""
-    from app.files import private_file
-
     partial = private_file(target.with_suffix(".part"))  # 0600: a zip may name participants
     with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
         for path in sorted(directory.iterdir()):

@@ -21,10 +21,12 @@ from sqlalchemy.orm import Session
 from app.admin import accounts, audit
 from app.admin.deps import DB, AdminDep, PostAdminDep, ReadDB
 from app.db.lab_models import FINAL
-from app.db.models import Episode, Event, StudySession
+from app.db.models import Episode, Event, StudySession, StudyVersion
+from app.domains import get_domain
 from app.domains.feasible import feasible
 from app.lab import lsl, outbox, steps
 from app.lab.hub import hub_of
+from app.study import panel
 from app.study.flow import FlowError
 from app.study.pending import pending_of
 from app.study.registry import kind_of
@@ -39,8 +41,6 @@ Text = Annotated[str, Form(max_length=2000)]
 def _lab(db: Session, admin: Any, session_id: int) -> steps.LabSession:
     """The lab session, if this account may see its study (403 audited, 404, 409); rights come
     first, so another study's session says nothing about itself (not even its mode)."""
-    from app.db.models import StudyVersion
-
     study_id = db.scalar(select(StudyVersion.study_id).join(
         StudySession, StudySession.study_version_id == StudyVersion.id)
         .where(StudySession.id == session_id))
@@ -80,9 +80,6 @@ def robot_status(request: Request, db: Session, lab: steps.LabSession,
 
 def live_context(request: Request, db: Session, lab: steps.LabSession) -> dict[str, Any]:
     """Everything the live part shows (also the JSON status)."""
-    from app.domains import get_domain
-    from app.study import panel
-
     sess = db.get(StudySession, lab.id)
     db.refresh(sess)
     ep = db.scalar(select(Episode).where(

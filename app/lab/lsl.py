@@ -43,6 +43,7 @@ class Markers:
             if study_id in self._outlets:
                 return self._outlets[study_id]
             try:
+                # optional dependency
                 import pylsl
             except ImportError:
                 if not self._warned:

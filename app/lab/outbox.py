@@ -17,7 +17,8 @@ from sqlalchemy.orm import Session
 
 from app.db.base import utcnow
 from app.db.lab_models import FINAL, LabCommand
-from app.db.models import StudySession
+from app.db.models import Episode, StudySession
+from app.lab import targets
 from app.lab.protocol import VERSION
 from app.study.pending import PendingStep, pending_of
 
@@ -38,8 +39,6 @@ def latest(db: Session, session_id: int, episode_id: int, t: int) -> LabCommand 
 
 def ensure(db: Session, sess: StudySession, study_id: str, attempt: int = 1) -> LabCommand:
     """The command of the session's pending step (created if missing; the caller commits)."""
-    from app.db.models import Episode
-
     p = pending_of(sess)
     if p is None:
         raise ValueError(f"session {sess.id} has no pending step")
@@ -65,8 +64,6 @@ def payload_of(sess: StudySession, episode: Any, p: PendingStep,
                attempt: int) -> dict[str, Any]:
     """The ``command`` message of a pending step (app.lab.protocol); the states let an
     executor plan (or, like robot-sim, time) the motion."""
-    from app.lab import targets
-
     domain = episode.domain
     return {
         "type": "command", "protocol": VERSION,

@@ -23,7 +23,10 @@ from typing import Any
 import numpy as np
 import websockets
 
+from app.domains import get_domain, hands_of
 from app.lab.protocol import dumps
+from app.render import scene_module
+from app.render.motion import plan_step
 
 log = logging.getLogger(__name__)
 RECONNECT_SECONDS = 0.2
@@ -44,9 +47,7 @@ class SimOptions:
 
 def clip_seconds(command: dict[str, Any]) -> float:
     """The duration of the step's motion clip (both agents, as the participant's page plays it)."""
-    from app.domains import get_domain, hands_of
-    from app.render import scene_module
-    from app.render.motion import plan_step
+    # deferred: loads OpenGL, mujoco
     from app.render.renderer import domain_items
 
     domain = command["domain"]
@@ -64,6 +65,7 @@ def render_clip(command: dict[str, Any], out_dir: Path, size: tuple[int, int]) -
     """Render and write the command's motion clip (both agents, as the participant's page plays
     it) with the project's clip renderer; returns the file. Runs in the GL thread it is called
     from (`app.render.renderer.submit_to_render_thread`)."""
+    # deferred: loads PIL
     from app.render.clip import ClipStep, clip_format, clip_size, encode_clip
 
     fmt = clip_format()
@@ -235,6 +237,7 @@ class RobotSim:
         """Start rendering the command's clip in the render thread (None without render_dir)."""
         if self.options.render_dir is None:
             return None
+        # deferred: loads OpenGL, mujoco
         from app.render.renderer import submit_to_render_thread
 
         return submit_to_render_thread(lambda: render_clip(command, self.options.render_dir,

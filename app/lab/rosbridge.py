@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -41,6 +42,7 @@ class RosExecutor(RobotSim):
     def connect_ros(self) -> None:
         """Connect to rosbridge (roslibpy's own thread; blocks until connected), advertise and
         subscribe the lab's topics."""
+        # deferred: loads roslibpy
         import roslibpy
 
         self.ros = roslibpy.Ros(self.ros_host, self.ros_port, transport="asyncio")
@@ -55,8 +57,6 @@ class RosExecutor(RobotSim):
     def close_ros(self, timeout: float = 3.0) -> None:
         """Leave rosbridge: close the WebSocket and let its closing handshake finish before
         roslibpy's loop stops (terminate alone stops the loop mid-handshake)."""
-        import time
-
         self.ros.close()
         deadline = time.monotonic() + timeout
         while self.ros.is_connected and time.monotonic() < deadline:
@@ -65,6 +65,7 @@ class RosExecutor(RobotSim):
 
     async def perform(self, command: dict[str, Any]) -> str | None:
         """Publish the command once and wait for ROS's final answer."""
+        # deferred: loads roslibpy
         import roslibpy
 
         done = self._loop.create_future()
@@ -78,6 +79,7 @@ class RosExecutor(RobotSim):
 
     async def on_stop(self, session: int) -> None:
         """Call /implied/stop (std_srvs/Trigger) so the ROS side halts at once."""
+        # deferred: loads roslibpy
         import roslibpy
 
         self.stop_service.call(roslibpy.ServiceRequest({}), callback=lambda _r: None,

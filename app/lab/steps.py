@@ -27,6 +27,7 @@ from sqlalchemy.orm import Session
 
 from app.db.lab_models import BUTTONS, LabCommand, LabPress
 from app.db.models import Episode, Event, StudySession, StudyVersion
+from app.domains import get_domain
 from app.lab import outbox
 from app.study import flow
 from app.study.config import StudyConfig
@@ -169,8 +170,6 @@ def decided_feedback(db: Session, session_id: int, episode_id: int, t: int) -> s
 
 def replace_action(db: Session, session_id: int, key: str, operator: str) -> None:
     """Undo within the step: the participant really did `key` (the robot's action stays)."""
-    from app.domains import get_domain
-
     lab_session(db, session_id)
     db.commit()
 
@@ -197,8 +196,6 @@ def replace_action(db: Session, session_id: int, key: str, operator: str) -> Non
 def correct(db: Session, session_id: int, what: str, operator: str) -> None:
     """After a failed robot action: record what really happened (stored with the intended
     action); ``no_effect`` makes the robot's action a no-op of the step, like a blocked one."""
-    from app.domains import get_domain
-
     if what not in CORRECTIONS:
         raise FlowError(422, f"unknown correction {what!r}; allowed: {list(CORRECTIONS)}",
                         {"invalid": ["what"], "allowed": list(CORRECTIONS)})

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from app.domains import get_domain
+from app.render import scene_module
 from app.study.pending import PendingStep
 from app.study.wording import action_text as words
 
@@ -20,9 +22,6 @@ def action_text(domain: str, key: str, blocked: bool) -> str:
 
 def of_step(domain: str, pending: PendingStep, before: dict[str, Any]) -> dict[str, Any]:
     """{item, from, to, from_location, to_location} of the robot's move ({} for a WAIT/no-op)."""
-    from app.domains import get_domain
-    from app.render import scene_module
-
     if pending.robot_blocked or pending.robot_action == "WAIT":
         return {}
     dom = get_domain(domain)

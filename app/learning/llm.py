@@ -22,6 +22,7 @@ from typing import Any
 import httpx
 import numpy as np
 
+from app.domains import get_domain
 from app.domains.recipe import kind_of
 from app.learning.evidence import Options
 from app.learning.implication import fixed_labels
@@ -139,8 +140,6 @@ def _fixed_goal(domain: str) -> str | None:
 
 
 def _rules(domain: str) -> Any:
-    from app.domains import get_domain
-
     return get_domain(domain)
 
 

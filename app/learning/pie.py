@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.learning import ascent
 from app.learning.evidence import Options
 
 __all__ = [
@@ -251,7 +252,6 @@ def refine(
     _check_criterion(criterion)
     # imported here: numba costs ~110 MB per process, and a process that never refines (the web
     # server's request workers, an evaluation's parent) need not carry it
-    from app.learning import ascent
 
     w, iterations, value = ascent.ascend(
         arrays.scaled_phi, arrays.scaled_goal, arrays.accepted, arrays.valid,

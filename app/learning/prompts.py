@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.domains import get_plugin
 from app.domains.plugin import PromptPieces
 
 __all__ = [
@@ -98,8 +99,6 @@ _BASIS = {
 
 def prompt_pieces(domain: str) -> PromptPieces:
     """`domain`'s prompt pieces; a domain without them raises ValueError (no LLM prompt)."""
-    from app.domains import get_plugin
-
     pieces = get_plugin(domain).prompts
     if pieces is None:
         raise ValueError(f"no LLM prompt for domain {domain!r} (its plugin has no 'prompts' "

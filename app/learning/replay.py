@@ -48,6 +48,7 @@ LLM_METHODS = ("llm", "llm_h", "llm_b", "llm_hb")
 
 def _llm_context(domain: Any, client: Any, initial_states: Sequence[str]) -> Any:
     """An LLMContext for one participant (goal text of each of their episodes)."""
+    # deferred: loads httpx
     from app.learning.llm import LLMContext, goal_text
 
     goals = [goal_text(domain, domain.initial_state(which)) for which in initial_states]

@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from app.domains import get_domain
+from app.learning import metrics
 from app.learning.evidence import Options, action_arrays, options_for, step_evidence
 from app.learning.humans import (
     BoltzmannHuman,
@@ -31,6 +33,7 @@ from app.learning.humans import (
 )
 from app.learning.implications import implication_names
 from app.learning.learner import Belief, LearnerConfig, initial_belief, update
+from app.learning.metrics import mean_se
 from app.learning.policy import (
     PURPOSE_INITIAL_BELIEF,
     PURPOSE_ROBOT_ACTION,
@@ -230,8 +233,6 @@ def simulate_participant(
 
     The robot learns online with `config` (its `implication` is the participant's condition).
     """
-    from app.domains import get_domain
-
     domain = get_domain(domain_name)
     rng = np.random.default_rng([seed, index, PURPOSE_SIMULATED_HUMAN])
     ids = list(domain.initial_state_ids)
@@ -304,16 +305,12 @@ def _modality(history: Sequence[Options], collaborator: str | None) -> list[Opti
 
 def _stat(values: Sequence[float]) -> dict[str, float | None]:
     """{"mean", "se"} over participants (nan -> None, so the JSON stays strict)."""
-    from app.learning.metrics import mean_se
-
     mean, se = mean_se(values)
     return {"mean": None if math.isnan(mean) else mean, "se": None if math.isnan(se) else se}
 
 
 def participant_stats(domain: Any, participant: Participant) -> dict[str, float]:
     """One participant's behaviour statistics: sec. 3 inconsistencies per modality, rejections."""
-    from app.learning import metrics
-
     hist = participant_history(domain, participant)
     out: dict[str, float] = {}
     for name, who in (("", None), ("implicit_", "human"), ("explicit_", "robot")):

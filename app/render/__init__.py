@@ -18,6 +18,7 @@ from typing import Any
 from app.domains import get_domain, get_plugin
 from app.domains.base import State
 from app.domains.plugin import Scene
+from app.domains.rig import RIG_VERSION
 from app.render.cache import RenderCache, frame_key
 from app.render_version import VERSION  # in every cache key (bump: see there)
 
@@ -51,7 +52,6 @@ def scene_module(domain: str) -> Scene:
 def scene_version(domain: str) -> str:
     """The part of every cache key that changes with the domain: rules, scene and renderer."""
     plugin = get_plugin(domain)
-    from app.domains.rig import RIG_VERSION
 
     scene = getattr(scene_module(domain), "VERSION", "0")
     return f"{plugin.version}/{scene}/rig{RIG_VERSION}/{VERSION}"
@@ -106,6 +106,7 @@ def encode_frames(domain_name: str, state: State, width: int, height: int,
                   highlights: Sequence[Sequence[str]], fmt: str, view: str = "full"
                   ) -> list[bytes]:
     """`state` rendered once and encoded with each of `highlights` (only the overlays differ)."""
+    # deferred: loads OpenGL, PIL, mujoco
     from app.render.overlay import draw_overlay
     from app.render.renderer import render_frame
 
@@ -127,6 +128,7 @@ def render_image(domain_name: str, state: State | Mapping[str, Any], width: int 
     cached = CACHE.get(key)
     if cached is not None:
         return cached
+    # deferred: loads OpenGL, mujoco
     from app.render.renderer import in_render_thread
 
     encoded = in_render_thread(partial(encode_frame, domain_name, state, width, height, highlight,

@@ -466,6 +466,7 @@ class ArmIK:
     ITERATIONS = 100
 
     def __init__(self, model) -> None:
+        # deferred: loads OpenGL, mujoco
         import mujoco
 
         self.mujoco = mujoco

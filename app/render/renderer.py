@@ -21,11 +21,13 @@ from itertools import product
 from typing import TypeVar
 
 import numpy as np
+from OpenGL import GL
 
 from app.domains import get_domain, hands_of
 from app.domains.base import State
 from app.domains.common_scene import HIDDEN, Look, Position, all_items, scene_xml
 from app.render import scene_module
+from app.render.motion import ArmIK, rest_slide
 from app.render.probe import select_backend
 
 __all__ = ["Frame", "SceneRenderer", "render_frame", "scene_module"]
@@ -117,15 +119,11 @@ class SceneRenderer:
     def ik(self):
         """The arms' inverse kinematics on this scene's model (app/render/motion.py)."""
         if self._ik is None:
-            from app.render.motion import ArmIK
-
             self._ik = ArmIK(self.model)
         return self._ik
 
     def rest_qpos(self, state: State) -> np.ndarray:
         """Both arms at rest, the robot's fingers closed on what it holds in `state`."""
-        from app.render.motion import rest_slide
-
         return self.ik.rest_qpos(rest_slide(state, self.looks, self.hands["robot"]))
 
     @property
@@ -325,7 +323,6 @@ def _log_gl_renderer() -> None:
     with _logged:
         if _gl_info:
             return
-        from OpenGL import GL
 
         _gl_info["backend"] = select_backend()
         _gl_info["renderer"] = GL.glGetString(GL.GL_RENDERER).decode(errors="replace")

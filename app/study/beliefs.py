@@ -7,6 +7,8 @@ session seed plus the block index, so a belief reset (new block) draws afresh an
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from threading import Lock
 from typing import Any
 
 import numpy as np
@@ -21,6 +23,17 @@ from app.db.models import (
     Step,
     UnchosenLabel,
 )
+from app.domains import get_domain
+from app.learning import beta
+from app.learning.evidence import action_arrays, options_for, step_evidence
+from app.learning.learner import Belief, LearnerConfig, initial_belief
+from app.learning.policy import (
+    PURPOSE_INITIAL_BELIEF,
+    PURPOSE_ROBOT_ACTION,
+    robot_policy,
+    sample_action,
+    seed_rng,
+)
 from app.study.config import StudyConfig
 from app.study.runtime import runtime_of
 
@@ -32,8 +45,6 @@ def block_seed(session_seed: int, block_index: int) -> int:
 
 def learner_config(cfg: StudyConfig, sess: Any, block: dict[str, Any]):
     """LearnerConfig of a block: the study table, the condition's model, β fitted in practice."""
-    from app.learning.learner import LearnerConfig
-
     values = cfg.learning.model_dump()
     values["implication"] = block["implication"]
     if sess.fitted_beta and not block["practice"]:
@@ -55,17 +66,12 @@ def snapshot_row(belief: Any, session_id: int, block: int, phase: str, seed: int
 
 def store_initial(db: Session, session_id: int, block: int, dim: int, seed: int, k: int) -> None:
     """The block's starting belief: `k` N(0, I) draws on the unit sphere from the block seed."""
-    from app.learning.learner import initial_belief
-    from app.learning.policy import PURPOSE_INITIAL_BELIEF, seed_rng
-
     belief = initial_belief(dim, seed_rng(seed, PURPOSE_INITIAL_BELIEF), k=k)
     db.add(snapshot_row(belief, session_id, block, "initial", seed))
 
 
 def to_belief(row: BeliefSnapshot):
     """The learner's Belief from a stored snapshot."""
-    from app.learning.learner import Belief
-
     return Belief(samples=np.asarray(row.samples, dtype=float),
                   iterations=tuple(int(i) for i in row.iterations))
 
@@ -97,9 +103,6 @@ def current(db: Session, session_id: int, block: int):
 
 def robot_choice(dom: Any, state: Any, lcfg: Any, belief: Any, seed: int, n: int) -> dict:
     """Sample the robot's action from π_R ∝ exp(β_R (R_goal + γ ŵ·φ_R)) (spec-notes)."""
-    from app.learning.evidence import action_arrays
-    from app.learning.policy import PURPOSE_ROBOT_ACTION, robot_policy, sample_action, seed_rng
-
     actions, r_goal, phi = action_arrays(dom, state, "robot")
     keys = [a.key for a in actions]
     probs = robot_policy(lcfg, r_goal, phi, np.asarray(belief.estimate))
@@ -134,9 +137,6 @@ def history(db: Session, session_id: int, block: int, upto_n: int | None = None,
             after_n: int | None = None):
     """The block's feedback history (list[Options]) and, per Options, (step id, agent);
     optionally only block steps after `after_n` (the rest of a history already read)."""
-    from app.domains import get_domain
-    from app.learning.evidence import options_for, step_evidence
-
     rows = block_steps(db, session_id, block, upto_n, after_n)
     step_ids = [s.id for _, s in rows]
     feedback = dict(db.execute(select(ExplicitFeedback.step_id, ExplicitFeedback.accepted)
@@ -170,9 +170,6 @@ class OptionsCache:
     so each update rebuilds only the new step's feedback sets (one cache per app and database)."""
 
     def __init__(self, maxsize: int = 50_000) -> None:
-        from collections import OrderedDict
-        from threading import Lock
-
         self.maxsize = maxsize
         self._items: OrderedDict = OrderedDict()
         self._lock = Lock()
@@ -195,8 +192,6 @@ class OptionsCache:
 
 def fit_practice_beta(db: Session, sess: Any, cfg: StudyConfig, ep: Episode) -> dict[str, float]:
     """Fit β_imp and β_exp on the practice block with its known preference (appendix, Study B)."""
-    from app.learning import beta
-
     options, _ = history(db, sess.id, ep.block_index)
     fitted = beta.fit_betas(options, np.asarray(ep.true_weights, dtype=float),
                             gamma=cfg.learning.gamma)

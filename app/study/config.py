@@ -7,9 +7,13 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from app.domains import DomainError, get_plugin
+from app.domains.names import kind_of
+from app.learning.implications import LLM_NAMES, get_implication
 from app.learning.learner import LearnerConfig
+from app.study.file_errors import explain
 
 
 class _Strict(BaseModel):
@@ -236,10 +240,6 @@ class StudyConfig(_Strict):
 def parse_study(text: str, origin: str = "study file") -> StudyConfig:
     """Validate TOML `text` as a StudyConfig; a mistake raises one `StudyFileError` naming
     `origin`, the line, the key and a "did you mean" (a ValueError)."""
-    from pydantic import ValidationError
-
-    from app.study.file_errors import explain
-
     try:
         return StudyConfig.model_validate(tomllib.loads(text))
     except (ValidationError, tomllib.TOMLDecodeError) as error:
@@ -258,8 +258,6 @@ SERVING_LAYERS = ("rules", "words", "scene")
 
 def check_domains(config: StudyConfig) -> None:
     """Fail early when a config names a domain, layer, state, name or feature the domains lack."""
-    from app.domains import get_plugin
-
     for task in config.tasks:
         plugin = get_plugin(task.domain).require(*SERVING_LAYERS, why="serving participants")
         dom = plugin.rules
@@ -285,8 +283,6 @@ def check_domains(config: StudyConfig) -> None:
 
 def check_learning(config: StudyConfig) -> None:
     """Fail at load, not inside a participant's request, on learner values the learner refuses."""
-    from app.learning.implications import LLM_NAMES, get_implication
-
     for condition in config.conditions:
         if condition.implication in LLM_NAMES:
             raise ValueError(
@@ -305,9 +301,6 @@ def check_study(config: StudyConfig) -> None:
 
 def _check_names(plugin: Any, initial_states: Any) -> None:
     """Every place and item kind of the initial states has a participant-facing name."""
-    from app.domains import DomainError
-    from app.domains.names import kind_of
-
     names = plugin.words.names
     for which in initial_states:
         state = plugin.rules.initial_state(which)

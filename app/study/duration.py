@@ -18,6 +18,10 @@ from typing import Any
 
 import numpy as np
 
+from app.domains import get_domain
+from app.learning.learner import LearnerConfig, initial_belief
+from app.learning.policy import PURPOSE_INITIAL_BELIEF, PURPOSE_SIMULATED_HUMAN, seed_rng
+from app.learning.simulate import complete_human_model, episode_seed, make_human, run_episode
 from app.study.config import StudyConfig, TaskSpec
 
 __all__ = ["Estimate", "Rates", "check", "consent_minutes", "estimate", "simulate_counts"]
@@ -87,11 +91,6 @@ def simulate_counts(cfg: StudyConfig, task: TaskSpec, implication: str, seed: in
                     episodes: int | None = None) -> list[StepCount]:
     """The steps one simulated participant plays in `task` (its episodes, the study's learner,
     step cap and `implication`), as counts of what each step's pages list."""
-    from app.domains import get_domain
-    from app.learning.learner import LearnerConfig, initial_belief
-    from app.learning.policy import PURPOSE_INITIAL_BELIEF, PURPOSE_SIMULATED_HUMAN, seed_rng
-    from app.learning.simulate import complete_human_model, episode_seed, make_human, run_episode
-
     dom = get_domain(task.domain)
     rng = np.random.default_rng([seed, PURPOSE_SIMULATED_HUMAN])
     pool = list(initial_states or task.initial_states)
@@ -161,8 +160,6 @@ def _fixed_seconds(cfg: StudyConfig, rates: Rates) -> dict[str, float]:
 
 def _preference_seconds(cfg: StudyConfig, rates: Rates) -> float:
     """One preference page per task block (Study B reuses the first choice: one page)."""
-    from app.domains import get_domain
-
     seconds = 0.0
     tasks = cfg.tasks if cfg.design == "between" else cfg.tasks[:1]
     for task in tasks:

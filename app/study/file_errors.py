@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import re
+import tomllib
 import typing
 from typing import Any
 
@@ -94,8 +95,6 @@ def _problem(error: dict[str, Any], root: type[BaseModel]) -> tuple[tuple, str]:
 def explain(error: ValidationError | ValueError, text: str, origin: str,
             root: type[BaseModel]) -> StudyFileError:
     """One StudyFileError for a pydantic or TOML error of study file `origin`."""
-    import tomllib
-
     if isinstance(error, tomllib.TOMLDecodeError):
         return StudyFileError(f"{origin}: not valid TOML: {error}")
     if not isinstance(error, ValidationError):

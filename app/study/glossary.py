@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 
+from app.domains import get_plugin
 from app.domains.names import place_name
 
 _BEFORE = re.compile(r"^(\w+) before (\w+)", re.IGNORECASE)
@@ -27,14 +28,10 @@ def preference_notes(domain: str, descriptions: list[str]) -> list[str]:
 
 
 def _words(domain: str):
-    from app.domains import get_plugin
-
     return get_plugin(domain).words
 
 
 def _product(domain: str) -> str:
     """"the sandwich" / "the pizza", or "the table" for a domain without a product."""
-    from app.domains import get_plugin
-
     product = get_plugin(domain).require("words", why="place names").words.names.product
     return place_name(domain, product).name if product else "the table"

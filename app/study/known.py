@@ -48,6 +48,7 @@ def load_if_unknown(db: Session, study_id: str, paths: Iterable[Path]) -> str | 
     UnknownStudy when it is neither in the database nor in any of the files (their ids count
     among the known). A file that cannot be read or validated stops with its own message.
     """
+    # deferred: loads scipy
     from app.study.config import check_study, load_study_file
     from app.study.loading import store_version
 

@@ -10,7 +10,9 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from app.db.admin_models import AdminUser
 from app.db.models import Study, StudyVersion
+from app.domains import get_plugin
 from app.domains.registry import DomainError
 from app.study.config import StudyConfig, check_study, load_study_file
 from app.study.versions import analysed, differences
@@ -86,8 +88,6 @@ def _log_new_version(new: StudyVersion, previous: StudyVersion | None, config: d
 def _warn_unknown_experimenters(db: Session, config: StudyConfig) -> None:
     """Say when the study file names experimenters who have no account (yet): they see nothing
     until `implied create-admin` makes one, and the study stays closed to the others."""
-    from app.db.admin_models import AdminUser
-
     listed = set(config.experimenters or ())
     missing = listed - set(db.scalars(select(AdminUser.username)
                                       .where(AdminUser.username.in_(listed))))
@@ -108,7 +108,7 @@ def _insert_once(db: Session, row: object) -> bool:
 
 def _fingerprint_domains(config: StudyConfig) -> None:
     """Compute the fingerprints episodes record now, not in a participant's first request."""
-    from app.domains import get_plugin
+    # looked up when called (tests replace it)
     from app.domains.fingerprint import fingerprint
 
     domains = {t.domain for t in config.tasks} | (

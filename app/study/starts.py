@@ -32,6 +32,7 @@ from typing import Any
 from uuid import uuid4
 
 from sqlalchemy import bindparam, select, text
+from sqlalchemy.dialects import postgresql
 from sqlalchemy.orm import Session, aliased
 
 from app.db.admin_models import SessionExclusion
@@ -276,8 +277,6 @@ def _columns(prefix: str, rows: list[dict], columns: tuple[str, ...]) -> dict[st
 def _insert_all_sql() -> Any:
     """The one-statement insert of a batch: data-modifying CTEs over ``unnest`` of the column
     arrays; foreign keys are checked at the statement's end, when every row exists."""
-    from sqlalchemy.dialects import postgresql
-
     dialect = postgresql.dialect()
 
     def unnest(prefix: str, tables: tuple[Any, ...], columns: tuple[str, ...]) -> str:

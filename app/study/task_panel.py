@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from app.domains import get_plugin
 from app.domains.plugin import Words
 
 
@@ -46,6 +47,4 @@ def round_summary(dom: Any, state: dict[str, Any], *, number: int, steps: int, c
 
 def _words(dom: Any) -> Words:
     """The words layer of `dom`'s plugin (studies are refused at load without one)."""
-    from app.domains import get_plugin
-
     return get_plugin(dom.NAME).require("words", why="the task panel's goal").words

@@ -14,7 +14,7 @@ from sqlalchemy.orm import Session
 
 from app.db.base import utcnow
 from app.db.models import Assignment, Episode, Event, Study, StudySession
-from app.domains import get_domain
+from app.domains import get_domain, get_plugin
 from app.study import assignment, beliefs, completion
 from app.study.config import StudyConfig
 from app.study.sessions import plan_of
@@ -102,7 +102,7 @@ def start_episode(db: Session, sess: StudySession, cfg: StudyConfig, option: str
 
 def _fingerprint(name: str) -> dict[str, str]:
     """The domain's fingerprint, recorded with each episode (computed once per process)."""
-    from app.domains import get_plugin
+    # looked up when called (tests replace it)
     from app.domains.fingerprint import fingerprint
 
     return fingerprint(get_plugin(name))

@@ -24,6 +24,9 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.db.base import utcnow
 from app.db.engine import read_only
 from app.db.models import LearnerUpdate, Step, StudySession
+from app.learning.learner import LearnerConfig
+from app.learning.learner import update as pie_update
+from app.learning.policy import PURPOSE_UPDATE, seed_rng
 from app.study import beliefs, derived
 from app.study.runtime import runtime_of
 
@@ -35,6 +38,7 @@ _ANNOUNCED = "implied_new_updates"
 def _warm_learner() -> None:
     """Import the learner, and compile its ascent, in a fresh pool process before its first
     update."""
+    # warm-up: importing is the point
     import app.learning.learner  # noqa: F401
     import app.learning.policy  # noqa: F401
     from app.learning import ascent
@@ -53,9 +57,6 @@ def compute(config: Any, options: list, before: Any, seed: int, n: int):
     Live conditions never use an LLM model (`app.study.config.check_learning` refuses them),
     so no LLM context travels here.
     """
-    from app.learning.learner import update as pie_update
-    from app.learning.policy import PURPOSE_UPDATE, seed_rng
-
     return pie_update(config, options, before, seed_rng(seed, PURPOSE_UPDATE, n))
 
 
@@ -80,8 +81,6 @@ def run_update(db: Session, update_id: int, executor: Executor | None = None,
 
     With `executor` (a process pool) the computation runs there, off this process's GIL.
     """
-    from app.learning.learner import LearnerConfig
-
     try:
         read_only(db)
         upd = db.get(LearnerUpdate, update_id, populate_existing=True)

@@ -40,6 +40,7 @@ def analysed(config: dict[str, Any]) -> dict[str, Any]:
 def analysed_settings(source: str) -> dict[str, Any]:
     """The analysed part of a study file's text (validated with defaults filled in when the
     current schema reads it, else as written)."""
+    # deferred: loads scipy
     from app.study.config import parse_study
 
     try:

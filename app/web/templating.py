@@ -14,6 +14,9 @@ import jinja2
 from fastapi import Request
 from fastapi.templating import Jinja2Templates
 
+from app.render import view_rows
+from app.study.glossary import preference_notes as notes
+
 TEMPLATE_DIR = Path(__file__).resolve().parent.parent / "templates"
 _BLANK_LINE = re.compile(r"\r?\n[ \t]*\r?\n")
 
@@ -39,13 +42,12 @@ def root_path(request: Request) -> dict[str, Any]:
 
 def preference_notes(domain: str, options: list[dict[str, Any]]) -> list[str]:
     """`preference_notes(domain, options)`: what the options' words mean (app.study.glossary)."""
-    from app.study.glossary import preference_notes as notes
-
     return notes(domain, [o["description"] for o in options])
 
 
 def clip_format() -> str:
     """``mp4``, or ``webp`` where this server has no H.264 encoder (feedback page clips)."""
+    # deferred: loads PIL
     from app.render.clip import clip_format as available
 
     return available()
@@ -59,7 +61,7 @@ def picture_size(request: Request) -> dict[str, Any]:
     height = getattr(settings, "render_height", None) or 960
 
     def size(domain: str) -> tuple[int, int]:
-        from app.render import view_rows
+        # deferred: loads scipy, sqlalchemy
         from app.web.images import VIEW
 
         top, bottom = view_rows(domain, height, VIEW)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 from typing import Annotated
 
@@ -17,6 +18,7 @@ from app.admin.deps import (
 )
 from app.admin.rendering import NO_STORE, page
 from app.admin.routers import admin_router
+from app.export import csvsafe
 
 router = admin_router()
 
@@ -41,10 +43,6 @@ def audit_export(
         body = "".join(json.dumps(r) + "\n" for r in rows)
         media = "application/x-ndjson"
     else:
-        import io
-
-        from app.export import csvsafe
-
         buffer = io.StringIO()
         writer = csvsafe.dict_writer(buffer, list(rows[0]) if rows else ["id"])
         writer.writeheader()

@@ -3,11 +3,12 @@ Payments CSV."""
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import Annotated
 
 from fastapi import Form, HTTPException, Request
-from fastapi.responses import HTMLResponse, Response
+from fastapi.responses import FileResponse, HTMLResponse, Response
 from sqlalchemy.orm import Session
 
 from app.admin import audit, visibility
@@ -21,6 +22,7 @@ from app.admin.deps import (
 from app.admin.rendering import NO_STORE, page, see_other
 from app.admin.routers import admin_router
 from app.db import models as m
+from app.export import csvsafe, identified, jobs, tables, writers
 
 router = admin_router()
 
@@ -35,7 +37,7 @@ def export(
 ) -> Response:
     """Start the study's export as a background job (one at a time); see its status page.
     De-identified unless an admin asks for the identified one (recruitment ids, payments)."""
-    from app.export import jobs, writers
+    # deferred: loads scipy
     from app.export.tables import DERIVED_MODES
 
     study_of(db, study_id, admin)
@@ -106,8 +108,6 @@ def export_status(request: Request, db: ReadDB, admin: AdminDep, job_id: int,
 @router.get("/exports/{job_id}/download")
 def export_download(request: Request, db: ReadDB, admin: AdminDep, job_id: int) -> Response:
     """The finished export's zip, streamed from var/ (never built in the request)."""
-    from fastapi.responses import FileResponse
-
     job = _job(request, db, job_id)
     check_rights(db, admin, job.study_id, export=job_id)
     visibility.check_job(admin, job)
@@ -133,10 +133,6 @@ def payments(db: DB, admin: PostAdminDep, study_id: str,
              list_: Annotated[str, Form(alias="list", max_length=8)] = "csv") -> Response:
     """The Payments CSV (PROLIFIC_PID, status, code, exclusion, decision, minutes, bonus) or one
     of the Prolific approve / review / bonus lists: admins only, audited."""
-    import io
-
-    from app.export import csvsafe, identified, tables
-
     study_of(db, study_id, admin)
     visibility.require_identified(admin, "the payments CSV and the Prolific lists")
     if list_ not in PAYMENT_DOWNLOADS:

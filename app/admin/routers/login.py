@@ -15,8 +15,10 @@ from app.admin.deps import (
     admin_settings,
     secret,
 )
+from app.admin.login import attempt
 from app.admin.rendering import page, see_other
 from app.admin.routers import admin_router
+from app.web.client import is_https
 
 router = admin_router()
 
@@ -49,8 +51,6 @@ async def login(
     next: Annotated[str, Form(max_length=500)] = "/admin/",  # noqa: A002
 ) -> Response:
     """Check CSRF, then app.admin.login (throttle, bounded argon2, short write); set the cookie."""
-    from app.admin.login import attempt
-
     if not csrf.matches(request.cookies.get(csrf.LOGIN_COOKIE), csrf_token):
         raise HTTPException(403, "CSRF token missing or invalid; reload the login page")
     result = await attempt(request, username, password)
@@ -74,8 +74,6 @@ async def login(
 
 def _secure(request: Request) -> bool:
     """Cookies are Secure when configured so or when the browser talks HTTPS (issue 20)."""
-    from app.web.client import is_https
-
     return admin_settings(request).cookie_secure or is_https(request)
 
 

@@ -10,6 +10,7 @@ from fastapi import Path as PathParam
 from fastapi.responses import HTMLResponse, Response
 from sqlalchemy import select
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
 from app.admin import audit, live_charts, monitor, visibility
 from app.admin.access import audit_now, session_of, study_of
@@ -27,6 +28,8 @@ from app.admin.withdraw import withdraw_session
 from app.db import models as m
 from app.db.admin_models import EXCLUSION_REASONS, SessionExclusion
 from app.export.answers import session_answers
+from app.study.images import clip_ref, session_image_state, stored_clip_step
+from app.web.images import clip_bytes, clip_response, jpeg_response
 
 router = admin_router()
 
@@ -100,11 +103,6 @@ async def session_image(request: Request, db: ReadDB, admin: AdminDep, session_i
                         ref: Annotated[str, PathParam(max_length=40)]) -> Response:
     """A rendered state of a session, authorised by the admin login (no participant token);
     each image served is audited."""
-    from starlette.concurrency import run_in_threadpool
-
-    from app.study.images import session_image_state
-    from app.web.images import jpeg_response
-
     def lookup() -> tuple:
         session_of(db, session_id, admin)
         db.commit()  # image_state reads in its own (read-only) transaction
@@ -126,11 +124,6 @@ async def session_clip(request: Request, db: ReadDB, admin: AdminDep, session_id
     The same bytes as the participant's clip of that step (same cache key); 404 for a ref that
     names no recorded step, 503 when it cannot be rendered (the page keeps the still poster).
     """
-    from starlette.concurrency import run_in_threadpool
-
-    from app.study.images import clip_ref, stored_clip_step
-    from app.web.images import clip_bytes, clip_response
-
     def lookup() -> tuple:
         session_of(db, session_id, admin)
         parsed = clip_ref(ref)

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import hashlib
+import tempfile
 from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import Form, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse, Response
+from pydantic import ValidationError
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
@@ -26,6 +29,11 @@ from app.admin.routers.exports import PAYMENT_DOWNLOADS
 from app.admin.session_length import session_length
 from app.db import models as m
 from app.export import data_view
+from app.export.dictionary import is_json
+from app.export.writers import write_csv
+from app.study import limits
+from app.study.config import check_study, parse_study
+from app.web.images import render_load
 
 router = admin_router()
 
@@ -33,8 +41,6 @@ router = admin_router()
 @router.get("/", response_class=HTMLResponse)
 def dashboard(request: Request, db: ReadDB, admin: AdminDep) -> HTMLResponse:
     """Studies, their configs and status; this process's render load."""
-    from app.web.images import render_load
-
     return page(request, "index.html", studies=_visible(db, admin),
                 render_load=render_load(request.app))
 
@@ -51,12 +57,7 @@ def upload_config(
     source: Annotated[str, Form(max_length=60_000)],
 ) -> Response:
     """Store a new config version (TOML); new sessions use it, running ones keep theirs."""
-    import hashlib
-
-    from pydantic import ValidationError
-
-    from app.study import limits
-    from app.study.config import check_study, parse_study
+    # looked up when called (tests replace it)
     from app.study.loading import store_version
 
     require_admin_role(admin)
@@ -112,11 +113,6 @@ def data_page(request: Request, db: ReadDB, admin: AdminDep, study_id: str) -> H
 @router.get("/studies/{study_id}/data.csv")
 def data_csv(db: ReadDB, admin: AdminDep, study_id: str) -> Response:
     """The Data page's table as CSV, written as the export writes participants_wide (audited)."""
-    import tempfile
-
-    from app.export.dictionary import is_json
-    from app.export.writers import write_csv
-
     study_of(db, study_id, admin)
     cols, rows = data_view.wide_table(db, study_id)
     with tempfile.TemporaryDirectory() as tmp:
