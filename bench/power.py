@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     people = sum(sizes) * args.cohorts * arms
     local, trials = timed(design, args.n_jobs, None)
     with LocalCluster(n_workers=args.n_jobs, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as lc:
+                      dashboard_address=":0") as lc:
         remote, dask_trials = timed(design, args.n_jobs, lc.scheduler_address)
     assert trials == dask_trials, "Dask and joblib gave different trials"
     print(f"{args.domain}, {args.design} {args.methods}, sizes {sizes}, {args.cohorts} cohorts "

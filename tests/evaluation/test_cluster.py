@@ -20,7 +20,7 @@ POWER = ["power", "--domain", "block_sorting", "--sizes", "2", "--episodes", "2"
 @pytest.fixture(scope="module")
 def scheduler():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:  # a free port, not 8787
         yield cluster.scheduler_address
 
 

@@ -19,6 +19,8 @@ from app.evaluation import flow
 from tests.bots import Bot, continue_session, run_session, start
 from tests.export.conftest import bot_study, wait_for_updates
 
+pytestmark = pytest.mark.slow  # minutes on 2 cores: out of the fast tier (docs/testing.md)
+
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):

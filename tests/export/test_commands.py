@@ -39,6 +39,7 @@ def test_create_admin_reads_the_password_from_stdin(study_db, monkeypatch, capsy
         assert db.scalars(select(AuditEntry.action)).all()[-1] == "create_admin"
 
 
+@pytest.mark.slow  # a minute or more on 2 cores: out of the fast tier
 def test_export_then_evaluate_writes_the_report(study_db, tmp_path, capsys):
     out = tmp_path / "export"
     assert main(["export", "--study", "test_a", "--format", "csv", "--out", str(out),
@@ -88,6 +89,7 @@ def test_export_then_evaluate_writes_the_report(study_db, tmp_path, capsys):
     assert again["tables"] == data["tables"]  # export -> evaluate == live data -> evaluate
 
 
+@pytest.mark.slow  # a minute or more on 2 cores: out of the fast tier
 def test_evaluate_targets_out_is_a_targets_file_calibrate_accepts(study_db, tmp_path, capsys):
     """Issue 25: a lab's pilot (here the bot study) -> `evaluate --targets-out F` -> a tiny
     `bench/calibrate.py --targets F` fit of the mixture judge to it."""

@@ -24,6 +24,8 @@ from app.export.study import export_study
 from tests.export.conftest import bot_study
 from tests.export.generate import multiply
 
+pytestmark = pytest.mark.slow  # minutes on 2 cores: out of the fast tier (docs/testing.md)
+
 
 @pytest.fixture(scope="module")
 def grown(tmp_path_factory):

@@ -17,6 +17,8 @@ from tests.bots import Bot, run_session
 from tests.conftest import SERVER_STUDIES, TestClient, make_settings
 from tests.export.conftest import wait_for_updates
 
+pytestmark = pytest.mark.slow  # minutes on 2 cores: out of the fast tier (docs/testing.md)
+
 SEVEN = 'choices = ["1", "2", "3", "4", "5", "6", "7"]'
 EIGHT = 'choices = ["1", "2", "3", "4", "5", "6", "7", "8"]'
 

@@ -17,8 +17,9 @@ from sqlalchemy.orm import Session
 
 from app.db.lab_models import LabCommand, LabPress
 from tests.bots import Bot, start
-from tests.lab.conftest import LAB_STUDY_ID, walk_to_step
-from tests.lab.test_faults import _operator, wait_until
+from tests.lab.conftest import LAB_STUDY_ID, OPERATOR, PASSWORD, walk_to_step
+from tests.lab.test_faults import wait_until
+from tests.system.adminlogin import operator_client
 
 pytest.importorskip("roslibpy")
 pytestmark = pytest.mark.slow
@@ -41,7 +42,7 @@ def test_ros_bridge_relays_commands_answers_buttons_and_stop(lab_live):
         wait_until(lambda: len(ros.subscribers) >= 3, what="ros-bridge subscribed")
         bot = Bot(np.random.default_rng(4), feedback_skip=0.0)
         with httpx.Client(base_url=lab_live.url, timeout=60) as participant, \
-                closing(_operator(lab_live.url)) as operator:
+                closing(operator_client(lab_live.url, OPERATOR, PASSWORD)) as operator:
             token, page = start(participant, LAB_STUDY_ID)
             page = walk_to_step(participant, token, bot, page)
             with Session(engine) as db:

@@ -55,6 +55,7 @@ def _check(judge: str, name: str, measured: dict[str, float]) -> None:
             assert abs(measured[key] - target) <= TOLERANCE, (key, measured[key], target)
 
 
+@pytest.mark.slow  # a minute or more on 2 cores: out of the fast tier
 @pytest.mark.parametrize("name", ["sandwich", "block_sorting"])
 def test_presets_reproduce_their_targets_on_a_held_out_seed(name: str) -> None:
     """The default judge (random utility)."""

@@ -5,12 +5,15 @@ from __future__ import annotations
 
 import subprocess
 
+import pytest
 from sqlalchemy import create_engine, select
 from sqlalchemy.orm import Session
 
 from app.db.admin_models import SessionExclusion
 from app.db.models import Participant, StudySession
 from tests.system import live
+
+pytestmark = pytest.mark.slow  # minutes on 2 cores: out of the fast tier (docs/testing.md)
 
 
 def test_bots_command_completes_n_sessions_against_a_live_server(tmp_path):

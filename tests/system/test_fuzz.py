@@ -27,6 +27,8 @@ from tests.bots import API, Bot
 from tests.system import live
 from tests.system.checks import engine_for
 
+pytestmark = pytest.mark.slow  # minutes on 2 cores: out of the fast tier (docs/testing.md)
+
 CASES: Counter = Counter()
 # Schema-valid requests may still be refused 4xx: the schema cannot say which payload a page takes.
 EXCLUDED = [positive_data_acceptance]

@@ -17,6 +17,8 @@ from tests.bots import API, Bot
 from tests.system import live
 from tests.system.adminlogin import csrf_field, login, page_csrf
 
+pytestmark = pytest.mark.slow  # minutes on 2 cores: out of the fast tier (docs/testing.md)
+
 ADMIN, PASSWORD = "labadmin", "correct horse battery staple"
 XSS = {
     "label": "<script>alert('label')</script>",
