@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from app.domains import get_domain
+from app.domains.feasible import feasible
 from app.learning.learner import LearnerConfig, initial_belief
 from app.learning.policy import PURPOSE_INITIAL_BELIEF, PURPOSE_SIMULATED_HUMAN, seed_rng
 from app.learning.simulate import complete_human_model, episode_seed, make_human, run_episode
@@ -114,8 +115,8 @@ def simulate_counts(cfg: StudyConfig, task: TaskSpec, implication: str, seed: in
                                               episode_seed(seed, 0, e), history, cfg.max_steps)
         for step in played.steps:
             state = dom.state_from_dict(step.state)
-            listed = len(dom.feasible_actions(state, "human"))
-            robot = len(dom.feasible_actions(state, "robot"))
+            listed = len(feasible(dom, state, "human"))
+            robot = len(feasible(dom, state, "robot"))
             counts.append(StepCount(listed, robot - 1, listed - 1))
     return counts
 

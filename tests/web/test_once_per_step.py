@@ -8,7 +8,9 @@ from collections import Counter
 
 import numpy as np
 import pytest
+from sqlalchemy import select
 
+from app.db.models import Episode, Step
 from app.domains import feasible as feasible_memo
 from app.domains import get_domain
 from app.study import current
@@ -75,8 +77,15 @@ def test_a_post_builds_its_page_once_and_a_step_asks_the_rules_once(app_client, 
     assert posts > 20 and steps > 5
     assert asked and max(asked.values()) == 1, [(d, a, n) for (d, _, a), n in asked.items()
                                                if n > 1]
-    per_agent = Counter(agent for _, _, agent in asked)
-    assert per_agent["human"] <= steps and per_agent["robot"] <= steps
+    with app_client.app.state.sessionmaker() as db:  # every step's state was asked, once
+        sess = session_by_token(db, token)
+        rows = db.execute(select(Episode.domain, Step.state_before).join(
+            Step, Step.episode_id == Episode.id).where(Step.session_id == sess.id)).all()
+    assert len(rows) == steps
+    for domain, before in rows:
+        dom = get_domain(domain)
+        state = dom.state_from_dict(before)
+        assert [asked[(dom.NAME, state, agent)] for agent in ("human", "robot")] == [1, 1]
 
 
 def _stored_clip(client, token: str):
