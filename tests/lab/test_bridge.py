@@ -87,6 +87,10 @@ def test_a_step_through_the_bridge_and_the_button_rule(lab_client):
         second = _post(client, sid, "press", button="accept", key="g").json()  # a double press
         assert first["attached"] == second["attached"] == "open"
         assert first["step"] == second["step"] == [command["step"]["episode"], 0]
+        # a conforming executor pings every heartbeat; without it a slow machine's pauses read
+        # as "offline" (offline_after_seconds), which is its own test below
+        ws.send_json({"type": "ping"})
+        assert ws.receive_json()["type"] == "pong"
         status = client.get(f"/admin/lab/{sid}/status.json").json()
         assert status["robot"]["status"] == "idle" and status["step"]["feedback"] == "accept"
 
