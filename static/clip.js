@@ -4,6 +4,9 @@
 (function () {
   "use strict";
 
+  var RETRIES = 2;  /* asks after a failed clip, RETRY_MS apart and then twice that */
+  var RETRY_MS = 2500;
+
   function reducedMotion() {
     return !!(window.matchMedia && window.matchMedia("(prefers-reduced-motion: reduce)").matches);
   }
@@ -30,12 +33,29 @@
         return;
       }
 
+      var tries = 0;
       function fallBack() {
         video.hidden = true;
         replay.hidden = true;
         showLoading(loading, false);
         if (still) { still.hidden = false; }
         figure.classList.remove("playing-clip");
+        /* A busy server answers "not ready yet" after its wait bound and goes on rendering the
+           clip into its cache: ask again a little later, keeping the still until it can play. */
+        if (tries < RETRIES) {
+          tries += 1;
+          window.setTimeout(retry, RETRY_MS * tries);
+        }
+      }
+      function retry() {
+        video.addEventListener("canplay", function () {
+          if (still) { still.hidden = true; }
+          video.hidden = false;
+          figure.classList.add("playing-clip");
+          whenInView(video, play);
+        }, {once: true});
+        video.src = url + (url.indexOf("?") < 0 ? "?" : "&") + "try=" + tries;
+        video.load();
       }
       function play() {
         var started = video.play();

@@ -86,6 +86,28 @@ def test_a_failed_clip_falls_back_to_the_stills_silently(browser, feedback_url):
 
 PLAYING = (f"() => {{ const v = document.querySelector('{VIDEO}');"
            " return v && !v.paused && v.currentTime > 0 }")
+
+
+def test_a_clip_not_ready_yet_is_asked_again_and_plays(browser, feedback_url):
+    """A busy server answers 503 "not ready yet" after its wait bound and renders on into its
+    cache (issue 26): the page keeps the still, asks again a little later, then plays the clip."""
+    page = browser.new_page()
+    asked: list[str] = []
+
+    def first_refused(route):
+        asked.append(route.request.url)
+        if len(asked) == 1:
+            route.fulfill(status=503, body="not ready yet")
+        else:
+            route.continue_()
+
+    page.route("**/clip/**", first_refused)
+    page.goto(feedback_url)
+    page.wait_for_function(f"() => document.querySelector('{VIDEO}').hidden", timeout=WAIT_MS)
+    assert page.locator(".scene img").nth(1).is_visible()  # the still while it waits
+    page.wait_for_function(PLAYING, timeout=WAIT_MS)
+    assert len(asked) >= 2 and "try=1" in asked[-1]
+    assert page.locator(".scene img").nth(1).is_hidden()
 CLIP_BOX = f"""() => {{ const r = document.querySelector('{VIDEO}').getBoundingClientRect();
     return [r.top, r.bottom, innerHeight,
             document.querySelector('[data-clip-loading]').hidden] }}"""
