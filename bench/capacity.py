@@ -120,6 +120,7 @@ class CpuMeter:
                   "machine": machine_busy(), "time": time.monotonic()}
         for k, pid in enumerate(self.client_pids):
             sample[f"client{k}"] = cpu_of(pid)
+        sample["client parent"] = cpu_of(os.getpid())  # this process: receives the records
         return sample
 
 
