@@ -99,8 +99,11 @@ def page_out(page: flow.Page) -> PageOut:
 
 
 def flow_error_response(exc: flow.FlowError) -> JSONResponse:
-    """The JSON body of a refused submission."""
-    return JSONResponse({"detail": exc.message, **exc.detail}, status_code=exc.status)
+    """The JSON body of a refused submission (a `retry_after` in it is also the header)."""
+    retry_after = exc.detail.get("retry_after")
+    headers = {"Retry-After": str(retry_after)} if retry_after is not None else None
+    return JSONResponse({"detail": exc.message, **exc.detail}, status_code=exc.status,
+                        headers=headers)
 
 
 def _bearer(authorization: str | None) -> str:

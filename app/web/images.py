@@ -16,6 +16,9 @@ from app.study.images import Clip, clip_step, image_state
 router = APIRouter(include_in_schema=False)
 log = logging.getLogger(__name__)
 IMMUTABLE = {"Cache-Control": "private, max-age=86400, immutable"}
+# a clip refused as busy or late renders on into the cache: static/clip.js asks again after
+# 2.5 s and 5 s, and the 503 says so (body `retry`, header Retry-After)
+CLIP_RETRY_AFTER = 3
 VIEW = "table"  # the pages show the table, not the empty wall above and floor below it
 
 
@@ -100,10 +103,11 @@ async def step_clip(request: Request, token: Annotated[str, Path(max_length=64)]
         raise FlowError(503, "This clip is not ready yet; the pictures show the step."
                         if isinstance(exc, ClipLate) else
                         "Too many clips are being made; the pictures show the step.",
-                        {"retry": False}) from exc
+                        {"retry": True, "retry_after": CLIP_RETRY_AFTER}) from exc
     except Exception as exc:  # the page falls back to the stills; the log says why
         log.warning("clip %s of a session failed: %r", ref, exc)
-        raise FlowError(503, "This clip cannot be shown; the pictures show the step.") from exc
+        raise FlowError(503, "This clip cannot be shown; the pictures show the step.",
+                        {"retry": False}) from exc
     return clip_response(body, fmt)
 
 

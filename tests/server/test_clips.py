@@ -162,6 +162,7 @@ def test_a_clip_that_cannot_render_is_a_503_the_page_hides(small_client, monkeyp
     response = small_client.get(record.final["context"]["clip_url"] + ".mp4")
     assert response.status_code == 503
     assert "cannot be shown" in response.json()["detail"]
+    assert response.json()["retry"] is False and "Retry-After" not in response.headers
 
 
 def test_motion_false_in_the_study_file_keeps_the_stills(tmp_path, _migrated_templates):
@@ -191,3 +192,20 @@ def test_motion_false_in_the_study_file_keeps_the_stills(tmp_path, _migrated_tem
         assert record.final["context"]["clip_url"] is None
         html = client.get(f"/s/{record.token}").text
         assert "<video" not in html and record.final["context"]["after_image_url"] in html
+
+
+@pytest.mark.parametrize("late", [True, False])
+def test_a_busy_or_late_clip_is_a_503_that_says_ask_again(small_client, monkeypatch, late):
+    from app.render.pool import ClipBusy, ClipLate
+
+    async def busy(*args, **kwargs):
+        raise (ClipLate if late else ClipBusy)("busy")
+
+    monkeypatch.setattr("app.web.images.clip_bytes", busy)
+    record = run_session(small_client, "test_a", Bot(np.random.default_rng(4)),
+                         stop_at="feedback")
+    response = small_client.get(record.final["context"]["clip_url"] + ".mp4")
+    assert response.status_code == 503
+    assert response.json()["retry"] is True  # static/clip.js asks again: the clip renders on
+    assert int(response.headers["Retry-After"]) > 0
+    assert ("not ready" if late else "Too many") in response.json()["detail"]
