@@ -13,8 +13,9 @@ measured over the next `--window` s (requests that start in the window).
 A level **holds** when every request kind but the clip has client-side p95 ≤ `--p95` ms (300;
 judged where the window holds at least 5 of that kind),
 nothing failed (5xx other than a clip's 503, or a broken connection), and, with clips on, at
-least `--clips-served` (90 %) of the clips asked were delivered (a refused or late clip is a
-503: the participant sees the stills). The search stops at the first level that does not hold;
+least `--clips-served` (90 %) of the feedback pages showed their clip (a refused or late clip
+is a 503 and the participant sees the stills; the client asks again after 2.5 s and 5 s while
+the page is open, as static/clip.js does). The search stops at the first level that does not hold;
 the answer is the last level that held.
 
 A level is **REFUSED** (not counted either way) when the load generator may have been the
@@ -59,6 +60,7 @@ TICK = os.sysconf("SC_CLK_TCK")
 CLIENT_BUSY = 0.8  # of one core, per client process
 CLIENT_SHARE = 0.5  # of the server's CPU, all client processes together
 MIN_COUNT = 5  # requests of a kind in the window before its p95 is judged
+CLIP_ROWS = ("GET clip", "GET clip again", "clip shown")  # media the page never waits for
 
 
 def cpu_of(pid: int) -> float:
@@ -182,9 +184,11 @@ def analyse(rows: list[tuple], level: int, window: tuple[float, float], before: 
     steps = sum(1 for r in by_name.get("submit feedback", ()) if r[3] == 200)
     lag = [r[2] for r in by_name.pop("lag", [])]
     failed = [r for name, rs in by_name.items() for r in rs
-              if r[3] >= 500 and not (name == "GET clip" and r[3] == 503)]
-    clips = by_name.get("GET clip", [])
+              if r[3] >= 500 and not (name in CLIP_ROWS and r[3] == 503)]
+    clips = by_name.get("clip shown", [])  # asked again as the page does until it is left
     served = [r for r in clips if r[3] == 200]
+    first = by_name.get("GET clip", [])
+    first_share = sum(r[3] == 200 for r in first) / len(first) if first else 1.0
     table = {}
     for name, rs in sorted(by_name.items()):
         ok = [r for r in rs if r[3] < 500]
@@ -192,7 +196,7 @@ def analyse(rows: list[tuple], level: int, window: tuple[float, float], before: 
         table[name] = (len(rs), pct([r[2] for r in ok], 50), pct([r[2] for r in ok], 95),
                        pct(server_ms, 95))
     slow = {n: v[2] for n, v in table.items()
-            if n != "GET clip" and v[0] >= MIN_COUNT and v[2] > args.p95}
+            if n not in CLIP_ROWS and v[0] >= MIN_COUNT and v[2] > args.p95}
     clip_share = len(served) / len(clips) if clips else 1.0
     refused = []
     busiest = max(clients.values(), default=0.0) / seconds
@@ -205,6 +209,7 @@ def analyse(rows: list[tuple], level: int, window: tuple[float, float], before: 
     return {"level": level, "seconds": seconds, "table": table, "steps": steps, "cpu": cpu,
             "clients": clients, "lag_p95": pct(lag, 95), "failed": len(failed),
             "slow": slow, "clip_share": clip_share, "clips": len(clips), "refused": refused,
+            "first_share": first_share,
             "holds": not failed and not slow and clip_share >= args.clips_served}
 
 
@@ -227,8 +232,9 @@ def report(result: dict, args: argparse.Namespace) -> None:
     for name, (count, p50, p95, server) in result["table"].items():
         print(f"  {name:22s} {count:6d} {p50:8.1f} {p95:8.1f} {server:11.1f}")
     if result["clips"]:
-        print(f"  clips delivered: {result['clip_share']:.0%} of {result['clips']} "
-              f"(the rest 503: refused or later than the wait bound)")
+        print(f"  clips shown: {result['clip_share']:.0%} of {result['clips']} feedback pages "
+              f"({result['first_share']:.0%} at the first ask; the rest 503: refused or later "
+              f"than the wait bound, asked again after 2.5 s and 5 s while the page was open)")
     if result["refused"]:
         print("  REFUSED: " + "; ".join(result["refused"]))
     else:

@@ -3,8 +3,12 @@ streams, no HTTP library), run in a process of its own (`client_main`), so that 
 generator costs a small fraction of what the server spends on the same requests.
 
 Each participant walks the study through the JSON API with a random bot (`app.bots.Bot`), fetches
-every picture and clip its pages show once (a browser caches them: the URLs are immutable),
-and thinks between pages. Records go to the parent through a multiprocessing queue:
+every picture its pages show once (a browser caches them: the URLs are immutable), and thinks
+between pages. A clip is asked on a second connection while the participant reads the page, as
+the browser does, and a 503 that says `retry` is asked again after 2.5 s and 5 s
+(static/clip.js) until the page is left: "GET clip" is the first ask, "GET clip again" a retry,
+"clip shown" whether the page got to play it (200) or not (503) and when. Records go to the
+parent through a multiprocessing queue:
 ``(name, started_unix_s, client_ms, status, server_ms or -1)``; ``("lag", …)`` rows are the
 event loop's lateness (a loop running late inflates every timing it takes).
 """
@@ -21,6 +25,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 STEP_PAGES = ("action", "feedback")  # the pages that think --think; the rest --intro-think
+CLIP_RETRIES, CLIP_RETRY_S = 2, 2.5  # static/clip.js: RETRIES, RETRY_MS
 
 
 class Connection:
@@ -108,12 +113,14 @@ async def participant(plan: Plan, index: int, start: float, out: list) -> None:
     await asyncio.sleep(max(0.0, start - time.time()))
     rng = np.random.default_rng((plan.seed, index))
     conn = Connection(plan.host, plan.port)
+    clip_conn = Connection(plan.host, plan.port)  # the browser's second connection
     seen: set[str] = set()
 
-    async def timed(name: str, method: str, path: str, body: bytes = b"") -> tuple[int, bytes]:
+    async def timed(name: str, method: str, path: str, body: bytes = b"",
+                    via: Connection | None = None) -> tuple[int, bytes]:
         t0, c0 = time.time(), time.perf_counter()
         try:
-            status, headers, data = await conn.request(method, path, body)
+            status, headers, data = await (via or conn).request(method, path, body)
         except (OSError, asyncio.IncompleteReadError, ValueError, IndexError):
             out.append((name, t0, (time.perf_counter() - c0) * 1000, 599, -1.0))
             raise
@@ -129,8 +136,27 @@ async def participant(plan: Plan, index: int, start: float, out: list) -> None:
             if url and url not in seen:
                 seen.add(url)
                 await timed("GET image", "GET", url)
-        if ctx.get("clip_url"):
-            await timed("GET clip", "GET", f"{ctx['clip_url']}.mp4")
+
+    async def clip(url: str) -> None:
+        """The feedback page's clip, asked again as static/clip.js does until the page is left."""
+        t0, c0, status = time.time(), time.perf_counter(), 503
+        try:
+            for tries in range(CLIP_RETRIES + 1):
+                if tries:
+                    await asyncio.sleep(CLIP_RETRY_S * tries)
+                status, data = await timed("GET clip again" if tries else "GET clip", "GET",
+                                           f"{url}.mp4?try={tries}", via=clip_conn)
+                if status != 503 or not json.loads(data or b"{}").get("retry"):
+                    break
+        except (OSError, asyncio.IncompleteReadError, ValueError, IndexError):
+            clip_conn.close()
+            status = 599
+        except asyncio.CancelledError:  # left mid-request: the connection's state is unknown
+            clip_conn.close()
+            raise
+        finally:  # also when the participant leaves the page first (the task is cancelled)
+            out.append(("clip shown", t0, (time.perf_counter() - c0) * 1000,
+                        200 if status == 200 else 503, -1.0))
 
     async def session() -> None:
         bot = Bot(rng)
@@ -144,8 +170,13 @@ async def participant(plan: Plan, index: int, start: float, out: list) -> None:
         token, page = started["token"], started["page"]
         while page["kind"] != "complete" and time.time() < plan.end:
             await media(page)
+            clip_url = page.get("context", {}).get("clip_url")
+            playing = asyncio.ensure_future(clip(clip_url)) if clip_url else None
             think = plan.think if page["kind"] in STEP_PAGES else plan.intro_think
             await asyncio.sleep(think * (0.5 + rng.random()))
+            if playing is not None:  # the page is left: a clip still asked for is not shown
+                playing.cancel()
+                await asyncio.gather(playing, return_exceptions=True)
             body = json.dumps({"position": page["position"], "kind": page["kind"],
                                "payload": bot.answer(page)}).encode()
             status, data = await timed(f"submit {page['kind']}", "POST",
@@ -166,6 +197,7 @@ async def participant(plan: Plan, index: int, start: float, out: list) -> None:
                 await asyncio.sleep(plan.think)
     finally:
         conn.close()
+        clip_conn.close()
 
 
 async def lag_monitor(plan: Plan, out: list, every: float = 0.1) -> None:

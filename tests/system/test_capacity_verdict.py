@@ -25,10 +25,16 @@ def capacity():
 ARGS = argparse.Namespace(p95=300.0, clips_served=0.9)
 
 
-def window(action_ms: float = 50.0, clip_status: int = 200) -> list[tuple]:
+def window(action_ms: float = 50.0, clip_status: int = 200, again: int | None = None
+           ) -> list[tuple]:
+    """20 steps; 10 clips first answered `clip_status`, then `again` on the page's retry."""
     rows = [("submit action", 10.0 + k, action_ms, 200, action_ms - 5) for k in range(20)]
     rows += [("submit feedback", 10.5 + k, 40.0, 200, 35.0) for k in range(20)]
     rows += [("GET clip", 11.0 + k, 900.0, clip_status, 890.0) for k in range(10)]
+    if again is not None:
+        rows += [("GET clip again", 14.0 + k, 30.0, again, 25.0) for k in range(10)]
+    shown = clip_status if again is None else again
+    rows += [("clip shown", 11.0 + k, 3500.0, shown, -1.0) for k in range(10)]
     return rows + [("lag", 12.0, 1.0, 0, -1.0)]
 
 
@@ -50,6 +56,15 @@ def test_a_slow_kind_or_missing_clips_fail_the_level(capacity):
     refused_clips = capacity.analyse(window(clip_status=503), 20, (10.0, 40.0),
                                      cpu(10, 0, (0, 0)), cpu(40, 30, (1.0, 1.0)), ARGS)
     assert not refused_clips["holds"] and refused_clips["failed"] == 0
+
+
+def test_a_clip_shown_after_the_pages_retry_counts_as_shown(capacity):
+    late = capacity.analyse(window(clip_status=503, again=200), 20, (10.0, 40.0),
+                            cpu(10, 0, (0, 0)), cpu(40, 30, (1.0, 1.0)), ARGS)
+    assert late["holds"] and late["clip_share"] == 1.0 and late["first_share"] == 0.0
+    never = capacity.analyse(window(clip_status=503, again=503), 20, (10.0, 40.0),
+                             cpu(10, 0, (0, 0)), cpu(40, 30, (1.0, 1.0)), ARGS)
+    assert not never["holds"] and never["clip_share"] == 0.0 and never["failed"] == 0
 
 
 def test_a_busy_load_generator_refuses_the_run(capacity):
