@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import asyncio
 import gc
 import logging
 import sys
 import threading
 from collections.abc import AsyncIterator
-from contextlib import asynccontextmanager
+from contextlib import asynccontextmanager, suppress
 from pathlib import Path
 
 from fastapi import FastAPI, Request
@@ -21,6 +22,7 @@ from app.admin import routes as admin_routes
 from app.config import REPO_ROOT, Settings
 from app.db.engine import READ_ONLY, make_engine, make_sessionmaker
 from app.lab import bridge, console
+from app.render.board import LoadBoard
 from app.render.cache import RenderCache
 from app.render.probe import is_gpu, render_status
 from app.render.store import MediaStore
@@ -73,10 +75,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                               processes=settings.update_processes)
         worker.start()
         app.state.update_worker = worker
+        app.state.load_board = LoadBoard(Path(settings.var_dir) / "render-load")
+        publisher = asyncio.create_task(images.publish_render_load(app))
         _freeze_startup_objects()
         try:
             yield
         finally:
+            publisher.cancel()
+            with suppress(asyncio.CancelledError):
+                await publisher  # its entry withdrawn
             worker.stop()
             gc.unfreeze()  # (a test process starts many apps: nothing stays frozen after one)
             if app.state.render_pool is not None:

@@ -3,6 +3,7 @@ render pool (a clip is prefetched when the action is submitted; see docs/renderi
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from typing import Annotated, Any
 
@@ -10,6 +11,7 @@ from fastapi import APIRouter, Path, Request
 from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
+from app.render.board import PUBLISH_SECONDS
 from app.study.errors import FlowError
 from app.study.images import Clip, clip_step, image_state
 
@@ -112,15 +114,32 @@ async def step_clip(request: Request, token: Annotated[str, Path(max_length=64)]
 
 
 def render_load(app: Any) -> dict[str, Any]:
-    """This process's render pool now and since it started, and its share of media served
-    without drawing (the dashboard's render card: a box running hot shows here)."""
-    load = media_pool(app).load()
+    """Every server process's render pools now and since they started (this one's as of now,
+    the others' as published, app/render/board.py), and the share of media served without
+    drawing: the dashboard's render card, where a box running hot shows."""
+    own = media_pool(app).load()
+    board = getattr(app.state, "load_board", None)
+    load = board.total(own) if board is not None else {**own, "processes": 1}
     asked = load["stills_asked"] + load["clips_asked"]
     drawn = load["stills_rendered"] + load["clips_rendered"]
     load["reused"] = (asked - drawn) / asked if asked else None
     load["shared_store"] = getattr(getattr(app.state, "media_cache", None), "store",
                                    None) is not None
     return load
+
+
+async def publish_render_load(app: Any) -> None:
+    """Write this process's render load to the board every few seconds, until cancelled."""
+    board = app.state.load_board
+    try:
+        while True:
+            try:
+                board.publish(media_pool(app).load())
+            except OSError as exc:  # a full or read-only disk: the card shows this process only
+                log.warning("render load not published: %r", exc)
+            await asyncio.sleep(PUBLISH_SECONDS)
+    finally:
+        board.withdraw()
 
 
 def prefetch_clip(app: Any, clip: Clip | None) -> None:
