@@ -21,7 +21,7 @@ import os
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Awaitable, Callable, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from functools import partial
@@ -38,10 +38,12 @@ from app.render import (
 )
 from app.render.cache import RenderCache
 from app.render.clip import ClipStep, clip_cache_key
+from app.render.store import MediaStore
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 STILL, CLIP = 0, 1  # job priorities: lower first
+CLAIM_POLL = 0.02  # s between looks at the store while another process draws a key
 
 
 def _init_worker(domains: Sequence[str], gl_threads: int, nice: int = 0) -> None:
@@ -178,7 +180,8 @@ class RenderPool:
     def __init__(self, size: int = 2, cache: RenderCache | None = None,
                  timeout: float = 30.0, warm: Sequence[str] = (),
                  gl_threads: int = 1, clip_parts: int | None = None,
-                 clip_backlog: int | None = None, nice: int = 0) -> None:
+                 clip_backlog: int | None = None, nice: int = 0,
+                 claim_wait: float = 3.0) -> None:
         if size < 0:
             raise ValueError(f"pool size {size}: expected 0 (in-process) or more workers")
         self.size = size
@@ -195,6 +198,9 @@ class RenderPool:
         # clips waiting or rendering beyond this are refused (ClipBusy) rather than queued for
         # ever: under overload participants get the stills and the request path stays fast
         self.clip_backlog = 2 * max(1, size) if clip_backlog is None else clip_backlog
+        # a key another process of the shared store is drawing is awaited this long, then
+        # drawn here too (the default clip wait bound: no page waits longer for a still)
+        self.claim_wait = claim_wait
         self.clips_refused = 0  # refused at once: the backlog was full
         self.clips_late = 0  # not ready within a request's wait bound
         self.asked: Counter[str] = Counter()  # stills / clips requested (hits, joins, renders)
@@ -287,29 +293,97 @@ class RenderPool:
                               missing: list[tuple[tuple[Any, ...], tuple[str, ...],
                                                   asyncio.Future[bytes]]]) -> None:
         """Render the `missing` frames in one job; settle (and forget) their futures (an error
-        goes to whoever awaits them)."""
+        goes to whoever awaits them). A frame another process is drawing (its claim in the
+        shared store) is awaited instead, and drawn here only if that process gives up."""
         for key, _, future in missing:
             future.add_done_callback(partial(self._forget_still, key))
-        args = (domain, dict(state), width, height, tuple(h for _, h, _ in missing), fmt, view)
+        args = (domain, dict(state), width, height, fmt, view)
         try:
-            if self.size == 0:
-                frames = await _in_process(partial(_variants_job, *args))
-            elif len(missing) == 1:  # the plain job: what most requests need
-                frames = [await self._submit((*args[:4], missing[0][1], fmt, view))]
-            else:
-                frames = await self._submit(args, _variants_job)
+            mine, theirs = [], []
+            for item in missing:
+                found = self._claim(item[0])
+                if isinstance(found, bytes):  # stored meanwhile by another process
+                    item[2].set_result(found)
+                else:
+                    (mine if found else theirs).append(item)
+            try:
+                frames = await self._draw_stills(args, [h for _, h, _ in mine]) if mine else []
+                for (key, _, future), frame in zip(mine, frames, strict=True):
+                    self.cache.put(key, frame)
+                    future.set_result(frame)
+            finally:
+                self._release([key for key, _, _ in mine])
+            for key, highlight, future in theirs:
+                future.set_result(await self._drawn_once(
+                    key, partial(self._draw_one_still, args, highlight)))
         except BaseException as exc:  # cancelled too: nobody may wait for ever
             error = exc if isinstance(exc, Exception) else RuntimeError("render cancelled")
             for _, _, future in missing:
-                future.set_exception(error)
-                future.exception()  # marked retrieved: those awaiting it re-raise it
+                if not future.done():
+                    future.set_exception(error)
+                    future.exception()  # marked retrieved: those awaiting it re-raise it
             if not isinstance(exc, Exception):
                 raise
-            return
-        self.rendered["still"] += len(missing)
-        for (key, _, future), frame in zip(missing, frames, strict=True):
-            self.cache.put(key, frame)
-            future.set_result(frame)
+
+    async def _draw_stills(self, args: tuple[Any, ...], highlights: list[tuple[str, ...]]
+                           ) -> list[bytes]:
+        """The frames of one state with each of `highlights`, from one GL render."""
+        domain, state, width, height, fmt, view = args
+        if self.size == 0:
+            frames = await _in_process(partial(_variants_job, domain, state, width, height,
+                                               tuple(highlights), fmt, view))
+        elif len(highlights) == 1:  # the plain job: what most requests need
+            frames = [await self._submit((domain, state, width, height, highlights[0], fmt,
+                                          view))]
+        else:
+            frames = await self._submit((domain, state, width, height, tuple(highlights), fmt,
+                                         view), _variants_job)
+        self.rendered["still"] += len(highlights)
+        return frames
+
+    async def _draw_one_still(self, args: tuple[Any, ...], highlight: tuple[str, ...]) -> bytes:
+        return (await self._draw_stills(args, [highlight]))[0]
+
+    def _store(self) -> MediaStore | None:
+        return getattr(self.cache, "store", None)
+
+    def _claim(self, key: tuple[Any, ...]) -> bool | bytes:
+        """True when this process draws `key` (it holds the store's claim, or there is no
+        store), False while another process does; the bytes when that one has stored them."""
+        store = self._store()
+        if store is None:
+            return True
+        if not store.claim(key):  # stored already, the claim not yet (or never) released?
+            return (store.path(key).exists() and self.cache.get(key)) or False
+        found = self.cache.get(key)  # stored between our miss and our claim
+        if found is not None:
+            store.release(key)
+            return found
+        return True
+
+    def _release(self, keys: Sequence[tuple[Any, ...]]) -> None:
+        store = self._store()
+        for key in keys if store is not None else ():
+            store.release(key)
+
+    async def _drawn_once(self, key: tuple[Any, ...],
+                          draw: Callable[[], Awaitable[bytes]]) -> bytes:
+        """`key`'s bytes drawn by one process of all that share the store: by another one that
+        claimed it first (awaited, polling the store, at most `claim_wait` s), or by `draw` here
+        (after that one gave up, or past the bound)."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + self.claim_wait
+        while (found := self._claim(key)) is False and loop.time() < deadline:
+            await asyncio.sleep(CLAIM_POLL)
+        if isinstance(found, bytes):
+            return found
+        try:  # past the wait bound, drawn here too (the other claim stays that process's)
+            data = await draw()
+            self.cache.put(key, data)
+        finally:
+            if found:
+                self._release([key])
+        return data
 
     def _forget_still(self, key: tuple[Any, ...], done: asyncio.Future[bytes]) -> None:
         if self._stills.get(key) is done:
@@ -364,23 +438,29 @@ class RenderPool:
         if gate is None:  # a semaphore belongs to one event loop (tests run several)
             gate = self._clip_gates[loop] = asyncio.Semaphore(max(1, self.size
                                                                   // self.clip_parts))
-        async with gate:
-            cached = self.cache.get(key)
-            if cached is not None:
-                return cached
-            if self.size == 0:
-                clip = await _in_process(partial(_clip_job, *args))
-            elif self.clip_parts == 1 or args[7] != "mp4":
-                clip = await self._submit(args, _clip_job)
-            else:
-                from app.render.clip import join_mp4
+        return await self._drawn_once(key, partial(self._draw_clip, gate, key, args))
 
-                n = self.clip_parts
-                parts = await asyncio.gather(*(self._submit((*args, (k, n)), _clip_job)
-                                               for k in range(n)))
-                clip = await asyncio.to_thread(join_mp4, parts)
+    async def _draw_clip(self, gate: asyncio.Semaphore, key: tuple[Any, ...],
+                         args: tuple[Any, ...]) -> bytes:
+        """The clip drawn here, in its turn (unless stored while it waited for it): in-process,
+        in one worker, or in `clip_parts` parts remuxed. Waiting for another process's draw
+        takes no turn."""
+        async with gate:
+            return self.cache.get(key) or await self._draw_clip_now(args)
+
+    async def _draw_clip_now(self, args: tuple[Any, ...]) -> bytes:
+        if self.size == 0:
+            clip = await _in_process(partial(_clip_job, *args))
+        elif self.clip_parts == 1 or args[7] != "mp4":
+            clip = await self._submit(args, _clip_job)
+        else:
+            from app.render.clip import join_mp4
+
+            n = self.clip_parts
+            parts = await asyncio.gather(*(self._submit((*args, (k, n)), _clip_job)
+                                           for k in range(n)))
+            clip = await asyncio.to_thread(join_mp4, parts)
         self.rendered["clip"] += 1
-        self.cache.put(key, clip)
         return clip
 
     async def _submit(self, args: tuple[Any, ...], job: Callable[..., bytes] = _render_job

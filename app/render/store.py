@@ -8,6 +8,12 @@ into place with `os.replace` (a reader sees the whole file or none). The store i
 `max_bytes` the least recently used files (by mtime, refreshed on a hit) are deleted in a
 background thread until 90 % of the bound is left. Nothing about a participant is in a key or
 in the bytes (the tags name items and agents, "you moved" is the same words for everyone).
+
+A process about to draw a missing entry first claims it: ``<hh>/.claim-<digest>``, made with
+O_EXCL, so of two processes missing one key only one draws it; the other waits for the entry
+(`RenderPool`, app/render/pool.py). The drawer removes the claim after storing the entry (or
+after failing: a waiter then draws); a claim older than `claim_stale` seconds is a drawer that
+died, and is taken over.
 """
 
 from __future__ import annotations
@@ -18,11 +24,13 @@ import logging
 import os
 import tempfile
 import threading
+import time
 from collections.abc import Hashable
 from pathlib import Path
 
 log = logging.getLogger(__name__)
 PRUNE_TO = 0.9  # a prune leaves this share of max_bytes
+CLAIM = ".claim-"  # the prefix of a claim file; stored entries never start with a dot
 
 
 def key_digest(key: tuple[Hashable, ...]) -> str:
@@ -34,9 +42,12 @@ def key_digest(key: tuple[Hashable, ...]) -> str:
 class MediaStore:
     """Content-addressed files under `root`, at most about `max_bytes` in all."""
 
-    def __init__(self, root: Path, max_bytes: int = 2 * 2**30) -> None:
+    def __init__(self, root: Path, max_bytes: int = 2 * 2**30,
+                 claim_stale: float = 60.0) -> None:
         self.root = Path(root)
         self.max_bytes = max_bytes
+        self.claim_stale = claim_stale  # a claim this old is a dead drawer's (render jobs time
+        # out after 30 s in the pool, so a live drawer has stored or released by then)
         self.root.mkdir(parents=True, exist_ok=True, mode=0o700)
         self._lock = threading.Lock()
         self._pruning = False
@@ -78,13 +89,41 @@ class MediaStore:
             self.pruner = threading.Thread(target=self._prune, name="media-prune", daemon=True)
             self.pruner.start()
 
+    def claim(self, key: tuple[Hashable, ...]) -> bool:
+        """Whether this caller may draw `key` now: True when it made the claim file (or took over
+        a stale one), False while another caller's claim is fresh. Release it with `release`."""
+        path = self._claim_path(key)
+        path.parent.mkdir(exist_ok=True, mode=0o700)
+        for _ in range(2):  # the second time: after removing a stale claim
+            try:
+                os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
+                return True
+            except FileExistsError:
+                try:
+                    age = time.time() - path.stat().st_mtime
+                except FileNotFoundError:  # released meanwhile: try again
+                    continue
+                if age <= self.claim_stale:
+                    return False
+                log.warning("media store: taking over a claim %.0f s old (%s)", age, path.name)
+                path.unlink(missing_ok=True)
+        return False
+
+    def release(self, key: tuple[Hashable, ...]) -> None:
+        """Give up the claim on `key` (after storing it, or after failing to draw it)."""
+        self._claim_path(key).unlink(missing_ok=True)
+
+    def _claim_path(self, key: tuple[Hashable, ...]) -> Path:
+        path = self.path(key)
+        return path.with_name(CLAIM + path.name)
+
     def _files(self) -> list[tuple[float, int, str]]:
-        """(mtime, size, path) of every stored file (temporary ones left out)."""
+        """(mtime, size, path) of every stored file (temporary files and claims left out)."""
         found = []
         for sub in os.scandir(self.root):
             if sub.is_dir():
                 for entry in os.scandir(sub.path):
-                    if not entry.name.startswith(".tmp-"):
+                    if not entry.name.startswith("."):
                         try:
                             st = entry.stat()
                         except FileNotFoundError:

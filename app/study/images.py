@@ -10,19 +10,22 @@ block k of the plan starts from (the preference page). Issue 23.
 
 from __future__ import annotations
 
+import json
 import re
+from collections.abc import Callable
+from functools import lru_cache
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import Engine, Select, Text, and_, bindparam, cast, select
 from sqlalchemy.orm import Session
 
-from app.db.engine import read_only
+from app.db.engine import READ_ONLY, read_only
 from app.db.models import Assignment, Episode, Step, StudySession
 from app.domains import get_domain
 from app.domains.common_scene import REACH_MARK
 from app.study.errors import FlowError
-from app.study.pending import pending_of
-from app.study.sessions import session_by_token, session_config
+from app.study.pending import PendingStep, pending_of
+from app.study.sessions import _token_shaped, session_by_token, session_config
 
 _REF = re.compile(r"^e(\d{1,12})([tm])(\d{1,6})$")
 _TASK_REF = re.compile(r"^([rb])(\d{1,3})$")  # who reaches what in task k; block k's first table
@@ -30,8 +33,137 @@ _CLIP_REF = re.compile(r"^e(\d{1,12})t(\d{1,6})$")  # the clip of the step that 
 
 
 def image_state(db: Session, token: str, ref: str) -> tuple[str, dict[str, Any], tuple]:
-    """(domain, state dict, highlight) of image `ref` of the token's session; 404 otherwise."""
-    return _image_state(db, ref, lambda: session_by_token(db, token))
+    """(domain, state dict, highlight) of image `ref` of the token's session; 404 otherwise.
+
+    A step picture (``e<episode>t<t>``, ``e<episode>m<t>``) is read in one statement of only
+    the columns it needs, its JSON decoded and its marks computed once per content in this
+    process (`_json`, `_stored_marks`): a participant's GET of a picture pays the access
+    check, not the decoding (issue 26). The state dict returned is shared: read it, never
+    change it.
+    """
+    step = _step_ref(token, ref)
+    if step is None:  # a task picture, or no picture: the general reading
+        return _image_state(db, ref, lambda: session_by_token(db, token))
+    return _picture(_reading(db, lambda: db.execute(_FACTS, step).first()), step)
+
+
+def read_image_state(engine: Engine, sessions: Callable[[], Session], token: str,
+                     ref: str) -> tuple[str, dict[str, Any], tuple]:
+    """`image_state` for the picture GET: a step picture on a reader connection of its own
+    (no ORM session: three statements, BEGIN, the read, ROLLBACK), a task picture in a
+    session from `sessions`."""
+    step = _step_ref(token, ref)
+    if step is None:
+        with sessions() as db:
+            return _image_state(db, ref, lambda: session_by_token(db, token))
+    with engine.connect() as conn:  # a reader: never the write lock (SQLite)
+        row = conn.execution_options(**{READ_ONLY: True}).execute(_FACTS, step).first()
+    return _picture(row, step)
+
+
+def _step_ref(token: str, ref: str) -> dict[str, Any] | None:
+    """The parameters of `_FACTS` for a step picture `ref`; None for any other ref; 404 for a
+    token no session can have."""
+    match = _REF.match(ref)
+    if match is None:
+        return None
+    if not _token_shaped(token):
+        raise FlowError(404, "unknown session")
+    marked, t = match[2] == "m", int(match[3])
+    return {"token": token, "episode": int(match[1]), "t": t, "marked": marked,
+            "step": t if marked else t - 1}
+
+
+def _picture(row: Any, step: dict[str, Any]) -> tuple[str, dict[str, Any], tuple]:
+    """What `_image_state` finds, from the facts row: the same 404s in the same order."""
+    if row is None:
+        raise FlowError(404, "unknown session")
+    episode_id, t = step["episode"], step["t"]
+    found = None if row.steps_done is None else (
+        _moves_from(row, episode_id, t) if step["marked"] else _before_from(row, episode_id, t))
+    if found is None:
+        raise FlowError(404, "unknown image")
+    return row.domain, found[0], found[1]
+
+
+def _facts() -> Select:
+    """One row for (token, episode, step index): the episode's columns a picture needs (NULL
+    when it is not the session's), the session's pending step and that stored step, JSON
+    columns as their text (decoded only on a memo miss)."""
+    sess, ep, step = StudySession.__table__, Episode.__table__, Step.__table__
+    return (select(ep.c.domain, ep.c.steps_done,
+                   cast(sess.c.pending, Text).label("pending"),
+                   cast(ep.c.initial_state, Text).label("initial_state"),
+                   cast(ep.c.current_state, Text).label("current_state"),
+                   cast(step.c.state_before, Text).label("state_before"),
+                   cast(step.c.state_after, Text).label("state_after"),
+                   step.c.human_action, step.c.robot_action, step.c.robot_blocked)
+            .select_from(sess.outerjoin(ep, and_(ep.c.id == bindparam("episode"),
+                                                 ep.c.session_id == sess.c.id))
+                         .outerjoin(step, and_(step.c.episode_id == ep.c.id,
+                                               step.c.t == bindparam("step"))))
+            .where(sess.c.token == bindparam("token")))
+
+
+_FACTS = _facts()
+MEMO = 4096  # decoded states and computed marks kept per process (a few MB)
+
+
+@lru_cache(maxsize=MEMO)
+def _json(text: str | None) -> Any:
+    """A JSON column's value from its text (shared by every caller: never changed)."""
+    return None if text is None else json.loads(text)
+
+
+def forget_memos() -> None:
+    """Empty this process's memo of decoded states and marks (a bench's cold start, tests)."""
+    for memo in (_json, _stored_marks, _pending_marks):
+        memo.cache_clear()
+
+
+def _pending_in(row: Any) -> PendingStep | None:
+    data = _json(row.pending)
+    return PendingStep(**data) if data else None
+
+
+def _before_from(row: Any, episode_id: int, t: int) -> tuple[dict, tuple] | None:
+    """`_state_before` from the facts row (its step is step t - 1)."""
+    pending = _pending_in(row)
+    if pending and pending.is_step(episode_id, t - 1):
+        return pending.state_after, ()
+    if t > row.steps_done:
+        return None
+    if t == row.steps_done:
+        return _json(row.current_state), ()
+    if t == 0:
+        return _json(row.initial_state), ()
+    return None if row.state_after is None else (_json(row.state_after), ())
+
+
+def _moves_from(row: Any, episode_id: int, t: int) -> tuple[dict, tuple] | None:
+    """`_moves_of` from the facts row (its step is step t)."""
+    pending = _pending_in(row)
+    if pending and pending.is_step(episode_id, t):
+        return pending.state_after, _pending_marks(row.domain, row.current_state, row.pending)
+    if t >= row.steps_done or row.state_after is None:
+        return None
+    return _json(row.state_after), _stored_marks(
+        row.domain, row.state_before, row.state_after, row.human_action, row.robot_action,
+        bool(row.robot_blocked))
+
+
+@lru_cache(maxsize=MEMO)
+def _stored_marks(domain: str, before: str, after: str, human: str, robot: str,
+                  blocked: bool) -> tuple[str, ...]:
+    """`marks` of a stored step, by its columns' text (the same step content, the same marks)."""
+    return marks(domain, _json(before), {"robot_action": robot, "human_action": human,
+                                         "robot_blocked": blocked, "state_after": _json(after)})
+
+
+@lru_cache(maxsize=MEMO)
+def _pending_marks(domain: str, current: str, pending: str) -> tuple[str, ...]:
+    """`marks` of a pending step, by the text of the state it starts from and of the step."""
+    return marks(domain, _json(current), PendingStep(**_json(pending)).moves())
 
 
 def session_image_state(db: Session, session_id: int,

@@ -13,7 +13,7 @@ from starlette.concurrency import run_in_threadpool
 
 from app.render.board import PUBLISH_SECONDS
 from app.study.errors import FlowError
-from app.study.images import Clip, clip_step, image_state
+from app.study.images import Clip, clip_step, read_image_state
 
 router = APIRouter(include_in_schema=False)
 log = logging.getLogger(__name__)
@@ -38,12 +38,13 @@ async def state_image(request: Request, token: Annotated[str, Path(max_length=64
                       ref: Annotated[str, Path(max_length=40)]) -> Response:
     """The picture of one stored state of the token's session (immutable, so cacheable)."""
 
-    def lookup():
-        with request.app.state.sessionmaker() as db:
-            return image_state(db, token, ref)
-
-    domain, state, highlight = await run_in_threadpool(lookup)
+    domain, state, highlight = await run_in_threadpool(image_state, request.app, token, ref)
     return await jpeg_response(request, domain, state, highlight)
+
+
+def image_state(app: Any, token: str, ref: str) -> tuple[str, dict, tuple]:
+    """(domain, state, highlight) of the picture, in a thread (a step picture: one read)."""
+    return read_image_state(app.state.engine, app.state.sessionmaker, token, ref)
 
 
 async def jpeg_response(request: Request, domain: str, state: dict, highlight: tuple) -> Response:

@@ -170,3 +170,151 @@ def test_a_stuck_render_queue_gives_the_stills_within_the_bound_and_stores_the_s
                 updates = db.scalars(select(LearnerUpdate)
                                      .where(LearnerUpdate.session_id == sid)).all()
                 assert len(steps) == 1 and len(updates) == 1
+
+
+def _server_process(root, kind: str):  # noqa: ANN001
+    """A render pool on its own store instance of `root`, as another gunicorn worker has."""
+    from app.render.cache import RenderCache
+    from app.render.pool import RenderPool
+    from app.render.store import MediaStore
+
+    return RenderPool(size=0, cache=RenderCache(store=MediaStore(root)))
+
+
+def _ask(pool, kind: str, highlight: tuple = ("human:x",)) -> bytes:  # noqa: ANN001
+    """The still or the clip of one fixed step, asked of `pool` (in its own event loop)."""
+    from app.domains import get_domain
+    from app.render.clip import ClipStep
+
+    dom = get_domain("block_sorting")
+    state = dom.state_to_dict(dom.initial_state("1"))
+    if kind == "still":
+        return asyncio.run(pool.render("block_sorting", state, W, H, highlight, "jpeg"))
+    after, blocked = dom.step_outcome(dom.initial_state("1"), "WAIT", "PICK pink_square mid")
+    step = ClipStep.of({"state_before": state, "state_after": dom.state_to_dict(after),
+                        "robot_action": "WAIT", "human_action": "PICK pink_square mid",
+                        "robot_blocked": blocked})
+    return asyncio.run(pool.clip("block_sorting", step, W, H, (), (), "mp4"))
+
+
+@pytest.fixture
+def slow_draws(monkeypatch):
+    """Stills and clips "drawn" in 0.3 s each (no GL), counted, each draw's bytes its own."""
+    import threading
+    import time
+
+    import app.render.pool
+
+    counts = {"still": 0, "clip": 0}
+    lock = threading.Lock()
+
+    def drawn(kind: str) -> bytes:
+        with lock:
+            counts[kind] += 1
+            n = counts[kind]
+        time.sleep(0.3)
+        return f"{kind} draw {n}".encode()
+
+    monkeypatch.setattr(app.render.pool, "_variants_job",
+                        lambda *args: [drawn("still") for _ in args[4]])
+    monkeypatch.setattr(app.render.pool, "_clip_job", lambda *args: drawn("clip"))
+    monkeypatch.setattr(app.render.pool, "_in_process", _in_a_thread)
+    return counts
+
+
+async def _in_a_thread(job):  # noqa: ANN001
+    """The job in a thread of its own (this process's one render thread would queue the two
+    "processes" one after the other: no overlap to test)."""
+    return await asyncio.to_thread(job)
+
+
+@pytest.mark.parametrize("kind", ["still", "clip"])
+def test_two_processes_missing_one_key_draw_it_once(tmp_path, slow_draws, kind):
+    """Two server processes (separate store instances on one directory, each its own event
+    loop) miss the same key at once: one claims and draws it, the other waits for the stored
+    entry; both answer the same bytes; no claim is left behind."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    pools = [_server_process(tmp_path, kind) for _ in range(2)]
+    with ThreadPoolExecutor(2) as threads:
+        answers = list(threads.map(lambda pool: _ask(pool, kind), pools))
+    assert slow_draws[kind] == 1 and answers[0] == answers[1] == f"{kind} draw 1".encode()
+    assert sum(p.load()[f"{kind}s_rendered"] for p in pools) == 1
+    assert not list(tmp_path.glob("*/.claim-*"))
+    assert _ask(_server_process(tmp_path, kind), kind) == answers[0]  # a third: stored
+    assert slow_draws[kind] == 1
+
+
+def test_a_claim_that_is_not_kept_is_drawn_by_the_waiter(tmp_path, slow_draws):
+    """A claim of a process that died (left behind) holds a waiter only `claim_wait` s, and a
+    stale one none: the key is drawn and stored; a released claim lets the next one draw."""
+    import os
+    import time
+
+    from app.render import frame_cache_key
+    from app.render.store import MediaStore
+
+    pool = _server_process(tmp_path, "still")
+    pool.claim_wait = 0.2
+    store = pool.cache.store
+    from app.domains import get_domain
+
+    dom = get_domain("block_sorting")
+    key = frame_cache_key("block_sorting", dom.initial_state("1"), W, H, ("human:x",), "jpeg")
+    other = MediaStore(tmp_path)
+    assert other.claim(key) and not store.claim(key)  # the other process's, fresh
+    began = time.monotonic()
+    assert _ask(pool, "still") == b"still draw 1"
+    assert 0.2 <= time.monotonic() - began < 5 and slow_draws["still"] == 1
+    assert not store.claim(key)  # the other process's claim stays its own
+    claim = next(tmp_path.glob("*/.claim-*"))
+    os.utime(claim, (time.time() - 3600,) * 2)  # left by a process that died an hour ago
+    assert store.claim(key)  # taken over
+    store.release(key)
+    assert not claim.exists() and store.get(key) == b"still draw 1"
+
+
+def test_a_stored_picture_is_served_byte_identical_with_its_cache_headers(settings, gl, draws):
+    """The GET of a stored picture answers the store's bytes, immutable, also from a process
+    that never drew nor looked it up (its first GET of that token's picture)."""
+    from app.render import as_state, frame_cache_key
+    from app.study.images import read_image_state
+
+    with client_of(settings) as first:
+        one, _ = twins_at_feedback(first)
+        url = one["context"]["after_image_url"]
+        served = [first.get(url) for _ in range(2)]
+        state = first.app.state
+        domain, found, marks_ = read_image_state(state.engine, state.sessionmaker, one["token"],
+                                                 url.rsplit("/", 1)[1].removesuffix(".jpg"))
+        key = frame_cache_key(domain, as_state(domain, found), W, H, marks_, "jpeg", "table")
+        stored = state.media_cache.store.path(key).read_bytes()
+    assert [r.content for r in served] == [stored, stored] and draws["still"] == 1
+    with client_of(settings) as second:
+        again = second.get(url)
+    assert again.content == stored and draws["still"] == 1
+    for answer in (*served, again):
+        assert answer.headers["cache-control"] == "private, max-age=86400, immutable"
+        assert answer.headers["content-type"] == "image/jpeg"
+
+
+def test_an_entry_stored_under_a_claim_never_released_is_served_at_once(tmp_path, slow_draws):
+    """The drawer stored the entry and died before releasing its claim: the waiter serves the
+    stored bytes as soon as they are there, without waiting out its bound or drawing."""
+    import threading
+    import time
+
+    from app.domains import get_domain
+    from app.render import frame_cache_key
+    from app.render.store import MediaStore
+
+    dom = get_domain("block_sorting")
+    key = frame_cache_key("block_sorting", dom.initial_state("1"), W, H, ("human:y",), "jpeg")
+    other = MediaStore(tmp_path)
+    assert other.claim(key)
+    threading.Timer(0.3, other.put, (key, b"drawn there")).start()
+    pool = _server_process(tmp_path, "still")
+    pool.claim_wait = 30.0
+    began = time.monotonic()
+    assert _ask(pool, "still", ("human:y",)) == b"drawn there"
+    assert slow_draws["still"] == 0 and time.monotonic() - began < 10

@@ -120,3 +120,108 @@ def test_the_instructions_show_who_reaches_what_and_the_preference_page_the_firs
     assert (domain, marks_) == (plan[0]["domain"], ())
     assert state == dom.state_to_dict(dom.initial_state(plan[0]["initial_states"][0]))
     assert client.get(f"/s/{token}/img/b99.jpg").status_code == 404
+
+
+def _general(db, token: str, ref: str):
+    """The general reading of a picture (whole rows, as the admin pages read it): what the
+    lean step picture lookup must agree with."""
+    from app.study.errors import FlowError
+    from app.study.images import _image_state
+    from app.study.sessions import session_by_token
+
+    try:
+        return _image_state(db, ref, lambda: session_by_token(db, token))
+    except FlowError as exc:
+        return exc.status, exc.message
+
+
+def _lean(client, token: str, ref: str):
+    from app.study.errors import FlowError
+    from app.study.images import forget_memos, read_image_state
+
+    state = client.app.state
+    try:
+        return read_image_state(state.engine, state.sessionmaker, token, ref)
+    except FlowError as exc:
+        return exc.status, exc.message
+    finally:
+        if ref.endswith("1"):
+            forget_memos()  # memo cold and warm alike
+
+
+def test_a_step_picture_lookup_names_what_the_general_reading_names(app_client):
+    """Every ref of a session, at its action page and with a step pending: the same (domain,
+    state, marks) or the same 404 as reading the whole rows, for the token's own session and
+    none for another session's token."""
+    from sqlalchemy import select
+
+    from app.db.models import Episode, StudySession
+
+    client = app_client
+    bot = Bot(np.random.default_rng(4))
+    mine = run_session(client, "test_a", bot, stop_at="action")
+    other = run_session(client, "test_a", Bot(np.random.default_rng(5)), stop_at="action")
+    seen = 0
+    for stop in ("feedback", "action", "feedback", "action", "feedback"):
+        mine = continue_session(client, mine, mine.final, bot, stop_at=stop)
+        with client.app.state.sessionmaker() as db:
+            sid = db.scalar(select(StudySession.id).where(StudySession.token == mine.token))
+            episodes = db.scalars(select(Episode).where(Episode.session_id == sid)).all()
+            for ep in episodes:
+                for ref in ([f"e{ep.id}t{t}" for t in range(ep.steps_done + 3)]
+                            + [f"e{ep.id}m{t}" for t in range(ep.steps_done + 2)]
+                            + [f"e{ep.id + 999}t0", f"e{ep.id}x1", "r0", "b0", "r9"]):
+                    expected = _general(db, mine.token, ref)
+                    assert _lean(client, mine.token, ref) == expected, ref
+                    assert _lean(client, other.token, ref) == _general(db, other.token, ref)
+                    if ref.startswith("e") and isinstance(expected, tuple) and len(expected) == 3:
+                        seen += 1
+                        assert _lean(client, other.token, ref) == (404, "unknown image")
+                    for token in ("x" * 30, "short"):
+                        assert _lean(client, token, ref) == _general(db, token, ref)
+    assert seen >= 10  # pending and stored steps, Before and After pictures
+
+
+def test_another_sessions_token_or_a_withdrawn_session_gets_the_same_404(app_client):
+    """A step picture GET: one read (BEGIN, the SELECT, ROLLBACK on SQLite); another session's
+    token, an unknown token or ref, and the session's own token once the session is withdrawn
+    all answer 404 as before, though the picture's lookup was made before."""
+    from sqlalchemy import event, select
+
+    from app.admin.withdraw import withdraw_session
+    from app.db.models import StudySession
+    from app.study.images import read_image_state
+
+    client = app_client
+    bot = Bot(np.random.default_rng(3))
+    record = run_session(client, "test_a", bot, stop_at="feedback")
+    other = run_session(client, "test_a", Bot(np.random.default_rng(6)), stop_at="action")
+    ctx = record.final["context"]
+    refs = [ctx[k].rsplit("/", 1)[1].removesuffix(".jpg")
+            for k in ("before_image_url", "after_image_url")]
+    state = client.app.state
+    ran: list[str] = []
+    event.listen(state.engine, "before_cursor_execute", lambda *a: ran.append(a[2]))
+    event.listen(state.engine, "rollback", lambda *a: ran.append("rollback"))
+    event.listen(state.engine, "commit", lambda *a: ran.append("commit"))
+    for ref in refs:
+        ran.clear()
+        read_image_state(state.engine, state.sessionmaker, record.token, ref)
+        if state.engine.dialect.name == "sqlite":
+            assert [s.split()[0] for s in ran] == ["BEGIN", "SELECT", "rollback"]
+        else:
+            assert [s.split()[0] for s in ran] == ["SELECT", "rollback"]
+    for token, ref, detail in [(other.token, refs[0], "unknown image"),
+                               (other.token, refs[1], "unknown image"),
+                               ("y" * 43, refs[0], "unknown session"),
+                               (record.token, "e99999t0", "unknown image"),
+                               (record.token, "e1t0x", "unknown image")]:
+        answer = client.get(f"/s/{token}/img/{ref}.jpg")
+        assert (answer.status_code, answer.json()["detail"]) == (404, detail)
+    with state.sessionmaker() as db:
+        withdraw_session(db, db.scalar(select(StudySession.id)
+                                       .where(StudySession.token == record.token)))
+        db.commit()
+    for ref in refs:
+        answer = client.get(f"/s/{record.token}/img/{ref}.jpg")
+        assert (answer.status_code, answer.json()["detail"]) == (404, "unknown session")
