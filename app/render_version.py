@@ -2,4 +2,4 @@
 the renderer (MuJoCo, the render pool). Bump it when the overlay or the rig change; a domain bumps
 its scene's own VERSION."""
 
-VERSION = "4"  # 4: labels beside their items, never overlapping (issue 23)
+VERSION = "5"  # 5: stills rendered over the empty scene (issue 26); 4: labels beside items (23)

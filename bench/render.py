@@ -8,8 +8,16 @@ the JSON API: how long after the action submission commits the step's clip has a
 server prefetches it; the participant asks for it right away, as the feedback page does), and
 the p95 of every other request, for each ``--participants`` level (1 is the baseline).
 
+``--stills``: CPU ms of one step's stills as the render worker draws them (issue 26): the state
+after rendered once at 1280x960 (table view), its two overlays (the After picture with the
+highlight tags, the next action page's untagged one) and two JPEG encodes, by stage; beside it,
+in the same process and interleaved step by step (so other load hits both alike), the same
+stills drawn the way they were before (the whole view rendered, each overlay laid out from
+scratch), and how far the two pictures differ in pixels.
+
 Usage: .venv/bin/python bench/render.py [--frames 20] [--pool 2] [--rounds 3]
        .venv/bin/python bench/render.py --clips [--participants 1 30] [--steps 8]
+       .venv/bin/python bench/render.py --stills [--still-steps 40] [--rounds 3]
 Targets: <= 60 ms p50 uncached incl. JPEG encode, <= 1 ms cache hit (issue 3); clip ready
 <= 1.0 s p95 with one participant, <= 3 s p95 with 30 and other requests' p95 <= 300 ms (15).
 """
@@ -155,6 +163,85 @@ def clip_steps(count: int, seed: int = 3) -> list[tuple[str, object]]:
             state = after
         steps.append((domain, step))
     return steps
+
+
+def stills_bench(count: int, rounds: int) -> None:
+    """CPU ms per step of the stills, by stage, now and drawn the former way (see the doc)."""
+    from collections import Counter
+
+    from app.render import _encode, encode_frames, scene_module, view_rows
+    from app.render.overlay import draw_overlay
+    from app.render.renderer import render_frame, scene_renderer
+    from app.study.images import marks
+
+    size = (1280, 960)
+    steps = []
+    for domain, step in clip_steps(count, seed=5):
+        tags = marks(domain, step.before, {
+            "robot_action": step.robot_action, "human_action": step.human_action,
+            "robot_blocked": step.robot_blocked, "state_after": step.after})
+        steps.append((domain, get_domain(domain).state_from_dict(step.after), tags))
+    cpu: dict[str, Counter[str]] = {"now": Counter(), "before": Counter()}
+
+    def timed(way: str, stage: str, function, *args):  # noqa: ANN001, ANN202
+        t = time.process_time()
+        result = function(*args)
+        cpu[way][stage] += time.process_time() - t
+        return result
+
+    def now(domain: str, state: State, tags: tuple[str, ...]) -> list:
+        rows = view_rows(domain, size[1], "table")
+        frame = timed("now", "GL render", render_frame, domain, state, *size, rows)
+        try:
+            from app.render.overlay import draw_overlays
+        except ImportError:  # a tree before the shared layout
+            images = [timed("now", "overlays (2)", draw_overlay, frame, scene_module(domain),
+                            state, h) for h in (tags, ())]
+        else:
+            images = timed("now", "overlays (2)", draw_overlays, frame, scene_module(domain),
+                           state, (tags, ()))
+        for image in images:
+            timed("now", "JPEG encoding (2)", _encode, image, "jpeg")
+        return images
+
+    def before(domain: str, state: State, tags: tuple[str, ...]) -> list:
+        rows = view_rows(domain, size[1], "table")
+        renderer = scene_renderer(domain)
+        frame = timed("before", "GL render", lambda: renderer.draw(renderer.pose(state), *size,
+                                                                   rows))
+        images = [timed("before", "overlays (2)", draw_overlay, frame, scene_module(domain),
+                        state, h) for h in (tags, ())]
+        for image in images:
+            timed("before", "JPEG encoding (2)", _encode, image, "jpeg")
+        return images
+
+    for domain in DOMAINS:  # GL contexts, scenes, fonts, the empty scenes: not per step
+        encode_frames(domain, steps[0][1] if steps[0][0] == domain else
+                      get_domain(domain).initial_state(get_domain(domain).initial_state_ids[0]),
+                      *size, ((), ()), "jpeg", "table")
+    differing, worst, mean, pixels = [], 0, [], 0
+    for _ in range(rounds):
+        for domain, state, tags in steps:
+            ours, theirs = now(domain, state, tags), before(domain, state, tags)
+            for a, b in zip(ours, theirs, strict=True):
+                diff = np.abs(np.asarray(a, dtype=np.int16) - np.asarray(b, dtype=np.int16))
+                differing.append(int((diff.max(axis=2) > 0).sum()))
+                pixels = diff.shape[0] * diff.shape[1]
+                worst = max(worst, int(diff.max()))
+                mean.append(float(diff.mean()))
+    n = rounds * len(steps)
+    print(f"stills of {len(steps)} steps x {rounds} rounds, {size[0]}x{size[1]} table view, "
+          f"CPU ms per step (process time), load average {os.getloadavg()[0]:.1f}")
+    print(f"{'stage':20s} {'before':>8s} {'now':>8s}")
+    for stage in cpu["before"]:
+        was, now_ms = (1000 * cpu[way][stage] / n for way in ("before", "now"))
+        print(f"{stage:20s} {was:8.1f} {now_ms:8.1f}")
+    total = {way: 1000 * sum(c.values()) / n for way, c in cpu.items()}
+    print(f"{'stills, all':20s} {total['before']:8.1f} {total['now']:8.1f}  "
+          f"({total['before'] / total['now']:.2f}x cheaper)")
+    print(f"pictures: pixels differing per picture max {max(differing)}, mean "
+          f"{statistics.mean(differing):.1f} of {pixels}; max abs difference {worst}, "
+          f"mean abs difference {max(mean):.6f} (worst picture)")
 
 
 def served_clip_size() -> tuple[int, int]:
@@ -435,7 +522,13 @@ def main() -> None:
     parser.add_argument("--think-feedback", type=float, default=10.0)
     parser.add_argument("--control", action="store_true",
                         help="also run the largest level with motion = false")
+    parser.add_argument("--stills", action="store_true", help="a step's stills, by stage")
+    parser.add_argument("--still-steps", type=int, default=40)
     args = parser.parse_args()
+    if args.stills:
+        os.environ.setdefault("LP_NUM_THREADS", "1")  # as in the render workers
+        stills_bench(args.still_steps, args.rounds)
+        return
     if args.clips:
         clip_bench(args)
         return

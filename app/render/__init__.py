@@ -105,14 +105,15 @@ def encode_frame(domain_name: str, state: State, width: int, height: int,
 def encode_frames(domain_name: str, state: State, width: int, height: int,
                   highlights: Sequence[Sequence[str]], fmt: str, view: str = "full"
                   ) -> list[bytes]:
-    """`state` rendered once and encoded with each of `highlights` (only the overlays differ)."""
+    """`state` rendered once and encoded with each of `highlights` (only the overlays differ:
+    what they share is laid out once, `draw_overlays`)."""
     # deferred: loads OpenGL, PIL, mujoco
-    from app.render.overlay import draw_overlay
+    from app.render.overlay import draw_overlays
     from app.render.renderer import render_frame
 
     frame = render_frame(domain_name, state, width, height, view_rows(domain_name, height, view))
     scene = scene_module(domain_name)
-    return [_encode(draw_overlay(frame, scene, state, h), fmt) for h in highlights]
+    return [_encode(image, fmt) for image in draw_overlays(frame, scene, state, highlights)]
 
 
 def render_image(domain_name: str, state: State | Mapping[str, Any], width: int = 640,

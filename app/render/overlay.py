@@ -38,6 +38,7 @@ AGENT_TAGS = {"robot": "robot moved", "human": "you moved", "blocked": "robot ga
 REACH_COLOURS = {"robot": (235, 110, 0), "human": (0, 120, 220), "both": (135, 60, 190)}
 
 Font = ImageFont.FreeTypeFont | ImageFont.ImageFont
+Base = tuple[Field, list[Placed]]  # what every overlay of one frame shares: its field, names
 Point = tuple[float, float]
 Tag = tuple[str, Box, Placed]  # (agent, the highlight frame's outer box, the tag naming the move)
 
@@ -50,6 +51,18 @@ def font(size: int, bold: bool = False) -> Font:
         return ImageFont.truetype(FONT_DIR + name, size)
     except OSError:
         return ImageFont.load_default(size)
+
+
+class Boxes(dict[str, Box]):
+    """Items' pixel boxes in one frame, each projected once however many labels read it."""
+
+    def __init__(self, frame: Frame) -> None:
+        super().__init__()
+        self.frame = frame
+
+    def __missing__(self, item: str) -> Box:
+        box = self[item] = item_box(self.frame, item)
+        return box
 
 
 def parse_highlight(entry: str) -> tuple[str, str]:
@@ -95,10 +108,24 @@ def draw_overlay(frame: Frame, scene: ModuleType, state: State,
                  highlight: Sequence[str] = ()) -> Image.Image:
     """The frame as an image with item labels, place names, pile lists and highlights; the
     legend sits on its bottom rows."""
-    image = Image.fromarray(frame.rgb)
-    placed, tags = _layout(frame, scene, state, highlight)
-    _draw(image, frame, scene, placed, tags)
-    return image
+    return draw_overlays(frame, scene, state, (highlight,))[0]
+
+
+def draw_overlays(frame: Frame, scene: ModuleType, state: State,
+                  highlights: Sequence[Sequence[str]]) -> list[Image.Image]:
+    """`draw_overlay` once per highlight: the items' boxes, the place names and pile lists
+    are laid out once and the frame converted once (the After picture and the next page's
+    untagged one differ only in what the highlight changes)."""
+    plain = Image.fromarray(frame.rgb)
+    boxes = Boxes(frame)
+    base = _base(frame, scene, state, boxes)
+    images = []
+    for k, highlight in enumerate(highlights):
+        image = plain if k == len(highlights) - 1 else plain.copy()
+        placed, tags = _layout(frame, scene, state, highlight, boxes=boxes, base=base)
+        _draw(image, frame, scene, placed, tags)
+        images.append(image)
+    return images
 
 
 def layout(frame: Frame, scene: ModuleType, state: State,
@@ -109,18 +136,28 @@ def layout(frame: Frame, scene: ModuleType, state: State,
     return placed + [tag for _, _, tag in tags]
 
 
+def _base(frame: Frame, scene: ModuleType, state: State, boxes: Boxes) -> Base:
+    """The field and the place names and pile lists laid out in it: the same whatever the
+    highlight (they go first)."""
+    field = _field(frame, scene, state, boxes)
+    return field, _place_labels(frame, scene, state, field)
+
+
 def _layout(frame: Frame, scene: ModuleType, state: State, highlight: Sequence[str],
-            skip: Sequence[str] = ()) -> tuple[list[Placed], list[Tag]]:
+            skip: Sequence[str] = (), boxes: Boxes | None = None, base: Base | None = None
+            ) -> tuple[list[Placed], list[Tag]]:
     """Place names and pile lists first, then the tags of what moved (a tag names its item:
     that item gets no other label) and the other items' labels; items in `skip` get none.
-    With `REACH_MARK` in `highlight`: the who-reaches-what picture's labels instead."""
-    field = _field(frame, scene, state)
-    placed = _place_labels(frame, scene, state, field)
+    With `REACH_MARK` in `highlight`: the who-reaches-what picture's labels instead.
+    `base` (`_base` of this frame, `boxes` its items' boxes) is left as it was."""
+    boxes = boxes if boxes is not None else Boxes(frame)
+    shared, names = base or _base(frame, scene, state, boxes)
+    field, placed = shared.copy(), list(names)
     if REACH_MARK in highlight:
         return placed + _reach_labels(frame, scene, placed, field), []
     tagged = {parse_highlight(h)[1] for h in highlight}
-    rings, tags = _tag_requests(frame, highlight)
-    items = _item_requests(frame, scene, state, tagged | set(skip))
+    rings, tags = _tag_requests(frame, highlight, boxes)
+    items = _item_requests(frame, scene, state, tagged | set(skip), boxes)
     laid = field.put_all(tags + items)
     return placed + laid[len(tags):], [(a, r, t) for (a, r), t in zip(rings, laid, strict=False)]
 
@@ -136,11 +173,12 @@ class ClipOverlay:
     def __init__(self, first: Frame, scene: ModuleType, state: State,
                  highlight: Sequence[str], moving: Sequence[str]) -> None:
         self.scene, self.state, self.highlight = scene, state, tuple(highlight)
-        self.field = _field(first, scene, state)
+        boxes = Boxes(first)
+        self.field = _field(first, scene, state, boxes)
         self.plates = _place_labels(first, scene, state, self.field)
         tagged = {parse_highlight(h)[1] for h in highlight}
         self.plates += self.field.put_all(_item_requests(first, scene, state,
-                                                         set(moving) | tagged))
+                                                         set(moving) | tagged, boxes))
         piled = _piled(scene, state)
         labelled = _items_labelled(scene, first)
         self.moving = [i for i in moving if labelled and i not in piled and i not in tagged]
@@ -149,11 +187,12 @@ class ClipOverlay:
     def draw(self, frame: Frame) -> Image.Image:
         """The frame with the clip's fixed labels pasted and the moving ones laid out."""
         image = Image.fromarray(frame.rgb)
-        field = Field(self.field.bounds, _item_boxes(frame, self.state),
+        boxes = Boxes(frame)
+        field = Field(self.field.bounds, _item_boxes(frame, self.state, boxes),
                       list(self.field.taken))
-        rings, tags = _tag_requests(frame, self.highlight)
+        rings, tags = _tag_requests(frame, self.highlight, boxes)
         near = reach(frame.frame_height)
-        moving = [_item_request(frame.looks[i].label, [item_box(frame, i)], self.size, near)
+        moving = [_item_request(frame.looks[i].label, [boxes[i]], self.size, near)
                   for i in self.moving if i in frame.positions]
         laid = field.put_all(tags + moving)
         _draw(image, frame, self.scene, self.plates + laid[len(tags):],
@@ -169,16 +208,16 @@ def _items_labelled(scene: ModuleType, frame: Frame) -> bool:
     return getattr(scene, "ITEM_LABELS", True) and frame.frame_height >= ITEM_LABEL_MIN_HEIGHT
 
 
-def _item_boxes(frame: Frame, state: State) -> list[tuple[Box, str]]:
+def _item_boxes(frame: Frame, state: State, boxes: Boxes) -> list[tuple[Box, str]]:
     """Every item of `state` in view, as its pixel box and label (what labels keep clear of)."""
-    return [(item_box(frame, i), frame.looks[i].label) for _, items in state.locations
+    return [(boxes[i], frame.looks[i].label) for _, items in state.locations
             for i in items if i in frame.positions]
 
 
-def _field(frame: Frame, scene: ModuleType, state: State) -> Field:
+def _field(frame: Frame, scene: ModuleType, state: State, boxes: Boxes) -> Field:
     """The picture's bounds and items, the legend's rows already taken."""
     height, width = frame.rgb.shape[:2]
-    field = Field((0.0, 0.0, float(width), float(height)), _item_boxes(frame, state))
+    field = Field((0.0, 0.0, float(width), float(height)), _item_boxes(frame, state, boxes))
     legend = _legend_box(getattr(scene, "LEGEND", ()), (height, width),
                          label_sizes(frame.frame_height)[1])
     if legend is not None:
@@ -211,14 +250,14 @@ def _place_labels(frame: Frame, scene: ModuleType, state: State, field: Field) -
 
 
 def _item_requests(frame: Frame, scene: ModuleType, state: State,
-                   skip: set[str]) -> list[Request]:
+                   skip: set[str], boxes: Boxes) -> list[Request]:
     """The labels of the items not piled and not in `skip` (none in small frames)."""
     if not _items_labelled(scene, frame):
         return []
     small = label_sizes(frame.frame_height)[0]
     near = reach(frame.frame_height)
-    return [_item_request(label, boxes, small, near)
-            for label, boxes in _label_groups(frame, state, _piled(scene, state) | skip)]
+    return [_item_request(label, run, small, near)
+            for label, run in _label_groups(frame, state, _piled(scene, state) | skip, boxes)]
 
 
 def _item_request(label: str, boxes: list[Box], size: int, near: float) -> Request:
@@ -227,7 +266,8 @@ def _item_request(label: str, boxes: list[Box], size: int, near: float) -> Reque
     return Request(text, label_plate(text, size).size, tuple(boxes), near, "item", label)
 
 
-def _label_groups(frame: Frame, state: State, skip: set[str]) -> list[tuple[str, list[Box]]]:
+def _label_groups(frame: Frame, state: State, skip: set[str], boxes: Boxes
+                  ) -> list[tuple[str, list[Box]]]:
     """One label per run of alike neighbours at one place: three bread slices side by side on
     the shelf share one "bread slice ×3"; a tomato on another row gets its own label, beside it
     (a shared label between scattered items pointed at neither: issue 23)."""
@@ -236,11 +276,11 @@ def _label_groups(frame: Frame, state: State, skip: set[str]) -> list[tuple[str,
     for loc, items in state.locations:
         for item in items:
             if item in frame.positions:
-                every.append(box := item_box(frame, item))
+                every.append(box := boxes[item])
                 if item not in skip:
                     groups.setdefault((loc, frame.looks[item].label), []).append(box)
-    runs = [(label, [boxes[k] for k in run]) for (_, label), boxes in groups.items()
-            for run in clusters(boxes, [b for b in every if b not in boxes])]
+    runs = [(label, [group[k] for k in run]) for (_, label), group in groups.items()
+            for run in clusters(group, [b for b in every if b not in group])]
     # the most crowded first: a run with many neighbours has the fewest free spots
     return sorted(runs, key=lambda r: -_crowding(r[1], groups))
 
@@ -253,7 +293,7 @@ def _crowding(boxes: list[Box], groups: dict[tuple[str, str], list[Box]]) -> int
                if distance(b, around_run) < size / 2)
 
 
-def _tag_requests(frame: Frame, highlight: Sequence[str]
+def _tag_requests(frame: Frame, highlight: Sequence[str], boxes: Boxes
                   ) -> tuple[list[tuple[str, Box]], list[Request]]:
     """(agent, frame box) and the tag of every highlighted item in view: a coloured frame
     around it and a tag above naming who moved it."""
@@ -263,7 +303,7 @@ def _tag_requests(frame: Frame, highlight: Sequence[str]
         agent, item = parse_highlight(entry)
         if item not in frame.positions:
             continue
-        ring = _ring(item_box(frame, item), agent, small)
+        ring = _ring(boxes[item], agent, small)
         text = f"{AGENT_TAGS[agent]}: {frame.looks[item].label}"
         rings.append((agent, ring))
         tags.append(Request(text, _tag_plate(text, small, agent).size, (ring,),

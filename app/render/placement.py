@@ -124,6 +124,17 @@ class Placed:
     near: bool = True  # within its reach of a target and clear of the other labels
 
 
+@dataclass(frozen=True)
+class Ranking:
+    """A request's spots ordered by cost, cheapest first: the cost does not change as labels
+    are placed (only which spots are free), so it is worked out once per request and field."""
+
+    spots: list[Box]
+    boxes: np.ndarray  # the spots as an (n, 4) array
+    order: np.ndarray  # spot indices, cheapest first
+    nearer: np.ndarray  # per spot: an item of another kind nearer to it than its targets
+
+
 @dataclass
 class Field:
     """The picture's bounds, the labels placed so far and every item's box with its name."""
@@ -132,6 +143,20 @@ class Field:
     items: list[tuple[Box, str]] = field(default_factory=list)
     taken: list[Box] = field(default_factory=list)
     _arrays: tuple[np.ndarray, np.ndarray] | None = field(default=None, init=False, repr=False)
+    _others: dict[str, np.ndarray] = field(default_factory=dict, init=False, repr=False)
+    # per request: its near spots' and (once asked for) its far spots' ranking
+    _rankings: dict[tuple[Request, bool], Ranking] = field(default_factory=dict, init=False,
+                                                          repr=False)
+    _taken: tuple[list[Box], int, np.ndarray] | None = field(default=None, init=False,
+                                                             repr=False)
+
+    def copy(self) -> Field:
+        """A field with the same items and labels placed so far, whose labels placed next are
+        its own (what depends on the items only is shared: they are not changed)."""
+        twin = Field(self.bounds, self.items, list(self.taken))
+        twin._arrays, twin._others = self._item_arrays(), self._others
+        twin._rankings = self._rankings
+        return twin
 
     def free(self, box: Box) -> bool:
         """Whether `box` lies inside the picture and clear of every label placed."""
@@ -144,14 +169,31 @@ class Field:
                             np.array([n for _, n in self.items], dtype=object))
         return self._arrays
 
+    def _other_boxes(self, name: str) -> np.ndarray:
+        """The boxes of the items not called `name` (n, 4), made once per name."""
+        others = self._others.get(name)
+        if others is None:
+            boxes, names = self._item_arrays()
+            others = self._others[name] = boxes[names != name]
+        return others
+
     def _free(self, spots: np.ndarray) -> np.ndarray:
         """Per spot (rows of `spots`, boxes): inside the picture and clear of every label."""
         b = self.bounds
         ok = ((spots[:, 0] >= b[0]) & (spots[:, 1] >= b[1]) & (spots[:, 2] <= b[2])
               & (spots[:, 3] <= b[3]))
         if self.taken:
-            ok &= ~_overlap(spots, np.array(self.taken, float)).any(axis=1)
+            ok &= ~_overlap(spots, self._taken_boxes()).any(axis=1)
         return ok
+
+    def _taken_boxes(self) -> np.ndarray:
+        """`taken` as an (n, 4) array, made again only when labels were placed since (`taken`
+        only grows, or is replaced)."""
+        if self._taken is None or self._taken[0] is not self.taken or (
+                self._taken[1] != len(self.taken)):
+            self._taken = (self.taken, len(self.taken),
+                           np.array(self.taken, float).reshape(-1, 4))
+        return self._taken[2]
 
     def cost(self, spots: np.ndarray, name: str, targets: Sequence[Box], reach: float
              ) -> tuple[np.ndarray, np.ndarray]:
@@ -162,8 +204,7 @@ class Field:
         mine_boxes = np.array(targets, float)
         own = _distances(spots, mine_boxes).min(axis=1)
         mine = _areas(spots, mine_boxes).sum(axis=1) / area
-        boxes, names = self._item_arrays()
-        others = boxes[names != name]
+        others = self._other_boxes(name)
         if len(others):
             covered = _areas(spots, others).sum(axis=1) / area
             nearer = (_distances(spots, others) < own[:, None]).any(axis=1)
@@ -180,21 +221,20 @@ class Field:
 
     def put(self, request: Request) -> Placed:
         """`place` for one `request`."""
-        text, size, targets, reach = request.text, request.size, request.targets, request.reach
-        sites = [union(targets), *targets] if len(targets) > 1 else list(targets)
-        spots = [s for t in sites for g in _gaps(size[1], reach)
-                 for s in around(t, size, g, request.above_first)]
-        best = self._best(spots, request.name, targets, reach, request.kind == "item")
+        text, targets = request.text, request.targets
+        close = self._ranking(request, False)
+        ranked = self._free_ranked(close, request.kind == "item")
+        best = close.spots[ranked[0]] if ranked else None
         leader, near = None, best is not None
         if best is None:
-            far = [s for t in sites for ring in range(2, FAR_RINGS + 1)
-                   for s in around(t, size, reach * ring, request.above_first)]
-            ranked = self._ranked(far, request.name, targets, reach * FAR_RINGS)
+            far = self._ranking(request, True)
+            ranked = self._free_ranked(far)
             # the best whose line crosses no label; else one crossing (not one on a label)
-            best = next((far[k] for k in ranked if not self._crosses(_leader(far[k], targets))),
-                        far[ranked[0]] if ranked else None)
+            best = next((far.spots[k] for k in ranked
+                         if not self._crosses(_leader(far.spots[k], targets))),
+                        far.spots[ranked[0]] if ranked else None)
             if best is None:
-                best = spots[0]
+                best = close.spots[0]
             else:
                 leader = _leader(best, targets)
                 # later labels keep clear of the line: small boxes along it are taken
@@ -230,33 +270,43 @@ class Field:
         if not self.taken:
             return False
         points = np.array(_along(line, 3.0)[1:], float)
-        t = np.array(self.taken, float)
+        t = self._taken_boxes()
         x, y = points[:, 0:1], points[:, 1:2]
         return bool(((t[:, 0] <= x) & (x <= t[:, 2]) & (t[:, 1] <= y) & (y <= t[:, 3])).any())
 
-    def _best(self, spots: Sequence[Box], name: str, targets: Sequence[Box],
-              reach: float, strict: bool = False) -> Box | None:
-        """The cheapest free spot; with `strict` none nearer to another kind than to its own
-        (an item's label beside it, a leader line otherwise)."""
-        ranked = self._ranked(spots, name, targets, reach, strict)
-        return spots[ranked[0]] if ranked else None
+    def _ranking(self, request: Request, far: bool) -> Ranking:
+        """The spots for `request` beside its targets (`far`: out to `FAR_RINGS` reaches, for
+        a leader line) ranked by cost, worked out on first use."""
+        ranking = self._rankings.get((request, far))
+        if ranking is None:
+            size, targets, reach = request.size, request.targets, request.reach
+            sites = [union(targets), *targets] if len(targets) > 1 else list(targets)
+            if far:
+                spots = [s for t in sites for ring in range(2, FAR_RINGS + 1)
+                         for s in around(t, size, reach * ring, request.above_first)]
+                reach *= FAR_RINGS
+            else:
+                spots = [s for t in sites for g in _gaps(size[1], reach)
+                         for s in around(t, size, g, request.above_first)]
+            boxes = np.array(spots, float).reshape(-1, 4)
+            if spots:
+                cost, nearer = self.cost(boxes, request.name, targets, reach)
+                score = cost + RANK_COST * (np.arange(len(spots)) % SIDES)
+                order = np.argsort(score, kind="stable")
+            else:
+                order, nearer = np.zeros(0, int), np.zeros(0, bool)
+            ranking = self._rankings[request, far] = Ranking(spots, boxes, order, nearer)
+        return ranking
 
-    def _ranked(self, spots: Sequence[Box], name: str, targets: Sequence[Box],
-                reach: float, strict: bool = False) -> list[int]:
-        """Indices of the free `spots` (with `strict`, of those nearer to no other kind than
-        to their own), cheapest first."""
-        if not spots:
+    def _free_ranked(self, ranking: Ranking, strict: bool = False) -> list[int]:
+        """Indices of the free spots of `ranking` (with `strict`, of those nearer to no other
+        kind than to their own), cheapest first."""
+        if not ranking.spots:
             return []
-        boxes = np.array(spots, float)
-        ok = self._free(boxes)
-        if not ok.any():
-            return []
-        cost, nearer = self.cost(boxes, name, targets, reach)
+        ok = self._free(ranking.boxes)
         if strict:
-            ok &= ~nearer
-        score = cost + RANK_COST * (np.arange(len(spots)) % SIDES)
-        order = np.argsort(score, kind="stable")
-        return [int(k) for k in order if ok[k]]
+            ok &= ~ranking.nearer
+        return ranking.order[ok[ranking.order]].tolist()
 
 
 def _overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -269,7 +319,7 @@ def _areas(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(len(a), len(b)): the area each box of `a` shares with each of `b`."""
     w = np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0])
     h = np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1])
-    return np.clip(w, 0, None) * np.clip(h, 0, None)
+    return np.maximum(w, 0.0) * np.maximum(h, 0.0)  # (np.clip: the same, slower)
 
 
 def _distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -13,7 +13,8 @@ import logging
 import os
 import queue
 import threading
-from collections.abc import Callable, Iterable
+from collections import OrderedDict
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass
 from functools import cache
@@ -46,6 +47,10 @@ _logged = threading.Lock()
 _gl_info: dict[str, str] = {}
 Box = tuple[int, int, int, int]  # left, top, right, bottom pixels of a whole frame
 _CORNERS = np.array(list(product((-1.0, 1.0), repeat=3)))  # a box's corners, per half extent
+BACKGROUNDS = 4  # empty-scene frames kept per scene: one per size and view in use (~2.7 MB each)
+# What one more render pass costs, in pixels rendered (llvmpipe: ~0.9 ms a pass, ~17 ns a pixel):
+# two boxes are rendered as one when that covers fewer than this many extra pixels.
+PASS_PIXELS = 50_000
 
 
 @cache
@@ -56,6 +61,16 @@ def domain_items(domain: str) -> tuple[str, ...]:
     for which in dom.initial_state_ids:
         found.update(all_items(dom.initial_state(which).locations))
     return all_items([("", tuple(found))])
+
+
+@dataclass(frozen=True)
+class Background:
+    """The scene with no item in view and the arms at rest, fingers open: its pixels and where
+    every geom was (a still renders again only around what is posed otherwise)."""
+
+    rgb: np.ndarray
+    xpos: np.ndarray  # geom_xpos (ngeom, 3)
+    xmat: np.ndarray  # geom_xmat (ngeom, 9)
 
 
 @dataclass
@@ -114,6 +129,9 @@ class SceneRenderer:
                             for k in range(self.model.nsite)
                             if self.model.site(k).name.startswith("label_")}
         self._ik = None
+        self._backgrounds: OrderedDict[tuple[int, int, int, int], Background] = OrderedDict()
+        root = self.model.body_rootid[self.model.geom_bodyid]
+        self._item_geom = self.model.body_mocapid[root] >= 0  # per geom: part of an item
 
     @property
     def ik(self):
@@ -151,9 +169,102 @@ class SceneRenderer:
     def render(self, state: State, width: int, height: int,
                rows: tuple[int, int] | None = None) -> Frame:
         """Pixels of `state` seen from the scene's front camera, with what the overlay needs;
-        only `rows` (top, bottom) of the frame when given."""
+        only `rows` (top, bottom) of the frame when given.
+
+        The empty scene is rendered once per size and view; a still renders again only the box
+        around its items (and any arm geom posed otherwise, the robot's fingers), through that
+        slice of the frustum, into a copy of it: nothing else differs (no shadows, no
+        reflections, fixed lights and camera). A third of the pixels, equal to a whole frame's
+        but for a few edge pixels rounded the other way (`render_moving` does the same).
+        """
         self._check_size(width, height)
-        return self.draw(self.pose(state), width, height, rows)
+        positions = self.pose(state)
+        return self.compose(positions, self.data.qpos.copy(), width, height, rows)
+
+    def compose(self, positions: dict[str, Position], qpos: np.ndarray, width: int,
+                height: int, rows: tuple[int, int] | None = None) -> Frame:
+        """`render` of a pose: the background with the box of what differs from it rendered
+        again (the clips' first and last frames come from here too: they equal the stills)."""
+        top, bottom = rows or (0, height)
+        if not 0 <= top < bottom <= height:
+            raise ValueError(f"rows {top}..{bottom} of a frame {height} rows high")
+        background = self._background(width, height, (top, bottom), positions, qpos)
+        boxes = self._changed_boxes(background, width, height, (top, bottom))
+        if boxes is None:
+            return self.draw(positions, width, height, (top, bottom))
+        rgb = background.rgb.copy()
+        for x0, y0, x1, y1 in boxes:
+            rgb[y0 - top:y1 - top, x0:x1] = self._pixels(width, height, (x0, y0, x1, y1))
+        return self._frame(rgb, positions, top, height)
+
+    def _background(self, width: int, height: int, rows: tuple[int, int],
+                    positions: dict[str, Position], qpos: np.ndarray) -> Background:
+        """The empty scene at this size and view, rendered on first use (a few kept, LRU);
+        the scene is left posed at `positions`, `qpos`."""
+        key = (width, height, *rows)
+        background = self._backgrounds.get(key)
+        if background is None:
+            self.place({}, self.ik.rest_qpos(0.0))
+            background = Background(self._pixels(width, height, (0, rows[0], width, rows[1])),
+                                    self.data.geom_xpos.copy(), self.data.geom_xmat.copy())
+            self._backgrounds[key] = background
+            while len(self._backgrounds) > BACKGROUNDS:
+                self._backgrounds.popitem(last=False)
+            self.place(positions, qpos)
+        self._backgrounds.move_to_end(key)
+        return background
+
+    def _changed_boxes(self, background: Background, width: int, height: int,
+                       rows: tuple[int, int]) -> list[Box] | None:
+        """Pixel boxes covering where the scene as posed now can differ from `background`:
+        every geom posed otherwise, where it is now and (an arm's) where it was; near boxes
+        merged (`PASS_PIXELS`). None: not known (a geom behind the camera)."""
+        d = self.data
+        moved = np.flatnonzero((d.geom_xpos != background.xpos).any(axis=1)
+                               | (d.geom_xmat != background.xmat).any(axis=1))
+        now = self._body_boxes(moved, d.geom_xpos, d.geom_xmat, width, height, rows)
+        arms = moved[~self._item_geom[moved]]  # the items were out of view in the background
+        was = self._body_boxes(arms, background.xpos, background.xmat, width, height, rows)
+        if now is None or was is None:
+            return None
+        return merged_boxes(now + was, PASS_PIXELS)
+
+    def _body_boxes(self, geoms: np.ndarray, xpos: np.ndarray, xmat: np.ndarray, width: int,
+                    height: int, rows: tuple[int, int]) -> list[Box] | None:
+        """Per body (an item, an arm) of `geoms` posed at `xpos`, `xmat`: the pixels, within
+        `rows`, its geoms can cover (as `pixel_box`); none for one out of the view. None when
+        one is not in front of the camera."""
+        m, d = self.model, self.data
+        if len(geoms) == 0:
+            return []
+        aabb = m.geom_aabb[geoms]
+        local = aabb[:, None, :3] + aabb[:, None, 3:] * _CORNERS[None]
+        mats = xmat[geoms].reshape(-1, 3, 3)
+        world = xpos[geoms][:, None, :] + np.einsum("gij,gkj->gki", mats, local)
+        cam = self.camera.fixedcamid
+        seen = (world.reshape(-1, 3) - d.cam_xpos[cam]) @ d.cam_xmat[cam].reshape(3, 3)
+        depth = -seen[:, 2]
+        if (depth < 1e-3).any():
+            return None
+        focal = (height / 2) / np.tan(np.radians(m.cam_fovy[cam]) / 2)
+        u = (width / 2 + focal * seen[:, 0] / depth).reshape(len(geoms), -1)
+        v = (height / 2 - focal * seen[:, 1] / depth).reshape(len(geoms), -1)
+        bodies, which = np.unique(m.body_rootid[m.geom_bodyid[geoms]], return_inverse=True)
+        lo_u, lo_v = np.full(len(bodies), np.inf), np.full(len(bodies), np.inf)
+        hi_u, hi_v = np.full(len(bodies), -np.inf), np.full(len(bodies), -np.inf)
+        np.minimum.at(lo_u, which, u.min(axis=1))
+        np.minimum.at(lo_v, which, v.min(axis=1))
+        np.maximum.at(hi_u, which, u.max(axis=1))
+        np.maximum.at(hi_v, which, v.max(axis=1))
+        boxes = []
+        for k in range(len(bodies)):
+            left = max(0, int(np.floor(lo_u[k])) - 2)
+            right = min(width, int(np.ceil(hi_u[k])) + 2)
+            top = max(rows[0], int(np.floor(lo_v[k])) - 2)
+            bottom = min(rows[1], int(np.ceil(hi_v[k])) + 2)
+            if left < right and top < bottom:
+                boxes.append((left, top, right, bottom))
+        return boxes
 
     def projection(self, state: State, width: int, height: int,
                    rows: tuple[int, int] | None = None) -> Frame:
@@ -199,7 +310,7 @@ class SceneRenderer:
         top, bottom = rows or (0, height)
         box = self.pixel_box(geoms, width, height, (top, bottom))
         if previous is None or box is None or previous[1] is None:
-            return self.draw(positions, width, height, (top, bottom)), box
+            return self.compose(positions, qpos, width, height, (top, bottom)), box
         frame, before = previous
         x0, y0 = min(box[0], before[0]), min(box[1], before[1])
         x1, y1 = max(box[2], before[2]), max(box[3], before[3])
@@ -222,13 +333,19 @@ class SceneRenderer:
         """(left, top, right, bottom) pixels of the frame, within `rows`, that `geoms` as posed
         now can cover (their bounding boxes projected, 2 px margin); None when one is not in
         front of the camera."""
+        return self._box_of(geoms, self.data.geom_xpos, self.data.geom_xmat, width, height,
+                            rows)
+
+    def _box_of(self, geoms: np.ndarray, xpos: np.ndarray, xmat: np.ndarray, width: int,
+                height: int, rows: tuple[int, int]) -> Box | None:
+        """`pixel_box` of `geoms` posed at `xpos`, `xmat` (geom_xpos, geom_xmat)."""
         m, d = self.model, self.data
         if len(geoms) == 0:
             return 0, rows[0], 0, rows[0]
         aabb = m.geom_aabb[geoms]
         local = aabb[:, None, :3] + aabb[:, None, 3:] * _CORNERS[None]
-        mats = d.geom_xmat[geoms].reshape(-1, 3, 3)
-        world = d.geom_xpos[geoms][:, None, :] + np.einsum("gij,gkj->gki", mats, local)
+        mats = xmat[geoms].reshape(-1, 3, 3)
+        world = xpos[geoms][:, None, :] + np.einsum("gij,gkj->gki", mats, local)
         cam = self.camera.fixedcamid
         seen = (world.reshape(-1, 3) - d.cam_xpos[cam]) @ d.cam_xmat[cam].reshape(3, 3)
         depth = -seen[:, 2]
@@ -286,6 +403,37 @@ class SceneRenderer:
             top=top,
             height=height,
         )
+
+
+def merged_boxes(boxes: Sequence[Box], pass_pixels: int) -> list[Box]:
+    """`boxes` with any two merged into the box around both while that covers fewer than
+    `pass_pixels` pixels more than the two do (one render pass then costs less than two):
+    a sweep from the left, then the pair costing least first. The same boxes in any order
+    give the same result."""
+    out: list[Box] = []
+    for box in sorted(boxes):
+        if out and _extra_pixels(out[-1], box) < pass_pixels:
+            out[-1] = _around(out[-1], box)
+        else:
+            out.append(box)
+    while len(out) > 1:
+        cost, i, j = min((_extra_pixels(a, b), i, j) for i, a in enumerate(out)
+                         for j, b in enumerate(out) if i < j)
+        if cost >= pass_pixels:
+            break
+        out[i] = _around(out[i], out[j])
+        del out[j]
+    return out
+
+
+def _around(a: Box, b: Box) -> Box:
+    return min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])
+
+
+def _extra_pixels(a: Box, b: Box) -> int:
+    """Pixels the box around `a` and `b` covers beyond theirs."""
+    x0, y0, x1, y1 = _around(a, b)
+    return (x1 - x0) * (y1 - y0) - (a[2] - a[0]) * (a[3] - a[1]) - (b[2] - b[0]) * (b[3] - b[1])
 
 
 def gl_context() -> mujoco.GLContext:
