@@ -86,26 +86,31 @@ def _picture(row: Any, step: dict[str, Any]) -> tuple[str, dict[str, Any], tuple
     return row.domain, found[0], found[1]
 
 
-def _facts() -> Select:
+def _facts(previous: bool = False) -> Select:
     """One row for (token, episode, step index): the episode's columns a picture needs (NULL
     when it is not the session's), the session's pending step and that stored step, JSON
-    columns as their text (decoded only on a memo miss)."""
+    columns as their text (decoded only on a memo miss); with `previous`, whether the step
+    before it is stored too (a clip's Before picture)."""
     sess, ep, step = StudySession.__table__, Episode.__table__, Step.__table__
-    return (select(ep.c.domain, ep.c.steps_done,
-                   cast(sess.c.pending, Text).label("pending"),
-                   cast(ep.c.initial_state, Text).label("initial_state"),
-                   cast(ep.c.current_state, Text).label("current_state"),
-                   cast(step.c.state_before, Text).label("state_before"),
-                   cast(step.c.state_after, Text).label("state_after"),
-                   step.c.human_action, step.c.robot_action, step.c.robot_blocked)
-            .select_from(sess.outerjoin(ep, and_(ep.c.id == bindparam("episode"),
-                                                 ep.c.session_id == sess.c.id))
-                         .outerjoin(step, and_(step.c.episode_id == ep.c.id,
-                                               step.c.t == bindparam("step"))))
-            .where(sess.c.token == bindparam("token")))
+    joined = (sess.outerjoin(ep, and_(ep.c.id == bindparam("episode"),
+                                      ep.c.session_id == sess.c.id))
+              .outerjoin(step, and_(step.c.episode_id == ep.c.id,
+                                    step.c.t == bindparam("step"))))
+    columns = [ep.c.domain, ep.c.steps_done, cast(sess.c.pending, Text).label("pending"),
+               cast(ep.c.initial_state, Text).label("initial_state"),
+               cast(ep.c.current_state, Text).label("current_state"),
+               cast(step.c.state_before, Text).label("state_before"),
+               cast(step.c.state_after, Text).label("state_after"),
+               step.c.human_action, step.c.robot_action, step.c.robot_blocked]
+    if previous:
+        prev = Step.__table__.alias("previous")
+        joined = joined.outerjoin(prev, and_(prev.c.episode_id == ep.c.id,
+                                             prev.c.t == bindparam("previous")))
+        columns.append(prev.c.id.label("previous_id"))
+    return select(*columns).select_from(joined).where(sess.c.token == bindparam("token"))
 
 
-_FACTS = _facts()
+_FACTS, _CLIP_FACTS = _facts(), _facts(previous=True)
 MEMO = 4096  # decoded states and computed marks kept per process (a few MB)
 
 
@@ -253,6 +258,47 @@ def clip_step(db: Session, token: str, ref: str) -> Clip:
     if found is None:
         raise FlowError(404, "unknown clip")
     return found
+
+
+def read_clip_step(engine: Engine, token: str, ref: str) -> Clip:
+    """`clip_step` for the clip GET: one read on a reader connection of its own (no ORM
+    session), the step's JSON and marks memoised by content as for pictures."""
+    parsed = clip_ref(ref)
+    if parsed is None:
+        raise FlowError(404, "unknown clip")
+    if not _token_shaped(token):
+        raise FlowError(404, "unknown session")
+    episode_id, t = parsed
+    with engine.connect() as conn:  # a reader: never the write lock (SQLite)
+        row = conn.execution_options(**{READ_ONLY: True}).execute(
+            _CLIP_FACTS, {"token": token, "episode": episode_id, "step": t - 1,
+                          "previous": t - 2}).first()
+    if row is None:
+        raise FlowError(404, "unknown session")
+    found = None if row.steps_done is None else _clip_from(row, episode_id, t)
+    if found is None:
+        raise FlowError(404, "unknown clip")
+    return found
+
+
+def _clip_from(row: Any, episode_id: int, t: int) -> Clip | None:
+    """`_step_into` from the clip facts row (its step is step t - 1, its previous t - 2)."""
+    pending = _pending_in(row)
+    before = t - 1  # the clip's Before picture: state t - 1, untagged
+    has_before = ((pending is not None and pending.is_step(episode_id, before - 1))
+                  or before == row.steps_done or (before < row.steps_done
+                                                  and (before == 0
+                                                       or row.previous_id is not None)))
+    after = _moves_from(row, episode_id, t - 1)
+    if not has_before or after is None:
+        return None
+    if pending and pending.is_step(episode_id, t - 1):
+        step = {"state_before": _json(row.current_state), **pending.moves()}
+    else:
+        step = {"state_before": _json(row.state_before), "state_after": after[0],
+                "robot_action": row.robot_action, "human_action": row.human_action,
+                "robot_blocked": bool(row.robot_blocked)}
+    return row.domain, step, (), after[1]
 
 
 def clip_ref(ref: str) -> tuple[int, int] | None:

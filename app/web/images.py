@@ -13,7 +13,7 @@ from starlette.concurrency import run_in_threadpool
 
 from app.render.board import PUBLISH_SECONDS
 from app.study.errors import FlowError
-from app.study.images import Clip, clip_step, read_image_state
+from app.study.images import Clip, read_clip_step, read_image_state
 
 router = APIRouter(include_in_schema=False)
 log = logging.getLogger(__name__)
@@ -92,13 +92,10 @@ async def step_clip(request: Request, token: Annotated[str, Path(max_length=64)]
     """The motion clip of the step that led to image `ref`; 503 when it cannot be rendered (the
     page then keeps its stills, silently)."""
 
-    def lookup():
-        with request.app.state.sessionmaker() as db:
-            return clip_step(db, token, ref)
-
     from app.render.pool import ClipBusy, ClipLate
 
-    domain, step, before, after = await run_in_threadpool(lookup)
+    domain, step, before, after = await run_in_threadpool(read_clip_step,
+                                                          request.app.state.engine, token, ref)
     try:
         body = await clip_bytes(request.app, domain, step, (before, after), fmt,
                                 wait=request.app.state.settings.clip_wait_seconds)

@@ -152,16 +152,17 @@ def _lean(client, token: str, ref: str):
 def test_a_step_picture_lookup_names_what_the_general_reading_names(app_client):
     """Every ref of a session, at its action page and with a step pending: the same (domain,
     state, marks) or the same 404 as reading the whole rows, for the token's own session and
-    none for another session's token."""
+    none for another session's token; the same for the clip of every step."""
     from sqlalchemy import select
 
     from app.db.models import Episode, StudySession
+    from app.study.images import clip_step, read_clip_step
 
     client = app_client
     bot = Bot(np.random.default_rng(4))
     mine = run_session(client, "test_a", bot, stop_at="action")
     other = run_session(client, "test_a", Bot(np.random.default_rng(5)), stop_at="action")
-    seen = 0
+    seen = clips = 0
     for stop in ("feedback", "action", "feedback", "action", "feedback"):
         mine = continue_session(client, mine, mine.final, bot, stop_at=stop)
         with client.app.state.sessionmaker() as db:
@@ -179,7 +180,23 @@ def test_a_step_picture_lookup_names_what_the_general_reading_names(app_client):
                         assert _lean(client, other.token, ref) == (404, "unknown image")
                     for token in ("x" * 30, "short"):
                         assert _lean(client, token, ref) == _general(db, token, ref)
+                for ref in [f"e{ep.id}t{t}" for t in range(ep.steps_done + 3)] + ["e1m1"]:
+                    for token in (mine.token, other.token, "x" * 30):
+                        expected = _answer(clip_step, db, token, ref)
+                        assert _answer(read_clip_step, client.app.state.engine, token,
+                                       ref) == expected, ref
+                        clips += len(expected) == 4
     assert seen >= 10  # pending and stored steps, Before and After pictures
+    assert clips >= 5  # clips of pending and of stored steps
+
+
+def _answer(lookup, *args):  # noqa: ANN001
+    from app.study.errors import FlowError
+
+    try:
+        return lookup(*args)
+    except FlowError as exc:
+        return exc.status, exc.message
 
 
 def test_another_sessions_token_or_a_withdrawn_session_gets_the_same_404(app_client):
