@@ -8,12 +8,13 @@ session seed plus the block index, so a belief reset (new block) draws afresh an
 from __future__ import annotations
 
 from collections import OrderedDict
+from dataclasses import dataclass
 from threading import Lock
 from typing import Any
 
 import numpy as np
-from sqlalchemy import select
-from sqlalchemy.orm import Session, defer
+from sqlalchemy import bindparam, select
+from sqlalchemy.orm import Session
 
 from app.db.models import (
     BeliefSnapshot,
@@ -56,12 +57,16 @@ def learner_config(cfg: StudyConfig, sess: Any, block: dict[str, Any]):
 def snapshot_row(belief: Any, session_id: int, block: int, phase: str, seed: int,
                  update_id: int | None = None) -> BeliefSnapshot:
     """A BeliefSnapshot row holding `belief`."""
-    return BeliefSnapshot(
-        session_id=session_id, block_index=block, update_id=update_id, phase=phase,
-        samples=np.asarray(belief.samples, dtype=float).tolist(),
-        estimate=np.asarray(belief.estimate, dtype=float).tolist(),
-        iterations=[int(i) for i in belief.iterations], seed=seed,
-    )
+    return BeliefSnapshot(**snapshot_values(belief, session_id, block, phase, seed, update_id))
+
+
+def snapshot_values(belief: Any, session_id: int, block: int, phase: str, seed: int,
+                    update_id: int | None = None) -> dict[str, Any]:
+    """The columns of `snapshot_row` (for a Core insert)."""
+    return {"session_id": session_id, "block_index": block, "update_id": update_id,
+            "phase": phase, "samples": np.asarray(belief.samples, dtype=float).tolist(),
+            "estimate": np.asarray(belief.estimate, dtype=float).tolist(),
+            "iterations": [int(i) for i in belief.iterations], "seed": seed}
 
 
 def store_initial(db: Session, session_id: int, block: int, dim: int, seed: int, k: int) -> None:
@@ -96,6 +101,33 @@ def latest_snapshot(db: Session, session_id: int, block: int,
     return row
 
 
+_ST, _EP = Step.__table__, Episode.__table__
+_EF, _UL = ExplicitFeedback.__table__, UnchosenLabel.__table__
+_BS, _LU = BeliefSnapshot.__table__, LearnerUpdate.__table__
+_OF_BLOCK = (_BS.c.session_id == bindparam("session_id"), _BS.c.block_index == bindparam("block"))
+_LATEST_AFTER = (
+    select(_BS.c.samples, _BS.c.iterations, _BS.c.seed)
+    .select_from(_BS.join(_LU, _LU.c.id == _BS.c.update_id).join(_ST, _ST.c.id == _LU.c.step_id))
+    .where(*_OF_BLOCK, _BS.c.phase == "after", _ST.c.n < bindparam("before_n"))
+    .order_by(_ST.c.n.desc()).limit(1))
+_INITIAL = select(_BS.c.samples, _BS.c.iterations, _BS.c.seed).where(
+    *_OF_BLOCK, _BS.c.phase == "initial")
+
+
+def belief_before(db: Session, session_id: int, block: int, before_n: int) -> tuple[Any, int]:
+    """(belief, seed) of `latest_snapshot(..., before_n)`, read as two columns, not an entity."""
+    conn, params = db.connection(), {"session_id": session_id, "block": block,
+                                     "before_n": before_n}
+    row = conn.execute(_LATEST_AFTER, params).first() or conn.execute(_INITIAL, params).one()
+    return stored_belief(row[0], row[1]), int(row[2])
+
+
+def stored_belief(samples: list, iterations: list) -> Any:
+    """The Belief a snapshot row's `samples` and `iterations` hold (what `to_belief` reads)."""
+    return Belief(samples=np.asarray(samples, dtype=float),
+                  iterations=tuple(int(i) for i in iterations))
+
+
 def current(db: Session, session_id: int, block: int):
     """The belief the robot acts on now."""
     return to_belief(latest_snapshot(db, session_id, block))
@@ -116,62 +148,88 @@ def practice_weights(dom: Any, weights: dict[str, float]) -> np.ndarray:
     return vector / np.linalg.norm(vector)
 
 
-def block_steps(db: Session, session_id: int, block: int, upto_n: int | None = None,
-                after_n: int | None = None) -> list:
-    """(episode, step) rows of a block in order, optionally up to block step `upto_n` and after
-    block step `after_n`."""
-    heavy = (Step.state_before, Step.state_after, Step.robot_probs, Step.robot_feasible,
-             Step.human_feasible, Step.belief_estimate)  # JSON parsed only when needed
-    query = (select(Episode, Step).join(Step, Step.episode_id == Episode.id)
-             .options(*(defer(c) for c in heavy),
-                      defer(Episode.initial_state), defer(Episode.current_state))
-             .where(Episode.session_id == session_id, Episode.block_index == block))
-    if upto_n is not None:
-        query = query.where(Step.n <= upto_n)
-    if after_n is not None:
-        query = query.where(Step.n > after_n)
-    return [tuple(row) for row in db.execute(query.order_by(Step.n)).all()]
+_IN_BLOCK = (_EP.c.session_id == bindparam("session_id"), _EP.c.block_index == bindparam("block"),
+             _ST.c.n > bindparam("after_n"), _ST.c.n <= bindparam("upto_n"))
+# Core statements built once (building one costs more than running it): the evidence columns of
+# a block's steps in a range of block steps, with the button press; and their unchosen labels
+_EVIDENCE_STEPS = (
+    select(_ST.c.id, _ST.c.n, _ST.c.t, _ST.c.robot_action, _ST.c.human_action, _ST.c.state_before,
+           _EP.c.domain, _EF.c.accepted)
+    .select_from(_ST.join(_EP, _EP.c.id == _ST.c.episode_id)
+                 .outerjoin(_EF, _EF.c.step_id == _ST.c.id))
+    .where(*_IN_BLOCK).order_by(_ST.c.n))
+_EVIDENCE_LABELS = (
+    select(_UL.c.step_id, _UL.c.agent, _UL.c.action_key, _UL.c.accepted)
+    .select_from(_UL.join(_ST, _ST.c.id == _UL.c.step_id).join(_EP, _EP.c.id == _ST.c.episode_id))
+    .where(*_IN_BLOCK))
+_NO_LIMIT = 2**31 - 1  # (block step bounds of a history read whole; an SQL INTEGER)
 
 
 def history(db: Session, session_id: int, block: int, upto_n: int | None = None,
             after_n: int | None = None):
     """The block's feedback history (list[Options]) and, per Options, (step id, agent);
     optionally only block steps after `after_n` (the rest of a history already read)."""
-    rows = block_steps(db, session_id, block, upto_n, after_n)
-    step_ids = [s.id for _, s in rows]
-    feedback = dict(db.execute(select(ExplicitFeedback.step_id, ExplicitFeedback.accepted)
-                               .where(ExplicitFeedback.step_id.in_(step_ids))).all())
-    labels: dict[tuple[int, str], dict[str, bool]] = {}
-    for step_id, agent, key, accepted in db.execute(
-            select(UnchosenLabel.step_id, UnchosenLabel.agent, UnchosenLabel.action_key,
-                   UnchosenLabel.accepted).where(UnchosenLabel.step_id.in_(step_ids))):
-        labels.setdefault((step_id, agent), {})[key] = accepted
-    cache = runtime_of(db).options_cache
-    options, refs = [], []
-    for ep, step in rows:
-        dom, state = get_domain(ep.domain), None
-        for agent, chosen, direct in step_evidence(step.robot_action, feedback.get(step.id),
-                                                   step.human_action):
-            given = labels.get((step.id, agent))
-            key = (step.id, agent, direct, tuple(sorted(given.items())) if given else None)
-            found = cache.get(key) if cache is not None else None
-            if found is None:
-                state = state or dom.state_from_dict(step.state_before)
-                found = options_for(dom, state, agent, step.t, chosen, direct, given)
-                if cache is not None:
-                    cache.put(key, found)
-            options.append(found)
-            refs.append((step.id, agent))
+    options, refs, _ = history_steps(db, session_id, block, upto_n, after_n)
     return options, refs
 
 
-class OptionsCache:
-    """Bounded LRU of built Options per (step, agent, evidence): steps never change once stored,
-    so each update rebuilds only the new step's feedback sets (one cache per app and database)."""
+def history_steps(db: Session, session_id: int, block: int, upto_n: int | None = None,
+                  after_n: int | None = None) -> tuple[list, list, list[int]]:
+    """`history`, and per Options its block step n (so a cached history can be cut at a step)."""
+    params = {"session_id": session_id, "block": block,
+              "after_n": -_NO_LIMIT if after_n is None else after_n,
+              "upto_n": _NO_LIMIT if upto_n is None else upto_n}
+    conn = db.connection()
+    rows = conn.execute(_EVIDENCE_STEPS, params).all()
+    labels: dict[tuple[int, str], dict[str, bool]] = {}
+    if rows:
+        for step_id, agent, key, accepted in conn.execute(_EVIDENCE_LABELS, params):
+            labels.setdefault((step_id, agent), {})[key] = accepted
+    cache = runtime_of(db).options_cache
+    options, refs, ns = [], [], []
+    for step_id, n, t, robot_action, human_action, state_before, domain, feedback in rows:
+        dom, state = get_domain(domain), None
+        for agent, chosen, direct in step_evidence(robot_action, feedback, human_action):
+            given = labels.get((step_id, agent))
+            key = (step_id, agent, direct, tuple(sorted(given.items())) if given else None)
+            found = cache.get(key) if cache is not None else None
+            if found is None:
+                state = state or dom.state_from_dict(state_before)
+                found = options_for(dom, state, agent, t, chosen, direct, given)
+                if cache is not None:
+                    cache.put(key, found)
+            options.append(found)
+            refs.append((step_id, agent))
+            ns.append(n)
+    return options, refs, ns
 
-    def __init__(self, maxsize: int = 50_000) -> None:
+
+@dataclass(frozen=True)
+class BlockState:
+    """What a block's next learner update starts from, as of its stored update `update_id`
+    (None: the block's start): the feedback history read so far (block steps <= `upto_n`; steps
+    never change once stored), that update's 'after' belief and seed, and its derived labels."""
+
+    upto_n: int
+    ns: tuple[int, ...]
+    options: tuple
+    refs: tuple
+    update_id: int | None
+    belief: Any
+    seed: int
+    labels: Any  # app.study.derived.Labels as of `update_id` (None: not known)
+
+
+class OptionsCache:
+    """Bounded LRUs of built Options per (step, agent, evidence) and of each block's `BlockState`:
+    steps never change once stored, so each update rebuilds only the new step's feedback sets and
+    reads only the new step (one cache per app and database)."""
+
+    def __init__(self, maxsize: int = 50_000, blocks: int = 4096) -> None:
         self.maxsize = maxsize
+        self.max_blocks = blocks
         self._items: OrderedDict = OrderedDict()
+        self._blocks: OrderedDict = OrderedDict()
         self._lock = Lock()
 
     def get(self, key: tuple) -> Any:
@@ -188,6 +246,26 @@ class OptionsCache:
             self._items[key] = value
             if len(self._items) > self.maxsize:
                 self._items.popitem(last=False)
+
+    def block(self, session_id: int, block: int) -> BlockState | None:
+        """The block's last remembered state, or None."""
+        with self._lock:
+            state = self._blocks.get((session_id, block))
+            if state is not None:
+                self._blocks.move_to_end((session_id, block))
+            return state
+
+    def put_block(self, session_id: int, block: int, state: BlockState) -> None:
+        """Remember the block's state (a newer one than the remembered, by its history and update:
+        two threads may store updates of one block out of order)."""
+        with self._lock:
+            old = self._blocks.get((session_id, block))
+            if old is not None and old.upto_n > state.upto_n:
+                return
+            self._blocks[(session_id, block)] = state
+            self._blocks.move_to_end((session_id, block))
+            if len(self._blocks) > self.max_blocks:
+                self._blocks.popitem(last=False)
 
 
 def fit_practice_beta(db: Session, sess: Any, cfg: StudyConfig, ep: Episode) -> dict[str, float]:

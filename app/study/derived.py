@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Mapping
 from itertools import groupby
-from typing import Any
+from typing import Any, Protocol
 
-from sqlalchemy import delete, insert, select
+from sqlalchemy import bindparam, delete, insert, select
 from sqlalchemy.orm import Session
 
 from app.db.models import DerivedLabel, LearnerUpdate, Step
@@ -68,14 +68,37 @@ def as_of(db: Session, session_id: int, block: int, n: int) -> Labels:
     return fold({}, ((key, value) for _, _, key, value in _changes(db, session_id, block, n)))
 
 
-def _next_stored(db: Session, session_id: int, block: int, n: int) -> tuple[int, int] | None:
-    """(update_id, n) of the block's first done update after step `n`, if one was stored."""
-    row = db.execute(
-        select(LearnerUpdate.id, Step.n).join(Step, Step.id == LearnerUpdate.step_id)
-        .where(LearnerUpdate.session_id == session_id, LearnerUpdate.block_index == block,
-               LearnerUpdate.status == "done", Step.n > n)
-        .order_by(Step.n).limit(1)).first()
-    return (row[0], row[1]) if row else None
+_LU, _ST, _DL = LearnerUpdate.__table__, Step.__table__, DerivedLabel.__table__
+# the block's stored updates other than the one being stored, in step order (built once)
+_STORED = (select(_LU.c.id, _ST.c.n).select_from(_LU.join(_ST, _ST.c.id == _LU.c.step_id))
+           .where(_LU.c.session_id == bindparam("session_id"),
+                  _LU.c.block_index == bindparam("block"), _LU.c.status == "done",
+                  _ST.c.n != bindparam("n"))
+           .order_by(_ST.c.n))
+_DELETE = delete(_DL).where(_DL.c.update_id == bindparam("update_id"))
+
+
+def _stored_around(db: Session, session_id: int, block: int, n: int
+                   ) -> tuple[int | None, tuple[int, int] | None]:
+    """(id of the block's last done update before step `n`, (update_id, n) of its first done
+    update after `n`), either None when there is none."""
+    previous, later = None, None
+    for uid, un in db.connection().execute(_STORED, {"session_id": session_id, "block": block,
+                                                     "n": n}):
+        if un < n:
+            previous = uid
+        elif later is None:
+            later = (uid, un)
+    return previous, later
+
+
+class UpdateRef(Protocol):
+    """What `store` needs of an update (a LearnerUpdate row, or its claim)."""
+
+    id: int
+    session_id: int
+    block_index: int
+    implication: str
 
 
 def _rows(update_id: int, model: str, changes: Mapping[Key, bool | None]) -> list[dict]:
@@ -84,22 +107,32 @@ def _rows(update_id: int, model: str, changes: Mapping[Key, bool | None]) -> lis
             for (step_id, agent, key), value in sorted(changes.items())]
 
 
-def store(db: Session, upd: LearnerUpdate, n: int, labels: Labels) -> int:
+def store(db: Session, upd: UpdateRef, n: int, labels: Labels,
+          known: tuple[int | None, Labels] | None = None) -> int:
     """Store update `upd` (after block step `n`) as its changes; returns the rows written.
 
-    Updates are normally stored in step order. If a later one was stored first (an earlier
-    update failed and was retried), that later update's changes are rebased on this one so the
-    fold still gives each update exactly its own labels. Call inside the storing transaction.
+    The changes are relative to the labels as of the block's last stored update before `n`;
+    `known` (update id, its labels; None: the block's start, no labels) saves reading them when
+    that update is still the last one. Updates are normally stored in step order. If a later one
+    was stored first (an earlier update failed and was retried), that later update's changes are
+    rebased on this one so the fold still gives each update exactly its own labels. Call inside
+    the storing transaction.
     """
-    previous = as_of(db, upd.session_id, upd.block_index, n - 1)
-    later = _next_stored(db, upd.session_id, upd.block_index, n)
+    previous_id, later = _stored_around(db, upd.session_id, upd.block_index, n)
+    if known is not None and known[0] == previous_id:
+        previous = known[1]
+    elif previous_id is None:  # changes are stored only with a done update
+        previous = {}
+    else:
+        previous = as_of(db, upd.session_id, upd.block_index, n - 1)
     later_labels = as_of(db, upd.session_id, upd.block_index, later[1]) if later else None
     rows = _rows(upd.id, upd.implication, diff(previous, labels))
+    conn = db.connection()
     if later is not None:
-        db.execute(delete(DerivedLabel).where(DerivedLabel.update_id == later[0]))
+        conn.execute(_DELETE, {"update_id": later[0]})
         rows += _rows(later[0], upd.implication, diff(labels, later_labels))
     if rows:
-        db.execute(insert(DerivedLabel), rows)
+        conn.execute(insert(_DL), rows)
     return len(rows)
 
 
