@@ -26,7 +26,7 @@ from app.render.board import LoadBoard
 from app.render.cache import RenderCache
 from app.render.probe import is_gpu, render_status
 from app.render.store import MediaStore
-from app.study import runtime
+from app.study import progress, runtime
 from app.study.beliefs import OptionsCache
 from app.study.config import load_study_file
 from app.study.errors import FlowError
@@ -68,6 +68,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                               settings.access_log_query_strings)
         with factory() as db:
             app.state.studies = load_studies(db, settings.studies)
+            progress.warm(db, app.state.studies)  # round lengths simulated: no page waits
         _warm_imports()
         app.state.render_pool = _start_render_pool(settings, _used_domains(app.state.studies),
                                                    app.state.media_cache)

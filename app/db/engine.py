@@ -19,6 +19,9 @@ is free. Other processes still meet in busy_timeout. The measurements behind bot
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from typing import Any
 
 from sqlalchemy import Engine, create_engine, event
@@ -28,6 +31,7 @@ from app.config import ensure_sqlite_dir
 
 SQLITE_BUSY_TIMEOUT_MS = 30_000
 READ_ONLY = "implied_read_only"
+_READING: ContextVar[bool] = ContextVar("implied_reading", default=False)  # see `reading`
 
 
 def is_sqlite(url: str) -> bool:
@@ -92,7 +96,7 @@ def _install_sqlite_recipe(engine: Engine) -> None:
 
     @event.listens_for(engine, "begin")
     def _on_begin(conn: Any) -> None:
-        read_only = conn.get_execution_options().get(READ_ONLY, False)
+        read_only = conn.get_execution_options().get(READ_ONLY, False) or _READING.get()
         if read_only:
             conn.exec_driver_sql("BEGIN")
             return
@@ -130,6 +134,18 @@ def read_only(db: Session) -> None:
     never waits for or blocks the writer (call before the transaction's first statement)."""
     if not db.in_transaction():  # inside a transaction it keeps the mode it began with
         db.connection(execution_options={READ_ONLY: True})
+
+
+@contextmanager
+def reading() -> Iterator[None]:
+    """Inside it, a transaction that begins in this thread is a reader's (a deferred BEGIN on
+    SQLite), and one that does not begin costs nothing: a page built from rows already in hand
+    (after a submission's commit) may still read one, and must not take the write lock for it."""
+    token = _READING.set(True)
+    try:
+        yield
+    finally:
+        _READING.reset(token)
 
 
 def snapshot(db: Session) -> None:

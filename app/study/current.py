@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from sqlalchemy.orm import Session
 
-from app.db.engine import read_only
+from app.db.engine import read_only, reading
 from app.db.models import StudySession
 from app.study.config import StudyConfig
 from app.study.errors import StaleSubmission
@@ -33,6 +33,20 @@ def page(db: Session, sess: StudySession) -> Page:
 def first_page(db: Session, sess: StudySession, cfg: StudyConfig) -> Page:
     """The page of a session that has just been created (`sess` need not be ORM-loaded)."""
     return page_of(View(db, sess, cfg))
+
+
+def page_after(db: Session, sess: StudySession, cfg: StudyConfig) -> Page:
+    """The page of a session whose submission has just committed, built from the rows that
+    transaction loaded (the session row, its episode; the plan is cached): what a fresh read
+    would show, without reading it again. A read it still needs is a reader's transaction."""
+    try:
+        with reading():
+            shown = page_of(View(db, sess, cfg))
+        db.commit()  # ends the reader's transaction, if the page began one
+    except BaseException:
+        db.rollback()
+        raise
+    return shown
 
 
 def current_page(db: Session, token: str) -> Page:

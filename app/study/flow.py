@@ -14,28 +14,47 @@ from sqlalchemy.orm import Session
 
 from app.db.base import utcnow
 from app.db.models import Event
-from app.study.current import current_page, page_at
+from app.study.current import current_page, page_after, page_at
 from app.study.errors import GENERIC_REFUSAL, FlowError, StaleSubmission
 from app.study.images import Clip, pending_clip
 from app.study.kinds import Page
 from app.study.registry import PAGE_KINDS
-from app.study.sessions import session_by_token, session_config, unfinished
+from app.study.sessions import (
+    locked_with_episode,
+    session_by_token,
+    session_config,
+    unfinished,
+)
 from app.study.starts import BOT_LABEL, start_many
 
-__all__ = ["BOT_LABEL", "GENERIC_REFUSAL", "Clip", "FlowError", "Page", "StaleSubmission", "apply",
-           "current_page", "page_at", "start_many", "submit", "unfinished"]
+__all__ = ["BOT_LABEL", "GENERIC_REFUSAL", "Clip", "FlowError", "Page", "StaleSubmission", "answer",
+           "apply", "current_page", "page_at", "start_many", "submit", "unfinished"]
+
+
+_APPLIED = "implied_applied"  # Session.info: (session row, config) the last `apply` committed
 
 
 def submit(db: Session, token: str, position: int, kind: str, payload: dict) -> Page:
     """Apply one submission in one transaction and return the next page."""
-    apply(db, token, position, kind, payload)
-    return current_page(db, token)  # built after the commit: the write lock is held briefly
+    return answer(db, token, position, kind, payload)[0]
+
+
+def answer(db: Session, token: str, position: int, kind: str,
+           payload: dict) -> tuple[Page, Clip | None]:
+    """Apply one submission; the next page and the clip to render ahead (see `apply`).
+
+    The page is built after the commit (the write lock is held briefly) from the rows the
+    transaction loaded, as they were committed: no read of the session, plan or episode again."""
+    clip = apply(db, token, position, kind, payload)
+    sess, cfg = db.info.pop(_APPLIED)
+    return page_after(db, sess, cfg), clip
 
 
 def apply(db: Session, token: str, position: int, kind: str, payload: dict,
           lab: bool = False) -> Clip | None:
     """Apply one submission in one transaction (a caller that redirects needs no next page);
     returns the clip of the step it decided when the study shows motion (to render ahead).
+    The session row and config it committed stay on `db` for `answer`'s page.
 
     In lab mode the step pages are the operator console's (`app.lab.steps`, ``lab=True``)."""
     if not isinstance(payload, dict):
@@ -44,7 +63,10 @@ def apply(db: Session, token: str, position: int, kind: str, payload: dict,
     if page_kind is not None and page_kind.before_submit is not None:
         page_kind.before_submit(db, token)
     try:
-        sess = session_by_token(db, token, lock=True)
+        if page_kind is not None and page_kind.stage == "step":  # it reads the episode
+            sess = locked_with_episode(db, token)
+        else:
+            sess = session_by_token(db, token, lock=True)
         if sess.position != position or sess.page_kind != kind:
             raise StaleSubmission(f"expected {sess.page_kind} at {sess.position}")
         if page_kind is None or page_kind.submit is None:
@@ -67,4 +89,5 @@ def apply(db: Session, token: str, position: int, kind: str, payload: dict,
     except BaseException:
         db.rollback()
         raise
+    db.info[_APPLIED] = (sess, cfg)
     return clip

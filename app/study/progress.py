@@ -3,25 +3,31 @@
 The page kind's `stage` (app.study.kinds) says where its page sits; the plan says how many tasks
 and rounds there are; a round's share of the bar is its task's typical steps a round (simulated
 participants of the study's own task, `typical_steps`), not the step cap (issue 23: the bar
-counted steps against 60 and read 4 % after 18 steps, then jumped at the round's end).
+counted steps against 60 and read 4 % after 18 steps, then jumped at the round's end). The
+simulation runs at app startup (`warm`) for the versions new sessions start with, so no
+participant's page waits for it (up to a second of CPU, issue 26).
 """
 
 from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any
 
+from sqlalchemy.orm import Session
+
+from app.db.engine import read_only
 from app.study.config import StudyConfig, TaskSpec
 from app.study.kinds import PageKind
 from app.study.registry import kind_of
-from app.study.sessions import View
+from app.study.sessions import View, latest_config
 
 ROLLOUTS = 2  # simulated participants a task's typical round length is the mean of
 ROUND_FILL = 0.95  # a round fills the bar up to this share of its part until it ends
 _TYPICAL: dict[tuple[int, str], tuple[StudyConfig, float]] = {}  # by config id and task key
-_typical_lock = threading.Lock()
+_typical_lock = threading.Lock()  # guards the two dicts; each key is simulated under its own
+_KEY_LOCKS: dict[tuple[int, str], threading.Lock] = {}
 
 
 def progress(view: View, kind: PageKind) -> dict[str, int]:
@@ -80,13 +86,46 @@ def session_percent(plan: list[dict[str, Any]], kind: str, block_index: int,
 
 def typical_steps(cfg: StudyConfig, block: dict[str, Any]) -> float:
     """The mean steps a round of `block`'s task takes: `ROLLOUTS` simulated participants play
-    it with the study's learner and step cap (app.study.duration), once per config and task."""
+    it with the study's learner and step cap (app.study.duration), once per config and task
+    (one task's simulation never holds up a page of another's)."""
     key = (id(cfg), str(block.get("task", block["domain"])) + ("/practice" * block["practice"]))
     with _typical_lock:
         cached = _TYPICAL.get(key)
+        if cached is not None and cached[0] is cfg:
+            return cached[1]
+        key_lock = _KEY_LOCKS.setdefault(key, threading.Lock())
+    with key_lock:
+        with _typical_lock:
+            cached = _TYPICAL.get(key)
         if cached is None or cached[0] is not cfg:
-            cached = _TYPICAL[key] = (cfg, _simulated_round(cfg, block))
+            cached = (cfg, _simulated_round(cfg, block))
+            with _typical_lock:
+                _TYPICAL[key] = cached
     return cached[1]
+
+
+def warm(db: Session, study_ids: Iterable[str]) -> None:
+    """Simulate the typical round of every task of the studies' latest versions (the configs
+    new sessions get) now, at app startup: no participant's page pays for it."""
+    try:
+        read_only(db)
+        configs = [latest_config(db, study_id)[1] for study_id in study_ids]
+        db.commit()
+    except BaseException:
+        db.rollback()
+        raise
+    for cfg in configs:
+        for block in task_blocks(cfg):
+            typical_steps(cfg, block)
+
+
+def task_blocks(cfg: StudyConfig) -> list[dict[str, Any]]:
+    """One plan block per task (and the practice): what `typical_steps` tells apart."""
+    blocks: list[dict[str, Any]] = [{"task": t.key, "domain": t.domain, "practice": False}
+                                    for t in cfg.tasks]
+    if cfg.practice is not None:
+        blocks.append({"domain": cfg.practice.domain, "practice": True})
+    return blocks
 
 
 def _simulated_round(cfg: StudyConfig, block: dict[str, Any]) -> float:

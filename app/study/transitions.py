@@ -9,7 +9,7 @@ from __future__ import annotations
 from datetime import timedelta
 
 import numpy as np
-from sqlalchemy import func, select
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.db.base import utcnow
@@ -17,7 +17,7 @@ from app.db.models import Assignment, Episode, Event, Study, StudySession
 from app.domains import get_domain, get_plugin
 from app.study import assignment, beliefs, completion
 from app.study.config import StudyConfig
-from app.study.sessions import plan_of
+from app.study.sessions import keep_episode, plan_of
 
 
 def assign(db: Session, sess: StudySession, cfg: StudyConfig, position: int) -> None:
@@ -85,7 +85,7 @@ def start_episode(db: Session, sess: StudySession, cfg: StudyConfig, option: str
     else:
         weights = np.asarray(dom.preference_options[option], dtype=float)
     block_seed = beliefs.block_seed(sess.seed, sess.block_index)
-    db.add(Episode(
+    db.add(keep_episode(db, Episode(
         session_id=sess.id, block_index=sess.block_index, episode_index=sess.episode_index,
         condition=block["condition"], implication=block["implication"],
         practice=block["practice"], domain=dom.NAME, domain_version=str(dom.VERSION),
@@ -93,7 +93,7 @@ def start_episode(db: Session, sess: StudySession, cfg: StudyConfig, option: str
         initial_state=dom.state_to_dict(state), true_option=option,
         true_weights=[float(w) for w in weights], seed=block_seed,
         current_state=dom.state_to_dict(state),
-    ))
+    )))
     if sess.episode_index == 0:
         beliefs.store_initial(db, sess.id, sess.block_index, len(dom.feature_names), block_seed,
                               cfg.learning.weight_samples)
@@ -131,11 +131,3 @@ def final_surveys(db: Session, sess: StudySession, cfg: StudyConfig) -> None:
         sess.page_kind = "post_study"
     else:
         completion.complete(db, sess, cfg)
-
-
-def block_step(db: Session, ep: Episode) -> int:
-    """Steps done in this block before the current one (the seed index of the block's draws)."""
-    done = db.scalar(select(func.coalesce(func.sum(Episode.steps_done), 0)).where(
-        Episode.session_id == ep.session_id, Episode.block_index == ep.block_index,
-        Episode.episode_index < ep.episode_index))
-    return int(done) + ep.steps_done

@@ -179,8 +179,8 @@ def _prefetch(request: Request, clip: flow.Clip | None) -> None:
 def _submit(db: Any, token: str, body: SubmitIn, request: Request) -> PageOut | JSONResponse:
     try:
         limits.check_payload(body.payload)  # 422 naming a field no database can store
-        clip = flow.apply(db, token, body.position, body.kind, body.payload)
-        page = page_out(flow.current_page(db, token))
+        shown, clip = flow.answer(db, token, body.position, body.kind, body.payload)
+        page = page_out(shown)
         _prefetch(request, clip)  # committed: render its clip now (docs/rendering.md)
         return page
     except flow.StaleSubmission as exc:

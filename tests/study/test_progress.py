@@ -36,3 +36,30 @@ def test_a_round_is_as_long_as_simulated_participants_play_it_and_is_simulated_o
     assert simulated == progress.ROLLOUTS * len({b["domain"] for b in plan})
     assert [progress.typical_steps(cfg, b) for b in plan] == lengths and len(calls) == simulated
 
+
+
+def test_the_round_lengths_are_simulated_at_startup_and_no_page_waits_for_them(
+        tmp_path, monkeypatch):
+    """Issue 26: a participant's first page with a bar simulated the round (up to a second);
+    the app simulates every task's at startup, for the version new sessions get."""
+    from app.main import create_app
+    from tests.bots import Bot, run_session
+    from tests.conftest import TestClient, make_settings, migrate
+
+    source = (REPO / "tests" / "server" / "studies" / "test_a.toml").read_text()
+    study = tmp_path / "warm.toml"  # content of its own: no earlier test computed its lengths
+    study.write_text(source.replace('title = "Test study A (short)"', 'title = "Warm start"'))
+    url = f"sqlite:///{tmp_path / 'warm.db'}"
+    migrate(url)
+    calls = []
+    real = progress._simulated_round
+
+    def counted(cfg, block):
+        calls.append(block.get("task", block["domain"]))
+        return real(cfg, block)
+
+    monkeypatch.setattr(progress, "_simulated_round", counted)
+    with TestClient(create_app(make_settings(url, tmp_path, studies=[study]))) as client:
+        at_startup = sorted(calls)
+        run_session(client, "test_a", Bot(np.random.default_rng(0)))
+    assert at_startup == ["block_sorting", "sandwich"] and sorted(calls) == at_startup

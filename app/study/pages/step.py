@@ -7,12 +7,19 @@ from collections.abc import Mapping
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import bindparam, insert, select
 from sqlalchemy.orm import Session
 
 from app.db.base import utcnow
 from app.db.engine import read_only
-from app.db.models import Episode, ExplicitFeedback, LearnerUpdate, Step, UnchosenLabel
+from app.db.models import (
+    Episode,
+    ExplicitFeedback,
+    LearnerUpdate,
+    Step,
+    StudySession,
+    UnchosenLabel,
+)
 from app.domains import get_domain
 from app.domains.feasible import feasible
 from app.study import assignment, beliefs, task_panel, updates
@@ -22,8 +29,15 @@ from app.study.kinds import PageKind
 from app.study.pending import PendingStep, pending_of
 from app.study.refs import block_image_url, clip_url, image_url, moves_image_url, render_ref
 from app.study.runtime import runtime_of
-from app.study.sessions import View, current_episode, plan_of, session_by_token
-from app.study.transitions import block_step, end_round, enter_block, start_episode
+from app.study.sessions import (
+    View,
+    _token_shaped,
+    current_episode,
+    episode_and_steps_before,
+    keep_episode,
+    plan_of,
+)
+from app.study.transitions import end_round, enter_block, start_episode
 from app.study.validation import client_time, only_keys
 from app.study.wording import action_entry, state_text
 
@@ -107,23 +121,32 @@ def _action_context(view: View) -> dict[str, Any]:
     }
 
 
+_SESSION_BLOCK = select(StudySession.id, StudySession.block_index).where(
+    StudySession.token == bindparam("token"))
+
+
 def await_previous_update(db: Session, token: str) -> None:
-    """Before acting, let the previous step's update finish (bounded wait, then run it here)."""
+    """Before acting, let the previous step's update finish (bounded wait, then run it here).
+
+    The session's id and block are read in a transaction of their own: the wait's check must
+    read after it holds the wake-up condition (a snapshot taken before would miss a store)."""
+    if not _token_shaped(token):
+        raise FlowError(404, "unknown session")
     try:
         read_only(db)
-        sess = session_by_token(db, token)
-        sess_id, block = sess.id, sess.block_index
-        wait = runtime_of(db).settings.update_wait_seconds
+        row = db.execute(_SESSION_BLOCK, {"token": token}).first()  # two columns, no ORM row
         db.commit()
     except BaseException:
         db.rollback()
         raise
-    updates.wait_or_run(db, sess_id, block, wait)
+    if row is None:
+        raise FlowError(404, "unknown session")
+    updates.wait_or_run(db, row.id, row.block_index, runtime_of(db).settings.update_wait_seconds)
 
 
 def _submit_action(db, sess, cfg, payload):
     only_keys(payload, {"action", "client_time"})
-    ep = current_episode(db, sess)
+    ep, steps_before = episode_and_steps_before(db, sess)
     dom = get_domain(ep.domain)
     state = dom.state_from_dict(ep.current_state)
     human_keys = [a.key for a in feasible(dom, state, "human")]
@@ -135,7 +158,7 @@ def _submit_action(db, sess, cfg, payload):
                             "actions listed on this page.")
     block = plan_of(db, sess)[sess.block_index]
     belief = beliefs.current(db, sess.id, sess.block_index)
-    n = block_step(db, ep)
+    n = steps_before + ep.steps_done  # the block's step: the seed index of its draws
     robot = beliefs.robot_choice(dom, state, beliefs.learner_config(cfg, sess, block), belief,
                                  ep.seed, n)
     new_state, blocked = dom.step_outcome(state, robot["key"], key)
@@ -193,7 +216,7 @@ def _submit_feedback(db, sess, cfg, payload):
     labels = {agent: _labels(payload.get(f"{agent}_labels"), p.unchosen(agent),
                              cfg.label_unchosen, agent)
               for agent in ("robot", "human")}
-    ep = db.get(Episode, p.episode_id)
+    ep = keep_episode(db, db.get(Episode, p.episode_id))
     step = Step(
         episode_id=ep.id, session_id=sess.id, t=p.t, n=p.n,
         state_before=ep.current_state, robot_feasible=p.robot_feasible,
@@ -209,8 +232,10 @@ def _submit_feedback(db, sess, cfg, payload):
     db.flush()
     if accepted is not None:
         db.add(ExplicitFeedback(step_id=step.id, accepted=accepted))
-    db.add_all(UnchosenLabel(step_id=step.id, agent=agent, action_key=k, accepted=v)
-               for agent, given in labels.items() for k, v in sorted(given.items()))
+    rows = [{"step_id": step.id, "agent": agent, "action_key": k, "accepted": v}
+            for agent, given in labels.items() for k, v in sorted(given.items())]
+    if rows:  # one executemany in this order (ids as one insert each gave), no RETURNING
+        db.execute(insert(UnchosenLabel), rows)
     block = plan_of(db, sess)[sess.block_index]
     lcfg = beliefs.learner_config(cfg, sess, block)
     update = LearnerUpdate(session_id=sess.id, step_id=step.id, block_index=sess.block_index,
@@ -282,10 +307,10 @@ def _round_done_context(view: View) -> dict[str, Any]:
 
 
 def _task_done_context(view: View) -> dict[str, Any]:
+    ctx = _round_done_context(view)  # first: the episode in hand, before a read begins anew
     episodes = view.db.scalars(select(Episode).where(
         Episode.session_id == view.sess.id, Episode.block_index == view.sess.block_index)
         .order_by(Episode.episode_index)).all()
-    ctx = _round_done_context(view)
     ctx["rounds"] = [_round_summary(view, ep) for ep in episodes]
     ctx["last_task"] = view.sess.block_index + 1 >= len(view.plan)
     return ctx
