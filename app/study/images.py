@@ -111,7 +111,7 @@ def _facts(previous: bool = False) -> Select:
 
 
 _FACTS, _CLIP_FACTS = _facts(), _facts(previous=True)
-MEMO = 4096  # decoded states and computed marks kept per process (a few MB)
+MEMO = 1024  # decoded JSON values and marks kept per process, each (a few MB in all)
 
 
 @lru_cache(maxsize=MEMO)
