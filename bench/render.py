@@ -182,11 +182,14 @@ def stills_bench(count: int, rounds: int) -> None:
             "robot_blocked": step.robot_blocked, "state_after": step.after})
         steps.append((domain, get_domain(domain).state_from_dict(step.after), tags))
     cpu: dict[str, Counter[str]] = {"now": Counter(), "before": Counter()}
+    by_domain: dict[str, Counter[str]] = {"now": Counter(), "before": Counter()}
+    current = [""]  # the domain being drawn
 
     def timed(way: str, stage: str, function, *args):  # noqa: ANN001, ANN202
         t = time.process_time()
         result = function(*args)
         cpu[way][stage] += time.process_time() - t
+        by_domain[way][current[0]] += time.process_time() - t
         return result
 
     def now(domain: str, state: State, tags: tuple[str, ...]) -> list:
@@ -222,6 +225,7 @@ def stills_bench(count: int, rounds: int) -> None:
     differing, worst, mean, pixels = [], 0, [], 0
     for _ in range(rounds):
         for domain, state, tags in steps:
+            current[0] = domain
             ours, theirs = now(domain, state, tags), before(domain, state, tags)
             for a, b in zip(ours, theirs, strict=True):
                 diff = np.abs(np.asarray(a, dtype=np.int16) - np.asarray(b, dtype=np.int16))
@@ -239,6 +243,10 @@ def stills_bench(count: int, rounds: int) -> None:
     total = {way: 1000 * sum(c.values()) / n for way, c in cpu.items()}
     print(f"{'stills, all':20s} {total['before']:8.1f} {total['now']:8.1f}  "
           f"({total['before'] / total['now']:.2f}x cheaper)")
+    for domain in DOMAINS:
+        k = rounds * sum(1 for d, _, _ in steps if d == domain)
+        was, now_ms = (1000 * by_domain[way][domain] / k for way in ("before", "now"))
+        print(f"  {domain:18s} {was:8.1f} {now_ms:8.1f}  ({was / now_ms:.2f}x)")
     print(f"pictures: pixels differing per picture max {max(differing)}, mean "
           f"{statistics.mean(differing):.1f} of {pixels}; max abs difference {worst}, "
           f"mean abs difference {max(mean):.6f} (worst picture)")

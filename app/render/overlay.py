@@ -34,6 +34,10 @@ ITEM_LABEL_MIN_HEIGHT = 360  # smaller frames would be all labels: keep places, 
 ITEM_LABEL_FRACTION = 44
 AGENT_TAGS = {"robot": "robot moved", "human": "you moved", "blocked": "robot gave way",
               "": "moved"}
+LEGENDS = 16  # legends kept as drawn last, with the pixels they were drawn on (~0.2 MB each)
+LEGEND_MARGIN = 4  # px around the legend's box its drawing may touch
+# (legend, picture size, text size) -> (the pixels under it, the legend as drawn on them)
+_LEGENDS: dict[tuple, tuple[bytes, Image.Image]] = {}
 # the who-reaches-what picture (`REACH_MARK`): a place's colour by who reaches it
 REACH_COLOURS = {"robot": (235, 110, 0), "human": (0, 120, 220), "both": (135, 60, 190)}
 
@@ -370,7 +374,7 @@ def _draw(image: Image.Image, frame: Frame, scene: ModuleType, placed: Sequence[
             plate = label_plate(label.text, large if label.kind == "place" else small,
                                 label.kind == "place")
         image.paste(plate, (round(label.box[0]), round(label.box[1])), plate)
-    _legend(draw, getattr(scene, "LEGEND", ()), (image.height, image.width), large)
+    _legend(image, draw, getattr(scene, "LEGEND", ()), large)
     for agent, ring, tag in tags:
         _highlight(draw, ring, agent, small)
         if tag.leader is not None:
@@ -409,6 +413,17 @@ def _legend_box(entries: Sequence[tuple[str, Sequence[Point]]], size: tuple[int,
     """The box the legend's plate covers (None: no legend)."""
     if not entries:
         return None
+    return _legend_box_of(_frozen(entries), size, text_size)
+
+
+def _frozen(entries: Sequence[tuple[str, Sequence[Point]]]) -> tuple:
+    """`entries` as nested tuples (a cache key)."""
+    return tuple((name, tuple(tuple(p) for p in outline)) for name, outline in entries)
+
+
+@lru_cache(maxsize=64)
+def _legend_box_of(entries: tuple, size: tuple[int, int], text_size: int) -> Box:
+    """`_legend_box`, measured once per legend and size (text is slow)."""
     height, _ = size
     f = font(text_size)
     icon = text_size * 1.3
@@ -417,12 +432,40 @@ def _legend_box(entries: Sequence[tuple[str, Sequence[Point]]], size: tuple[int,
     return (x - 4, y - 4, x + total, y + icon + 4)
 
 
-def _legend(draw: ImageDraw.ImageDraw, entries: Sequence[tuple[str, Sequence[Point]]],
-            size: tuple[int, int], text_size: int) -> None:
-    """Shape icons with their names along the bottom edge (block sorting's shapes)."""
+def _legend(image: Image.Image, draw: ImageDraw.ImageDraw,
+            entries: Sequence[tuple[str, Sequence[Point]]], text_size: int) -> None:
+    """Shape icons with their names along the bottom edge (block sorting's shapes); pasted as
+    drawn before when the pixels under it are the same as then (they mostly are: the table's
+    front edge), so the text is rasterised once."""
+    size = (image.height, image.width)
     box = _legend_box(entries, size, text_size)
     if box is None:
         return
+    region = _legend_region(box, size)
+    key = (_frozen(entries), size, text_size)
+    under = image.crop(region).tobytes()
+    drawn = _LEGENDS.get(key)
+    if drawn is not None and drawn[0] == under:
+        image.paste(drawn[1], region[:2])
+        return
+    _draw_legend(draw, entries, box, text_size)
+    if len(_LEGENDS) >= LEGENDS:
+        _LEGENDS.clear()
+    _LEGENDS[key] = (under, image.crop(region))
+
+
+def _legend_region(box: Box, size: tuple[int, int]) -> tuple[int, int, int, int]:
+    """The whole pixels the legend can change: its box and a margin (the outlines' and the
+    text's antialiased edges), within the picture."""
+    height, width = size
+    return (max(0, int(box[0]) - LEGEND_MARGIN), max(0, int(box[1]) - LEGEND_MARGIN),
+            min(width, int(box[2]) + 1 + LEGEND_MARGIN),
+            min(height, int(box[3]) + 1 + LEGEND_MARGIN))
+
+
+def _draw_legend(draw: ImageDraw.ImageDraw, entries: Sequence[tuple[str, Sequence[Point]]],
+                 box: Box, text_size: int) -> None:
+    """The legend's plate, icons and names, drawn."""
     f = font(text_size)
     icon = text_size * 1.3
     x, y = box[0] + 4, box[1] + 4

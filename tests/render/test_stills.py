@@ -123,3 +123,36 @@ def test_overlays_laid_out_once_equal_overlays_drawn_from_scratch(domain):
                                                                                  state, h)))
             assert not np.array_equal(np.asarray(shared[0]), np.asarray(shared[1])) or not (
                 highlight)
+
+
+def test_the_legend_is_drawn_again_when_the_pixels_under_it_differ_else_pasted():
+    from dataclasses import replace
+
+    from PIL import Image, ImageDraw
+
+    from app.render import overlay
+
+    scene = scene_module("block_sorting")
+    state, highlight = reached("block_sorting", 1, seed=9)[0]
+    frame = render_frame("block_sorting", state, 1280, 960, view_rows("block_sorting", 960,
+                                                                      "table"))
+    overlay._LEGENDS.clear()
+    fresh = np.asarray(draw_overlay(frame, scene, state, highlight))
+    assert overlay._LEGENDS  # kept, and pasted the next time: the same picture
+    assert np.array_equal(np.asarray(draw_overlay(frame, scene, state, highlight)), fresh)
+    rgb = frame.rgb.copy()
+    rgb[-60:] = (10, 200, 30)  # something else under the legend: drawn on it, not pasted
+    other = replace(frame, rgb=rgb)
+    pasted = np.asarray(draw_overlay(other, scene, state, highlight))
+    overlay._LEGENDS.clear()
+    assert np.array_equal(pasted, np.asarray(draw_overlay(other, scene, state, highlight)))
+    assert not np.array_equal(pasted, fresh)
+    # the legend changes no pixel outside the region compared and pasted
+    image = Image.new("RGB", (1280, 738), (90, 60, 30))
+    size, text_size = (image.height, image.width), overlay.label_sizes(960)[1]
+    box = overlay._legend_box(scene.LEGEND, size, text_size)
+    overlay._draw_legend(ImageDraw.Draw(image, "RGBA"), scene.LEGEND, box, text_size)
+    changed = (np.asarray(image) != (90, 60, 30)).any(axis=2)
+    left, top, right, bottom = overlay._legend_region(box, size)
+    assert changed.any() and not changed[:top].any() and not changed[bottom:].any()
+    assert not changed[:, :left].any() and not changed[:, right:].any()
