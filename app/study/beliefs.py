@@ -81,29 +81,10 @@ def to_belief(row: BeliefSnapshot):
                   iterations=tuple(int(i) for i in row.iterations))
 
 
-def latest_snapshot(db: Session, session_id: int, block: int,
-                    before_n: int | None = None) -> BeliefSnapshot:
-    """The newest 'after' snapshot of the block (steps < before_n), else its initial one."""
-    query = (
-        select(BeliefSnapshot)
-        .join(LearnerUpdate, LearnerUpdate.id == BeliefSnapshot.update_id)
-        .join(Step, Step.id == LearnerUpdate.step_id)
-        .where(BeliefSnapshot.session_id == session_id, BeliefSnapshot.block_index == block,
-               BeliefSnapshot.phase == "after")
-    )
-    if before_n is not None:
-        query = query.where(Step.n < before_n)
-    row = db.scalars(query.order_by(Step.n.desc()).limit(1)).first()
-    if row is None:
-        row = db.scalars(select(BeliefSnapshot).where(
-            BeliefSnapshot.session_id == session_id, BeliefSnapshot.block_index == block,
-            BeliefSnapshot.phase == "initial")).one()
-    return row
-
-
 _ST, _EP = Step.__table__, Episode.__table__
 _EF, _UL = ExplicitFeedback.__table__, UnchosenLabel.__table__
 _BS, _LU = BeliefSnapshot.__table__, LearnerUpdate.__table__
+_NO_LIMIT = 2**31 - 1  # a block step bound that bounds nothing (an SQL INTEGER)
 _OF_BLOCK = (_BS.c.session_id == bindparam("session_id"), _BS.c.block_index == bindparam("block"))
 _LATEST_AFTER = (
     select(_BS.c.samples, _BS.c.iterations, _BS.c.seed)
@@ -115,7 +96,8 @@ _INITIAL = select(_BS.c.samples, _BS.c.iterations, _BS.c.seed).where(
 
 
 def belief_before(db: Session, session_id: int, block: int, before_n: int) -> tuple[Any, int]:
-    """(belief, seed) of `latest_snapshot(..., before_n)`, read as two columns, not an entity."""
+    """(belief, seed) of the block's newest 'after' snapshot of a step < `before_n`, else of
+    its initial one (the columns read, not the entity)."""
     conn, params = db.connection(), {"session_id": session_id, "block": block,
                                      "before_n": before_n}
     row = conn.execute(_LATEST_AFTER, params).first() or conn.execute(_INITIAL, params).one()
@@ -130,7 +112,7 @@ def stored_belief(samples: list, iterations: list) -> Any:
 
 def current(db: Session, session_id: int, block: int):
     """The belief the robot acts on now."""
-    return to_belief(latest_snapshot(db, session_id, block))
+    return belief_before(db, session_id, block, _NO_LIMIT)[0]
 
 
 def robot_choice(dom: Any, state: Any, lcfg: Any, belief: Any, seed: int, n: int) -> dict:
@@ -162,7 +144,6 @@ _EVIDENCE_LABELS = (
     select(_UL.c.step_id, _UL.c.agent, _UL.c.action_key, _UL.c.accepted)
     .select_from(_UL.join(_ST, _ST.c.id == _UL.c.step_id).join(_EP, _EP.c.id == _ST.c.episode_id))
     .where(*_IN_BLOCK))
-_NO_LIMIT = 2**31 - 1  # (block step bounds of a history read whole; an SQL INTEGER)
 
 
 def history(db: Session, session_id: int, block: int, upto_n: int | None = None,

@@ -86,6 +86,10 @@ _DONE = (
 _LOCK_SESSION = select(StudySession.__table__.c.id).where(
     StudySession.__table__.c.id == bindparam("session_id")).with_for_update()
 _INSERT_SNAPSHOTS = insert(BeliefSnapshot.__table__)
+_OPEN = (select(_LU.c.id).where(_LU.c.session_id == bindparam("session_id"),
+                               _LU.c.block_index == bindparam("block"),
+                               _LU.c.status.in_(("pending", "running")))
+         .order_by(_LU.c.id))
 _PENDING = (select(_LU.c.id).where(_LU.c.status == "pending").order_by(_LU.c.id)
             .limit(bindparam("limit")))
 
@@ -279,11 +283,8 @@ def _jsonable(value: Any) -> Any:
 
 def open_updates(db: Session, session_id: int, block: int) -> list[int]:
     """Ids of the block's updates not yet done (pending or running), oldest first."""
-    return list(db.scalars(
-        select(LearnerUpdate.id).where(
-            LearnerUpdate.session_id == session_id, LearnerUpdate.block_index == block,
-            LearnerUpdate.status.in_(("pending", "running")))
-        .order_by(LearnerUpdate.id)).all())
+    return list(db.connection().execute(_OPEN, {"session_id": session_id,
+                                                "block": block}).scalars())
 
 
 def wait_or_run(db: Session, session_id: int, block: int, wait_seconds: float) -> None:
