@@ -235,7 +235,8 @@ def _start_render_pool(settings: Settings, warm: tuple[str, ...] = (), cache=Non
     from app.render.pool import RenderPool
 
     pool = RenderPool(settings.render_pool_size, nice=settings.render_nice,
-                      clip_parts=settings.render_clip_parts, warm=warm, cache=cache)
+                      clip_parts=settings.render_clip_parts, warm=warm, cache=cache,
+                      claim_wait=settings.clip_wait_seconds)  # another process drawing it
     pool.start()
     return pool
 
