@@ -71,6 +71,7 @@ class Background:
     rgb: np.ndarray
     xpos: np.ndarray  # geom_xpos (ngeom, 3)
     xmat: np.ndarray  # geom_xmat (ngeom, 9)
+    view: np.ndarray  # the lights' and cameras' poses: a still with others is rendered whole
 
 
 @dataclass
@@ -206,7 +207,8 @@ class SceneRenderer:
         if background is None:
             self.place({}, self.ik.rest_qpos(0.0))
             background = Background(self._pixels(width, height, (0, rows[0], width, rows[1])),
-                                    self.data.geom_xpos.copy(), self.data.geom_xmat.copy())
+                                    self.data.geom_xpos.copy(), self.data.geom_xmat.copy(),
+                                    self._view())
             self._backgrounds[key] = background
             while len(self._backgrounds) > BACKGROUNDS:
                 self._backgrounds.popitem(last=False)
@@ -220,6 +222,8 @@ class SceneRenderer:
         every geom posed otherwise, where it is now and (an arm's) where it was; near boxes
         merged (`PASS_PIXELS`). None: not known (a geom behind the camera)."""
         d = self.data
+        if not np.array_equal(self._view(), background.view):  # a light on a moving body
+            return None
         moved = np.flatnonzero((d.geom_xpos != background.xpos).any(axis=1)
                                | (d.geom_xmat != background.xmat).any(axis=1))
         now = self._body_boxes(moved, d.geom_xpos, d.geom_xmat, width, height, rows)
@@ -228,6 +232,12 @@ class SceneRenderer:
         if now is None or was is None:
             return None
         return merged_boxes(now + was, PASS_PIXELS)
+
+    def _view(self) -> np.ndarray:
+        """The lights' and cameras' poses as posed now (fixed in the shipped scenes)."""
+        d = self.data
+        return np.concatenate([d.light_xpos.ravel(), d.light_xdir.ravel(), d.cam_xpos.ravel(),
+                               d.cam_xmat.ravel()])
 
     def _body_boxes(self, geoms: np.ndarray, xpos: np.ndarray, xmat: np.ndarray, width: int,
                     height: int, rows: tuple[int, int]) -> list[Box] | None:

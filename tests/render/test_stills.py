@@ -156,3 +156,26 @@ def test_the_legend_is_drawn_again_when_the_pixels_under_it_differ_else_pasted()
     left, top, right, bottom = overlay._legend_region(box, size)
     assert changed.any() and not changed[:top].any() and not changed[bottom:].any()
     assert not changed[:, :left].any() and not changed[:, right:].any()
+
+
+def test_a_light_posed_otherwise_than_in_the_background_renders_the_whole_still(monkeypatch):
+    from dataclasses import replace
+
+    from app.render.renderer import SceneRenderer
+
+    renderer = scene_renderer("pizza")
+    state = reached("pizza", 1)[0][0]
+    rows = view_rows("pizza", 480, "table")
+    render_frame("pizza", state, 640, 480, rows)
+    key = (640, 480, *rows)
+    background = renderer._backgrounds[key]
+    shifted = background.view.copy()
+    shifted[0] += 0.5  # as if the first light followed a body that moved
+    monkeypatch.setitem(renderer._backgrounds, key, replace(background, view=shifted))
+    drawn = []
+    pixels = SceneRenderer._pixels
+    monkeypatch.setattr(SceneRenderer, "_pixels", lambda self, w, h, box: drawn.append(box)
+                        or pixels(self, w, h, box))
+    whole = render_frame("pizza", state, 640, 480, rows).rgb
+    assert drawn == [(0, rows[0], 640, rows[1])]
+    assert np.array_equal(whole, renderer.draw(renderer.pose(state), 640, 480, rows).rgb)
