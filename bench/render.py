@@ -17,7 +17,9 @@ scratch), and how far the two pictures differ in pixels.
 
 Usage: .venv/bin/python bench/render.py [--frames 20] [--pool 2] [--rounds 3]
        .venv/bin/python bench/render.py --clips [--participants 1 30] [--steps 8]
-       .venv/bin/python bench/render.py --stills [--still-steps 40] [--rounds 3]
+       .venv/bin/python bench/render.py --stills [--still-steps 40] [--rounds 3] [--against TREE]
+(``--against``: the former way's overlays from another checkout, e.g. ``git worktree add
+/tmp/main-before <commit>``; without it, this tree's overlay drawn per highlight.)
 Targets: <= 60 ms p50 uncached incl. JPEG encode, <= 1 ms cache hit (issue 3); clip ready
 <= 1.0 s p95 with one participant, <= 3 s p95 with 30 and other requests' p95 <= 300 ms (15).
 """
@@ -30,7 +32,10 @@ import contextlib
 import io
 import os
 import statistics
+import sys
 import time
+import types
+from pathlib import Path
 
 import numpy as np
 
@@ -165,7 +170,23 @@ def clip_steps(count: int, seed: int = 3) -> list[tuple[str, object]]:
     return steps
 
 
-def stills_bench(count: int, rounds: int) -> None:
+def former_overlay(tree: str) -> types.ModuleType:
+    """Another tree's app/render/overlay.py with its own placement.py, loaded beside this
+    tree's (the former way's labels, in this process)."""
+    modules = {}
+    for name in ("placement", "overlay"):
+        path = Path(tree) / "app" / "render" / f"{name}.py"
+        source = path.read_text().replace("from app.render.placement import",
+                                          "from _former_placement import")
+        module = types.ModuleType(f"_former_{name}")
+        module.__file__ = str(path)
+        sys.modules[module.__name__] = module
+        exec(compile(source, str(path), "exec"), module.__dict__)  # noqa: S102
+        modules[name] = module
+    return modules["overlay"]
+
+
+def stills_bench(count: int, rounds: int, against: str | None = None) -> None:
     """CPU ms per step of the stills, by stage, now and drawn the former way (see the doc)."""
     from collections import Counter
 
@@ -173,6 +194,8 @@ def stills_bench(count: int, rounds: int) -> None:
     from app.render.overlay import draw_overlay
     from app.render.renderer import render_frame, scene_renderer
     from app.study.images import marks
+
+    former = former_overlay(against).draw_overlay if against else draw_overlay
 
     size = (1280, 960)
     steps = []
@@ -212,17 +235,20 @@ def stills_bench(count: int, rounds: int) -> None:
         renderer = scene_renderer(domain)
         frame = timed("before", "GL render", lambda: renderer.draw(renderer.pose(state), *size,
                                                                    rows))
-        images = [timed("before", "overlays (2)", draw_overlay, frame, scene_module(domain),
-                        state, h) for h in (tags, ())]
+        images = [timed("before", "overlays (2)", former, frame, scene_module(domain), state,
+                        h) for h in (tags, ())]
         for image in images:
             timed("before", "JPEG encoding (2)", _encode, image, "jpeg")
+        same.append(all(np.array_equal(np.asarray(a), np.asarray(draw_overlay(
+            frame, scene_module(domain), state, h))) for a, h in zip(images, (tags, ()),
+                                                                     strict=True)))
         return images
 
     for domain in DOMAINS:  # GL contexts, scenes, fonts, the empty scenes: not per step
-        encode_frames(domain, steps[0][1] if steps[0][0] == domain else
-                      get_domain(domain).initial_state(get_domain(domain).initial_state_ids[0]),
-                      *size, ((), ()), "jpeg", "table")
-    differing, worst, mean, pixels = [], 0, [], 0
+        dom = get_domain(domain)
+        encode_frames(domain, dom.initial_state(dom.initial_state_ids[0]), *size, ((), ()),
+                      "jpeg", "table")
+    differing, worst, mean, pixels, same = [], 0, [], 0, []
     for _ in range(rounds):
         for domain, state, tags in steps:
             current[0] = domain
@@ -235,7 +261,8 @@ def stills_bench(count: int, rounds: int) -> None:
                 mean.append(float(diff.mean()))
     n = rounds * len(steps)
     print(f"stills of {len(steps)} steps x {rounds} rounds, {size[0]}x{size[1]} table view, "
-          f"CPU ms per step (process time), load average {os.getloadavg()[0]:.1f}")
+          f"CPU ms per step (process time), load average {os.getloadavg()[0]:.1f}; before: "
+          f"the whole view rendered, each overlay laid out by {against or 'this tree'}")
     print(f"{'stage':20s} {'before':>8s} {'now':>8s}")
     for stage in cpu["before"]:
         was, now_ms = (1000 * cpu[way][stage] / n for way in ("before", "now"))
@@ -249,7 +276,8 @@ def stills_bench(count: int, rounds: int) -> None:
         print(f"  {domain:18s} {was:8.1f} {now_ms:8.1f}  ({was / now_ms:.2f}x)")
     print(f"pictures: pixels differing per picture max {max(differing)}, mean "
           f"{statistics.mean(differing):.1f} of {pixels}; max abs difference {worst}, "
-          f"mean abs difference {max(mean):.6f} (worst picture)")
+          f"mean abs difference {max(mean):.6f} (worst picture); the former overlays drawn on "
+          f"the same frame: {'identical' if all(same) else 'DIFFERENT'} to this tree's")
 
 
 def served_clip_size() -> tuple[int, int]:
@@ -532,10 +560,12 @@ def main() -> None:
                         help="also run the largest level with motion = false")
     parser.add_argument("--stills", action="store_true", help="a step's stills, by stage")
     parser.add_argument("--still-steps", type=int, default=40)
+    parser.add_argument("--against", metavar="TREE",
+                        help="--stills: the former way's labels from this checkout's overlay")
     args = parser.parse_args()
     if args.stills:
         os.environ.setdefault("LP_NUM_THREADS", "1")  # as in the render workers
-        stills_bench(args.still_steps, args.rounds)
+        stills_bench(args.still_steps, args.rounds, args.against)
         return
     if args.clips:
         clip_bench(args)
