@@ -7,7 +7,7 @@ feedback page, the step's pictures and clip (app.study.images) and the dashboard
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 
@@ -32,7 +32,7 @@ class PendingStep:
 
     def to_json(self) -> dict[str, Any]:
         """The JSON stored on the session row (no lab correction key outside lab mode)."""
-        data = asdict(self)
+        data = {f.name: getattr(self, f.name) for f in fields(self)}  # (asdict deep-copies)
         if data["lab_correction"] is None:
             del data["lab_correction"]
         return data

@@ -180,3 +180,24 @@ def test_the_plan_cache_is_keyed_by_token_too(app_client):
         db.commit()
         assert plan_of(db, sess) == [{"second": 2}]
         db.commit()
+
+
+@pytest.mark.parametrize("domain", ["sandwich", "block_sorting", "pizza"])
+def test_a_state_in_words_is_the_same_remembered(domain):
+    """The step pages' remembered state text equals `state_text` along random walks."""
+    from app.domains import get_domain
+    from app.domains.feasible import feasible
+    from app.study.pages.step import step_state_text
+    from app.study.wording import state_text
+
+    dom = get_domain(domain)
+    rng = np.random.default_rng(0)
+    for state_id in list(dom.initial_state_ids)[:3]:
+        state = dom.initial_state(state_id)
+        for _ in range(8):
+            as_dict = dom.state_to_dict(state)
+            assert step_state_text(domain, as_dict) == state_text(domain, as_dict)
+            assert step_state_text(domain, as_dict) == state_text(domain, as_dict)  # remembered
+            robot, human = (rng.choice([a.key for a in feasible(dom, state, who)])
+                            for who in ("robot", "human"))
+            state = dom.step_outcome(state, str(robot), str(human))[0]

@@ -3,6 +3,7 @@ and the round and task summaries between rounds (Algorithm 1's loop, one step pe
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from datetime import datetime
 from typing import Any
@@ -102,6 +103,22 @@ def _preference_bot(bot: Any, ctx: dict[str, Any]) -> dict[str, Any]:
     return {"option": bot.prefer([o["key"] for o in ctx["options"]])}
 
 
+def step_state_text(domain: str, state: dict[str, Any]) -> str:
+    """`state_text`, remembered: a state is put in words three times (the action page, its
+    feedback page's Before, the previous feedback page's After), and it reads only the state's
+    locations (its list values)."""
+    try:
+        return _locations_text(domain, tuple(
+            (k, tuple(v)) for k, v in state.items() if isinstance(v, list)))
+    except TypeError:  # a location holding something unhashable: put in words each time
+        return state_text(domain, state)
+
+
+@functools.lru_cache(maxsize=4096)
+def _locations_text(domain: str, locations: tuple[tuple[str, tuple[Any, ...]], ...]) -> str:
+    return state_text(domain, {k: list(v) for k, v in locations})
+
+
 # --- action --------------------------------------------------------------------------------------
 
 
@@ -111,7 +128,7 @@ def _action_context(view: View) -> dict[str, Any]:
     state = dom.state_from_dict(ep.current_state)
     actions = [action_entry(ep.domain, a.key) for a in feasible(dom, state, "human")]
     return {
-        "domain": ep.domain, "state_text": state_text(ep.domain, ep.current_state),
+        "domain": ep.domain, "state_text": step_state_text(ep.domain, ep.current_state),
         "state": ep.current_state,
         "image_url": image_url(view.sess.token, ep.id, ep.steps_done),
         "human_actions": actions,
@@ -195,8 +212,8 @@ def _feedback_context(view: View) -> dict[str, Any]:
         "before_image_url": image_url(view.sess.token, p.episode_id, p.t),
         "after_image_url": moves_image_url(view.sess.token, p.episode_id, p.t),
         "clip_url": clip_url(view.sess.token, p.episode_id, p.t + 1) if cfg.motion else None,
-        "state_text_before": state_text(domain, view.episode.current_state),
-        "state_text_after": state_text(domain, p.state_after),
+        "state_text_before": step_state_text(domain, view.episode.current_state),
+        "state_text_after": step_state_text(domain, p.state_after),
         "human_action": action_entry(domain, p.human_action),
         "robot_action": action_entry(domain, p.robot_action),
         "robot_blocked": p.robot_blocked,
@@ -209,6 +226,12 @@ def _feedback_context(view: View) -> dict[str, Any]:
     }
 
 
+_INSERT_STEP = insert(Step.__table__).returning(Step.__table__.c.id)
+_INSERT_FEEDBACK = insert(ExplicitFeedback.__table__)
+_INSERT_LABELS = insert(UnchosenLabel.__table__)
+_INSERT_UPDATE = insert(LearnerUpdate.__table__).returning(LearnerUpdate.__table__.c.id)
+
+
 def _submit_feedback(db, sess, cfg, payload):
     only_keys(payload, {"feedback", "robot_labels", "human_labels", "client_time"})
     p = pending_of(sess)
@@ -217,7 +240,8 @@ def _submit_feedback(db, sess, cfg, payload):
                              cfg.label_unchosen, agent)
               for agent in ("robot", "human")}
     ep = keep_episode(db, db.get(Episode, p.episode_id))
-    step = Step(
+    # the step's rows as plain inserts (no ORM object needs them: two unit-of-work flushes less)
+    step_id = db.execute(_INSERT_STEP, dict(
         episode_id=ep.id, session_id=sess.id, t=p.t, n=p.n,
         state_before=ep.current_state, robot_feasible=p.robot_feasible,
         human_feasible=p.human_feasible, robot_action=p.robot_action,
@@ -227,22 +251,19 @@ def _submit_feedback(db, sess, cfg, payload):
         client_time_action=p.client_time_action, client_time_feedback=client_time(payload),
         server_time_action=datetime.fromisoformat(p.server_time_action),
         server_time_feedback=utcnow(),
-    )
-    db.add(step)
-    db.flush()
+    )).scalar_one()
     if accepted is not None:
-        db.add(ExplicitFeedback(step_id=step.id, accepted=accepted))
-    rows = [{"step_id": step.id, "agent": agent, "action_key": k, "accepted": v}
+        db.execute(_INSERT_FEEDBACK, {"step_id": step_id, "accepted": accepted})
+    rows = [{"step_id": step_id, "agent": agent, "action_key": k, "accepted": v}
             for agent, given in labels.items() for k, v in sorted(given.items())]
     if rows:  # one executemany in this order (ids as one insert each gave), no RETURNING
-        db.execute(insert(UnchosenLabel), rows)
+        db.execute(_INSERT_LABELS, rows)
     block = plan_of(db, sess)[sess.block_index]
     lcfg = beliefs.learner_config(cfg, sess, block)
-    update = LearnerUpdate(session_id=sess.id, step_id=step.id, block_index=sess.block_index,
-                           implication=lcfg.implication, status="pending", config=lcfg.to_dict())
-    db.add(update)
-    db.flush()
-    updates.announce(db, update.id)
+    update_id = db.execute(_INSERT_UPDATE, dict(
+        session_id=sess.id, step_id=step_id, block_index=sess.block_index,
+        implication=lcfg.implication, status="pending", config=lcfg.to_dict())).scalar_one()
+    updates.announce(db, update_id)
     ep.current_state = p.state_after
     ep.steps_done += 1
     sess.pending = None
