@@ -223,7 +223,7 @@ def media_path(url: str, limit: int) -> tuple[dict, int]:
     from app.db.models import Episode, Step
     from app.render import _encode, as_state, scene_module, view_rows
     from app.render.clip import ClipStep, clip_frames, clip_size, encode_mp4
-    from app.render.overlay import draw_overlay
+    from app.render.overlay import draw_overlays
     from app.render.renderer import render_frame
     from app.study.images import marks
 
@@ -254,8 +254,9 @@ def media_path(url: str, limit: int) -> tuple[dict, int]:
         frame = timed("stills: GL render", render_frame, domain, state, width, height,
                       view_rows(domain, height, "table"))
         scene = scene_module(domain)
-        for highlight in (tags, ()):
-            image = timed("stills: labels", draw_overlay, frame, scene, state, highlight)
+        # as the render worker draws them (encode_frames): one layout for both overlays
+        images = timed("stills: labels", draw_overlays, frame, scene, state, (tags, ()))
+        for image in images:
             timed("stills: JPEG encoding", _encode, image, "jpeg")
         clip = ClipStep.of({"state_before": step.state_before, "state_after": step.state_after,
                             "robot_action": step.robot_action, "human_action": step.human_action,

@@ -51,6 +51,10 @@ BACKGROUNDS = 4  # empty-scene frames kept per scene: one per size and view in u
 # What one more render pass costs, in pixels rendered (llvmpipe: ~0.9 ms a pass, ~17 ns a pixel):
 # two boxes are rendered as one when that covers fewer than this many extra pixels.
 PASS_PIXELS = 50_000
+# Shadows and reflections are never drawn (each would double a pass on llvmpipe); with either on,
+# a moved item would change pixels outside its box and a still is rendered whole (`boxes_suffice`).
+SHADOWS = False
+REFLECTIONS = False
 
 
 @cache
@@ -133,6 +137,10 @@ class SceneRenderer:
         self._backgrounds: OrderedDict[tuple[int, int, int, int], Background] = OrderedDict()
         root = self.model.body_rootid[self.model.geom_bodyid]
         self._item_geom = self.model.body_mocapid[root] >= 0  # per geom: part of an item
+        self.boxes_suffice = boxes_suffice(self.model, self.option)
+        if not self.boxes_suffice:
+            log.info("scene of %r: stills and clip frames rendered whole (%s)", domain,
+                     box_leaks(self.model, self.option)[0])
 
     @property
     def ik(self):
@@ -189,6 +197,8 @@ class SceneRenderer:
         top, bottom = rows or (0, height)
         if not 0 <= top < bottom <= height:
             raise ValueError(f"rows {top}..{bottom} of a frame {height} rows high")
+        if not self.boxes_suffice:
+            return self.draw(positions, width, height, (top, bottom))
         background = self._background(width, height, (top, bottom), positions, qpos)
         boxes = self._changed_boxes(background, width, height, (top, bottom))
         if boxes is None:
@@ -319,7 +329,7 @@ class SceneRenderer:
         self.place(positions, qpos)
         top, bottom = rows or (0, height)
         box = self.pixel_box(geoms, width, height, (top, bottom))
-        if previous is None or box is None or previous[1] is None:
+        if previous is None or box is None or previous[1] is None or not self.boxes_suffice:
             return self.compose(positions, qpos, width, height, (top, bottom)), box
         frame, before = previous
         x0, y0 = min(box[0], before[0]), min(box[1], before[1])
@@ -377,8 +387,8 @@ class SceneRenderer:
         left, top, right, bottom = box
         mujoco.mjv_updateScene(self.model, self.data, self.option, self.perturb, self.camera,
                                mujoco.mjtCatBit.mjCAT_ALL.value, self.vscene)
-        self.vscene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0  # 2x faster on llvmpipe
-        self.vscene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        self.vscene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = SHADOWS  # 2x faster on llvmpipe
+        self.vscene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = REFLECTIONS
         if (top, bottom) != (0, height) or (left, right) != (0, width):
             for eye in self.vscene.camera:  # the frustum's slice through the box
                 upper, span = eye.frustum_top, eye.frustum_top - eye.frustum_bottom
@@ -413,6 +423,33 @@ class SceneRenderer:
             top=top,
             height=height,
         )
+
+
+def boxes_suffice(model: mujoco.MjModel, option: mujoco.MjvOption) -> bool:
+    """Whether a pose's pixels can differ from the empty scene's only inside the boxes of the
+    geoms posed otherwise (then stills and clip frames render just those boxes)."""
+    return not box_leaks(model, option)
+
+
+def box_leaks(model: mujoco.MjModel, option: mujoco.MjvOption) -> list[str]:
+    """What in this scene draws a moving body's pixels outside its geoms' boxes, or changes
+    pixels elsewhere when it moves (a lab's plugin scene may have any of these)."""
+    m = model
+    moving = (m.body_weldid != 0) | (m.body_mocapid >= 0)  # per body: an arm link or an item
+    leaks = []
+    if SHADOWS and m.vis.quality.shadowsize > 0 and m.light_castshadow.any():
+        leaks.append("a shadow-casting light")
+    if REFLECTIONS and (m.mat_reflectance > 0).any():
+        leaks.append("a reflective material")
+    targets = m.light_targetbodyid[m.light_targetbodyid >= 0]
+    if moving[m.light_bodyid].any() or moving[targets].any():
+        leaks.append("a light on or aimed at a moving body")
+    seen = np.asarray(option.sitegroup)[np.clip(m.site_group, 0, 5)] != 0
+    if (seen & (m.site_rgba[:, 3] > 0) & moving[m.site_bodyid]).any():
+        leaks.append("a visible site on a moving body")
+    if m.ntendon or m.nskin or m.nflex:
+        leaks.append("tendons, skins or flexes")
+    return leaks
 
 
 def merged_boxes(boxes: Sequence[Box], pass_pixels: int) -> list[Box]:
