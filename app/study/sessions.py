@@ -12,6 +12,7 @@ the next transaction begins), so the page built after a submission's commit read
 from __future__ import annotations
 
 import functools
+import threading
 import weakref
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -35,6 +36,7 @@ PLAN_CACHE_SIZE = 20_000  # sessions whose plans a process keeps (a plan is ~1-3
 # {database: {(session id, token): plan}}, least recently used first
 _PLANS: weakref.WeakKeyDictionary[Any, OrderedDict[tuple[int, str], list[dict[str, Any]]]] = \
     weakref.WeakKeyDictionary()
+_PLANS_LOCK = threading.Lock()  # request threads share `_PLANS` (a lookup and an eviction race)
 _READ_PLANS = "implied_read_plans"  # Session.info: plans this transaction read (cached at commit)
 _EPISODES = "implied_episodes"  # Session.info: {(session id, block, episode): this transaction's}
 _BEFORE = "implied_steps_before"  # Session.info: {(session id, block, episode): earlier steps}
@@ -151,9 +153,11 @@ def plan_of(db: Session, sess: StudySession) -> list[dict[str, Any]]:
     Callers only read it: the cached list is shared by every request of the session."""
     plans = _plans(db)
     key = (sess.id, sess.token)
-    plan = plans.get(key)
+    with _PLANS_LOCK:  # another thread's commit may evict this very key between the two
+        plan = plans.get(key)
+        if plan is not None:
+            plans.move_to_end(key)
     if plan is not None:
-        plans.move_to_end(key)
         return plan
     plan = db.scalars(_PLAN, {"session": sess.id}).one()
     db.info.setdefault(_READ_PLANS, {})[key] = plan  # cached once this transaction commits
@@ -174,9 +178,10 @@ def _cache_read_plans(db: Session) -> None:
     read = db.info.pop(_READ_PLANS, None)
     if read:
         plans = _plans(db)
-        plans.update(read)
-        while len(plans) > PLAN_CACHE_SIZE:
-            plans.popitem(last=False)
+        with _PLANS_LOCK:
+            plans.update(read)
+            while len(plans) > PLAN_CACHE_SIZE:
+                plans.popitem(last=False)
 
 
 @event.listens_for(Session, "after_begin")

@@ -6,14 +6,18 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Iterator
 from contextlib import contextmanager
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from sqlalchemy import event, select
+from sqlalchemy import create_engine, event, select
+from sqlalchemy.orm import Session
 
 from app.db import models as m
+from app.study import sessions
 from app.study.sessions import plan_of
 from tests.bots import API, Bot, start, submit
 
@@ -180,6 +184,40 @@ def test_the_plan_cache_is_keyed_by_token_too(app_client):
         db.commit()
         assert plan_of(db, sess) == [{"second": 2}]
         db.commit()
+
+
+def test_a_plan_evicted_by_another_thread_meanwhile_is_still_served(monkeypatch):
+    """The plan cache is shared by every request thread: a commit in another thread evicting the
+    plan a lookup has just found (the cache full, that plan the oldest) must not fail the lookup
+    (it raised KeyError in the submission's transaction: a 500)."""
+    engine = create_engine("sqlite://")
+    mine, theirs = SimpleNamespace(id=1, token="a" * 40), (2, "b" * 40)
+
+    def commit_theirs() -> None:
+        with Session(engine) as other:
+            other.info[sessions._READ_PLANS] = {theirs: [{"theirs": True}]}
+            sessions._cache_read_plans(other)  # what their after_commit does
+
+    class Racing(OrderedDict):
+        def get(self, key, default=None):
+            found = super().get(key, default)
+            if key == (mine.id, mine.token):  # the other thread's commit comes now
+                other = threading.Thread(target=commit_theirs)
+                other.start()
+                other.join(timeout=1.0)
+            return found
+
+    monkeypatch.setattr(sessions, "PLAN_CACHE_SIZE", 1)
+    monkeypatch.setitem(sessions._PLANS, engine, Racing({(mine.id, mine.token): [{"mine": 1}]}))
+    try:
+        with Session(engine) as db:
+            assert plan_of(db, mine) == [{"mine": 1}]
+        deadline = time.monotonic() + 5
+        while theirs not in sessions._PLANS[engine] and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert theirs in sessions._PLANS[engine]  # their commit did go in, after the lookup
+    finally:
+        engine.dispose()
 
 
 @pytest.mark.parametrize("domain", ["sandwich", "block_sorting", "pizza"])
