@@ -206,11 +206,16 @@ class OptionsCache:
     steps never change once stored, so each update rebuilds only the new step's feedback sets and
     reads only the new step (one cache per app and database)."""
 
-    def __init__(self, maxsize: int = 50_000, blocks: int = 4096) -> None:
+    def __init__(self, maxsize: int = 50_000, blocks: int = 4096,
+                 block_options: int = 50_000) -> None:
         self.maxsize = maxsize
         self.max_blocks = blocks
+        # a block's state holds its whole history (~2.5 kB per Options in Study A; a block of
+        # ~120 steps ~600 kB): the states are bounded by the Options they hold in all, too
+        self.max_block_options = block_options
         self._items: OrderedDict = OrderedDict()
         self._blocks: OrderedDict = OrderedDict()
+        self._block_options = 0  # Options held by the states in `_blocks`
         self._lock = Lock()
 
     def get(self, key: tuple) -> Any:
@@ -243,10 +248,13 @@ class OptionsCache:
             old = self._blocks.get((session_id, block))
             if old is not None and old.upto_n > state.upto_n:
                 return
+            self._block_options += len(state.options) - (0 if old is None else len(old.options))
             self._blocks[(session_id, block)] = state
             self._blocks.move_to_end((session_id, block))
-            if len(self._blocks) > self.max_blocks:
-                self._blocks.popitem(last=False)
+            while len(self._blocks) > 1 and (len(self._blocks) > self.max_blocks
+                                             or self._block_options > self.max_block_options):
+                _, evicted = self._blocks.popitem(last=False)  # the newest state always stays
+                self._block_options -= len(evicted.options)
 
 
 def fit_practice_beta(db: Session, sess: Any, cfg: StudyConfig, ep: Episode) -> dict[str, float]:

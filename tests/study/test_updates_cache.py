@@ -14,7 +14,7 @@ from sqlalchemy import delete, event, select, update
 from app.db import models as m
 from app.db.engine import make_engine, make_sessionmaker
 from app.main import create_app
-from app.study import updates
+from app.study import beliefs, updates
 from tests.bots import Bot, run_session
 from tests.conftest import TestClient
 from tests.server.test_bot_sessions import wait_updates_done
@@ -130,3 +130,36 @@ def test_an_announced_update_runs_without_a_database_poll(app_settings):
             event.remove(client.app.state.engine, "before_cursor_execute", count)
     assert done and all(u.status == "done" for u in done)
     assert len(polls) == 1
+
+
+def _block_state(options: int, update_id: int = 1) -> beliefs.BlockState:
+    return beliefs.BlockState(upto_n=options - 1, ns=tuple(range(options)),
+                              options=tuple(object() for _ in range(options)),
+                              refs=tuple((i, "robot") for i in range(options)),
+                              update_id=update_id, belief=None, seed=0, labels=None)
+
+
+def test_remembered_blocks_are_bounded_by_the_options_they_hold():
+    """A block's state holds its whole history (a Study A block of ~120 steps: ~600 kB), so the
+    states are bounded by the Options they hold in all, least recently used out; a block's newer
+    state replaces its old one in the count."""
+    cache = beliefs.OptionsCache(blocks=100, block_options=10)
+    cache.put_block(1, 0, _block_state(4))
+    cache.put_block(2, 0, _block_state(4))
+    assert cache.block(1, 0) is not None  # (1, 0) used: (2, 0) is the least recently used
+    cache.put_block(3, 0, _block_state(4))  # 12 > 10
+    assert cache.block(2, 0) is None
+    assert cache.block(1, 0) is not None and cache.block(3, 0) is not None
+    cache.put_block(3, 0, _block_state(6, update_id=2))  # 4 + 6: within the budget
+    assert cache.block(1, 0) is not None and cache.block(3, 0).update_id == 2
+    cache.put_block(4, 0, _block_state(12))  # alone over the budget: the newest is kept alone
+    assert [cache.block(s, 0) is None for s in (1, 3, 4)] == [True, True, False]
+    cache.put_block(5, 0, _block_state(1))
+    assert cache.block(4, 0) is None and cache.block(5, 0) is not None
+
+
+def test_the_default_block_budget_is_tens_of_thousands_of_options():
+    """~2.5 kB per Options (Study A): the default keeps the states to ~100 MB per process, not the
+    1-2 GB 4096 whole blocks came to; enough for every block of hundreds of participants at once."""
+    cache = beliefs.OptionsCache()
+    assert 10_000 <= cache.max_block_options <= 50_000
