@@ -239,3 +239,47 @@ def test_a_state_in_words_is_the_same_remembered(domain):
             robot, human = (rng.choice([a.key for a in feasible(dom, state, who)])
                             for who in ("robot", "human"))
             state = dom.step_outcome(state, str(robot), str(human))[0]
+
+
+def test_two_feedbacks_queued_behind_the_session_lock_store_one_step(app_client):
+    """A step page's submission reads the episode in its locked statement. On PostgreSQL one that
+    waited for the lock gets the session row as committed meanwhile but the episode (and the
+    block's earlier steps) as they were before the wait: the position check must refuse it before
+    the episode is used. Two identical feedbacks held behind a third lock: one step, one stale."""
+    from app.study import flow
+
+    app = app_client.app
+    bot = Bot(np.random.default_rng(5))
+    token, page = start(app_client, "test_a")
+    while page["kind"] != "feedback":
+        page = submit(app_client, token, page, bot.answer(page)).json()
+    payload = bot.answer(page)
+    results: list[str] = []
+
+    def feedback() -> None:
+        with app.state.sessionmaker() as db:
+            try:
+                flow.apply(db, token, page["position"], "feedback", payload)
+                results.append("stored")
+            except flow.StaleSubmission:
+                results.append("stale")
+
+    with app.state.sessionmaker() as holder:
+        holder.execute(select(m.StudySession.id).where(m.StudySession.token == token)
+                       .with_for_update())  # (SQLite: this transaction is BEGIN IMMEDIATE)
+        threads = [threading.Thread(target=feedback) for _ in range(2)]
+        for thread in threads:
+            thread.start()
+        time.sleep(1.0)  # both wait for the lock
+        holder.commit()
+    for thread in threads:
+        thread.join(60)
+    assert sorted(results) == ["stale", "stored"]
+    with app.state.sessionmaker() as db:
+        sess = _session(db, token)
+        episode = db.scalars(select(m.Episode).where(m.Episode.session_id == sess.id)
+                             .order_by(m.Episode.id.desc())).first()
+        steps = db.scalars(select(m.Step).where(m.Step.episode_id == episode.id)).all()
+    assert sess.position == page["position"] + 1
+    assert len(steps) == episode.steps_done == 1
+    assert app_client.get(f"{API}/sessions/{token}").json()["position"] == sess.position
