@@ -32,6 +32,7 @@ ITEM_LABEL_MIN_HEIGHT = 360  # smaller frames would be all labels: keep places, 
 # Item labels are 1/44 of the frame's height: 11.4 px when a 1280x960 table view is shown 640 px
 # wide, the smallest picture of the step pages at 1280x900 (docs/participant_flow.md).
 ITEM_LABEL_FRACTION = 44
+CORNERS = np.array(list(product((-1, 1), repeat=3)), float)  # a box's 8 corners, unit half size
 AGENT_TAGS = {"robot": "robot moved", "human": "you moved", "blocked": "robot gave way",
               "": "moved"}
 LEGENDS = 16  # legends kept as drawn last, with the pixels they were drawn on (~0.2 MB each)
@@ -79,7 +80,7 @@ def item_box(frame: Frame, item: str) -> Box:
     """Pixel bounding box (left, top, right, bottom) of `item`'s half-extent box."""
     centre = np.asarray(frame.positions[item])
     half = np.asarray(frame.looks[item].size)
-    corners = np.array([centre + half * np.array(s) for s in product((-1, 1), repeat=3)])
+    corners = centre + half * CORNERS  # one array op, the same floats as corner by corner
     uv = frame.project(corners)
     return (uv[:, 0].min(), uv[:, 1].min(), uv[:, 0].max(), uv[:, 1].max())
 

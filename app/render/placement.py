@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -22,7 +23,9 @@ Box = tuple[float, float, float, float]  # left, top, right, bottom in pixels
 GAP = 2.0  # pixels between a label and the thing it sits beside
 FAR_RINGS = 6  # how many reaches out a label looks for room before it gives up
 SIDES = 10  # spots `around` gives per target and gap
+PROBE = 6  # free spots looked for one by one before all at once (most labels take an early one)
 RANK_COST = 0.02  # a spot liked less by one rank costs this much more (a little over 0.5 px)
+SPOTS_KEPT = 4096  # requests whose spots are kept (a few dozen per picture, ~5 kB each)
 
 
 def overlaps(a: Box, b: Box) -> bool:
@@ -133,6 +136,11 @@ class Ranking:
     boxes: np.ndarray  # the spots as an (n, 4) array
     order: np.ndarray  # spot indices, cheapest first
     nearer: np.ndarray  # per spot: an item of another kind nearer to it than its targets
+    bounds: Box  # the field's bounds the candidates were worked out for
+    # spot indices, cheapest first, inside `bounds`: all of them, and those not `nearer`
+    # (what strict asks for); fixed as labels are placed, so worked out once
+    inside: list[int]
+    clear: list[int]
 
 
 @dataclass
@@ -179,11 +187,18 @@ class Field:
 
     def _free(self, spots: np.ndarray) -> np.ndarray:
         """Per spot (rows of `spots`, boxes): inside the picture and clear of every label."""
+        return self._clear_of_labels(spots, self._inside(spots))
+
+    def _inside(self, spots: np.ndarray) -> np.ndarray:
+        """Per spot: inside the picture."""
         b = self.bounds
-        ok = ((spots[:, 0] >= b[0]) & (spots[:, 1] >= b[1]) & (spots[:, 2] <= b[2])
-              & (spots[:, 3] <= b[3]))
+        return ((spots[:, 0] >= b[0]) & (spots[:, 1] >= b[1]) & (spots[:, 2] <= b[2])
+                & (spots[:, 3] <= b[3]))
+
+    def _clear_of_labels(self, spots: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        """`ok` (not changed) and clear of every label placed, per spot."""
         if self.taken:
-            ok &= ~_overlap(spots, self._taken_boxes()).any(axis=1)
+            return ok & ~_overlap(spots, self._taken_boxes()).any(axis=1)
         return ok
 
     def _taken_boxes(self) -> np.ndarray:
@@ -223,8 +238,8 @@ class Field:
         """`place` for one `request`."""
         text, targets = request.text, request.targets
         close = self._ranking(request, False)
-        ranked = self._free_ranked(close, request.kind == "item")
-        best = close.spots[ranked[0]] if ranked else None
+        first = self._first_free(close, request.kind == "item")
+        best = close.spots[first] if first is not None else None
         leader, near = None, best is not None
         if best is None:
             far = self._ranking(request, True)
@@ -269,7 +284,7 @@ class Field:
         """Whether `line` runs through a label placed (its own end inside one included)."""
         if not self.taken:
             return False
-        points = np.array(_along(line, 3.0)[1:], float)
+        points = _along_array(line, 3.0)[1:]
         t = self._taken_boxes()
         x, y = points[:, 0:1], points[:, 1:2]
         return bool(((t[:, 0] <= x) & (x <= t[:, 2]) & (t[:, 1] <= y) & (y <= t[:, 3])).any())
@@ -279,23 +294,18 @@ class Field:
         a leader line) ranked by cost, worked out on first use."""
         ranking = self._rankings.get((request, far))
         if ranking is None:
-            size, targets, reach = request.size, request.targets, request.reach
-            sites = [union(targets), *targets] if len(targets) > 1 else list(targets)
-            if far:
-                spots = [s for t in sites for ring in range(2, FAR_RINGS + 1)
-                         for s in around(t, size, reach * ring, request.above_first)]
-                reach *= FAR_RINGS
-            else:
-                spots = [s for t in sites for g in _gaps(size[1], reach)
-                         for s in around(t, size, g, request.above_first)]
-            boxes = np.array(spots, float).reshape(-1, 4)
+            targets, reach = request.targets, request.reach * (FAR_RINGS if far else 1)
+            spots, boxes, inside = _spots(targets, request.size, request.reach,
+                                          request.above_first, far, self.bounds)
             if spots:
                 cost, nearer = self.cost(boxes, request.name, targets, reach)
                 score = cost + RANK_COST * (np.arange(len(spots)) % SIDES)
                 order = np.argsort(score, kind="stable")
             else:
                 order, nearer = np.zeros(0, int), np.zeros(0, bool)
-            ranking = self._rankings[request, far] = Ranking(spots, boxes, order, nearer)
+            ranking = self._rankings[request, far] = Ranking(
+                spots, boxes, order, nearer, self.bounds, order[inside[order]].tolist(),
+                order[(inside & ~nearer)[order]].tolist())
         return ranking
 
     def _free_ranked(self, ranking: Ranking, strict: bool = False) -> list[int]:
@@ -303,10 +313,59 @@ class Field:
         kind than to their own), cheapest first."""
         if not ranking.spots:
             return []
-        ok = self._free(ranking.boxes)
-        if strict:
-            ok &= ~ranking.nearer
+        candidates = self._candidates(ranking, strict)
+        if not self.taken or not candidates:
+            return candidates
+        free = ~_overlap(ranking.boxes[candidates], self._taken_boxes()).any(axis=1)
+        return [k for k, ok in zip(candidates, free.tolist(), strict=True) if ok]
+
+    def _candidates(self, ranking: Ranking, strict: bool) -> list[int]:
+        """The spots of `ranking` inside the picture (with `strict`, nearer to no other kind
+        than to their own), cheapest first."""
+        if ranking.bounds == self.bounds:
+            return ranking.clear if strict else ranking.inside
+        ok = self._inside(ranking.boxes) & (~ranking.nearer if strict else True)
         return ranking.order[ok[ranking.order]].tolist()
+
+    def _first_free(self, ranking: Ranking, strict: bool = False) -> int | None:
+        """`_free_ranked(ranking, strict)[0]` (None: no free spot), the first `PROBE`
+        candidates checked one by one: array ops on a few dozen boxes cost more in call
+        overhead than the plain comparisons (the same ones) of the spot that is free."""
+        if not ranking.spots:
+            return None
+        candidates = self._candidates(ranking, strict)
+        taken, spots = self.taken, ranking.spots
+        for k in candidates[:PROBE]:
+            left, top, right, bottom = spots[k]
+            if not any(left < t[2] and t[0] < right and top < t[3] and t[1] < bottom
+                       for t in taken):
+                return k
+        rest = candidates[PROBE:]
+        if not rest:
+            return None
+        free = ~_overlap(ranking.boxes[rest], self._taken_boxes()).any(axis=1)
+        return rest[int(free.argmax())] if free.any() else None
+
+
+@lru_cache(maxsize=SPOTS_KEPT)
+def _spots(targets: tuple[Box, ...], size: tuple[float, float], reach: float, above_first: bool,
+           far: bool, bounds: Box) -> tuple[list[Box], np.ndarray, np.ndarray]:
+    """A request's spots beside its `targets` (`far`: out to `FAR_RINGS` reaches), as boxes
+    and an (n, 4) array, and which lie inside `bounds`: kept across pictures, as what does
+    not move (places, piles, items left where they were) asks for the same ones again."""
+    sites = [union(targets), *targets] if len(targets) > 1 else list(targets)
+    if far:
+        spots = [s for t in sites for ring in range(2, FAR_RINGS + 1)
+                 for s in around(t, size, reach * ring, above_first)]
+    else:
+        spots = [s for t in sites for g in _gaps(size[1], reach)
+                 for s in around(t, size, g, above_first)]
+    boxes = np.array(spots, float).reshape(-1, 4)
+    b = bounds
+    inside = ((boxes[:, 0] >= b[0]) & (boxes[:, 1] >= b[1]) & (boxes[:, 2] <= b[2])
+              & (boxes[:, 3] <= b[3]))
+    boxes.flags.writeable = inside.flags.writeable = False  # shared: nobody may change them
+    return spots, boxes, inside
 
 
 def _overlap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -341,6 +400,15 @@ def _along(line: tuple[tuple[float, float], tuple[float, float]], step: float
     (x0, y0), (x1, y1) = line
     n = max(1, math.ceil(math.hypot(x1 - x0, y1 - y0) / step))
     return [(x0 + (x1 - x0) * k / n, y0 + (y1 - y0) * k / n) for k in range(n + 1)]
+
+
+def _along_array(line: tuple[tuple[float, float], tuple[float, float]], step: float
+                 ) -> np.ndarray:
+    """`_along` as an (n, 2) array, made in array ops (the same floats: the same operations)."""
+    (x0, y0), (x1, y1) = line
+    n = max(1, math.ceil(math.hypot(x1 - x0, y1 - y0) / step))
+    k = np.arange(n + 1, dtype=float)
+    return np.column_stack([x0 + (x1 - x0) * k / n, y0 + (y1 - y0) * k / n])
 
 
 def _leader(box: Box, targets: Sequence[Box]) -> tuple[tuple[float, float], tuple[float, float]]:
