@@ -10,6 +10,7 @@ the public entry points over them: start, the current page, apply a submission.
 
 from __future__ import annotations
 
+from sqlalchemy import insert
 from sqlalchemy.orm import Session
 
 from app.db.base import utcnow
@@ -32,6 +33,19 @@ __all__ = ["BOT_LABEL", "GENERIC_REFUSAL", "Clip", "FlowError", "Page", "StaleSu
 
 
 _APPLIED = "implied_applied"  # Session.info: (session row, config) the last `apply` committed
+_INSERT_EVENT = insert(Event.__table__)
+
+
+def log_submit(db: Session, session_id: int, kind: str, position: int, next_kind: str) -> None:
+    """The submission's event row as a plain insert (no ORM object needs it: the unit of work's
+    per-object bookkeeping saved), ids in the order the unit of work gave: last of the rows the
+    submission added (an ORM row itself while any wait to be flushed)."""
+    values = {"session_id": session_id, "kind": f"submit:{kind}", "position": position,
+              "data": {"next": next_kind}}
+    if db.new:
+        db.add(Event(**values))
+    else:
+        db.execute(_INSERT_EVENT, values)
 
 
 def submit(db: Session, token: str, position: int, kind: str, payload: dict) -> Page:
@@ -79,8 +93,7 @@ def apply(db: Session, token: str, position: int, kind: str, payload: dict,
         finish = page_kind.submit(db, sess, cfg, payload)
         sess.position += 1
         sess.last_activity = utcnow()
-        db.add(Event(session_id=sess.id, kind=f"submit:{kind}", position=position,
-                     data={"next": sess.page_kind}))
+        log_submit(db, sess.id, kind, position, sess.page_kind)
         if finish is not None:  # work under a study-wide lock: everything else written first
             db.flush()
             finish()

@@ -16,12 +16,13 @@ import multiprocessing
 import queue
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from sqlalchemy import bindparam, event, insert, select, update
+from sqlalchemy import and_, bindparam, event, insert, select, update
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.db.base import utcnow
@@ -90,6 +91,13 @@ _OPEN = (select(_LU.c.id).where(_LU.c.session_id == bindparam("session_id"),
                                _LU.c.block_index == bindparam("block"),
                                _LU.c.status.in_(("pending", "running")))
          .order_by(_LU.c.id))
+_SS = StudySession.__table__
+# a session's id and block with the block's open updates (one row of NULL update when none)
+_SESSION_OPEN = (select(_SS.c.id, _SS.c.block_index, _LU.c.id.label("update_id"))
+                 .select_from(_SS.outerjoin(_LU, and_(
+                     _LU.c.session_id == _SS.c.id, _LU.c.block_index == _SS.c.block_index,
+                     _LU.c.status.in_(("pending", "running")))))
+                 .where(_SS.c.token == bindparam("token")).order_by(_LU.c.id))
 _PENDING = (select(_LU.c.id).where(_LU.c.status == "pending").order_by(_LU.c.id)
             .limit(bindparam("limit")))
 
@@ -289,6 +297,27 @@ def open_updates(db: Session, session_id: int, block: int) -> list[int]:
 
 def wait_or_run(db: Session, session_id: int, block: int, wait_seconds: float) -> None:
     """Wait (bounded) for the block's open updates, then run whatever is still open here."""
+    _wait_then_run(db, lambda: open_updates(db, session_id, block), wait_seconds)
+
+
+def wait_for_session(db: Session, token: str, wait_seconds: float) -> bool:
+    """`wait_or_run` for the session of `token` (False: no such session, nothing run). Its id
+    and block are read with its open updates in one statement (one transaction less than
+    reading them first), under the wait's lock like every check."""
+    found: list[tuple[int, int] | None] = []
+
+    def read() -> list[int]:
+        if found:
+            return open_updates(db, *found[0]) if found[0] is not None else []
+        rows = db.connection().execute(_SESSION_OPEN, {"token": token}).all()
+        found.append((rows[0][0], rows[0][1]) if rows else None)
+        return [row[2] for row in rows if row[2] is not None]
+
+    _wait_then_run(db, read, wait_seconds)
+    return bool(found) and found[0] is not None
+
+
+def _wait_then_run(db: Session, read: Callable[[], list[int]], wait_seconds: float) -> None:
     deadline = time.monotonic() + wait_seconds
     finished = runtime_of(db).update_done
     while True:
@@ -297,7 +326,7 @@ def wait_or_run(db: Session, session_id: int, block: int, wait_seconds: float) -
         with finished if finished is not None else contextlib.nullcontext():
             try:
                 read_only(db)
-                pending = open_updates(db, session_id, block)
+                pending = read()
                 db.commit()
             except BaseException:
                 db.rollback()

@@ -11,7 +11,7 @@ from typing import Annotated, Any
 
 from anyio import from_thread
 from fastapi import APIRouter, Header, HTTPException, Path, Request
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.study import flow, limits, starts
@@ -98,6 +98,12 @@ def page_out(page: flow.Page) -> PageOut:
     return PageOut(kind=page.kind, position=page.position, context=page.context)
 
 
+def page_response(page: flow.Page) -> Response:
+    """A page as the JSON body FastAPI would make of it (`response_model=PageOut`), encoded here:
+    returning the model made FastAPI validate it again in a second worker-thread hop."""
+    return Response(page_out(page).model_dump_json(by_alias=True), media_type="application/json")
+
+
 def flow_error_response(exc: flow.FlowError) -> JSONResponse:
     """The JSON body of a refused submission (a `retry_after` in it is also the header)."""
     retry_after = exc.detail.get("retry_after")
@@ -145,7 +151,7 @@ def get_page(token: TokenPath, db: SessionDep) -> PageOut:
 @router.post("/sessions/{token}/submit", response_model=PageOut,
              responses={**_ERRORS, **_BODY_ERRORS, 409: {"model": StaleOut}})
 def submit(token: TokenPath, body: SubmitIn, db: SessionDep,
-           request: Request) -> PageOut | JSONResponse:
+           request: Request) -> Response:
     """Answer the current page; returns the next one (409 + current page when stale)."""
     return _submit(db, token, body, request)
 
@@ -161,7 +167,7 @@ def get_page_bearer(db: SessionDep,
              responses={**_ERRORS, **_BODY_ERRORS, 401: {"model": ErrorOut},
                         409: {"model": StaleOut}})
 def submit_bearer(body: SubmitIn, db: SessionDep, request: Request,
-                  authorization: Annotated[str | None, Header()] = None) -> PageOut | JSONResponse:
+                  authorization: Annotated[str | None, Header()] = None) -> Response:
     """Answer the current page of the bearer token's session."""
     return _submit(db, _bearer(authorization), body, request)
 
@@ -176,11 +182,11 @@ def _prefetch(request: Request, clip: flow.Clip | None) -> None:
         log.warning("clip prefetch not scheduled: %r", exc)
 
 
-def _submit(db: Any, token: str, body: SubmitIn, request: Request) -> PageOut | JSONResponse:
+def _submit(db: Any, token: str, body: SubmitIn, request: Request) -> Response:
     try:
         limits.check_payload(body.payload)  # 422 naming a field no database can store
         shown, clip = flow.answer(db, token, body.position, body.kind, body.payload)
-        page = page_out(shown)
+        page = page_response(shown)
         _prefetch(request, clip)  # committed: render its clip now (docs/rendering.md)
         return page
     except flow.StaleSubmission as exc:

@@ -283,3 +283,59 @@ def test_two_feedbacks_queued_behind_the_session_lock_store_one_step(app_client)
     assert sess.position == page["position"] + 1
     assert len(steps) == episode.steps_done == 1
     assert app_client.get(f"{API}/sessions/{token}").json()["position"] == sess.position
+
+
+def test_a_submission_answers_the_bytes_its_response_model_gave(app_client, monkeypatch):
+    """The submit route encodes its page itself: the body is byte for byte what FastAPI made of
+    the returned PageOut (`response_model`: validated, then dumped by its TypeAdapter)."""
+    from pydantic import TypeAdapter
+
+    from app.web import api
+
+    shown: list = []
+    answer = api.flow.answer
+
+    def recorded(*args, **kwargs):
+        result = answer(*args, **kwargs)
+        shown.append(result[0])
+        return result
+
+    monkeypatch.setattr(api.flow, "answer", recorded)
+    adapter = TypeAdapter(api.PageOut)
+    bot = Bot(np.random.default_rng(4))
+    token, page = start(app_client, "test_a")
+    while page["kind"] != "complete":
+        response = submit(app_client, token, page, bot.answer(page))
+        assert response.status_code == 200, response.text
+        assert response.headers["content-type"] == "application/json"
+        value = adapter.validate_python(api.page_out(shown[-1]))
+        assert response.content == adapter.dump_json(value, by_alias=True)
+        page = response.json()
+
+
+def test_each_submission_logs_its_event_in_order(app_client):
+    """Every accepted submission's event (a plain insert, or an ORM row when the submission
+    added others): one each, ids in the order submitted, naming the page that came next; a
+    round's end logs its own event first (the order the unit of work always inserted them)."""
+    bot = Bot(np.random.default_rng(6))
+    token, page = start(app_client, "test_a")
+    submitted: list[tuple[str, int, str]] = []
+    while page["kind"] != "complete":
+        response = submit(app_client, token, page, bot.answer(page))
+        assert response.status_code == 200, response.text
+        following = response.json()
+        submitted.append((f"submit:{page['kind']}", page["position"], following["kind"]))
+        page = following
+    with app_client.app.state.sessionmaker() as db:
+        sess = db.scalars(select(m.StudySession).where(m.StudySession.token == token)).one()
+        events = db.scalars(select(m.Event).where(m.Event.session_id == sess.id,
+                                                  m.Event.kind.startswith("submit:"))
+                            .order_by(m.Event.id)).all()
+        assert [(e.kind, e.position, e.data["next"]) for e in events] == submitted
+        every = db.scalars(select(m.Event).where(m.Event.session_id == sess.id)
+                           .order_by(m.Event.id)).all()
+    ends = [i for i, e in enumerate(every) if e.kind in ("round_done", "task_done")]
+    assert ends
+    for i in ends:
+        assert (every[i + 1].kind, every[i + 1].position) == ("submit:feedback",
+                                                              every[i].position - 1)

@@ -8,17 +8,15 @@ from collections.abc import Mapping
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import bindparam, insert, select
+from sqlalchemy import insert, select
 from sqlalchemy.orm import Session
 
 from app.db.base import utcnow
-from app.db.engine import read_only
 from app.db.models import (
     Episode,
     ExplicitFeedback,
     LearnerUpdate,
     Step,
-    StudySession,
     UnchosenLabel,
 )
 from app.domains import get_domain
@@ -138,27 +136,15 @@ def _action_context(view: View) -> dict[str, Any]:
     }
 
 
-_SESSION_BLOCK = select(StudySession.id, StudySession.block_index).where(
-    StudySession.token == bindparam("token"))
-
-
 def await_previous_update(db: Session, token: str) -> None:
     """Before acting, let the previous step's update finish (bounded wait, then run it here).
 
-    The session's id and block are read in a transaction of their own: the wait's check must
-    read after it holds the wake-up condition (a snapshot taken before would miss a store)."""
+    The session's id and block are read with the open updates, after the wait holds its
+    wake-up condition (a snapshot taken before would miss a store)."""
     if not _token_shaped(token):
         raise FlowError(404, "unknown session")
-    try:
-        read_only(db)
-        row = db.execute(_SESSION_BLOCK, {"token": token}).first()  # two columns, no ORM row
-        db.commit()
-    except BaseException:
-        db.rollback()
-        raise
-    if row is None:
+    if not updates.wait_for_session(db, token, runtime_of(db).settings.update_wait_seconds):
         raise FlowError(404, "unknown session")
-    updates.wait_or_run(db, row.id, row.block_index, runtime_of(db).settings.update_wait_seconds)
 
 
 def _submit_action(db, sess, cfg, payload):
