@@ -150,10 +150,9 @@ def get_page(token: TokenPath, db: SessionDep) -> PageOut:
 
 @router.post("/sessions/{token}/submit", response_model=PageOut,
              responses={**_ERRORS, **_BODY_ERRORS, 409: {"model": StaleOut}})
-def submit(token: TokenPath, body: SubmitIn, db: SessionDep,
-           request: Request) -> Response:
+def submit(token: TokenPath, body: SubmitIn, request: Request) -> Response:
     """Answer the current page; returns the next one (409 + current page when stale)."""
-    return _submit(db, token, body, request)
+    return _submit_in_session(token, body, request)
 
 
 @router.get("/session", response_model=PageOut, responses={**_ERRORS, 401: {"model": ErrorOut}})
@@ -166,10 +165,17 @@ def get_page_bearer(db: SessionDep,
 @router.post("/session/submit", response_model=PageOut,
              responses={**_ERRORS, **_BODY_ERRORS, 401: {"model": ErrorOut},
                         409: {"model": StaleOut}})
-def submit_bearer(body: SubmitIn, db: SessionDep, request: Request,
+def submit_bearer(body: SubmitIn, request: Request,
                   authorization: Annotated[str | None, Header()] = None) -> Response:
     """Answer the current page of the bearer token's session."""
-    return _submit(db, _bearer(authorization), body, request)
+    return _submit_in_session(_bearer(authorization), body, request)
+
+
+def _submit_in_session(token: str, body: SubmitIn, request: Request) -> Response:
+    """`_submit` in a database session of its own, opened and closed in the route's thread (as
+    a dependency, FastAPI entered and left it in two more worker-thread hops a request)."""
+    with request.app.state.sessionmaker() as db:
+        return _submit(db, token, body, request)
 
 
 def _prefetch(request: Request, clip: flow.Clip | None) -> None:
