@@ -56,7 +56,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     if settings is None:
         settings = Settings()
         _exit_on_bad_study_files(settings.studies)
-    engine = make_engine(settings.database_url)
+    engine = make_engine(settings.database_url, pool_size=settings.db_pool_size)
     factory = make_sessionmaker(engine)
     runtime.attach(engine, FlowRuntime(FlowSettings.of(settings), OptionsCache(),
                                        threading.Condition()))

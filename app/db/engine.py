@@ -30,6 +30,10 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.config import ensure_sqlite_dir
 
 SQLITE_BUSY_TIMEOUT_MS = 30_000
+# PostgreSQL connections a server process keeps open, all of them pooled (no overflow): an
+# overflow connection is closed when it comes back, so past the pool's size every request paid a
+# new backend (fork, auth; issue 26: at 350-400 participants the churn took the box over)
+DB_POOL_SIZE = 30
 READ_ONLY = "implied_read_only"
 _READING: ContextVar[bool] = ContextVar("implied_reading", default=False)  # see `reading`
 
@@ -39,10 +43,12 @@ def is_sqlite(url: str) -> bool:
     return url.startswith("sqlite")
 
 
-def make_engine(url: str, **kwargs: Any) -> Engine:
-    """An engine for `url`, configured for concurrent study traffic."""
+def make_engine(url: str, pool_size: int = DB_POOL_SIZE, **kwargs: Any) -> Engine:
+    """An engine for `url`, configured for concurrent study traffic (`pool_size`: PostgreSQL's
+    connections kept, at most, by this process)."""
     if not is_sqlite(url):
-        return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20, **kwargs)
+        return create_engine(url, pool_pre_ping=True, pool_size=pool_size, max_overflow=0,
+                             **kwargs)
     ensure_sqlite_dir(url)
     engine = create_engine(
         url, connect_args={"timeout": SQLITE_BUSY_TIMEOUT_MS / 1000, "check_same_thread": False},
