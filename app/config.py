@@ -25,7 +25,7 @@ class Settings(BaseSettings):
     database_url: str = ""  # empty: SQLite at var_dir/implied.sqlite
     # PostgreSQL connections one server process keeps (and opens at most): workers x this must
     # stay below the server's max_connections (docs/server.md)
-    db_pool_size: int = Field(default=30, ge=1)
+    db_pool_size: int = Field(default=24, ge=1)
     studies: list[Path] = Field(
         default_factory=lambda: [REPO_ROOT / "studies" / "study_a.toml"],
         description="study config files (TOML) loaded into the DB at start",

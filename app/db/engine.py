@@ -32,8 +32,9 @@ from app.config import ensure_sqlite_dir
 SQLITE_BUSY_TIMEOUT_MS = 30_000
 # PostgreSQL connections a server process keeps open, all of them pooled (no overflow): an
 # overflow connection is closed when it comes back, so past the pool's size every request paid a
-# new backend (fork, auth; issue 26: at 350-400 participants the churn took the box over)
-DB_POOL_SIZE = 30
+# new backend (fork, auth; issue 26: at 350-500 participants the churn took the box over).
+# 24: four server processes stay within PostgreSQL's default max_connections (100, 3 reserved)
+DB_POOL_SIZE = 24
 READ_ONLY = "implied_read_only"
 _READING: ContextVar[bool] = ContextVar("implied_reading", default=False)  # see `reading`
 
