@@ -249,14 +249,11 @@ class SceneRenderer:
         return np.concatenate([d.light_xpos.ravel(), d.light_xdir.ravel(), d.cam_xpos.ravel(),
                                d.cam_xmat.ravel()])
 
-    def _body_boxes(self, geoms: np.ndarray, xpos: np.ndarray, xmat: np.ndarray, width: int,
-                    height: int, rows: tuple[int, int]) -> list[Box] | None:
-        """Per body (an item, an arm) of `geoms` posed at `xpos`, `xmat`: the pixels, within
-        `rows`, its geoms can cover (as `pixel_box`); none for one out of the view. None when
-        one is not in front of the camera."""
+    def _corners_in_pixels(self, geoms: np.ndarray, xpos: np.ndarray, xmat: np.ndarray,
+                           width: int, height: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """(u, v) pixel coordinates, one row of 8 per geom, of the corners of `geoms`' bounding
+        boxes posed at `xpos`, `xmat`, through the front camera; None when one is behind it."""
         m, d = self.model, self.data
-        if len(geoms) == 0:
-            return []
         aabb = m.geom_aabb[geoms]
         local = aabb[:, None, :3] + aabb[:, None, 3:] * _CORNERS[None]
         mats = xmat[geoms].reshape(-1, 3, 3)
@@ -269,6 +266,20 @@ class SceneRenderer:
         focal = (height / 2) / np.tan(np.radians(m.cam_fovy[cam]) / 2)
         u = (width / 2 + focal * seen[:, 0] / depth).reshape(len(geoms), -1)
         v = (height / 2 - focal * seen[:, 1] / depth).reshape(len(geoms), -1)
+        return u, v
+
+    def _body_boxes(self, geoms: np.ndarray, xpos: np.ndarray, xmat: np.ndarray, width: int,
+                    height: int, rows: tuple[int, int]) -> list[Box] | None:
+        """Per body (an item, an arm) of `geoms` posed at `xpos`, `xmat`: the pixels, within
+        `rows`, its geoms can cover (as `pixel_box`); none for one out of the view. None when
+        one is not in front of the camera."""
+        m = self.model
+        if len(geoms) == 0:
+            return []
+        projected = self._corners_in_pixels(geoms, xpos, xmat, width, height)
+        if projected is None:
+            return None
+        u, v = projected
         bodies, which = np.unique(m.body_rootid[m.geom_bodyid[geoms]], return_inverse=True)
         lo_u, lo_v = np.full(len(bodies), np.inf), np.full(len(bodies), np.inf)
         hi_u, hi_v = np.full(len(bodies), -np.inf), np.full(len(bodies), -np.inf)
@@ -359,21 +370,12 @@ class SceneRenderer:
     def _box_of(self, geoms: np.ndarray, xpos: np.ndarray, xmat: np.ndarray, width: int,
                 height: int, rows: tuple[int, int]) -> Box | None:
         """`pixel_box` of `geoms` posed at `xpos`, `xmat` (geom_xpos, geom_xmat)."""
-        m, d = self.model, self.data
         if len(geoms) == 0:
             return 0, rows[0], 0, rows[0]
-        aabb = m.geom_aabb[geoms]
-        local = aabb[:, None, :3] + aabb[:, None, 3:] * _CORNERS[None]
-        mats = xmat[geoms].reshape(-1, 3, 3)
-        world = xpos[geoms][:, None, :] + np.einsum("gij,gkj->gki", mats, local)
-        cam = self.camera.fixedcamid
-        seen = (world.reshape(-1, 3) - d.cam_xpos[cam]) @ d.cam_xmat[cam].reshape(3, 3)
-        depth = -seen[:, 2]
-        if (depth < 1e-3).any():
+        projected = self._corners_in_pixels(geoms, xpos, xmat, width, height)
+        if projected is None:
             return None
-        focal = (height / 2) / np.tan(np.radians(m.cam_fovy[cam]) / 2)
-        u = width / 2 + focal * seen[:, 0] / depth
-        v = height / 2 - focal * seen[:, 1] / depth
+        u, v = projected
         left, right = max(0, int(np.floor(u.min())) - 2), min(width, int(np.ceil(u.max())) + 2)
         top = max(rows[0], int(np.floor(v.min())) - 2)
         bottom = min(rows[1], int(np.ceil(v.max())) + 2)
