@@ -64,12 +64,15 @@ CLIP_ROWS = ("GET clip", "GET clip again", "clip shown")  # media the page never
 
 
 def cpu_of(pid: int) -> float:
-    """User + system CPU seconds of `pid` (0 when it is gone)."""
+    """User + system CPU seconds of `pid` and of the children it has reaped (0 when it is
+    gone): a PostgreSQL backend that exits within a window leaves its CPU in the postmaster's,
+    not nowhere (a group's sum over live processes fell, even below zero, when backends came
+    and went)."""
     try:
         fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     except (FileNotFoundError, ProcessLookupError, IndexError):
         return 0.0
-    return (int(fields[11]) + int(fields[12])) / TICK
+    return sum(int(v) for v in fields[11:15]) / TICK  # utime, stime, cutime, cstime
 
 
 def processes() -> dict[int, tuple[int, str]]:

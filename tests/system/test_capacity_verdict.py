@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
@@ -74,3 +75,13 @@ def test_a_busy_load_generator_refuses_the_run(capacity):
     greedy = capacity.analyse(window(), 20, (10.0, 40.0), cpu(10, 0, (0, 0)),
                               cpu(40, 10, (4.0, 4.0)), ARGS)  # 8 s against the server's 10
     assert greedy["refused"] and "against the server" in greedy["refused"][0]
+
+
+def test_a_child_that_exits_within_a_window_keeps_its_cpu_in_its_parents(capacity):
+    import subprocess
+
+    before = capacity.cpu_of(os.getpid())
+    child = subprocess.run([sys.executable, "-c", "import time\nt = time.process_time()\n"
+                            "while time.process_time() - t < 0.3: pass"], check=True)
+    assert child.returncode == 0  # reaped: its CPU is in this process's cutime now
+    assert capacity.cpu_of(os.getpid()) - before >= 0.3
