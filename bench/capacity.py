@@ -148,7 +148,8 @@ def study_file(workdir: Path, clips: bool) -> Path:
 
 def server_env(args: argparse.Namespace, media: Path | None) -> dict[str, str]:
     workers = 1 if args.backend == "sqlite" else args.workers
-    env = {"IMPLIED_RENDER_POOL_SIZE": str(max(1, -(-args.pool // workers))),
+    pool = args.pool if args.pool is not None else 2 * workers  # the setting's 2 per process
+    env = {"IMPLIED_RENDER_POOL_SIZE": str(max(1, -(-pool // workers))),
            "IMPLIED_RENDER_WIDTH": "1280", "IMPLIED_RENDER_HEIGHT": "960",
            "IMPLIED_UPDATE_WORKERS": "4", "IMPLIED_CLIP_WAIT_SECONDS": str(args.clip_wait),
            "IMPLIED_UPDATE_PROCESSES": str(args.update_processes if workers == 1 else 1),
@@ -371,7 +372,8 @@ def main() -> None:
     parser.add_argument("--settle", type=float, default=20.0)
     parser.add_argument("--window", type=float, default=60.0)
     parser.add_argument("--client-procs", type=int, default=2)
-    parser.add_argument("--pool", type=int, default=2, help="render workers in all")
+    parser.add_argument("--pool", type=int, default=None,
+                        help="render workers in all (default: 2 per server process, as deployed)")
     parser.add_argument("--update-processes", type=int, default=2)
     parser.add_argument("--clip-wait", type=float, default=3.0,
                         help="the server's CLIP_WAIT_SECONDS (its default)")
