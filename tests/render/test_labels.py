@@ -32,6 +32,15 @@ REACHED = 20  # random reached states per domain
 DOMAINS = sorted(set(PAPER_DOMAINS) | set(domain_ids("scene")))
 
 
+def random_joint_step(dom, state, rng: np.random.Generator) -> tuple:
+    """(state after, the step as `marks` reads it) of a random robot and human action."""
+    robot = rng.choice(dom.feasible_actions(state, "robot"))
+    human = rng.choice(dom.feasible_actions(state, "human"))
+    after, blocked = dom.step_outcome(state, robot, human)
+    return after, {"robot_action": str(robot), "human_action": str(human),
+                   "robot_blocked": blocked, "state_after": dom.state_to_dict(after)}
+
+
 def reached_states(domain: str, count: int, seed: int = 23):
     """(state, highlight) at the end of `count` seeded random rollouts of 1–25 steps through
     the domain's rules, highlighted as the step pages' After picture marks that last step."""
@@ -45,12 +54,8 @@ def reached_states(domain: str, count: int, seed: int = 23):
         for _ in range(int(rng.integers(1, 26))):
             if dom.is_complete(state):
                 break
-            robot = rng.choice(dom.feasible_actions(state, "robot"))
-            human = rng.choice(dom.feasible_actions(state, "human"))
             before = state
-            state, blocked = dom.step_outcome(state, robot, human)
-            step = {"robot_action": str(robot), "human_action": str(human),
-                    "robot_blocked": blocked, "state_after": dom.state_to_dict(state)}
+            state, step = random_joint_step(dom, state, rng)
         highlight = marks(domain, dom.state_to_dict(before), step) if step else ()
         found.append((state, highlight))
     return found

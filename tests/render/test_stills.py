@@ -18,6 +18,7 @@ from app.render import scene_module, view_rows
 from app.render.overlay import draw_overlay, draw_overlays
 from app.render.renderer import BACKGROUNDS, merged_boxes, render_frame, scene_renderer
 from app.study.images import marks
+from tests.render.test_labels import random_joint_step
 
 pytestmark = pytest.mark.usefixtures("gl")
 DOMAINS = sorted(set(PAPER_DOMAINS) | set(domain_ids("scene")))
@@ -34,12 +35,8 @@ def reached(domain: str, count: int, seed: int = 26) -> list[tuple]:
         state = dom.initial_state(dom.initial_state_ids[k % len(dom.initial_state_ids)])
         before, step = state, None
         for _ in range(int(rng.integers(1, 8))):
-            robot = rng.choice(dom.feasible_actions(state, "robot"))
-            human = rng.choice(dom.feasible_actions(state, "human"))
             before = state
-            state, blocked = dom.step_outcome(state, robot, human)
-            step = {"robot_action": str(robot), "human_action": str(human),
-                    "robot_blocked": blocked, "state_after": dom.state_to_dict(state)}
+            state, step = random_joint_step(dom, state, rng)
         found.append((state, marks(domain, dom.state_to_dict(before), step)))
     return found
 
